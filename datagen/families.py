@@ -1,0 +1,464 @@
+"""Sample families: one function per task shape, each returning the rounds it produces.
+
+Every family builds a symbolic world, derives the vision and feasibility lines from it with the
+runtime's own `observe`, writes the expected reply, and checks that expected plans reach their goal
+in the runtime's symbolic executor. A family that cannot be built in a template (no container, too
+few objects of a category) raises `Unfit`, and the generator draws another.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field, replace
+
+from datagen import phrases
+from runtime import contract as C
+from runtime.contract import Action, Plan, PromptInputs, Turn
+from runtime.symbolic import (
+    HAND,
+    Goal,
+    WorldState,
+    base_name,
+    evaluate_plan,
+    observe,
+    run_plan,
+)
+from runtime.template import Template
+
+
+class Unfit(Exception):
+    """This family cannot be drawn in this template or pool; draw another."""
+
+
+@dataclass
+class Ctx:
+    template: Template
+    rng: random.Random
+    pool: tuple[str, ...]  # target objects (seen or unseen)
+    phrasing: str  # "seen" | "unseen"
+    distractor_pool: tuple[str, ...] = ()
+
+
+@dataclass
+class Round:
+    """One planner call: its inputs, the expected reply, and what scoring needs."""
+
+    family: str
+    category: str | None
+    index: int
+    inputs: PromptInputs
+    reply: C.Reply
+    start: WorldState
+    goal: Goal | None
+    out_of_view: frozenset[str]
+    mentions: tuple[tuple[str, bool], ...]
+    phrase_ids: tuple[str, ...] = field(default=())
+
+
+# --- small helpers --------------------------------------------------------------------------
+def a(skill: str, *args: str) -> Action:
+    return Action(skill, args)
+
+
+def obj_phrase(ctx: Ctx, obj: str) -> str:
+    return "the " + ctx.rng.choice(ctx.template.objects[obj].phrases)
+
+
+def loc_phrase(ctx: Ctx, loc: str) -> str:
+    return ctx.rng.choice(ctx.template.locations[loc].phrases)
+
+
+def say(ctx: Ctx, table: dict[str, tuple[str, ...]], family: str, **slots: str) -> tuple[str, str]:
+    options = table[ctx.phrasing]
+    i = ctx.rng.randrange(len(options))
+    return options[i].format(**slots), f"{family}/{ctx.phrasing}/{i}"
+
+
+def request(ctx: Ctx, family: str, **slots: str) -> tuple[str, str]:
+    return say(ctx, phrases.REQUESTS[family], family, **slots)
+
+
+def guidance(ctx: Ctx, kind: str, **slots: str) -> tuple[str, str]:
+    return say(ctx, phrases.GUIDANCE[kind], f"guide_{kind}", **slots)
+
+
+def pick_objects(ctx: Ctx, n: int, exclude: tuple[str, ...] = ()) -> list[str]:
+    pool = [o for o in ctx.pool if o not in exclude]
+    if len(pool) < n:
+        raise Unfit(f"needs {n} objects")
+    return ctx.rng.sample(pool, n)
+
+
+def world(ctx: Ctx, placed: dict[str, str], robot_at: str | None = None,
+          holding: str | None = None, n_distractors: int = 2, avoid_categories=()) -> WorldState:
+    """A scene with the given objects placed, some distractors, and all containers closed."""
+    t, rng = ctx.template, ctx.rng
+    objects = dict(placed)
+    bases = {base_name(o) for o in objects}
+    pool = [o for o in (ctx.distractor_pool or ctx.pool) if o not in bases and o != holding
+            and not set(t.objects[o].categories) & set(avoid_categories)]
+    for o in rng.sample(pool, min(n_distractors, len(pool))):
+        objects[o] = rng.choice(t.surfaces)
+    if holding:
+        objects[holding] = HAND
+    start = robot_at or rng.choice((t.home, *t.surfaces))
+    return WorldState(start, holding, objects, frozenset(t.containers))
+
+
+def fetch_actions(state: WorldState, obj: str, user: str) -> list[Action]:
+    if state.holding == obj:
+        return [a("go", user), a("place", obj, user)]
+    where = state.objects[obj]
+    steps = [] if state.robot_at == where else [a("go", where)]
+    return [*steps, a("pick", obj), a("go", user), a("place", obj, user)]
+
+
+def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: str,
+               state: WorldState, mentions, reply: C.Reply, goal: Goal | None,
+               history: tuple[Turn, ...] = (), out_of_view=frozenset(), ids=()) -> Round:
+    vision, feas = observe(ctx.template, state, tuple(mentions), frozenset(out_of_view))
+    inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding), history)
+    if isinstance(reply, Plan) and goal is not None:
+        outcome = evaluate_plan(ctx.template, state, reply, goal)
+        if not outcome.ok:
+            raise AssertionError(f"{family}: expected plan fails its goal: {outcome.reason}")
+    return Round(family, category, index, inputs, reply, state, goal, frozenset(out_of_view),
+                 tuple(mentions), tuple(ids))
+
+
+def fetch_goal(*objs: str, user: str) -> Goal:
+    return Goal(at=tuple((o, user) for o in objs), touches=tuple(objs))
+
+
+def plan(actions: list[Action]) -> Plan:
+    return Plan(tuple(actions))
+
+
+# --- planning families (no failure) ---------------------------------------------------------
+def fetch(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces)})
+    text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    reply = plan(fetch_actions(state, o, t.user))
+    return [make_round(ctx, "fetch", None, 1, text, state, [(o, False)], reply,
+                       fetch_goal(o, user=t.user), ids=[pid])]
+
+
+def category_members(ctx: Ctx) -> dict[str, list[str]]:
+    t = ctx.template
+    return {c: [o for o in ctx.pool if c in t.objects[o].categories] for c in t.categories}
+
+
+def fetch_category(ctx: Ctx) -> list[Round]:
+    t = ctx.template
+    cat = ctx.rng.choice([c for c, m in category_members(ctx).items() if m])
+    o = ctx.rng.choice(category_members(ctx)[cat])
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces)}, avoid_categories=[cat])
+    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.categories[cat].phrases))
+    reply = plan(fetch_actions(state, o, t.user))
+    return [make_round(ctx, "fetch_category", None, 1, text, state, [(cat, True)], reply,
+                       fetch_goal(o, user=t.user), ids=[pid])]
+
+
+def pick(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces)})
+    text, pid = request(ctx, "pick", x=obj_phrase(ctx, o))
+    where = state.objects[o]
+    steps = [] if state.robot_at == where else [a("go", where)]
+    reply = plan([*steps, a("pick", o)])
+    return [make_round(ctx, "pick", None, 1, text, state, [(o, False)], reply,
+                       Goal(holding=o, touches=(o,)), ids=[pid])]
+
+
+def go(ctx: Ctx) -> list[Round]:
+    t = ctx.template
+    dest = ctx.rng.choice([n for n in t.locations if n != t.user] + [t.user])
+    state = world(ctx, {}, robot_at=ctx.rng.choice([n for n in (t.home, *t.surfaces) if n != dest]))
+    text, pid = request(ctx, "go", l=loc_phrase(ctx, dest))
+    return [make_round(ctx, "go", None, 1, text, state, [], plan([a("go", dest)]),
+                       Goal(robot_at=dest), ids=[pid])]
+
+
+def _move_to(ctx: Ctx, family: str, dest_kind: str) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    dests = [n for n, loc in t.locations.items() if loc.kind == dest_kind]
+    src = ctx.rng.choice(t.surfaces)
+    dest = ctx.rng.choice([d for d in dests if d != src])
+    state = world(ctx, {o: src})
+    slots = {"x": obj_phrase(ctx, o), "l": loc_phrase(ctx, dest)}
+    text, pid = request(ctx, family, **slots)
+    pre = [] if state.robot_at == src else [a("go", src)]
+    reply = plan([*pre, a("pick", o), a("go", dest), a("place", o, dest)])
+    return [make_round(ctx, family, None, 1, text, state, [(o, False)], reply,
+                       Goal(at=((o, dest),), touches=(o,)), ids=[pid])]
+
+
+def put_away(ctx: Ctx) -> list[Round]:
+    return _move_to(ctx, "put_away", "surface")
+
+
+def dispose(ctx: Ctx) -> list[Round]:
+    return _move_to(ctx, "dispose", "disposal")
+
+
+def put_in(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    c, src = ctx.rng.choice(t.containers), ctx.rng.choice(t.surfaces)
+    state = world(ctx, {o: src})
+    text, pid = request(ctx, "put_in", x=obj_phrase(ctx, o), c=loc_phrase(ctx, c))
+    pre = [] if state.robot_at == c else [a("go", c)]
+    reply = plan([*pre, a("open", c), a("go", src), a("pick", o), a("go", c),
+                  a("place", o, c), a("close", c)])
+    goal = Goal(at=((o, c),), closed=(c,), touches=(o,))
+    return [make_round(ctx, "put_in", None, 1, text, state, [(o, False)], reply, goal, ids=[pid])]
+
+
+def fetch_from(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    c = ctx.rng.choice(t.containers)
+    state = world(ctx, {o: c})
+    text, pid = request(ctx, "fetch_from", x=obj_phrase(ctx, o), c=loc_phrase(ctx, c))
+    pre = [] if state.robot_at == c else [a("go", c)]
+    reply = plan([*pre, a("open", c), a("pick", o), a("go", t.user), a("place", o, t.user)])
+    return [make_round(ctx, "fetch_from", None, 1, text, state, [(o, False)], reply,
+                       fetch_goal(o, user=t.user), ids=[pid])]
+
+
+def fetch_held(ctx: Ctx) -> list[Round]:
+    """The robot already holds what is asked for: no pick (lesson 5 of the prototype)."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    state = world(ctx, {}, holding=o)
+    text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    reply = plan(fetch_actions(state, o, t.user))
+    return [make_round(ctx, "fetch_held", None, 1, text, state, [(o, False)], reply,
+                       fetch_goal(o, user=t.user), ids=[pid])]
+
+
+def give_held(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    state = world(ctx, {}, holding=o)
+    text, pid = request(ctx, "give_held")
+    reply = plan([a("go", t.user), a("place", o, t.user)])
+    return [make_round(ctx, "give_held", None, 1, text, state, [], reply,
+                       fetch_goal(o, user=t.user), ids=[pid])]
+
+
+def put_held(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    dest = ctx.rng.choice(t.surfaces)
+    state = world(ctx, {}, holding=o, robot_at=ctx.rng.choice([t.home, t.user]))
+    text, pid = request(ctx, "put_held", l=loc_phrase(ctx, dest))
+    reply = plan([a("go", dest), a("place", o, dest)])
+    return [make_round(ctx, "put_held", None, 1, text, state, [], reply,
+                       Goal(at=((o, dest),), touches=(o,)), ids=[pid])]
+
+
+def multi_fetch(ctx: Ctx) -> list[Round]:
+    t, n = ctx.template, ctx.rng.choice((2, 2, 3))
+    objs = pick_objects(ctx, n)
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces) for o in objs}, n_distractors=1)
+    options = [p for p in phrases.MULTI[ctx.phrasing] if ("{z}" in p) == (n == 3)]
+    i = ctx.rng.randrange(len(options))
+    slots = dict(zip("xyz", (obj_phrase(ctx, o) for o in objs), strict=False))
+    text, pid = options[i].format(**slots), f"multi/{ctx.phrasing}/{n}/{i}"
+    actions, s = [], state
+    for o in objs:
+        steps = fetch_actions(s, o, t.user)
+        s, _ = run_plan(t, s, plan(steps))
+        actions += steps
+    return [make_round(ctx, "multi_fetch", None, 1, text, state, [(o, False) for o in objs],
+                       plan(actions), fetch_goal(*objs, user=t.user), ids=[pid])]
+
+
+# --- failures and their recovery --------------------------------------------------------------
+def _hidden_world(ctx: Ctx, o: str, in_container: bool):
+    t = ctx.template
+    where = ctx.rng.choice(t.containers) if in_container else ctx.rng.choice(t.surfaces)
+    state = world(ctx, {o: where})
+    return state, (frozenset() if in_container else frozenset({o}))
+
+
+def vision_failure(ctx: Ctx) -> list[Round]:
+    """Not seen; then, with guidance, a plan that goes where the person says."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    kind = ctx.rng.choice(["in_container", "search_self", "turn", "at_location"])
+    state, hidden = _hidden_world(ctx, o, in_container=kind == "in_container")
+    text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    msg = C.Message(C.msg_not_seen(o))
+    r1 = make_round(ctx, "vision_failure", "vision", 1, text, state, [(o, False)], msg, None,
+                    out_of_view=hidden, ids=[pid])
+    where = state.objects[o]
+    slots = {"c": loc_phrase(ctx, where) if kind == "in_container" else "",
+             "l": loc_phrase(ctx, where), "d": ctx.rng.choice(t.directions)}
+    g, gid = guidance(ctx, kind, **slots)
+    if kind == "in_container":
+        pre = [] if state.robot_at == where else [a("go", where)]
+        steps = [*pre, a("open", where)]
+    elif kind == "search_self":
+        steps = [a("search", o)]
+    elif kind == "turn":
+        steps = [a("turn", slots["d"]), a("search", o)]
+    else:
+        steps = [a("go", where), a("search", o)]
+    reply = plan([*steps, a("pick", o), a("go", t.user), a("place", o, t.user)])
+    hist = (Turn(text, msg.text),)
+    r2 = make_round(ctx, f"vision_{kind}", "vision", 2, g, state, [(o, False)], reply,
+                    fetch_goal(o, user=t.user), hist, hidden, [pid, gid])
+    return [r1, r2]
+
+
+def category_vision_failure(ctx: Ctx) -> list[Round]:
+    t = ctx.template
+    cat = ctx.rng.choice([c for c, m in category_members(ctx).items() if m])
+    state = world(ctx, {}, avoid_categories=[cat])
+    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.categories[cat].phrases))
+    msg = C.Message(C.msg_nothing_in_category(cat))
+    return [make_round(ctx, "category_vision_failure", "vision", 1, text, state, [(cat, True)],
+                       msg, None, ids=[pid])]
+
+
+def feasibility_failure(ctx: Ctx) -> list[Round]:
+    t, (o, o2) = ctx.template, pick_objects(ctx, 2)
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces), o2: ctx.rng.choice(t.surfaces)})
+    state = replace(state, unreachable=frozenset({o}))
+    text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    msg = C.Message(C.msg_unreachable(o))
+    r1 = make_round(ctx, "feasibility_failure", "feasibility", 1, text, state, [(o, False)], msg,
+                    None, ids=[pid])
+    hist = (Turn(text, msg.text),)
+    kind = ctx.rng.choice(["substitute", "moved"])
+    if kind == "substitute":
+        g, gid = guidance(ctx, "substitute", x=obj_phrase(ctx, o2))
+        mentions, target, s2 = [(o, False), (o2, False)], o2, state
+    else:
+        dest = ctx.rng.choice([s for s in t.surfaces if s != state.objects[o]])
+        g, gid = guidance(ctx, "moved", l=loc_phrase(ctx, dest))
+        s2 = replace(state, objects={**state.objects, o: dest}, unreachable=frozenset())
+        mentions, target = [(o, False)], o
+    reply = plan(fetch_actions(s2, target, t.user))
+    r2 = make_round(ctx, f"feasibility_{kind}", "feasibility", 2, g, s2,
+                    mentions, reply, fetch_goal(target, user=t.user), hist, ids=[pid, gid])
+    return [r1, r2]
+
+
+def _twins(ctx: Ctx, o: str, n: int) -> dict[str, str]:
+    where = ctx.rng.choice(ctx.template.surfaces)
+    spots = [where if ctx.rng.random() < 0.6 else ctx.rng.choice(ctx.template.surfaces)
+             for _ in range(n)]
+    return {f"{o}_{i + 1}": spots[i] for i in range(n)}
+
+
+def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids, index: int):
+    t = ctx.template
+    inst = [i for s in r_prev.inputs.vision if s.name == o for i in s.instances]
+    chosen = ctx.rng.choice(inst)
+    g, gid = guidance(ctx, "choose_side", s=chosen.side)
+    reply = plan(fetch_actions(state, chosen.name, t.user))
+    return make_round(ctx, "reference_choose_side", "ambiguous_reference", index, g, state,
+                      r_prev.mentions, reply, fetch_goal(chosen.name, user=t.user), hist,
+                      ids=[*ids, gid])
+
+
+def ambiguous_reference(ctx: Ctx) -> list[Round]:
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    twins = _twins(ctx, o, ctx.rng.choice((2, 2, 3)))
+    state = world(ctx, twins)
+    text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    vision, _ = observe(t, state, ((o, False),))
+    msg = C.Message(C.msg_several(o, vision[0].instances))
+    r1 = make_round(ctx, "ambiguous_reference", "ambiguous_reference", 1, text, state,
+                    [(o, False)], msg, None, ids=[pid])
+    r2 = _choose_side(ctx, state, o, r1, (Turn(text, msg.text),), [pid], 2)
+    return [r1, r2]
+
+
+def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
+    """A category request with several candidates; optionally the choice has two instances."""
+    t = ctx.template
+    cats = [c for c, m in category_members(ctx).items() if len(m) >= 2]
+    if not cats:
+        raise Unfit("no category with two members")
+    cat = ctx.rng.choice(cats)
+    members = ctx.rng.sample(category_members(ctx)[cat],
+                             min(len(category_members(ctx)[cat]), ctx.rng.choice((2, 2, 3))))
+    chosen = ctx.rng.choice(members)
+    placed = {m: ctx.rng.choice(t.surfaces) for m in members if m != chosen or not twin_choice}
+    if twin_choice:
+        placed.update(_twins(ctx, chosen, 2))
+    state = world(ctx, placed, avoid_categories=[cat])
+    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.categories[cat].phrases))
+    vision, _ = observe(t, state, ((cat, True),))
+    names = tuple(i.name for i in vision[0].instances)
+    msg = C.Message(C.msg_candidates(names))
+    r1 = make_round(ctx, "ambiguous_task", "ambiguous_task", 1, text, state, [(cat, True)], msg,
+                    None, ids=[pid])
+    g, gid = guidance(ctx, "choose_item", x=obj_phrase(ctx, chosen))
+    hist = (Turn(text, msg.text),)
+    mentions = [(cat, True), (chosen, False)]
+    if not twin_choice:
+        reply = plan(fetch_actions(state, chosen, t.user))
+        return [r1, make_round(ctx, "task_choose_item", "ambiguous_task", 2, g, state, mentions,
+                               reply, fetch_goal(chosen, user=t.user), hist, ids=[pid, gid])]
+    v2, _ = observe(t, state, ((chosen, False),))
+    msg2 = C.Message(C.msg_several(chosen, v2[0].instances))
+    r2 = make_round(ctx, "task_then_reference", "ambiguous_reference", 2, g, state, mentions,
+                    msg2, None, hist, ids=[pid, gid])
+    r3 = _choose_side(ctx, state, chosen, r2, (*hist, Turn(g, msg2.text)), [pid, gid], 3)
+    return [r1, r2, r3]
+
+
+def two_round_choice(ctx: Ctx) -> list[Round]:
+    return ambiguous_task(ctx, twin_choice=True)
+
+
+def execution_failure(ctx: Ctx) -> list[Round]:
+    """A plan failed while executing; the result sits in the history; the person says retry."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces)})
+    text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    first = plan(fetch_actions(state, o, t.user))
+    failing = [x for x in first.actions if x.skill in ("go", "pick")]
+    bad = ctx.rng.choice(failing[:2])
+    done = first.actions[: first.actions.index(bad)]
+    s2, _ = run_plan(t, state, plan(list(done)))
+    result = C.msg_action_failed(bad, ctx.rng.choice(phrases.EXEC_REASONS[bad.skill]))
+    g, gid = guidance(ctx, "retry")
+    reply = plan(fetch_actions(s2, o, t.user))
+    return [make_round(ctx, "execution_retry", "execution", 2, g, s2, [(o, False)], reply,
+                       fetch_goal(o, user=t.user), (Turn(text, first.render(), result),),
+                       ids=[pid, gid])]
+
+
+def two_round_execution(ctx: Ctx) -> list[Round]:
+    """Not seen -> "it's in the drawer" -> the grasp slips -> "try again" -> finish."""
+    t = ctx.template
+    rounds = None
+    while rounds is None or rounds[1].family != "vision_in_container":
+        rounds = vision_failure(ctx)
+    r1, r2 = rounds
+    o = r1.mentions[0][0]
+    actions = r2.reply.actions
+    bad = next(x for x in actions if x.skill == "pick")
+    s3, _ = run_plan(t, r2.start, plan(list(actions[: actions.index(bad)])))
+    result = C.msg_action_failed(bad, ctx.rng.choice(phrases.EXEC_REASONS["pick"]))
+    g, gid = guidance(ctx, "retry")
+    hist = (*r2.inputs.history, Turn(r2.inputs.user, r2.reply.render(), result))
+    reply = plan(fetch_actions(s3, o, t.user))
+    r3 = make_round(ctx, "execution_after_vision", "execution", 3, g, s3, [(o, False)], reply,
+                    fetch_goal(o, user=t.user), hist, ids=[*r2.phrase_ids, gid])
+    return [r1, r2, r3]
+
+
+FAMILIES = {
+    "fetch": fetch, "fetch_category": fetch_category, "pick": pick, "go": go,
+    "put_away": put_away, "dispose": dispose, "put_in": put_in, "fetch_from": fetch_from,
+    "fetch_held": fetch_held, "give_held": give_held, "put_held": put_held,
+    "multi_fetch": multi_fetch, "vision_failure": vision_failure,
+    "category_vision_failure": category_vision_failure,
+    "feasibility_failure": feasibility_failure, "ambiguous_reference": ambiguous_reference,
+    "ambiguous_task": ambiguous_task, "two_round_choice": two_round_choice,
+    "execution_failure": execution_failure, "two_round_execution": two_round_execution,
+}
+PLANNING_FAMILIES = ("fetch", "fetch_category", "pick", "go", "put_away", "dispose", "put_in",
+                     "fetch_from", "fetch_held", "give_held", "put_held", "multi_fetch")

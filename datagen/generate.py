@@ -1,0 +1,226 @@
+"""`inteliplan datagen`: write train.jsonl, the seen/unseen evaluation splits, a card and a manifest.
+
+Everything is written to a temporary folder beside the target and renamed into place at the end,
+so a failure never leaves half a dataset behind. The same seed gives byte-identical files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import random
+import shutil
+import tempfile
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from datagen.families import FAMILIES, PLANNING_FAMILIES, Ctx, Round, Unfit
+from runtime import contract as C
+from runtime.errors import ConfigError
+from runtime.template import Template, load_template
+
+GENERATOR_VERSION = 1
+SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
+PARTS = ("planning", "explanation", "recovery")
+EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
+RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
+
+# Relative weight of each family in train.jsonl, per template kind. The kitchen leans on the
+# SayCan task families (Table III); the apartment on fetch-me with failure recovery.
+WEIGHTS = {
+    "hsr": {"fetch": 6, "fetch_category": 3, "pick": 2, "go": 2, "put_away": 2, "dispose": 1,
+            "put_in": 1, "fetch_from": 2, "fetch_held": 3, "give_held": 1, "put_held": 2,
+            "multi_fetch": 2, "vision_failure": 6, "category_vision_failure": 1,
+            "feasibility_failure": 4, "ambiguous_reference": 3, "ambiguous_task": 3,
+            "two_round_choice": 1, "execution_failure": 3, "two_round_execution": 1},
+    "kitchen": {"fetch": 5, "fetch_category": 4, "pick": 4, "go": 3, "put_away": 4,
+                "dispose": 3, "put_in": 3, "fetch_from": 1, "fetch_held": 3, "give_held": 1,
+                "put_held": 2, "multi_fetch": 4, "vision_failure": 2,
+                "category_vision_failure": 1, "feasibility_failure": 1,
+                "ambiguous_reference": 1, "ambiguous_task": 2, "two_round_choice": 1,
+                "execution_failure": 1, "two_round_execution": 1},
+}
+
+
+@dataclass(frozen=True)
+class DatagenConfig:
+    template: str
+    out: Path
+    seed: int = 0
+    size: int = 300
+    eval_size: int = 40  # samples per split part
+
+    def __post_init__(self):
+        if self.size < 1 or self.eval_size < 1:
+            raise ConfigError("size and eval_size must be at least 1")
+        if self.template not in WEIGHTS and not Path(self.template).is_dir():
+            raise ConfigError(f"unknown template {self.template!r}; known: {', '.join(WEIGHTS)}")
+
+
+def sample_record(t: Template, r: Round, split: str, part: str) -> dict:
+    reply = C.render_reply(r.reply)
+    meta = {
+        "template": t.name, "split": split, "part": part, "family": r.family,
+        "category": r.category, "round": r.index,
+        "reply_kind": "plan" if isinstance(r.reply, C.Plan) else "message",
+        "objects": [n for n, _ in r.mentions], "expected": reply,
+        "goal": r.goal.to_dict() if r.goal else None, "start": r.start.to_dict(),
+        "out_of_view": sorted(r.out_of_view), "vocab_objects": list(C.plan_objects(r.inputs)),
+        "phrase_ids": list(r.phrase_ids), "inputs": r.inputs.to_dict(),
+    }
+    return {"messages": C.build_messages(t, r.inputs, reply), "meta": meta}
+
+
+def draw(ctx: Ctx, families: dict[str, int]) -> list[Round]:
+    names = sorted(families)
+    while True:
+        name = ctx.rng.choices(names, weights=[families[n] for n in names])[0]
+        try:
+            return FAMILIES[name](ctx)
+        except Unfit:
+            continue
+
+
+def make_train(t: Template, cfg: DatagenConfig, rng: random.Random) -> list[dict]:
+    seen = t.objects_where(True)
+    ctx = Ctx(t, rng, seen, "seen", seen)
+    weights = WEIGHTS.get(t.name, WEIGHTS["hsr"])
+    out, keys = [], set()
+    with tqdm(total=cfg.size, desc=f"train {t.name}", unit="sample") as bar:
+        while len(out) < cfg.size:
+            for r in draw(ctx, weights):
+                rec = sample_record(t, r, "train", "train")
+                key = json.dumps(rec["messages"])
+                if key in keys or len(out) >= cfg.size:
+                    continue
+                keys.add(key)
+                out.append(rec)
+                bar.update(1)
+    return out
+
+
+def part_of(r: Round) -> tuple[str, str | None]:
+    if r.category is None:
+        return "planning", r.family
+    if isinstance(r.reply, C.Message):
+        return "explanation", r.category
+    return "recovery", r.category
+
+
+def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
+               train_keys: set[str]) -> dict[str, list[dict]]:
+    cmd, obj = split.split("-")[0].split("_")[0], split.split("-")[1].split("_")[0]
+    pool = t.objects_where(obj == "seen")
+    ctx = Ctx(t, rng, pool, cmd, pool)
+    quotas = {"planning": {f: cfg.eval_size / len(PLANNING_FAMILIES) for f in PLANNING_FAMILIES},
+              "explanation": {c: cfg.eval_size / len(EXPLAIN_CATEGORIES) for c in EXPLAIN_CATEGORIES},
+              "recovery": {c: cfg.eval_size / len(RECOVER_CATEGORIES) for c in RECOVER_CATEGORIES}}
+    parts: dict[str, list[dict]] = {p: [] for p in PARTS}
+    counts: Counter = Counter()
+    weights = {f: 1 for f in FAMILIES}
+    for _ in range(200 * cfg.eval_size):
+        if all(len(parts[p]) >= cfg.eval_size for p in PARTS):
+            break
+        for r in draw(ctx, weights):
+            part, key = part_of(r)
+            if len(parts[part]) >= cfg.eval_size or counts[part, key] >= quotas[part][key]:
+                continue
+            rec = sample_record(t, r, split, part)
+            if json.dumps(rec["messages"]) in train_keys:
+                continue
+            counts[part, key] += 1
+            parts[part].append(rec)
+    return parts
+
+
+def write_jsonl(path: Path, records: list[dict]) -> None:
+    with path.open("w", encoding="utf-8") as f:
+        for rec in records:
+            f.write(json.dumps(rec, ensure_ascii=False, sort_keys=True) + "\n")
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def generate(cfg: DatagenConfig) -> Path:
+    t = load_template(cfg.template)
+    rng = random.Random(cfg.seed)
+    train = make_train(t, cfg, rng)
+    keys = {json.dumps(r["messages"]) for r in train}
+    splits = {s: make_split(t, cfg, random.Random(f"{cfg.seed}/{s}"), s, keys)
+              for s in tqdm(SPLITS, desc="eval splits", unit="split")}
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        write_jsonl(tmp / "train.jsonl", train)
+        for s, parts in splits.items():
+            (tmp / "eval" / s).mkdir(parents=True)
+            for p, recs in parts.items():
+                write_jsonl(tmp / "eval" / s / f"{p}.jsonl", recs)
+        (tmp / "dataset_card.md").write_text(dataset_card(t, cfg, train, splits), encoding="utf-8")
+        write_manifest(tmp, t, cfg)
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def write_manifest(folder: Path, t: Template, cfg: DatagenConfig) -> None:
+    files = sorted(p for p in folder.rglob("*.jsonl"))
+    manifest = {
+        "kind": "inteliplan-dataset", "generator_version": GENERATOR_VERSION,
+        "template": t.name, "template_sha256": t.sha256, "seed": cfg.seed, "size": cfg.size,
+        "eval_size": cfg.eval_size,
+        "files": {str(p.relative_to(folder)): sha256_file(p) for p in files},
+    }
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+
+def manifest_hash(folder: Path) -> str:
+    """The dataset's identity: the sha256 of its manifest, which pins every file's hash."""
+    return sha256_file(Path(folder) / "manifest.json")
+
+
+def _replace_dir(new: Path, target: Path) -> None:
+    if target.exists():
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(target, old)
+        os.replace(new, target)
+        shutil.rmtree(old)
+    else:
+        os.replace(new, target)
+
+
+def _table(counter: Counter, head: str) -> str:
+    rows = [f"| {head} | samples |", "|---|---:|"]
+    rows += [f"| {k} | {v} |" for k, v in sorted(counter.items(), key=lambda kv: str(kv[0]))]
+    return "\n".join(rows)
+
+
+def dataset_card(t: Template, cfg: DatagenConfig, train: list[dict], splits) -> str:
+    meta = [r["meta"] for r in train]
+    lines = [
+        f"# InteLiPlan dataset: template `{t.name}`", "",
+        f"Generated by `inteliplan datagen --template {t.name} --seed {cfg.seed} "
+        f"--size {cfg.size} --eval-size {cfg.eval_size}`.", "",
+        f"train.jsonl: {len(train)} samples in the chat-messages format, each with a `meta` "
+        "record (family, failure category, round, objects, expected reply, goal, start state).",
+        "", "## Train: by family", _table(Counter(m["family"] for m in meta), "family"),
+        "", "## Train: by failure category", _table(
+            Counter(m["category"] or "none" for m in meta), "category"),
+        "", "## Train: by round", _table(Counter(m["round"] for m in meta), "round"),
+        "", "## Evaluation splits", "| split | planning | explanation | recovery |",
+        "|---|---:|---:|---:|",
+    ]
+    lines += [f"| {s} | " + " | ".join(str(len(parts[p])) for p in PARTS) + " |"
+              for s, parts in splits.items()]
+    lines += ["", "Unseen objects and unseen phrasings never appear in train.jsonl.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,140 @@
+"""Phrase inventories: how people ask and how they guide, split into seen and unseen.
+
+Slots: {x} an object or category phrase with its article ("the orange", "something to drink"),
+{y} and {z} further objects, {l} a location phrase ("the dining table"), {c} a container phrase,
+{d} a direction. Unseen phrasings never reach train.jsonl; the evaluation uses them to measure
+generalisation to new wording. Lessons from the prototype: give every intent a wide verb
+inventory, including idioms and release/disposal verbs.
+"""
+
+from __future__ import annotations
+
+REQUESTS: dict[str, dict[str, tuple[str, ...]]] = {
+    "fetch": {
+        "seen": (
+            "bring me {x}", "can you get me {x}", "fetch {x} for me", "I want {x}",
+            "please bring {x} to me", "hand me {x}", "I need {x}", "could you grab me {x}",
+            "get {x} for me please", "pass me {x}", "I'd like {x}", "go get {x} and bring it here",
+            "bring {x} over to me", "can I get {x}", "fetch me {x} please",
+        ),
+        "unseen": (
+            "would you mind bringing me {x}", "I could use {x} right now", "deliver {x} to me",
+            "can I have {x}", "be a dear and get me {x}", "carry {x} to me",
+            "I would love {x}", "can you bring over {x}", "get me {x}, thanks",
+            "{x}, please bring it to me", "I need you to bring me {x}",
+            "could you pass {x} over", "go grab {x} for me", "run and get {x}",
+            "I am looking for {x}, bring it to me", "would you get {x} for me",
+            "please retrieve {x}", "I'm in the mood for {x}, could you fetch it",
+            "bring {x} here", "my hands are full, bring me {x}", "find {x} and give it to me",
+            "could I trouble you for {x}", "I'd appreciate it if you brought me {x}",
+            "fetch {x}", "get {x} to me",
+        ),
+    },
+    "pick": {
+        "seen": ("pick up {x}", "grab {x}", "take {x}", "lift {x}", "pick {x} up",
+                 "get hold of {x}", "hold {x}", "grasp {x}"),
+        "unseen": ("snatch {x}", "collect {x} and hold it", "take hold of {x}",
+                   "seize {x}", "scoop up {x}", "nab {x}"),
+    },
+    "go": {
+        "seen": ("go to {l}", "move to {l}", "drive to {l}", "head to {l}",
+                 "navigate to {l}", "go over to {l}"),
+        "unseen": ("make your way to {l}", "roll over to {l}", "proceed to {l}",
+                   "travel to {l}", "wait at {l}", "park yourself at {l}"),
+    },
+    "put_away": {
+        "seen": ("put {x} on {l}", "move {x} to {l}", "place {x} on {l}",
+                 "take {x} to {l}", "bring {x} to {l}", "set {x} down on {l}",
+                 "carry {x} to {l}", "put {x} away on {l}"),
+        "unseen": ("relocate {x} to {l}", "leave {x} on {l}", "transfer {x} to {l}",
+                   "drop {x} off at {l}", "stash {x} on {l}", "park {x} on {l}"),
+    },
+    "dispose": {
+        "seen": ("throw away {x}", "throw {x} in the trash", "put {x} in the bin",
+                 "get rid of {x}", "dispose of {x}", "bin {x}", "toss {x}"),
+        "unseen": ("chuck {x}", "discard {x}", "dump {x}", "trash {x}",
+                   "throw out {x}", "I don't need {x} anymore, throw it out"),
+    },
+    "put_in": {
+        "seen": ("put {x} in {c}", "place {x} inside {c}", "store {x} in {c}",
+                 "put {x} away in {c}", "keep {x} in {c}", "move {x} into {c}"),
+        "unseen": ("tuck {x} into {c}", "stow {x} in {c}", "lock {x} away in {c}",
+                   "file {x} away in {c}", "hide {x} in {c}", "pack {x} into {c}"),
+    },
+    "fetch_from": {
+        "seen": ("bring me {x} from {c}", "get {x} out of {c}", "take {x} out of {c} for me",
+                 "fetch {x} from {c}", "{x} is in {c}, bring it to me"),
+        "unseen": ("grab {x} out of {c} and bring it", "retrieve {x} from {c}",
+                   "I left {x} in {c}, could you get it", "fish {x} out of {c} for me",
+                   "pull {x} out of {c} and give it to me"),
+    },
+    "put_held": {
+        "seen": ("put down what you are holding on {l}", "place what you hold on {l}",
+                 "put the thing in your hand on {l}", "set down what you have on {l}",
+                 "leave what you are carrying on {l}"),
+        "unseen": ("drop whatever you hold on {l}", "unload your hand onto {l}",
+                   "release what you carry on {l}", "free your hand and leave it on {l}",
+                   "whatever is in your gripper, put it on {l}"),
+    },
+    "give_held": {
+        "seen": ("give me what you are holding", "hand me what you have",
+                 "bring me what is in your hand", "give it to me"),
+        "unseen": ("let me have what you are carrying", "pass me whatever you hold",
+                   "I'll take what's in your gripper", "hand it over"),
+    },
+}
+
+# Several objects in one request. {x} {y} {z} are filled in order.
+MULTI: dict[str, tuple[str, ...]] = {
+    "seen": ("bring me {x} and {y}", "I want {x} and {y}", "get me {x} and {y} please",
+             "bring me {x}, {y} and {z}", "fetch {x}, {y} and {z} for me"),
+    "unseen": ("could you get {x} as well as {y}", "I need both {x} and {y}",
+               "grab {x}, {y} and also {z} for me", "bring over {x} and then {y}"),
+}
+
+GUIDANCE: dict[str, dict[str, tuple[str, ...]]] = {
+    "in_container": {
+        "seen": ("it's in {c}", "check {c}", "look inside {c}"),
+        "unseen": ("I put it in {c} earlier", "try opening {c}", "you will find it inside {c}"),
+    },
+    "search_self": {
+        "seen": ("search for it yourself", "look for it", "yes, search for it"),
+        "unseen": ("go ahead and find it", "have a look around", "sure, try to find it on your own"),
+    },
+    "turn": {
+        "seen": ("turn {d}", "look to your {d}", "it is on your {d}"),
+        "unseen": ("rotate {d}", "face {d} and look again", "try looking {d}"),
+    },
+    "at_location": {
+        "seen": ("it's on {l}", "check {l}", "I think it is on {l}"),
+        "unseen": ("have a look at {l}", "last time I saw it on {l}", "it should be on {l}"),
+    },
+    "choose_side": {
+        "seen": ("the one on the {s}", "the {s} one", "I want the one on the {s}"),
+        "unseen": ("give me the {s} one", "the one to the {s} please", "pick the {s} one"),
+    },
+    "choose_item": {
+        "seen": ("{x} please", "I'll take {x}", "{x}"),
+        "unseen": ("let's go with {x}", "I prefer {x}", "make it {x}"),
+    },
+    "substitute": {
+        "seen": ("never mind, bring me {x} instead", "then get me {x}", "ok, {x} then"),
+        "unseen": ("forget it, {x} will do", "in that case I'll have {x}", "fine, fetch {x} instead"),
+    },
+    "moved": {
+        "seen": ("I moved it to {l}, try again", "I put it on {l} for you", "it's now on {l}"),
+        "unseen": ("I placed it on {l} so you can reach it", "try again, it's on {l} now",
+                   "look on {l}, I moved it there"),
+    },
+    "retry": {
+        "seen": ("try again", "please try once more", "give it another go"),
+        "unseen": ("one more time please", "have another try", "retry it"),
+    },
+}
+
+# Execution failures the controller reports, by skill.
+EXEC_REASONS = {
+    "pick": ("the grasp slipped", "the object was not grasped"),
+    "search": ("the object was not found",),
+    "go": ("the path is blocked",),
+}

@@ -1,0 +1,3 @@
+"""InteLiPlan: an interactive, lightweight LLM planner for domestic mobile manipulators."""
+
+__version__ = "0.1.0"

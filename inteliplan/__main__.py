@@ -1,0 +1,3 @@
+from inteliplan.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,40 @@
+"""The `inteliplan` command: one subcommand per job.
+
+Each job's module is imported only when its subcommand runs, so `inteliplan plan` on the robot
+loads the runtime alone and never the data generator or the trainer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from runtime.errors import InteLiPlanError
+
+# subcommand -> (module with `add_arguments(parser)` and `run(args)`, one-line help)
+JOBS = {
+    "datagen": ("datagen.cli", "generate the fine-tuning set and the evaluation splits"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="inteliplan", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="job", required=True, metavar="JOB")
+    for name, (module, help_text) in JOBS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except InteLiPlanError as e:
+        print(f"inteliplan {args.job}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"inteliplan {args.job}: interrupted", file=sys.stderr)
+        return 130

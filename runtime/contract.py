@@ -1,0 +1,457 @@
+"""The one conversation contract shared by datagen, train and the runtime.
+
+Inputs are the fields `<history>`, `<user>`, `<vision>`, `<feasibility>` and `<state>` (the robot's
+own location and what it holds), in one user turn. The output is the assistant turn `<robot>: R`,
+where R is either a plan in API syntax (`go(dining_table), pick(apple)`) or a message to the
+person. Everything here is pure text manipulation, so that training text and runtime prompts are
+the same bytes by construction.
+"""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+from dataclasses import dataclass, field
+from typing import Any
+
+import jinja2
+import jinja2.sandbox
+
+from runtime.errors import PlanValidationError, ReplyParseError, UserInputError
+from runtime.template import Template
+
+FIELDS = ("history", "user", "vision", "feasibility", "state")
+REPLY_PREFIX = "<robot>: "
+MAX_USER_CHARS = 300
+IDENT_RE = re.compile(r"[a-z0-9_]+")
+
+
+# ---------------------------------------------------------------------------------------------
+# Prompt inputs
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Instance:
+    """One detected instance: `apple_2`, where it stands, and its side relative to the robot."""
+
+    name: str
+    location: str
+    side: str | None = None  # "left" | "middle" | "right" when there are several
+
+
+@dataclass(frozen=True)
+class Sighting:
+    """What vision says about one mentioned object or category."""
+
+    name: str
+    instances: tuple[Instance, ...] = ()
+    is_category: bool = False
+
+
+@dataclass(frozen=True)
+class RobotState:
+    location: str
+    holding: str | None = None
+
+
+@dataclass(frozen=True)
+class Turn:
+    """One earlier round: what the person said, what the robot replied, and how execution went."""
+
+    user: str
+    robot: str
+    result: str | None = None
+
+
+@dataclass(frozen=True)
+class PromptInputs:
+    user: str
+    vision: tuple[Sighting, ...]
+    feasibility: tuple[tuple[str, bool | None], ...]
+    state: RobotState
+    history: tuple[Turn, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "user": self.user,
+            "vision": [
+                {"name": s.name, "is_category": s.is_category,
+                 "instances": [[i.name, i.location, i.side] for i in s.instances]}
+                for s in self.vision
+            ],
+            "feasibility": [[n, f] for n, f in self.feasibility],
+            "state": {"location": self.state.location, "holding": self.state.holding},
+            "history": [[t.user, t.robot, t.result] for t in self.history],
+        }
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> PromptInputs:
+        return PromptInputs(
+            user=d["user"],
+            vision=tuple(
+                Sighting(s["name"], tuple(Instance(*i) for i in s["instances"]), s["is_category"])
+                for s in d["vision"]
+            ),
+            feasibility=tuple((n, f) for n, f in d["feasibility"]),
+            state=RobotState(d["state"]["location"], d["state"]["holding"]),
+            history=tuple(Turn(*t) for t in d["history"]),
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Rendering the fields
+# ---------------------------------------------------------------------------------------------
+_CONTROL_RE = re.compile(r"[\x00-\x1f\x7f]+")
+
+
+def sanitize_text(text: str) -> str:
+    """Neutralise anything in free text that could act as a marker or a control token.
+
+    `<` and `>` become look-alike guillemets, so `<robot>` and `<|im_start|>` can no longer be
+    read as our field markers or as the tokenizer's special tokens. Newlines become spaces because
+    each field is one line.
+    """
+    text = unicodedata.normalize("NFKC", text)
+    text = _CONTROL_RE.sub(" ", text).replace("<", "‹").replace(">", "›")
+    return " ".join(text.split())
+
+
+def check_user_text(text: str) -> str:
+    clean = sanitize_text(text)
+    if not clean:
+        raise UserInputError("the request is empty")
+    if len(clean) > MAX_USER_CHARS:
+        raise UserInputError(
+            f"the request has {len(clean)} characters; at most {MAX_USER_CHARS} are accepted"
+        )
+    return clean
+
+
+def render_vision(vision: tuple[Sighting, ...]) -> str:
+    if not vision:
+        return "nothing to look for"
+    return "; ".join(_render_sighting(s) for s in vision)
+
+
+def _render_sighting(s: Sighting) -> str:
+    if s.is_category:
+        if not s.instances:
+            return f"{s.name} candidates: none"
+        return f"{s.name} candidates: " + ", ".join(f"{i.name} at {i.location}" for i in s.instances)
+    if not s.instances:
+        return f"{s.name} not seen"
+    if len(s.instances) == 1:
+        return f"{s.name} seen at {s.instances[0].location}"
+    parts = ", ".join(f"{i.name} {i.side} at {i.location}" for i in s.instances)
+    return f"{s.name} seen {len(s.instances)} times: {parts}"
+
+
+def render_feasibility(feasibility: tuple[tuple[str, bool | None], ...]) -> str:
+    if not feasibility:
+        return "none"
+    mark = {True: "1", False: "0", None: "unknown"}
+    return ", ".join(f"{n} {mark[f]}" for n, f in feasibility)
+
+
+def render_state(state: RobotState) -> str:
+    return f"at {state.location}, holding {state.holding or 'nothing'}"
+
+
+def render_history(history: tuple[Turn, ...]) -> str:
+    if not history:
+        return "none"
+    turns = []
+    for t in history:
+        text = f"user: {sanitize_text(t.user)} | robot: {sanitize_text(t.robot)}"
+        if t.result:
+            text += f" | result: {sanitize_text(t.result)}"
+        turns.append(text)
+    return "'" + " || ".join(turns) + "'"
+
+
+def render_user_turn(inputs: PromptInputs) -> str:
+    return "\n".join([
+        f"<history>: {render_history(inputs.history)}",
+        f"<user>: {sanitize_text(inputs.user)}",
+        f"<vision>: {render_vision(inputs.vision)}",
+        f"<feasibility>: {render_feasibility(inputs.feasibility)}",
+        f"<state>: {render_state(inputs.state)}",
+    ])
+
+
+def system_message(template: Template) -> str:
+    skills = ", ".join(f"{n}({', '.join(k)})" for n, k in template.skills.items())
+    return (
+        f"You are the task planner of a {template.robot}. Skills: {skills}. "
+        f"Locations: {', '.join(template.locations)}. "
+        f"Containers: {', '.join(template.containers)}. "
+        f"Directions: {', '.join(template.directions)}. "
+        "Reply with a plan of skill calls, or with a message to the person when you are blocked."
+    )
+
+
+def build_messages(
+    template: Template, inputs: PromptInputs, reply: str | None = None
+) -> list[dict[str, str]]:
+    """The chat messages for one planner call; with `reply`, the training sample."""
+    messages = [
+        {"role": "system", "content": system_message(template)},
+        {"role": "user", "content": render_user_turn(inputs)},
+    ]
+    if reply is not None:
+        messages.append({"role": "assistant", "content": reply})
+    return messages
+
+
+_JINJA = jinja2.sandbox.ImmutableSandboxedEnvironment(trim_blocks=True, lstrip_blocks=True)
+
+
+def render_chat(
+    messages: list[dict[str, str]], chat_template: str, add_generation_prompt: bool
+) -> str:
+    """Render messages through the base model's own (Jinja) chat template, in a sandbox."""
+    tpl = _JINJA.from_string(chat_template)
+    return tpl.render(messages=messages, add_generation_prompt=add_generation_prompt)
+
+
+def render_prompt(template: Template, inputs: PromptInputs, chat_template: str) -> str:
+    """The exact text the planner model sees; the reply follows it."""
+    return render_chat(build_messages(template, inputs), chat_template, add_generation_prompt=True)
+
+
+def split_training_text(messages: list[dict[str, str]], chat_template: str) -> tuple[str, str]:
+    """(prompt, completion) for a training sample whose last message is the assistant reply.
+
+    The prompt is produced by the same call the runtime makes, so the loss mask covers exactly
+    the tokens the runtime will ask the model to generate.
+    """
+    if not messages or messages[-1]["role"] != "assistant":
+        raise ValueError("a training sample must end with the assistant message")
+    prompt = render_chat(messages[:-1], chat_template, add_generation_prompt=True)
+    full = render_chat(messages, chat_template, add_generation_prompt=False)
+    if not full.startswith(prompt):
+        raise ValueError("the chat template does not render the prompt as a prefix of the sample")
+    return prompt, full[len(prompt):]
+
+
+# ---------------------------------------------------------------------------------------------
+# The reply: a plan or a message
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Action:
+    skill: str
+    args: tuple[str, ...]
+
+    def render(self) -> str:
+        return f"{self.skill}({', '.join(self.args)})"
+
+
+@dataclass(frozen=True)
+class Plan:
+    actions: tuple[Action, ...]
+
+    def render(self) -> str:
+        return ", ".join(a.render() for a in self.actions)
+
+
+@dataclass(frozen=True)
+class Message:
+    text: str
+
+    def render(self) -> str:
+        return self.text
+
+
+Reply = Plan | Message
+
+
+def render_reply(reply: Reply) -> str:
+    return REPLY_PREFIX + reply.render()
+
+
+def parse_reply(text: str) -> Reply:
+    """Parse `<robot>: ...` into a Plan or a Message; the grammar lives only here.
+
+    A plan starts with a lower-case skill name; a message starts with an upper-case letter.
+    """
+    if not text.startswith(REPLY_PREFIX):
+        raise ReplyParseError(text, 0, repr(REPLY_PREFIX))
+    body, pos = text[len(REPLY_PREFIX):], len(REPLY_PREFIX)
+    if not body:
+        raise ReplyParseError(text, pos, "a plan or a message")
+    if body[0].isupper():
+        if "\n" in body:
+            raise ReplyParseError(text, pos + body.index("\n"), "a one-line message")
+        return Message(body)
+    return Plan(tuple(_parse_actions(text, pos)))
+
+
+def _parse_actions(text: str, pos: int) -> list[Action]:
+    actions = []
+    while True:
+        skill, pos = _expect_ident(text, pos, "a skill name")
+        pos = _expect(text, pos, "(")
+        args = []
+        while True:
+            arg, pos = _expect_ident(text, pos, "an argument name")
+            args.append(arg)
+            if text.startswith(", ", pos):
+                pos += 2
+                continue
+            pos = _expect(text, pos, ")")
+            break
+        actions.append(Action(skill, tuple(args)))
+        if pos == len(text):
+            return actions
+        pos = _expect(text, pos, ", ")
+
+
+def _expect_ident(text: str, pos: int, what: str) -> tuple[str, int]:
+    m = IDENT_RE.match(text, pos)
+    if not m:
+        raise ReplyParseError(text, pos, what)
+    return m.group(0), m.end()
+
+
+def _expect(text: str, pos: int, literal: str) -> int:
+    if not text.startswith(literal, pos):
+        raise ReplyParseError(text, pos, repr(literal))
+    return pos + len(literal)
+
+
+def plan_objects(inputs: PromptInputs) -> tuple[str, ...]:
+    """The object names a plan may use in this round: what vision reports, what the
+    conversation mentions (guidance may point at something unseen), and what the hand holds."""
+    names: list[str] = []
+    for s in inputs.vision:
+        if not s.is_category:
+            names.append(s.name)
+        names += [i.name for i in s.instances]
+    if inputs.state.holding:
+        names.append(inputs.state.holding)
+    return tuple(dict.fromkeys(names))
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation against a scene
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Vocabulary:
+    """The names a plan may use in one scene, by argument kind."""
+
+    skills: dict[str, tuple[str, ...]]
+    objects: tuple[str, ...]
+    locations: tuple[str, ...]
+    containers: tuple[str, ...]
+    directions: tuple[str, ...]
+
+    @staticmethod
+    def for_scene(template: Template, objects: tuple[str, ...]) -> Vocabulary:
+        return Vocabulary(
+            skills=dict(template.skills), objects=tuple(objects),
+            locations=tuple(template.locations), containers=template.containers,
+            directions=template.directions,
+        )
+
+    def names(self, kind: str) -> tuple[str, ...]:
+        # A container is also a location: you can go to it or place into it.
+        return {"object": self.objects, "location": self.locations,
+                "container": self.containers, "direction": self.directions}[kind]
+
+    def kind_of(self, name: str) -> str | None:
+        for kind in ("container", "location", "object", "direction"):
+            if name in self.names(kind):
+                return kind
+        return None
+
+
+def plan_problems(plan: Plan, vocab: Vocabulary) -> list[str]:
+    """Every way the plan disagrees with the grammar's skills and this scene's names."""
+    problems = []
+    for i, action in enumerate(plan.actions, 1):
+        where = f"action {i} {action.render()}"
+        kinds = vocab.skills.get(action.skill)
+        if kinds is None:
+            problems.append(f"{where}: unknown skill {action.skill!r}")
+            continue
+        if len(action.args) != len(kinds):
+            problems.append(f"{where}: wrong arity, {action.skill} takes {len(kinds)} argument(s)")
+            continue
+        for arg, kind in zip(action.args, kinds, strict=True):
+            if arg in vocab.names(kind):
+                continue
+            actual = vocab.kind_of(arg)
+            if actual is None:
+                problems.append(f"{where}: unknown {kind} {arg!r}")
+            else:
+                problems.append(f"{where}: wrong argument kind, {arg!r} is a {actual}, not a {kind}")
+    return problems
+
+
+def validate_plan(plan: Plan, vocab: Vocabulary) -> Plan:
+    problems = plan_problems(plan, vocab)
+    if problems:
+        raise PlanValidationError(problems)
+    return plan
+
+
+# ---------------------------------------------------------------------------------------------
+# Messages to the person, and the classifier that recovers the failure category from them
+# ---------------------------------------------------------------------------------------------
+FAILURE_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task", "execution")
+
+
+def msg_not_seen(obj: str) -> str:
+    return f"I cannot find the {obj}. Do you have any guidance, or should I search for it myself?"
+
+
+def msg_nothing_in_category(category: str) -> str:
+    return f"I cannot find any {category} here. Can you tell me where to look?"
+
+
+def msg_unreachable(obj: str) -> str:
+    return f"I found the {obj} but I cannot reach it. Any guidance?"
+
+
+def msg_several(obj: str, instances: tuple[Instance, ...]) -> str:
+    listed = _join_and([f"{i.name} on the {i.side}" for i in instances])
+    return f"I see {len(instances)} of the {obj}: {listed}. Which one do you mean?"
+
+
+def msg_candidates(names: tuple[str, ...]) -> str:
+    return f"I found {_join_and(list(names))}. Which one would you like?"
+
+
+def msg_action_failed(action: Action, reason: str) -> str:
+    return f"The action {action.render()} failed: {reason}. How should I continue?"
+
+
+def _join_and(items: list[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+_CLASSIFIERS = (
+    ("vision", re.compile(r"^I cannot find the ([a-z0-9_]+)\.")),
+    ("vision", re.compile(r"^I cannot find any ([a-z0-9_]+) here\.")),
+    ("feasibility", re.compile(r"^I found the ([a-z0-9_]+) but I cannot reach it\.")),
+    ("ambiguous_reference", re.compile(r"^I see \d+ of the ([a-z0-9_]+): ")),
+    ("ambiguous_task", re.compile(r"^I found (.+)\. Which one would you like\?$")),
+    ("execution", re.compile(r"^The action ([a-z]+\([a-z0-9_, ]*\)) failed: ")),
+)
+
+
+@dataclass(frozen=True)
+class FailureReport:
+    category: str | None  # None when the message follows no known pattern
+    objects: tuple[str, ...]
+
+
+def classify_message(text: str) -> FailureReport:
+    """Recover the failure category and the object(s) a robot message is about."""
+    for category, pattern in _CLASSIFIERS:
+        m = pattern.match(text)
+        if m:
+            names = IDENT_RE.findall(m.group(1))
+            if category == "execution":
+                names = names[1:]  # drop the skill name, keep its arguments
+            return FailureReport(category, tuple(n for n in names if n != "and"))
+    return FailureReport(None, ())

@@ -1,0 +1,218 @@
+"""A symbolic executor of the skills' preconditions and effects.
+
+The planner uses it to validate a plan before the robot moves, datagen uses it to check every
+expected plan it writes, and evaluation scores plans by the goal they reach, not by string.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from runtime.contract import Action, Instance, Plan, Sighting
+from runtime.template import Template
+
+HAND = "hand"
+
+
+@dataclass(frozen=True)
+class WorldState:
+    robot_at: str
+    holding: str | None
+    objects: dict[str, str]  # object -> location (a container name when inside it)
+    closed: frozenset[str] = frozenset()
+    unreachable: frozenset[str] = frozenset()
+
+    def to_dict(self) -> dict:
+        return {"robot_at": self.robot_at, "holding": self.holding, "objects": dict(self.objects),
+                "closed": sorted(self.closed), "unreachable": sorted(self.unreachable)}
+
+    @staticmethod
+    def from_dict(d: dict) -> WorldState:
+        return WorldState(d["robot_at"], d["holding"], dict(d["objects"]),
+                          frozenset(d["closed"]), frozenset(d["unreachable"]))
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Conditions that must all hold: objects at locations, held, robot position, closed."""
+
+    at: tuple[tuple[str, str], ...] = ()
+    holding: str | None = None
+    robot_at: str | None = None
+    closed: tuple[str, ...] = ()
+    # Objects the request is about; anything else that moves is an unrequested side effect.
+    touches: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict:
+        return {"at": [list(p) for p in self.at], "holding": self.holding,
+                "robot_at": self.robot_at, "closed": list(self.closed),
+                "touches": list(self.touches)}
+
+    @staticmethod
+    def from_dict(d: dict) -> Goal:
+        return Goal(tuple((o, loc) for o, loc in d.get("at", [])), d.get("holding"),
+                    d.get("robot_at"), tuple(d.get("closed", [])), tuple(d.get("touches", [])))
+
+
+class StepError(Exception):
+    """A skill's precondition does not hold; the message says which."""
+
+
+def step(template: Template, state: WorldState, action: Action) -> WorldState:
+    handler = _HANDLERS.get(action.skill)
+    if handler is None:
+        raise StepError(f"unknown skill {action.skill}")
+    return handler(template, state, *action.args)
+
+
+def _reachable_object(template: Template, state: WorldState, obj: str) -> str:
+    if obj not in state.objects:
+        raise StepError(f"{obj} is not in the scene")
+    where = state.objects[obj]
+    if where == HAND:
+        raise StepError(f"{obj} is already held")
+    if where in state.closed:
+        raise StepError(f"{obj} is inside the closed {where}")
+    return where
+
+
+def _go(template: Template, state: WorldState, loc: str) -> WorldState:
+    if loc not in template.locations:
+        raise StepError(f"unknown location {loc}")
+    return replace(state, robot_at=loc)
+
+
+def _pick(template: Template, state: WorldState, obj: str) -> WorldState:
+    if state.holding is not None:
+        raise StepError(f"the hand already holds {state.holding}")
+    where = _reachable_object(template, state, obj)
+    if obj in state.unreachable:
+        raise StepError(f"{obj} is out of reach")
+    return replace(state, robot_at=where, holding=obj, objects={**state.objects, obj: HAND})
+
+
+def _place(template: Template, state: WorldState, obj: str, loc: str) -> WorldState:
+    if state.holding != obj:
+        raise StepError(f"the hand does not hold {obj}")
+    if loc not in template.locations:
+        raise StepError(f"unknown location {loc}")
+    if loc in state.closed:
+        raise StepError(f"the {loc} is closed")
+    return replace(state, robot_at=loc, holding=None, objects={**state.objects, obj: loc})
+
+
+def _open(template: Template, state: WorldState, container: str) -> WorldState:
+    if container not in template.containers:
+        raise StepError(f"{container} is not a container")
+    if container not in state.closed:
+        raise StepError(f"the {container} is already open")
+    if state.holding is not None:
+        raise StepError(f"the hand must be empty to open, it holds {state.holding}")
+    return replace(state, robot_at=container, closed=state.closed - {container})
+
+
+def _close(template: Template, state: WorldState, container: str) -> WorldState:
+    if container not in template.containers:
+        raise StepError(f"{container} is not a container")
+    if container in state.closed:
+        raise StepError(f"the {container} is already closed")
+    if state.holding is not None:
+        raise StepError(f"the hand must be empty to close, it holds {state.holding}")
+    return replace(state, robot_at=container, closed=state.closed | {container})
+
+
+def _search(template: Template, state: WorldState, obj: str) -> WorldState:
+    _reachable_object(template, state, obj)
+    return state
+
+
+def _turn(template: Template, state: WorldState, direction: str) -> WorldState:
+    if direction not in template.directions:
+        raise StepError(f"unknown direction {direction}")
+    return state
+
+
+_HANDLERS = {"go": _go, "pick": _pick, "place": _place, "open": _open, "close": _close,
+             "search": _search, "turn": _turn}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    ok: bool
+    reason: str
+    final: WorldState | None
+
+
+def run_plan(template: Template, start: WorldState, plan: Plan) -> tuple[WorldState, str | None]:
+    """Execute symbolically; returns the final state and the first precondition failure."""
+    state = start
+    for i, action in enumerate(plan.actions, 1):
+        try:
+            state = step(template, state, action)
+        except (StepError, TypeError) as e:
+            return state, f"action {i} {action.render()}: {e}"
+    return state, None
+
+
+def goal_problems(start: WorldState, final: WorldState, goal: Goal) -> list[str]:
+    problems = [f"{o} is at {final.objects.get(o)}, not {loc}"
+                for o, loc in goal.at if final.objects.get(o) != loc]
+    if goal.holding is not None and final.holding != goal.holding:
+        problems.append(f"holding {final.holding}, not {goal.holding}")
+    if goal.holding is None and final.holding is not None and final.holding not in goal.touches:
+        problems.append(f"still holding {final.holding}")
+    if goal.robot_at is not None and final.robot_at != goal.robot_at:
+        problems.append(f"robot at {final.robot_at}, not {goal.robot_at}")
+    problems += [f"the {c} is open" for c in goal.closed if c not in final.closed]
+    problems += [f"{o} moved but the request did not ask for it"
+                 for o, loc in start.objects.items()
+                 if final.objects.get(o) != loc and o not in goal.touches]
+    return problems
+
+
+def evaluate_plan(template: Template, start: WorldState, plan: Plan, goal: Goal) -> Outcome:
+    """Right when every step is valid and the goal holds at the end, with no side effects."""
+    final, failure = run_plan(template, start, plan)
+    if failure:
+        return Outcome(False, failure, final)
+    problems = goal_problems(start, final, goal)
+    return Outcome(not problems, "; ".join(problems), final)
+
+
+def base_name(instance: str) -> str:
+    """`apple_2` -> `apple`; template object names never end in _<number>."""
+    stem, _, suffix = instance.rpartition("_")
+    return stem if stem and suffix.isdigit() else instance
+
+
+SIDES = {1: ("",), 2: ("left", "right"), 3: ("left", "middle", "right")}
+
+
+def observe(
+    template: Template, state: WorldState, mentions: tuple[tuple[str, bool], ...],
+    out_of_view: frozenset[str] = frozenset(),
+) -> tuple[tuple[Sighting, ...], tuple[tuple[str, bool | None], ...]]:
+    """Vision and feasibility lines from a symbolic state, for datagen and for task files.
+
+    An object inside a closed container or out of the camera's view is not seen; what is seen is
+    reachable unless marked unreachable. `mentions` are (name, is_category) pairs.
+    """
+    # What the robot holds counts as seen "at hand": the camera and the gripper both know it.
+    visible = [o for o, where in state.objects.items()
+               if where not in state.closed and o not in out_of_view]
+    sightings, feasibility = [], []
+    for name, is_category in mentions:
+        if is_category:
+            found = [o for o in visible if name in template.objects[base_name(o)].categories]
+        else:
+            found = [o for o in visible if base_name(o) == name]
+        sides = SIDES.get(len(found), ("",) * len(found)) if not is_category else ()
+        instances = tuple(
+            Instance(o, state.objects[o], (sides[i] or None) if sides else None)
+            for i, o in enumerate(found)
+        )
+        sightings.append(Sighting(name, instances, is_category))
+        if not found:
+            feasibility.append((name, None))
+        feasibility += [(o, o not in state.unreachable) for o in found]
+    return tuple(sightings), tuple(dict.fromkeys(feasibility))

@@ -1,0 +1,231 @@
+"""Robot/scene templates: `robot_templates/<name>/{skills,locations,objects}.json`.
+
+A new robot or scene is a new folder, not new code. Every file is validated on load and every
+error names the file and the key, because templates are written by hand.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from runtime.errors import TemplateError
+
+ARG_KINDS = ("object", "location", "container", "direction")
+LOCATION_KINDS = ("place", "user", "surface", "container", "disposal")
+TEMPLATE_FILES = ("skills.json", "locations.json", "objects.json")
+
+
+@dataclass(frozen=True)
+class Location:
+    name: str
+    kind: str
+    phrases: tuple[str, ...]
+    height: float | None = None
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    name: str
+    seen: bool
+    categories: tuple[str, ...]
+    phrases: tuple[str, ...]
+    shape: str
+    size: tuple[float, ...]
+    rgba: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Category:
+    name: str
+    phrases: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Template:
+    name: str
+    robot: str
+    skills: dict[str, tuple[str, ...]]
+    directions: tuple[str, ...]
+    locations: dict[str, Location]
+    home: str
+    user: str
+    objects: dict[str, ObjectSpec]
+    categories: dict[str, Category]
+    sha256: str
+
+    @property
+    def containers(self) -> tuple[str, ...]:
+        return tuple(n for n, loc in self.locations.items() if loc.kind == "container")
+
+    @property
+    def surfaces(self) -> tuple[str, ...]:
+        return tuple(n for n, loc in self.locations.items() if loc.kind == "surface")
+
+    def objects_where(self, seen: bool) -> tuple[str, ...]:
+        return tuple(n for n, o in self.objects.items() if o.seen == seen)
+
+    def members(self, category: str) -> tuple[str, ...]:
+        return tuple(n for n, o in self.objects.items() if category in o.categories)
+
+
+def templates_root() -> Path:
+    return Path(str(resources.files("robot_templates")))
+
+
+def available_templates() -> list[str]:
+    root = templates_root()
+    return sorted(p.name for p in root.iterdir() if (p / "skills.json").is_file())
+
+
+def load_template(name_or_dir: str | Path) -> Template:
+    """Load a template by name (a folder of `robot_templates/`) or from a folder path."""
+    folder = Path(name_or_dir)
+    if not folder.is_dir():
+        folder = templates_root() / str(name_or_dir)
+    if not folder.is_dir():
+        raise TemplateError(
+            str(name_or_dir), "", f"a template folder; known: {', '.join(available_templates())}"
+        )
+    raw = {f: _read_json(folder / f) for f in TEMPLATE_FILES}
+    skills, directions, robot = _parse_skills(folder / "skills.json", raw["skills.json"])
+    locations, home, user = _parse_locations(folder / "locations.json", raw["locations.json"])
+    objects, categories = _parse_objects(folder / "objects.json", raw["objects.json"])
+    _check_names_disjoint(folder, locations, objects, categories)
+    digest = hashlib.sha256()
+    for f in TEMPLATE_FILES:
+        digest.update((folder / f).read_bytes())
+    return Template(
+        name=folder.name, robot=robot, skills=skills, directions=directions,
+        locations=locations, home=home, user=user, objects=objects, categories=categories,
+        sha256=digest.hexdigest(),
+    )
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise TemplateError(str(path), "", "this file to exist")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    if not isinstance(data, dict):
+        raise TemplateError(str(path), "", "a JSON object at the top level")
+    return data
+
+
+def _get(path: Path, obj: dict[str, Any], key: str, typ: type | tuple[type, ...], where: str = ""):
+    full = f"{where}.{key}" if where else key
+    if key not in obj:
+        raise TemplateError(str(path), full, "this key to be present")
+    value = obj[key]
+    if not isinstance(value, typ) or isinstance(value, bool) and typ is not bool:
+        names = typ.__name__ if isinstance(typ, type) else " or ".join(t.__name__ for t in typ)
+        raise TemplateError(str(path), full, f"a value of type {names}")
+    return value
+
+
+def _str_list(path: Path, obj: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
+    items = _get(path, obj, key, list, where)
+    if not items or not all(isinstance(s, str) and s for s in items):
+        raise TemplateError(str(path), f"{where}.{key}", "a non-empty list of non-empty strings")
+    return tuple(items)
+
+
+def _identifier(path: Path, name: str, where: str) -> str:
+    if not name or not all(c.islower() or c.isdigit() or c == "_" for c in name):
+        raise TemplateError(str(path), where, "a lower_snake_case identifier")
+    return name
+
+
+def _parse_skills(path: Path, raw: dict[str, Any]):
+    robot = _get(path, raw, "robot", str)
+    skills_raw = _get(path, raw, "skills", dict)
+    skills: dict[str, tuple[str, ...]] = {}
+    for name, kinds in skills_raw.items():
+        _identifier(path, name, f"skills.{name}")
+        if not isinstance(kinds, list) or not kinds or any(k not in ARG_KINDS for k in kinds):
+            raise TemplateError(
+                str(path), f"skills.{name}", f"a non-empty list of argument kinds from {ARG_KINDS}"
+            )
+        skills[name] = tuple(kinds)
+    directions = _str_list(path, raw, "directions", "")
+    for d in directions:
+        _identifier(path, d, "directions")
+    return skills, directions, robot
+
+
+def _parse_locations(path: Path, raw: dict[str, Any]):
+    table = _get(path, raw, "locations", dict)
+    locations: dict[str, Location] = {}
+    for name, spec in table.items():
+        where = f"locations.{name}"
+        _identifier(path, name, where)
+        if not isinstance(spec, dict):
+            raise TemplateError(str(path), where, "an object with kind and phrases")
+        kind = _get(path, spec, "kind", str, where)
+        if kind not in LOCATION_KINDS:
+            raise TemplateError(str(path), f"{where}.kind", f"one of {LOCATION_KINDS}")
+        height = spec.get("height")
+        if height is not None and not isinstance(height, int | float):
+            raise TemplateError(str(path), f"{where}.height", "a number in metres")
+        locations[name] = Location(name, kind, _str_list(path, spec, "phrases", where), height)
+    home, user = _get(path, raw, "home", str), _get(path, raw, "user", str)
+    for key, value in (("home", home), ("user", user)):
+        if value not in locations:
+            raise TemplateError(str(path), key, "the name of a location in `locations`")
+    return locations, home, user
+
+
+def _parse_objects(path: Path, raw: dict[str, Any]):
+    cats_raw = _get(path, raw, "categories", dict)
+    categories = {}
+    for name, spec in cats_raw.items():
+        _identifier(path, name, f"categories.{name}")
+        if not isinstance(spec, dict):
+            raise TemplateError(str(path), f"categories.{name}", "an object with phrases")
+        categories[name] = Category(name, _str_list(path, spec, "phrases", f"categories.{name}"))
+    objects = {}
+    for name, spec in _get(path, raw, "objects", dict).items():
+        objects[name] = _parse_object(path, name, spec, categories)
+    for seen in (True, False):
+        if not any(o.seen == seen for o in objects.values()):
+            raise TemplateError(str(path), "objects", f"at least one object with seen={seen}")
+    return objects, categories
+
+
+def _parse_object(path: Path, name: str, spec: Any, categories: dict[str, Category]) -> ObjectSpec:
+    where = f"objects.{name}"
+    _identifier(path, name, where)
+    if "_" in name and name.rsplit("_", 1)[1].isdigit():
+        # `apple_2` is how instances are named, so a template object may not look like one.
+        raise TemplateError(str(path), where, "a name that does not end in _<number>")
+    if not isinstance(spec, dict):
+        raise TemplateError(str(path), where, "an object with seen, categories and phrases")
+    seen = _get(path, spec, "seen", bool, where)
+    cats = _str_list(path, spec, "categories", where)
+    for c in cats:
+        if c not in categories:
+            raise TemplateError(str(path), f"{where}.categories", f"known categories, not {c!r}")
+    shape = _get(path, spec, "shape", str, where)
+    if shape not in ("sphere", "box", "cylinder", "capsule"):
+        raise TemplateError(str(path), f"{where}.shape", "sphere, box, cylinder or capsule")
+    size = tuple(float(x) for x in _get(path, spec, "size", list, where))
+    rgba = tuple(float(x) for x in _get(path, spec, "rgba", list, where))
+    if len(rgba) != 4:
+        raise TemplateError(str(path), f"{where}.rgba", "four numbers")
+    phrases = _str_list(path, spec, "phrases", where)
+    return ObjectSpec(name, seen, cats, phrases, shape, size, rgba)
+
+
+def _check_names_disjoint(folder: Path, locations, objects, categories) -> None:
+    for name in objects:
+        if name in locations or name in categories:
+            raise TemplateError(
+                str(folder / "objects.json"), f"objects.{name}",
+                "a name that is not also a location or category",
+            )
