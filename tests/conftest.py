@@ -1,0 +1,29 @@
+import os
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+
+import pytest  # noqa: E402
+
+from datagen.generate import DatagenConfig, generate  # noqa: E402
+
+# SmolLM2's ChatML template, as the GGUF carries it; the LLM tests read the real one.
+CHATML = (
+    "{% for message in messages %}{% if loop.first and messages[0]['role'] != 'system' %}"
+    "{{ '<|im_start|>system\nYou are a helpful AI assistant named SmolLM, trained by Hugging Face"
+    "<|im_end|>\n' }}{% endif %}{{'<|im_start|>' + message['role'] + '\n' + message['content']"
+    " + '<|im_end|>' + '\n'}}{% endfor %}{% if add_generation_prompt %}"
+    "{{ '<|im_start|>assistant\n' }}{% endif %}"
+)
+
+
+@pytest.fixture(scope="session")
+def chatml() -> str:
+    return CHATML
+
+
+@pytest.fixture(scope="session", params=["hsr", "kitchen"])
+def dataset(request, tmp_path_factory):
+    out = tmp_path_factory.mktemp(f"data_{request.param}") / "ds"
+    generate(DatagenConfig(request.param, out, seed=0))
+    return out

@@ -1,0 +1,147 @@
+import json
+import re
+import shutil
+from collections import Counter
+
+import pytest
+
+from datagen import phrases
+from datagen.generate import PARTS, SPLITS, DatagenConfig, generate, manifest_hash
+from runtime.contract import PromptInputs, parse_reply
+from runtime.errors import ConfigError, TemplateError
+from runtime.symbolic import Goal, WorldState, evaluate_plan
+from runtime.template import load_template, templates_root
+
+
+def rows(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_same_seed_gives_identical_bytes(tmp_path):
+    a, b, c = (generate(DatagenConfig("hsr", tmp_path / n, seed=s)) for n, s in
+               (("a", 3), ("b", 3), ("c", 4)))
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files and all((a / f).read_bytes() == (b / f).read_bytes() for f in files)
+    assert (a / "train.jsonl").read_bytes() != (c / "train.jsonl").read_bytes()
+    assert manifest_hash(a) == manifest_hash(b)
+
+
+def test_layout_and_sizes(dataset):
+    assert len(rows(dataset / "train.jsonl")) == 300
+    for split in SPLITS:
+        for part in PARTS:
+            recs = rows(dataset / "eval" / split / f"{part}.jsonl")
+            assert len(recs) == 40, (split, part)
+            assert all(r["meta"]["part"] == part for r in recs)
+    manifest = json.loads((dataset / "manifest.json").read_text())
+    assert manifest["template_sha256"] == load_template(manifest["template"]).sha256
+    assert "train.jsonl" in manifest["files"]
+    assert "## Train: by family" in (dataset / "dataset_card.md").read_text()
+
+
+def test_chat_messages_format(dataset):
+    for r in rows(dataset / "train.jsonl"):
+        assert [m["role"] for m in r["messages"]] == ["system", "user", "assistant"]
+        meta = r["meta"]
+        assert {"family", "category", "round", "objects", "expected", "goal"} <= set(meta)
+        assert r["messages"][-1]["content"] == meta["expected"]
+
+
+def test_expected_plans_reach_their_goal(dataset):
+    """The expected plans are scored the way evaluation will score a model's plan."""
+    for path in [dataset / "train.jsonl", *dataset.glob("eval/*/*.jsonl")]:
+        for r in rows(path):
+            m = r["meta"]
+            if m["reply_kind"] != "plan":
+                continue
+            t = load_template(m["template"])
+            outcome = evaluate_plan(t, WorldState.from_dict(m["start"]),
+                                    parse_reply(m["expected"]), Goal.from_dict(m["goal"]))
+            assert outcome.ok, (m["family"], outcome.reason)
+
+
+def test_coverage_of_families_categories_and_rounds(dataset):
+    meta = [r["meta"] for r in rows(dataset / "train.jsonl")]
+    cats = Counter(m["category"] for m in meta)
+    assert all(cats[c] > 0 for c in ("vision", "feasibility", "ambiguous_reference",
+                                     "ambiguous_task", "execution", None))
+    assert {1, 2, 3} <= {m["round"] for m in meta}
+    families = {m["family"] for m in meta}
+    assert {"fetch", "pick", "go", "put_away", "put_in", "multi_fetch", "fetch_held"} <= families
+    recovery = {m["category"] for m in rows(dataset / "eval/unseen_cmd-unseen_obj/recovery.jsonl")
+                for m in [m["meta"]]}
+    assert recovery == {"vision", "feasibility", "ambiguous_reference", "ambiguous_task",
+                        "execution"}
+
+
+def test_phrase_inventories_at_least_the_papers():
+    requests = phrases.REQUESTS["fetch"]
+    assert len(requests["seen"]) >= 4 and len(requests["unseen"]) >= 23
+    guidance = phrases.GUIDANCE.values()
+    assert sum(len(g["seen"]) for g in guidance) >= 9
+    assert sum(len(g["unseen"]) for g in guidance) >= 18
+    seen = {p for fam in phrases.REQUESTS.values() for p in fam["seen"]}
+    unseen = {p for fam in phrases.REQUESTS.values() for p in fam["unseen"]}
+    assert not seen & unseen
+
+
+def _pattern(template_text: str, slot_values: list[str]) -> re.Pattern:
+    alt = "|".join(re.escape(v) for v in sorted(slot_values, key=len, reverse=True))
+    parts = re.split(r"\{[a-z]\}", template_text)
+    return re.compile("^" + f"(?:{alt})".join(re.escape(p) for p in parts) + "$")
+
+
+def test_unseen_objects_and_phrasings_never_reach_train(dataset):
+    t = load_template(rows(dataset / "train.jsonl")[0]["meta"]["template"])
+    train = rows(dataset / "train.jsonl")
+    text = "\n".join(m["content"] for r in train for m in r["messages"]).lower()
+    seen_words = {p for o in t.objects_where(True) for p in t.objects[o].phrases}
+    for o in t.objects_where(False):
+        assert not re.search(rf"\b{re.escape(o)}\b", text), o
+        for p in t.objects[o].phrases:
+            if p not in seen_words:
+                assert not re.search(rf"\b{re.escape(p.lower())}\b", text), p
+    # Phrasings: no train user line matches an unseen request or guidance pattern.
+    values = [*(f"the {p}" for o in t.objects.values() for p in o.phrases),
+              *(p for c in t.categories.values() for p in c.phrases),
+              *(p for loc in t.locations.values() for p in loc.phrases), *t.directions,
+              "left", "right", "middle"]
+    unseen = [p for fam in (*phrases.REQUESTS.values(), *phrases.GUIDANCE.values(), phrases.MULTI)
+              for p in (fam["unseen"] if isinstance(fam, dict) else ())]
+    patterns = [_pattern(p, values) for p in unseen]
+    users = [PromptInputs.from_dict(r["meta"]["inputs"]).user for r in train]
+    for user in users:
+        assert not any(p.match(user) for p in patterns), user
+    assert all("/unseen/" not in pid for r in train for pid in r["meta"]["phrase_ids"])
+
+
+def test_unseen_splits_use_unseen_material(dataset):
+    t = load_template(rows(dataset / "train.jsonl")[0]["meta"]["template"])
+    unseen = set(t.objects_where(False))
+    for r in rows(dataset / "eval/unseen_cmd-unseen_obj/planning.jsonl"):
+        assert set(r["meta"]["objects"]) & unseen or r["meta"]["family"] in (
+            "go", "give_held", "put_held", "fetch_category")
+        assert all("/unseen/" in pid for pid in r["meta"]["phrase_ids"])
+
+
+def test_bad_arguments_fail_cleanly_without_partial_output(tmp_path):
+    with pytest.raises(ConfigError, match="unknown template"):
+        DatagenConfig("spaceship", tmp_path / "x")
+    with pytest.raises(ConfigError):
+        DatagenConfig("hsr", tmp_path / "x", size=0)
+    broken = tmp_path / "tpl"
+    shutil.copytree(templates_root() / "hsr", broken)
+    (broken / "skills.json").write_text("{}")
+    with pytest.raises(TemplateError, match="skills.json: robot: expected"):
+        generate(DatagenConfig(str(broken), tmp_path / "out"))
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["tpl"]
+
+
+def test_cli_datagen(tmp_path, capsys):
+    from inteliplan.cli import main
+    assert main(["datagen", "--template", "kitchen", "--out", str(tmp_path / "k"),
+                 "--size", "40", "--eval-size", "5"]) == 0
+    assert len(rows(tmp_path / "k" / "train.jsonl")) == 40
+    assert main(["datagen", "--template", "nope", "--out", str(tmp_path / "n")]) == 2
+    assert "unknown template" in capsys.readouterr().err
