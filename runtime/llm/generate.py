@@ -1,0 +1,122 @@
+"""Generation as small pure functions over a model with a preallocated KV cache.
+
+prefill -> (sample -> decode)* until an end token, a length limit, or the constraint says done.
+A constraint (see constrained.py) masks the logits and may hand back forced tokens, which are fed
+as one chunk without sampling (jump-forward).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import torch
+
+from runtime.errors import ConfigError
+from runtime.llm.model import Transformer
+from runtime.llm.tokenizer import TextTokenizer
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    temperature: float = 0.0  # 0 means greedy
+    top_p: float = 1.0
+    max_new_tokens: int = 96
+    seed: int | None = None
+
+    def __post_init__(self):
+        if self.temperature < 0:
+            raise ConfigError("temperature must be >= 0")
+        if not 0 < self.top_p <= 1:
+            raise ConfigError("top_p must be in (0, 1]")
+        if self.max_new_tokens < 1:
+            raise ConfigError("max_new_tokens must be >= 1")
+
+
+class Constraint(Protocol):
+    def forced(self) -> list[int]: ...
+    def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
+    def advance(self, token: int) -> None: ...
+    def accepts_end(self) -> bool: ...
+
+
+@dataclass
+class Generation:
+    tokens: list[int]
+    text: str
+    prompt_tokens: int
+    sampled: int = 0
+    forced: int = 0
+    prefill_s: float = 0.0
+    decode_s: float = 0.0
+    stopped: str = "end"  # end | length
+    timings: dict = field(default_factory=dict)
+
+
+@torch.inference_mode()
+def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
+    """Feed tokens at positions start.. into the cache; return the last position's logits."""
+    x = torch.tensor([tokens], dtype=torch.long, device=model.rope_cos.device)
+    return model(x, start=start, use_cache=True, last_only=True)[0, -1].float()
+
+
+def sample(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator | None) -> int:
+    if cfg.temperature == 0:
+        return int(torch.argmax(logits))
+    probs = torch.softmax(logits / cfg.temperature, dim=-1)
+    if cfg.top_p < 1:
+        sorted_p, idx = torch.sort(probs, descending=True)
+        keep = torch.cumsum(sorted_p, 0) - sorted_p < cfg.top_p
+        probs = torch.zeros_like(probs).scatter_(0, idx[keep], sorted_p[keep])
+    return int(torch.multinomial(probs, 1, generator=gen))
+
+
+def generate(
+    model: Transformer, tokenizer: TextTokenizer, prompt: list[int], cfg: SamplingConfig,
+    constraint: Constraint | None = None, on_text: Callable[[str], None] | None = None,
+) -> Generation:
+    gen = torch.Generator().manual_seed(cfg.seed) if cfg.seed is not None else None
+    forced = constraint.forced() if constraint else []
+    total = len(prompt) + len(forced) + cfg.max_new_tokens + 1
+    model.setup_caches(1, min(total, model.cfg.max_seq_len))
+    stream = tokenizer.stream()
+    out: list[int] = list(forced)
+    t0 = time.perf_counter()
+    logits = forward_chunk(model, prompt + forced, 0)
+    pos = len(prompt) + len(forced)
+    result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0)
+    _emit(stream, tokenizer, forced, on_text)
+    t1 = time.perf_counter()
+    result.stopped = "length"
+    while len(out) < cfg.max_new_tokens:
+        if constraint:
+            logits = constraint.mask(logits)
+        token = sample(logits, cfg, gen)
+        if token in tokenizer.eos_ids:
+            result.stopped = "end"
+            break
+        chunk = [token]
+        if constraint:
+            constraint.advance(token)
+            chunk += constraint.forced()
+        out += chunk
+        result.sampled += 1
+        result.forced += len(chunk) - 1
+        _emit(stream, tokenizer, chunk, on_text)
+        logits = forward_chunk(model, chunk, pos)
+        pos += len(chunk)
+    result.decode_s = time.perf_counter() - t1
+    result.tokens, result.text = out, tokenizer.decode(out)
+    model.caches = None
+    return result
+
+
+def _emit(stream, tokenizer: TextTokenizer, tokens: list[int], on_text) -> None:
+    if on_text is None:
+        return
+    for t in tokens:
+        piece = stream.step(tokenizer.tk, t)
+        if piece:
+            on_text(piece)

@@ -1,0 +1,228 @@
+"""A Llama-family decoder in plain PyTorch: SmolLM2, Llama 2/3, Mistral, Qwen2.
+
+Reads top to bottom: config, RMSNorm, RoPE, attention (GQA through scaled_dot_product_attention),
+SwiGLU MLP, block, model. Module names follow the Hugging Face layout (`model.layers.N.self_attn.
+q_proj`), so HF safetensors load without renaming and LoRA adapters export in peft's key naming.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from runtime.errors import ConfigError
+
+SUPPORTED_ARCHS = ("llama", "mistral", "qwen2")
+
+
+@dataclass
+class ModelConfig:
+    arch: str
+    vocab_size: int
+    dim: int
+    n_layers: int
+    n_heads: int
+    n_kv_heads: int
+    ffn_dim: int
+    head_dim: int = 0  # 0 means dim // n_heads
+    rope_theta: float = 10000.0
+    norm_eps: float = 1e-5
+    max_seq_len: int = 4096
+    tie_embeddings: bool = False
+    qkv_bias: bool = False
+    sliding_window: int | None = None
+    rope_scaling: dict | None = field(default=None)
+
+    def __post_init__(self):
+        if self.arch not in SUPPORTED_ARCHS:
+            raise ConfigError(f"unsupported architecture {self.arch!r}; supported: {SUPPORTED_ARCHS}")
+        if self.head_dim == 0:
+            if self.dim % self.n_heads:
+                raise ConfigError(f"dim {self.dim} is not divisible by n_heads {self.n_heads}")
+            self.head_dim = self.dim // self.n_heads
+        if self.n_heads % self.n_kv_heads:
+            raise ConfigError(f"n_heads {self.n_heads} is not a multiple of n_kv_heads {self.n_kv_heads}")
+        kind = (self.rope_scaling or {}).get("rope_type", (self.rope_scaling or {}).get("type"))
+        if kind not in (None, "default", "linear", "llama3"):
+            raise ConfigError(f"unsupported rope_scaling type {kind!r}")
+
+
+class RMSNorm(nn.Module):
+    def __init__(self, dim: int, eps: float):
+        super().__init__()
+        self.eps = eps
+        self.weight = nn.Parameter(torch.ones(dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # Normalise in fp32 like the reference implementations, then cast back.
+        h = x.float()
+        h = h * torch.rsqrt(h.pow(2).mean(-1, keepdim=True) + self.eps)
+        return self.weight * h.to(x.dtype)
+
+
+def rope_frequencies(cfg: ModelConfig) -> torch.Tensor:
+    """Inverse frequencies, with the linear or Llama-3 scaling the config carries."""
+    inv = 1.0 / cfg.rope_theta ** (torch.arange(0, cfg.head_dim, 2, dtype=torch.float64) / cfg.head_dim)
+    scaling = cfg.rope_scaling or {}
+    kind = scaling.get("rope_type", scaling.get("type"))
+    if kind == "linear":
+        inv = inv / scaling["factor"]
+    elif kind == "llama3":
+        factor, low, high = scaling["factor"], scaling["low_freq_factor"], scaling["high_freq_factor"]
+        old_len = scaling["original_max_position_embeddings"]
+        wavelen = 2 * math.pi / inv
+        smooth = (old_len / wavelen - low) / (high - low)
+        scaled = torch.where(wavelen > old_len / low, inv / factor, inv)
+        mid = (wavelen <= old_len / low) & (wavelen >= old_len / high)
+        inv = torch.where(mid, (1 - smooth) * inv / factor + smooth * inv, scaled)
+    return inv.float()
+
+
+def rope_cache(cfg: ModelConfig, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+    t = torch.arange(length, dtype=torch.float32)
+    freqs = torch.outer(t, rope_frequencies(cfg))
+    emb = torch.cat([freqs, freqs], dim=-1)
+    return emb.cos(), emb.sin()
+
+
+def apply_rope(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """x: [B, H, T, D]; cos/sin: [T, D]. HF's rotate-half convention."""
+    half = x.shape[-1] // 2
+    rotated = torch.cat([-x[..., half:], x[..., :half]], dim=-1)
+    return (x * cos + rotated * sin).to(x.dtype)
+
+
+class KVCache(nn.Module):
+    """Preallocated keys and values for one layer: [B, n_kv_heads, max_len, head_dim]."""
+
+    def __init__(self, batch: int, n_kv_heads: int, max_len: int, head_dim: int, dtype: torch.dtype):
+        super().__init__()
+        shape = (batch, n_kv_heads, max_len, head_dim)
+        self.register_buffer("k", torch.zeros(shape, dtype=dtype), persistent=False)
+        self.register_buffer("v", torch.zeros(shape, dtype=dtype), persistent=False)
+
+    def update(self, start: int, k: torch.Tensor, v: torch.Tensor):
+        end = start + k.shape[2]
+        self.k[:, :, start:end] = k
+        self.v[:, :, start:end] = v
+        return self.k[:, :, :end], self.v[:, :, :end]
+
+
+class Attention(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        q_dim, kv_dim = cfg.n_heads * cfg.head_dim, cfg.n_kv_heads * cfg.head_dim
+        self.q_proj = nn.Linear(cfg.dim, q_dim, bias=cfg.qkv_bias)
+        self.k_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
+        self.v_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
+        self.o_proj = nn.Linear(q_dim, cfg.dim, bias=False)
+
+    def forward(self, x, cos, sin, start: int, cache: KVCache | None) -> torch.Tensor:
+        b, t, _ = x.shape
+        c = self.cfg
+        q = self.q_proj(x).view(b, t, c.n_heads, c.head_dim).transpose(1, 2)
+        k = self.k_proj(x).view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
+        v = self.v_proj(x).view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
+        q, k = apply_rope(q, cos, sin), apply_rope(k, cos, sin)
+        if cache is not None:
+            k, v = cache.update(start, k, v)
+        mask = attention_mask(t, k.shape[2], c.sliding_window, x.device)
+        y = F.scaled_dot_product_attention(
+            q, k, v, attn_mask=mask, is_causal=mask is None and t > 1,
+            enable_gqa=c.n_kv_heads != c.n_heads,
+        )
+        return self.o_proj(y.transpose(1, 2).reshape(b, t, -1))
+
+
+def attention_mask(t: int, total: int, window: int | None, device) -> torch.Tensor | None:
+    """None when plain causal attention (or a single new token) is right; else a bool mask.
+
+    Queries are the last `t` of `total` positions. A mask is needed when a chunk is appended to
+    a cache (the causal diagonal is offset) or when a sliding window limits the look-back.
+    """
+    if (t == total or t == 1) and (window is None or total <= window):
+        return None
+    q_pos = torch.arange(total - t, total, device=device)[:, None]
+    k_pos = torch.arange(total, device=device)[None, :]
+    mask = k_pos <= q_pos
+    if window is not None:
+        mask &= k_pos > q_pos - window
+    return mask
+
+
+class MLP(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.gate_proj = nn.Linear(cfg.dim, cfg.ffn_dim, bias=False)
+        self.up_proj = nn.Linear(cfg.dim, cfg.ffn_dim, bias=False)
+        self.down_proj = nn.Linear(cfg.ffn_dim, cfg.dim, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.down_proj(F.silu(self.gate_proj(x)) * self.up_proj(x))
+
+
+class Block(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.input_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
+        self.self_attn = Attention(cfg)
+        self.post_attention_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
+        self.mlp = MLP(cfg)
+
+    def forward(self, x, cos, sin, start: int, cache: KVCache | None) -> torch.Tensor:
+        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache)
+        return x + self.mlp(self.post_attention_layernorm(x))
+
+
+class Decoder(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        # Passing the weight skips normal_() init, which is slow on the meta device.
+        self.embed_tokens = nn.Embedding(cfg.vocab_size, cfg.dim, _weight=torch.empty(cfg.vocab_size, cfg.dim))
+        if self.embed_tokens.weight.device.type != "meta":
+            nn.init.normal_(self.embed_tokens.weight)
+        self.layers = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layers))
+        self.norm = RMSNorm(cfg.dim, cfg.norm_eps)
+
+
+class Transformer(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.model = Decoder(cfg)
+        self.lm_head = nn.Linear(cfg.dim, cfg.vocab_size, bias=False)
+        if cfg.tie_embeddings:
+            self.lm_head.weight = self.model.embed_tokens.weight
+        self.caches: list[KVCache] | None = None
+        cos, sin = rope_cache(cfg, cfg.max_seq_len)
+        self.register_buffer("rope_cos", cos, persistent=False)
+        self.register_buffer("rope_sin", sin, persistent=False)
+
+    def setup_caches(self, batch: int, max_len: int, dtype: torch.dtype | None = None) -> None:
+        if max_len > self.cfg.max_seq_len:
+            raise ConfigError(f"{max_len} tokens exceed the model's context of {self.cfg.max_seq_len}")
+        dtype = dtype or self.model.embed_tokens.weight.dtype
+        c = self.cfg
+        self.caches = [KVCache(batch, c.n_kv_heads, max_len, c.head_dim, dtype).to(self.rope_cos.device)
+                       for _ in range(c.n_layers)]
+
+    def hidden(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False) -> torch.Tensor:
+        """Final-norm hidden states [B, T, dim] for tokens at positions start..start+T-1."""
+        t = tokens.shape[1]
+        cos = self.rope_cos[start:start + t].to(self.model.embed_tokens.weight.dtype)
+        sin = self.rope_sin[start:start + t].to(self.model.embed_tokens.weight.dtype)
+        x = self.model.embed_tokens(tokens)
+        caches = self.caches if use_cache else None
+        for i, layer in enumerate(self.model.layers):
+            x = layer(x, cos, sin, start, caches[i] if caches else None)
+        return self.model.norm(x)
+
+    def forward(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False,
+                last_only: bool = False) -> torch.Tensor:
+        h = self.hidden(tokens, start, use_cache)
+        return self.lm_head(h[:, -1:] if last_only else h)

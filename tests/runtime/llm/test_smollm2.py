@@ -1,0 +1,72 @@
+"""The real default base (SmolLM2-135M-Instruct GGUF) against transformers as the reference."""
+
+import math
+
+import pytest
+import torch
+
+from runtime.llm.loading import default_base_path, load_model
+
+TEXT = ("The robot went to the kitchen counter, picked up the red apple and brought it back to the "
+        "person sitting on the sofa. Then it asked whether anything else was needed.")
+VARIED = [
+    "bring me the orange", "go(kitchen_counter), pick(apple), go(user), place(apple, user)",
+    "<|im_start|>user\nhello<|im_end|>\n", "Numbers 1234567 and 3.14159!", "  leading spaces\ttabs",
+    "naïve café — déjà vu 東京 🍊", "I can't find the rubik's cube; it's not here.", "",
+]
+
+
+@pytest.fixture(scope="module")
+def ours():
+    return load_model()
+
+
+@pytest.fixture(scope="module")
+def ref():
+    transformers = pytest.importorskip("transformers")
+    path = default_base_path()
+    model = transformers.AutoModelForCausalLM.from_pretrained(
+        path.parent, gguf_file=path.name, dtype=torch.float32).eval()
+    tok = transformers.AutoTokenizer.from_pretrained(path.parent, gguf_file=path.name)
+    return model, tok
+
+
+def perplexity(logits: torch.Tensor, ids: torch.Tensor) -> float:
+    loss = torch.nn.functional.cross_entropy(logits[0, :-1], ids[0, 1:])
+    return math.exp(loss.item())
+
+
+def test_metadata_and_identity(ours):
+    cfg = ours.model.cfg
+    assert (cfg.n_layers, cfg.dim, cfg.n_heads, cfg.n_kv_heads, cfg.vocab_size) == (30, 576, 9, 3, 49152)
+    assert cfg.tie_embeddings and ours.tokenizer.eos_ids == (2,)
+    assert len(ours.identity["sha256"]) == 64 and ours.identity["format"] == "gguf"
+
+
+def test_tokenizer_ids_identical_to_reference(ours, ref):
+    _, tok = ref
+    for text in VARIED:
+        assert ours.tokenizer.encode(text) == tok.encode(text, add_special_tokens=False), text
+        assert ours.tokenizer.decode(ours.tokenizer.encode(text)) == text
+
+
+def test_top1_and_perplexity_match_reference(ours, ref):
+    model, _ = ref
+    ids = torch.tensor([ours.tokenizer.encode(TEXT)])
+    with torch.no_grad():
+        expected = model(ids).logits
+        got = ours.model(ids)
+    agree = (got.argmax(-1) == expected.argmax(-1)).float().mean().item()
+    assert agree == 1.0
+    p_ours, p_ref = perplexity(got, ids), perplexity(expected, ids)
+    assert abs(p_ours - p_ref) / p_ref < 0.01
+    assert p_ours < 60  # a wrong Q/K permutation gives ~10x worse perplexity (measured: 33)
+
+
+def test_chat_answers_sensibly(ours):
+    from runtime.contract import render_chat
+    from runtime.llm.generate import SamplingConfig, generate
+    prompt = render_chat([{"role": "user", "content": "What is the capital of France?"}],
+                         ours.tokenizer.chat_template, add_generation_prompt=True)
+    g = generate(ours.model, ours.tokenizer, ours.tokenizer.encode(prompt), SamplingConfig(max_new_tokens=20))
+    assert "Paris" in g.text
