@@ -19,6 +19,7 @@ from itertools import product
 import torch
 
 from runtime.contract import REPLY_PREFIX, Vocabulary
+from runtime.errors import ConfigError
 from runtime.llm.tokenizer import TextTokenizer
 
 PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
@@ -98,6 +99,8 @@ class ReplyConstraint:
         self.state: tuple = ("P", 0)
         self.actions = 0
         self.message_chars = 0
+        if budget < len(REPLY_PREFIX) + 2:
+            raise ConfigError(f"a budget of {budget} tokens cannot hold a reply")
         self.budget = budget
         self.used = 0
         self.eos = tokenizer.eos_ids[0]
@@ -126,6 +129,10 @@ class ReplyConstraint:
     def accepts_end(self) -> bool:
         return self.state[0] in ("E", "M")
 
+    def _may_continue(self) -> bool:
+        """Is there room for ", " + the longest action + the end token after one more token?"""
+        return self.actions + 1 < MAX_ACTIONS and self.budget - self.used - 1 >= self.longest + 3
+
     def _must_end(self) -> bool:
         left = self.budget - self.used
         if self.state[0] == "E":
@@ -133,15 +140,19 @@ class ReplyConstraint:
         return self.state[0] == "M" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
 
     # --- tokens ---------------------------------------------------------------------------
-    def allowed_plan_tokens(self) -> list[int]:
+    def allowed_plan_tokens(self, start_actions: bool) -> list[int]:
+        """Tokens the automaton accepts from here; without `start_actions`, only those that do
+        not enter an action (the prefix's last space)."""
         found: list[int] = []
         stack = [(self.table.trie, self.state)]
         while stack:
             tnode, g = stack.pop()
             for ch, child in tnode.children.items():
                 g2 = self.step(g, ch)
-                if g2 is None:
+                if g2 is None or not start_actions and g2[0] != "P" and g2 != ("A", self.root):
                     continue
+                if g2 == ("S",) and not self._may_continue():
+                    continue  # a token that crosses an action's end must respect the budget
                 found += child.ids
                 if child.children:
                     stack.append((child, g2))
@@ -155,7 +166,10 @@ class ReplyConstraint:
             allowed |= self.table.message
             allowed[self.eos] = True
         else:
-            ids = self.allowed_plan_tokens()
+            # A first action is only started when the budget is sure to finish it.
+            at_start = self.state[0] == "P" or self.state == ("A", self.root) and self.actions == 0
+            fits = not at_start or self.budget - self.used >= self.longest + 3
+            ids = self.allowed_plan_tokens(start_actions=fits)
             if ids:
                 allowed[torch.tensor(ids)] = True
             if self.state == ("A", self.root) and self.actions == 0:

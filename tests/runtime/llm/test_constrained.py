@@ -1,0 +1,79 @@
+import random
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from runtime import contract as C
+from runtime.llm.constrained import ReplyConstraint, action_strings
+from runtime.llm.generate import SamplingConfig, generate
+from runtime.llm.loading import load_model
+from runtime.template import load_template
+
+TEMPLATES = {name: load_template(name) for name in ("hsr", "kitchen")}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    from tests.runtime.llm.conftest import write_tiny_checkpoint
+    folder = tmp_path_factory.mktemp("tiny") / "ckpt"
+    write_tiny_checkpoint(folder)
+    return load_model(folder)
+
+
+def random_vocab(rng: random.Random) -> C.Vocabulary:
+    t = TEMPLATES[rng.choice(sorted(TEMPLATES))]
+    objs = rng.sample(sorted(t.objects), rng.randint(1, 5))
+    objs += [f"{objs[0]}_1", f"{objs[0]}_2"] if rng.random() < 0.3 else []
+    return C.Vocabulary.for_scene(t, tuple(objs))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1), budget=st.integers(12, 120))
+def test_constrained_output_always_parses_and_validates(tiny, seed, budget):
+    """A random model, sampling hot, in random scenes: every reply parses and fits the scene."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    cons = ReplyConstraint(tiny.tokenizer, vocab, budget)
+    cfg = SamplingConfig(temperature=rng.choice([0.0, 1.0, 2.0]), max_new_tokens=budget, seed=seed)
+    g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], cfg, cons)
+    assert g.stopped == "end", g.text
+    reply = C.parse_reply(g.text)
+    if isinstance(reply, C.Plan):
+        C.validate_plan(reply, vocab)
+    else:
+        assert "\n" not in reply.text
+
+
+def test_unconstrained_random_model_does_not_parse(tiny):
+    """The property above is the constraint's doing: without it the same model writes junk."""
+    cfg = SamplingConfig(temperature=1.0, max_new_tokens=30, seed=3)
+    g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], cfg)
+    with pytest.raises(Exception):
+        C.parse_reply(g.text)
+
+
+def test_jump_forward_feeds_the_single_continuation(tiny):
+    t = TEMPLATES["hsr"]
+    vocab = C.Vocabulary(skills={"pick": ("object",)}, objects=("orange",), locations=tuple(t.locations),
+                         containers=t.containers, directions=t.directions)
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 64)
+    forced = cons.forced()
+    assert tiny.tokenizer.decode(forced) == "<robot>:"
+    assert action_strings(vocab) == ["pick(orange)"]
+
+
+def test_real_tokenizer_masks(tmp_path):
+    lm = load_model()
+    t = TEMPLATES["hsr"]
+    vocab = C.Vocabulary.for_scene(t, ("apple", "wine_bottle"))
+    cons = ReplyConstraint(lm.tokenizer, vocab, 96)
+    prompt = C.render_prompt(t, C.PromptInputs("bring me the apple", (), (), C.RobotState("home")),
+                             lm.tokenizer.chat_template)
+    for temperature in (0.0, 1.5):
+        cons = ReplyConstraint(lm.tokenizer, vocab, 96)
+        g = generate(lm.model, lm.tokenizer, lm.tokenizer.encode(prompt),
+                     SamplingConfig(temperature=temperature, max_new_tokens=96, seed=1), cons)
+        reply = C.parse_reply(g.text)
+        if isinstance(reply, C.Plan):
+            C.validate_plan(reply, vocab)
