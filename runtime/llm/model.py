@@ -213,14 +213,19 @@ class Transformer(nn.Module):
 
     def hidden(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False) -> torch.Tensor:
         """Final-norm hidden states [B, T, dim] for tokens at positions start..start+T-1."""
-        t = tokens.shape[1]
-        cos = self.rope_cos[start:start + t].to(self.model.embed_tokens.weight.dtype)
-        sin = self.rope_sin[start:start + t].to(self.model.embed_tokens.weight.dtype)
         x = self.model.embed_tokens(tokens)
+        return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
+
+    def run_layers(self, x: torch.Tensor, first: int, last: int, start: int = 0,
+                   use_cache: bool = False) -> torch.Tensor:
+        """Residual stream through layers first..last-1 (the trainer caches a frozen bottom)."""
+        t = x.shape[1]
+        cos = self.rope_cos[start:start + t].to(x.dtype)
+        sin = self.rope_sin[start:start + t].to(x.dtype)
         caches = self.caches if use_cache else None
-        for i, layer in enumerate(self.model.layers):
-            x = layer(x, cos, sin, start, caches[i] if caches else None)
-        return self.model.norm(x)
+        for i in range(first, last):
+            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None)
+        return x
 
     def forward(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False,
                 last_only: bool = False) -> torch.Tensor:

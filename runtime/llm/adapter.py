@@ -1,0 +1,99 @@
+"""Load a trained adapter folder onto its base model. The folder describes itself (manifest.json);
+nothing is guessed from file names, and an adapter is never applied to a base it was not trained on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import torch
+
+from runtime.errors import ModelLoadError
+from runtime.llm.loading import LoadedModel
+from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
+from runtime.llm.tokenizer import TextTokenizer
+
+MANIFEST = "manifest.json"
+ADAPTER_WEIGHTS = "adapter_model.safetensors"
+ADAPTER_CONFIG = "adapter_config.json"
+
+
+class AdapterMismatchError(ModelLoadError):
+    """The adapter was trained on another base model or tokenizer."""
+
+
+@dataclass
+class Adapter:
+    folder: Path
+    manifest: dict
+    weights: dict[str, torch.Tensor]
+    alpha: float
+    rank: int
+
+    @property
+    def scaling(self) -> float:
+        return self.alpha / self.rank
+
+
+def default_adapter_dir() -> Path:
+    """The adapter shipped inside the package."""
+    return Path(str(resources.files("runtime"))) / "adapters" / "default"
+
+
+def tokenizer_identity(tok: TextTokenizer) -> dict:
+    return {"vocab_size": tok.vocab_size, "eos_ids": list(tok.eos_ids),
+            "chat_template_sha256": hashlib.sha256(tok.chat_template.encode()).hexdigest()}
+
+
+def read_manifest(folder: Path) -> dict:
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise ModelLoadError(f"{path}: expected an adapter manifest (is {folder} an adapter folder?)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ModelLoadError(f"{path}: line {e.lineno}: expected valid JSON") from None
+    if manifest.get("kind") != "inteliplan-adapter":
+        raise ModelLoadError(f"{path}: kind: expected 'inteliplan-adapter'")
+    return manifest
+
+
+def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
+    """Read and check an adapter against the loaded base; raises AdapterMismatchError."""
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    base = manifest.get("base", {})
+    if base.get("sha256") != lm.identity["sha256"]:
+        raise AdapterMismatchError(
+            f"{folder}: trained on base {base.get('name')!r} (sha256 {str(base.get('sha256'))[:12]}…), "
+            f"but the loaded base is {lm.identity['name']!r} (sha256 {str(lm.identity['sha256'])[:12]}…)")
+    if manifest.get("tokenizer") != tokenizer_identity(lm.tokenizer):
+        raise AdapterMismatchError(f"{folder}: trained with a different tokenizer or chat template")
+    cfg = json.loads((folder / ADAPTER_CONFIG).read_text())
+    weights = load_file(str(folder / ADAPTER_WEIGHTS))
+    digest = hashlib.sha256((folder / ADAPTER_WEIGHTS).read_bytes()).hexdigest()
+    if manifest.get("files", {}).get(ADAPTER_WEIGHTS) != digest:
+        raise ModelLoadError(f"{folder / ADAPTER_WEIGHTS}: sha256 differs from the manifest's")
+    return Adapter(folder, manifest, weights, float(cfg["lora_alpha"]), int(cfg["r"]))
+
+
+@torch.no_grad()
+def apply_adapter(lm: LoadedModel, folder: str | Path) -> Adapter:
+    """Merge the adapter into the base weights in place (fastest for inference)."""
+    adapter = read_adapter(folder, lm)
+    params = dict(lm.model.named_parameters())
+    modules = {k[len(PEFT_PREFIX):-len(".lora_A.weight")] + ".weight"
+               for k in adapter.weights if k.endswith(".lora_A.weight")}
+    missing = sorted(m for m in modules if m not in params)
+    if missing:
+        raise AdapterMismatchError(f"{folder}: adapts {missing[0]}, which the base model lacks")
+    base = {m: params[m].detach() for m in modules}
+    for name, w in merge_state_dict(base, adapter.weights, adapter.scaling).items():
+        params[name].copy_(w)
+    return adapter

@@ -1,0 +1,46 @@
+"""Arguments of `inteliplan train` and `inteliplan export`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from train.config import add_arguments as add_train_arguments
+from train.config import from_args
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_train_arguments(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from train.recipe import train
+
+    out = train(from_args(args))
+    if out is None:
+        print("stopped early; a checkpoint was saved (continue with --resume)")
+        return 1
+    print(f"wrote adapter {out}")
+    return 0
+
+
+def add_export_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("adapter", type=Path, help="an adapter folder written by `inteliplan train`")
+    p.add_argument("--base", default=None, help="the base it was trained on (default: embedded SmolLM2)")
+    p.add_argument("--gguf", type=Path, help="write a llama.cpp LoRA GGUF here")
+    p.add_argument("--merged", type=Path, help="write merged safetensors + HF config into this folder")
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from runtime.errors import ConfigError
+    from runtime.llm.loading import load_model
+    from train.export import export_gguf, export_merged
+
+    if not args.gguf and not args.merged:
+        raise ConfigError("export: give --gguf FILE and/or --merged DIR")
+    lm = load_model(args.base)
+    if args.gguf:
+        print(f"wrote {export_gguf(args.adapter, lm, args.gguf)}")
+    if args.merged:
+        print(f"wrote {export_merged(args.adapter, lm, args.merged)}")
+    return 0

@@ -1,0 +1,284 @@
+"""The one LoRA fine-tuning recipe: `inteliplan train` and `torchrun -m train.recipe`.
+
+Deterministic with a seed: batch order, LoRA init and dropout all come from seeded generators,
+and a checkpoint holds everything needed to continue exactly (`--resume`). With torchrun, each
+rank takes a slice of every global batch and the gradients are summed across ranks, so N
+processes compute the same update as one process with the same global batch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from runtime.errors import ConfigError
+from runtime.llm.loading import load_model
+from runtime.llm.lora import inject_lora, load_lora_state_dict, lora_state_dict, mark_only_lora_trainable
+from train import data as D
+from train.config import RUN_CONTROLS, TrainConfig
+from train.export import write_adapter
+
+CHECKPOINT = "checkpoint.pt"
+
+
+@dataclass
+class World:
+    rank: int = 0
+    size: int = 1
+
+    @staticmethod
+    def init() -> World:
+        size = int(os.environ.get("WORLD_SIZE", "1"))
+        if size > 1 and not dist.is_initialized():
+            dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        return World(int(os.environ.get("RANK", "0")), size)
+
+    def all_sum(self, t: torch.Tensor) -> torch.Tensor:
+        if self.size > 1:
+            dist.all_reduce(t, op=dist.ReduceOp.SUM)
+        return t
+
+
+@dataclass
+class Run:
+    """Everything a step needs, and the state a checkpoint saves."""
+
+    cfg: TrainConfig
+    world: World
+    model: torch.nn.Module
+    params: list
+    opt: torch.optim.Optimizer
+    train: list[D.Example]
+    eval: list[D.Example]
+    pad_id: int
+    total_steps: int
+    first: int = 0  # first layer with LoRA; layers below it are frozen and cached
+    step: int = 0
+    metrics: list[dict] = field(default_factory=list)
+
+
+# --- data ---------------------------------------------------------------------------------------
+def load_examples(cfg: TrainConfig, tok) -> tuple[list[D.Example], list[D.Example], list[dict]]:
+    examples, datasets = [], []
+    for f in D.dataset_files(cfg.data):
+        examples += D.encode(D.read_jsonl(f), tok, cfg.max_len, str(f))
+        manifest = f.parent / "manifest.json"
+        digest = hashlib.sha256((manifest if manifest.is_file() else f).read_bytes()).hexdigest()
+        datasets.append({"path": str(f.parent if manifest.is_file() else f), "manifest_sha256": digest})
+    order = torch.randperm(len(examples), generator=torch.Generator().manual_seed(cfg.seed)).tolist()
+    n_eval = round(len(examples) * cfg.eval_fraction)
+    held = set(order[:n_eval])
+    train = [e for i, e in enumerate(examples) if i not in held]
+    return train, [examples[i] for i in sorted(held)], datasets
+
+
+def steps_per_epoch(cfg: TrainConfig, n: int, world: int) -> int:
+    return math.ceil(n / (cfg.batch_size * cfg.grad_accum * world))
+
+
+def step_batches(run: Run, step: int) -> list[list[D.Example]]:
+    """This rank's micro-batches for optimizer step `step`, from a per-epoch seeded shuffle."""
+    cfg, w = run.cfg, run.world
+    spe = steps_per_epoch(cfg, len(run.train), w.size)
+    epoch, k = divmod(step, spe)
+    perm = torch.randperm(len(run.train), generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+    per_step = cfg.batch_size * cfg.grad_accum * w.size
+    rows = perm[k * per_step:(k + 1) * per_step].tolist()
+    micro = cfg.batch_size * w.size
+    batches = [rows[i:i + micro][w.rank::w.size] for i in range(0, len(rows), micro)]
+    return [[run.train[j] for j in b] for b in batches if b]
+
+
+# --- the step -----------------------------------------------------------------------------------
+def lr_at(cfg: TrainConfig, step: int, total: int) -> float:
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    progress = (step - cfg.warmup_steps) / max(1, total - cfg.warmup_steps)
+    cosine = 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+    return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * cosine)
+
+
+def loss_sum(model, ids: torch.Tensor, labels: torch.Tensor, bottoms: torch.Tensor | None = None,
+             first: int = 0) -> tuple[torch.Tensor, int]:
+    """Summed cross-entropy over supervised positions; the LM head runs only there."""
+    if bottoms is None:
+        hidden = model.hidden(ids)
+    else:
+        hidden = model.model.norm(model.run_layers(bottoms, first, model.cfg.n_layers))
+    mask = labels != D.IGNORE
+    logits = model.lm_head(hidden[mask]).float()
+    return F.cross_entropy(logits, labels[mask], reduction="sum"), int(mask.sum())
+
+
+def train_step(run: Run) -> dict:
+    t0 = time.perf_counter()
+    batches = [D.collate(b, run.pad_id) for b in step_batches(run, run.step)]
+    n_tokens = run.world.all_sum(torch.tensor(float(sum(int((b[1] != D.IGNORE).sum()) for b in batches))))
+    lr = lr_at(run.cfg, run.step, run.total_steps)
+    for g in run.opt.param_groups:
+        g["lr"] = lr
+    run.opt.zero_grad(set_to_none=True)
+    total = torch.zeros(())
+    seen = 0
+    for ids, labels, bottoms in batches:
+        loss, _ = loss_sum(run.model, ids, labels, bottoms, run.first)
+        (loss / n_tokens).backward()
+        total += loss.detach()
+        seen += int((ids != run.pad_id).sum())
+    for p in run.params:
+        if p.grad is None:
+            p.grad = torch.zeros_like(p)
+        run.world.all_sum(p.grad)
+    torch.nn.utils.clip_grad_norm_(run.params, run.cfg.max_grad_norm)
+    run.opt.step()
+    run.step += 1
+    dt = time.perf_counter() - t0
+    mean = float(run.world.all_sum(total) / n_tokens)
+    return {"step": run.step, "loss": mean, "lr": lr, "tokens_per_s": seen * run.world.size / dt}
+
+
+@torch.no_grad()
+def eval_loss(run: Run) -> float | None:
+    if not run.eval:
+        return None
+    run.model.eval()
+    total, n = 0.0, 0
+    for i in range(0, len(run.eval), run.cfg.batch_size):
+        ids, labels, bottoms = D.collate(run.eval[i:i + run.cfg.batch_size], run.pad_id)
+        loss, k = loss_sum(run.model, ids, labels, bottoms, run.first)
+        total, n = total + float(loss), n + k
+    run.model.train()
+    return total / n
+
+
+# --- checkpoints ----------------------------------------------------------------------------
+def defining(cfg: TrainConfig) -> dict:
+    return {k: v for k, v in cfg.to_dict().items() if k not in RUN_CONTROLS}
+
+
+def save_checkpoint(run: Run) -> None:
+    if run.world.rank != 0:
+        return
+    out = Path(run.cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    state = {"step": run.step, "lora": lora_state_dict(run.model), "optim": run.opt.state_dict(),
+             "rng": torch.get_rng_state(), "metrics": json.dumps(run.metrics),
+             "config": json.dumps(defining(run.cfg), sort_keys=True)}
+    tmp = out / f".{CHECKPOINT}.tmp"
+    torch.save(state, tmp)
+    os.replace(tmp, out / CHECKPOINT)  # atomic: a crash leaves the previous checkpoint whole
+
+
+def load_checkpoint(run: Run) -> None:
+    path = Path(run.cfg.out) / CHECKPOINT
+    if not path.is_file():
+        raise ConfigError(f"--resume: no checkpoint at {path}")
+    state = torch.load(path, weights_only=True)
+    if state["config"] != json.dumps(defining(run.cfg), sort_keys=True):
+        raise ConfigError(f"--resume: {path} was written with a different config")
+    load_lora_state_dict(run.model, state["lora"])
+    run.opt.load_state_dict(state["optim"])
+    torch.set_rng_state(state["rng"])
+    run.step, run.metrics = state["step"], json.loads(state["metrics"])
+
+
+# --- the recipe -----------------------------------------------------------------------------
+def setup(cfg: TrainConfig):
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    world = World.init()
+    lm = load_model(cfg.base, dtype=torch.bfloat16 if cfg.bf16_base else torch.float32)
+    train, held, datasets = load_examples(cfg, lm.tokenizer)
+    n = lm.model.cfg.n_layers
+    first = max(0, n - cfg.lora_layers) if cfg.lora_layers else 0
+    if first:
+        train, held = cache_bottom(lm.model, train, first), cache_bottom(lm.model, held, first)
+    torch.manual_seed(cfg.seed)
+    inject_lora(lm.model, cfg.rank, cfg.alpha, cfg.dropout, tuple(cfg.targets), tuple(range(first, n)))
+    params = mark_only_lora_trainable(lm.model)
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    total = cfg.epochs * steps_per_epoch(cfg, len(train), world.size)
+    total = min(total, cfg.max_steps) if cfg.max_steps else total
+    run = Run(cfg, world, lm.model.train(), params, opt, train, held, lm.tokenizer.eos_ids[0], total, first)
+    return run, lm, datasets
+
+
+@torch.no_grad()
+def cache_bottom(model, examples: list[D.Example], first: int, batch: int = 8) -> list[D.Example]:
+    """Run the frozen bottom layers once per sample; training then starts at layer `first`."""
+    out: list[D.Example | None] = [None] * len(examples)
+    order = sorted(range(len(examples)), key=lambda i: len(examples[i].ids))
+    for k in tqdm(range(0, len(order), batch), desc=f"cache layers 0-{first - 1}", unit="batch"):
+        rows = [examples[i] for i in order[k:k + batch]]
+        ids, _, _ = D.collate(rows, 0)
+        x = model.run_layers(model.model.embed_tokens(ids), 0, first)
+        for j, i in enumerate(order[k:k + batch]):
+            e = examples[i]
+            out[i] = D.Example(e.ids, e.n_prompt, x[j, : len(e.ids)].clone())
+    return out
+
+
+def train(cfg: TrainConfig) -> Path | None:
+    """Returns the adapter folder, or None when stopped early (a checkpoint was saved)."""
+    run, lm, datasets = setup(cfg)
+    if cfg.resume:
+        load_checkpoint(run)
+    started = time.perf_counter()
+    bar = tqdm(total=run.total_steps, initial=run.step, desc="train", unit="step",
+               disable=run.world.rank != 0)
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        while run.step < run.total_steps:
+            row = train_step(run)
+            if run.step % cfg.eval_every == 0 or run.step == run.total_steps:
+                row["eval_loss"] = eval_loss(run)
+            run.metrics.append(row)
+            bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.1e}", tok_s=f"{row['tokens_per_s']:.0f}")
+            bar.update(1)
+            if run.step % cfg.save_every == 0:
+                save_checkpoint(run)
+            if cfg.stop_after and run.step >= cfg.stop_after and run.step < run.total_steps:
+                save_checkpoint(run)
+                return None
+    except KeyboardInterrupt:
+        save_checkpoint(run)
+        print(f"\ninterrupted at step {run.step}; continue with --resume", file=sys.stderr)
+        return None
+    finally:
+        bar.close()
+        signal.signal(signal.SIGINT, previous)
+    wall = time.perf_counter() - started
+    if run.world.rank == 0:
+        save_checkpoint(run)
+        return write_adapter(run, lm, datasets, wall)
+    return Path(cfg.out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry for `torchrun --nproc_per_node=N -m train.recipe --data ... --out ...`."""
+    import argparse
+
+    from train.config import add_arguments, from_args
+
+    p = argparse.ArgumentParser(prog="train.recipe")
+    add_arguments(p)
+    train(from_args(p.parse_args(argv)))
+    if dist.is_initialized():
+        dist.destroy_process_group()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
