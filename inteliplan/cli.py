@@ -14,9 +14,12 @@ from runtime.errors import InteLiPlanError
 
 # subcommand -> (module with `add_arguments(parser)` and `run(args)`, one-line help)
 JOBS = {
+    "plan": ("runtime.plan_cli", "plan and execute a request, asking the person when blocked"),
     "datagen": ("datagen.cli", "generate the fine-tuning set and the evaluation splits"),
     "train": ("train.cli", "LoRA fine-tune the base model on datagen's train.jsonl"),
     "export": ("train.export_cli", "export an adapter as a llama.cpp GGUF or merged safetensors"),
+    "eval": ("runtime.eval_cli", "score planners on the evaluation splits (the paper's tables)"),
+    "chat": ("runtime.chat_cli", "talk to the base model, for debugging"),
 }
 
 

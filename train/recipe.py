@@ -245,7 +245,8 @@ def train(cfg: TrainConfig) -> Path | None:
             if run.step % cfg.eval_every == 0 or run.step == run.total_steps:
                 row["eval_loss"] = eval_loss(run)
             run.metrics.append(row)
-            bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.1e}", tok_s=f"{row['tokens_per_s']:.0f}")
+            bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.1e}",
+                            tok_s=f"{row['tokens_per_s']:.0f}")
             bar.update(1)
             if run.step % cfg.save_every == 0:
                 save_checkpoint(run)

@@ -55,6 +55,34 @@ class Generation:
     timings: dict = field(default_factory=dict)
 
 
+@dataclass
+class PrefixCache:
+    """Keys and values of a prompt prefix shared by many queries (the system message)."""
+
+    tokens: list[int]
+    kv: list[tuple[torch.Tensor, torch.Tensor]]
+
+
+@torch.inference_mode()
+def build_prefix_cache(model: Transformer, tokens: list[int]) -> PrefixCache:
+    model.setup_caches(1, len(tokens))
+    forward_chunk(model, tokens, 0)
+    kv = [(c.k.clone(), c.v.clone()) for c in model.caches]
+    model.caches = None
+    return PrefixCache(list(tokens), kv)
+
+
+def _restore_prefix(model: Transformer, prompt: list[int], prefix: PrefixCache | None) -> int:
+    """Copy a matching prefix into the fresh cache; returns how many prompt tokens it covers."""
+    n = len(prefix.tokens) if prefix else 0
+    if not n or prompt[:n] != prefix.tokens or n >= len(prompt):
+        return 0
+    for cache, (k, v) in zip(model.caches, prefix.kv, strict=True):
+        cache.k[:, :, :n] = k
+        cache.v[:, :, :n] = v
+    return n
+
+
 @torch.inference_mode()
 def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
     """Feed tokens at positions start.. into the cache; return the last position's logits."""
@@ -76,6 +104,7 @@ def sample(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator | Non
 def generate(
     model: Transformer, tokenizer: TextTokenizer, prompt: list[int], cfg: SamplingConfig,
     constraint: Constraint | None = None, on_text: Callable[[str], None] | None = None,
+    prefix: PrefixCache | None = None,
 ) -> Generation:
     gen = torch.Generator().manual_seed(cfg.seed) if cfg.seed is not None else None
     forced = constraint.forced() if constraint else []
@@ -84,7 +113,8 @@ def generate(
     stream = tokenizer.stream()
     out: list[int] = list(forced)
     t0 = time.perf_counter()
-    logits = forward_chunk(model, prompt + forced, 0)
+    done = _restore_prefix(model, prompt, prefix)
+    logits = forward_chunk(model, prompt[done:] + forced, done)
     pos = len(prompt) + len(forced)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0)
     _emit(stream, tokenizer, forced, on_text)

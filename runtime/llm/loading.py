@@ -284,7 +284,9 @@ def folder_sha256(folder: Path) -> str:
     return h.hexdigest()
 
 
-def load_hf_folder(folder: Path, dtype: torch.dtype = torch.float32, source: str | None = None) -> LoadedModel:
+def load_hf_folder(
+    folder: Path, dtype: torch.dtype = torch.float32, source: str | None = None
+) -> LoadedModel:
     from safetensors.torch import load_file
 
     config_file = folder / "config.json"

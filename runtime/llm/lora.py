@@ -61,7 +61,8 @@ class LoRALinear(nn.Module):
 
 
 def inject_lora(model: nn.Module, r: int, alpha: float, dropout: float = 0.0,
-                targets: tuple[str, ...] = DEFAULT_TARGETS, layers: tuple[int, ...] | None = None) -> list[str]:
+                targets: tuple[str, ...] = DEFAULT_TARGETS,
+                layers: tuple[int, ...] | None = None) -> list[str]:
     """Wrap every nn.Linear whose last name component matches a target pattern (within
     `model.layers.N` for N in `layers`, when given); returns the wrapped names."""
     wrapped = []

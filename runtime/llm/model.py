@@ -183,7 +183,8 @@ class Decoder(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         # Passing the weight skips normal_() init, which is slow on the meta device.
-        self.embed_tokens = nn.Embedding(cfg.vocab_size, cfg.dim, _weight=torch.empty(cfg.vocab_size, cfg.dim))
+        weight = torch.empty(cfg.vocab_size, cfg.dim)
+        self.embed_tokens = nn.Embedding(cfg.vocab_size, cfg.dim, _weight=weight)
         if self.embed_tokens.weight.device.type != "meta":
             nn.init.normal_(self.embed_tokens.weight)
         self.layers = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layers))

@@ -95,5 +95,6 @@ def tokenizer_from_folder(folder: Path, config: dict) -> TextTokenizer:
     if eos_token and tk.token_to_id(eos_token) is not None:
         eos_ids = tuple(dict.fromkeys((*eos_ids, tk.token_to_id(eos_token))))
     if not eos_ids:
-        raise ModelLoadError(f"{folder}: expected eos_token_id in config.json or eos_token in tokenizer_config.json")
+        raise ModelLoadError(
+            f"{folder}: expected eos_token_id in config.json or eos_token in tokenizer_config.json")
     return TextTokenizer(tk, eos_ids, template)

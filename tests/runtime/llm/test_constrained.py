@@ -5,6 +5,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from runtime import contract as C
+from runtime.errors import ReplyParseError
 from runtime.llm.constrained import ReplyConstraint, action_strings
 from runtime.llm.generate import SamplingConfig, generate
 from runtime.llm.loading import load_model
@@ -49,7 +50,7 @@ def test_unconstrained_random_model_does_not_parse(tiny):
     """The property above is the constraint's doing: without it the same model writes junk."""
     cfg = SamplingConfig(temperature=1.0, max_new_tokens=30, seed=3)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], cfg)
-    with pytest.raises(Exception):
+    with pytest.raises(ReplyParseError):
         C.parse_reply(g.text)
 
 

@@ -1,0 +1,200 @@
+"""The paper's Algorithm 1: extract -> observe -> plan -> execute, with the person in the loop.
+
+Rounds repeat until the plan executes, the person says stop, the round limit or the timeout.
+A message from the planner is shown to the person and their guidance becomes the next input; an
+execution failure is written into the history and the person is asked how to continue.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Protocol
+
+from runtime import contract as C
+from runtime.errors import UserInputError
+from runtime.planner import Planner, PlanResult
+from runtime.template import Template
+from runtime.world import Robot
+
+STOP_WORDS = re.compile(r"^\s*(stop|cancel|never ?mind|forget it|quit|no thanks?)\s*[.!]*\s*$", re.I)
+
+
+def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
+    """Objects and categories the text names, through the template's synonyms (longest first)."""
+    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    phrases = [(p.lower(), n, False) for n, o in template.objects.items() for p in (*o.phrases, n)]
+    phrases += [(p.lower().removeprefix("a ").removeprefix("an ").removeprefix("some "), n, True)
+                for n, c in template.categories.items() for p in c.phrases]
+    found: list[tuple[int, str, bool]] = []
+    for phrase, name, is_cat in sorted(phrases, key=lambda x: -len(x[0])):
+        for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
+            lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
+            found.append((m.start(), name, is_cat))
+    out = []
+    for _, name, is_cat in sorted(found):
+        if (name, is_cat) not in out:
+            out.append((name, is_cat))
+    return out
+
+
+class Person(Protocol):
+    def guidance(self, robot_says: str) -> str | None: ...
+
+
+@dataclass
+class ScriptedPerson:
+    replies: list[str]
+
+    def guidance(self, robot_says: str) -> str | None:
+        return self.replies.pop(0) if self.replies else None
+
+
+class TerminalPerson:
+    def guidance(self, robot_says: str) -> str | None:
+        try:
+            return input("you> ").strip() or None
+        except EOFError:
+            return None
+
+
+@dataclass
+class RoundTrace:
+    index: int
+    user: str
+    prompt_fields: dict
+    raw_reply: str
+    reply_kind: str
+    actions: list[str]
+    results: list[dict]
+    timings: dict
+
+
+@dataclass
+class Episode:
+    request: str
+    status: str = "running"  # success | stopped | needs_guidance | round_limit | timeout | planner_failure
+    rounds: list[RoundTrace] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"request": self.request, "status": self.status, "rounds": [asdict(r) for r in self.rounds]}
+
+
+def hand_problems(plan: C.Plan, holding: str | None) -> list[str]:
+    """The symbolic precondition check on what the robot itself knows: its hand."""
+    problems = []
+    for i, a in enumerate(plan.actions, 1):
+        if a.skill == "pick":
+            if holding is not None:
+                problems.append(f"action {i} {a.render()}: the hand already holds {holding}")
+            holding = a.args[0]
+        elif a.skill == "place":
+            if holding != a.args[0]:
+                problems.append(f"action {i} {a.render()}: the hand does not hold {a.args[0]}")
+            holding = None
+        elif a.skill in ("open", "close") and holding is not None:
+            problems.append(f"action {i} {a.render()}: the hand must be empty")
+    return problems
+
+
+def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
+    result = planner.query(inputs)
+    if result.reply is None and not result.constrained:
+        # An unparseable unconstrained reply is a planner failure: retried once, constrained.
+        result = planner.query(inputs, constrained=True)
+    return result
+
+
+def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
+                timeout_s: float = 300.0, say: Callable[[str], None] = print) -> Episode:
+    episode = Episode(request)
+    start = time.perf_counter()
+    try:
+        user = C.check_user_text(request)
+    except UserInputError as e:
+        say(f"robot: {e}")
+        episode.status = "refused"
+        return episode
+    mentions = extract_mentions(user, planner.template)
+    history: list[C.Turn] = []
+    for index in range(1, max_rounds + 1):
+        if time.perf_counter() - start > timeout_s:
+            episode.status = "timeout"
+            return episode
+        outcome = _round(planner, robot, user, mentions, history, index, episode, say)
+        if outcome in ("success", "planner_failure"):
+            episode.status = outcome
+            return episode
+        guidance = person.guidance(history[-1].result or history[-1].robot)
+        if guidance is None:
+            episode.status = "needs_guidance"
+            return episode
+        say(f"person: {guidance}")
+        if STOP_WORDS.match(guidance):
+            episode.status = "stopped"
+            return episode
+        try:
+            user = C.check_user_text(guidance)
+        except UserInputError as e:
+            say(f"robot: {e}")
+            episode.status = "refused"
+            return episode
+        mentions += [m for m in extract_mentions(user, planner.template) if m not in mentions]
+    episode.status = "round_limit"
+    return episode
+
+
+def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
+    t0 = time.perf_counter()
+    vision, feasibility = robot.observe(tuple(mentions))
+    t1 = time.perf_counter()
+    inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
+    say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
+    result = _query(planner, inputs)
+    timings = {"vision_s": t1 - t0, "feasibility_s": 0.0, "planner_s": result.timings["planner_s"]}
+    trace = RoundTrace(index, user, {"history": C.render_history(inputs.history), "user": user,
+                                     "vision": C.render_vision(vision),
+                                     "feasibility": C.render_feasibility(feasibility),
+                                     "state": C.render_state(inputs.state)},
+                       result.text, "none", [], [], timings)
+    episode.rounds.append(trace)
+    if result.reply is None:
+        say(f"robot: planner failure ({result.error})")
+        return "planner_failure"
+    if isinstance(result.reply, C.Message):
+        trace.reply_kind = "message"
+        say(f"robot: {result.reply.text}")
+        history.append(C.Turn(user, result.reply.text))
+        return "asked"
+    return _execute(robot, result.reply, user, history, trace, say)
+
+
+def _execute(robot, plan: C.Plan, user, history, trace, say) -> str:
+    trace.reply_kind, trace.actions = "plan", [a.render() for a in plan.actions]
+    say(f"robot plans: {plan.render()}")
+    problems = hand_problems(plan, robot.robot_state().holding)
+    if problems:
+        message = f"The plan is not executable: {problems[0]}. How should I continue?"
+        say(f"robot: {message}")
+        history.append(C.Turn(user, plan.render(), message))
+        return "asked"
+    t0 = time.perf_counter()
+    for action in plan.actions:
+        r = robot.execute(action)
+        trace.results.append({"action": action.render(), "ok": r.ok, "reason": r.reason})
+        say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")
+        if not r.ok:
+            message = C.msg_action_failed(action, r.reason)
+            say(f"robot: {message}")
+            history.append(C.Turn(user, plan.render(), message))
+            trace.timings["execution_s"] = time.perf_counter() - t0
+            return "asked"
+    trace.timings["execution_s"] = time.perf_counter() - t0
+    return "success"
+
+
+def stdout_say(text: str) -> None:
+    print(text, flush=True, file=sys.stdout)

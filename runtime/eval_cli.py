@@ -1,0 +1,35 @@
+"""Arguments of `inteliplan eval`."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+SYSTEMS = ("ours", "ours-unconstrained", "prompt")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", type=Path, required=True, help="a datagen output folder (with eval/)")
+    p.add_argument("--out", type=Path, required=True, help="report folder")
+    p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
+    p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
+    p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
+    p.add_argument("--limit", type=int, default=None, help="samples per split part")
+    p.add_argument("--shots", type=int, default=3, help="few-shot samples for the prompt baseline")
+
+
+def run(args: argparse.Namespace) -> int:
+    from runtime.evaluate import SPLITS, evaluate
+
+    command = "inteliplan " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,
+                       args.shots, command)
+    for system, s in summary.items():
+        for split in SPLITS:
+            t = s["table2"][split]
+            print(f"{system:20s} {split:24s} " + "  ".join(
+                f"{k}={'n/a' if v is None else f'{v:.1f}'}" for k, v in t.items()))
+    print(f"report: {args.out / 'report.md'}")
+    return 0

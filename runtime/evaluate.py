@@ -1,0 +1,239 @@
+"""`inteliplan eval`: the paper's planning metrics on datagen's splits, scored by goal.
+
+A plan is right when the symbolic executor of the skills (the one the planner validates with)
+reaches the sample's goal from its start state without an invalid step and without side effects
+the request did not ask for. A message is right when the contract's classifier recovers the
+expected failure category and names the expected object(s).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import statistics
+import sys
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from runtime import contract as C
+from runtime.errors import DataError
+from runtime.planner import Planner, PlanResult
+from runtime.symbolic import Goal, WorldState, evaluate_plan
+from runtime.template import load_template
+
+SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
+PARTS = ("planning", "explanation", "recovery")
+
+
+@dataclass
+class Scored:
+    split: str
+    part: str
+    family: str
+    category: str | None
+    ok: bool
+    why: str
+    expected: str
+    got: str
+    timings: dict = field(default_factory=dict)
+
+
+def score(template, meta: dict, result: PlanResult) -> tuple[bool, str]:
+    if result.reply is None:
+        return False, f"planner failure: {result.error}"
+    if meta["reply_kind"] == "plan":
+        if not isinstance(result.reply, C.Plan):
+            return False, "a message where a plan was expected"
+        outcome = evaluate_plan(template, WorldState.from_dict(meta["start"]), result.reply,
+                                Goal.from_dict(meta["goal"]))
+        return outcome.ok, outcome.reason
+    if not isinstance(result.reply, C.Message):
+        return False, "a plan where a message to the person was expected"
+    got = C.classify_message(result.reply.text)
+    want = C.classify_message(C.parse_reply(meta["expected"]).text)
+    if got.category != want.category:
+        return False, f"category {got.category}, expected {want.category}"
+    if set(got.objects) != set(want.objects):
+        return False, f"names {list(got.objects)}, expected {list(want.objects)}"
+    return True, ""
+
+
+def read_split(path: Path, limit: int | None) -> list[dict]:
+    rows = []
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        try:
+            rows.append(json.loads(line)["meta"])
+        except (json.JSONDecodeError, KeyError):
+            raise DataError(str(path), n, 'a JSON object with a "meta" record') from None
+    return rows[:limit] if limit else rows
+
+
+def few_shots(data_dir: Path, k: int) -> tuple[list[dict], ...]:
+    """The paper's prompt baseline: k samples from train.jsonl in the same format."""
+    rows = [json.loads(line) for line in (data_dir / "train.jsonl").read_text().splitlines()]
+    picked, families = [], set()
+    for r in rows:  # one per family first, so that the shots show plans and messages
+        if r["meta"]["family"] not in families and len(picked) < k:
+            picked.append(r["messages"])
+            families.add(r["meta"]["family"])
+    return tuple(picked)
+
+
+def run_system(planner: Planner, data_dir: Path, name: str, constrained: bool,
+               limit: int | None) -> list[Scored]:
+    template = planner.template
+    todo = [(s, p, m) for s in SPLITS for p in PARTS
+            for m in read_split(data_dir / "eval" / s / f"{p}.jsonl", limit)]
+    out: list[Scored] = []
+    bar = tqdm(todo, desc=f"eval {template.name} {name}", unit="query", file=sys.stderr)
+    for split, part, meta in bar:
+        result = planner.query(C.PromptInputs.from_dict(meta["inputs"]), constrained=constrained)
+        ok, why = score(template, meta, result)
+        out.append(Scored(split, part, meta["family"], meta["category"], ok, why, meta["expected"],
+                          result.text, result.timings))
+        bar.set_postfix(success=f"{sum(s.ok for s in out) / len(out):.0%}")
+    return out
+
+
+def rate(rows: list[Scored]) -> float | None:
+    return 100.0 * sum(r.ok for r in rows) / len(rows) if rows else None
+
+
+def summarize(results: dict[str, list[Scored]]) -> dict:
+    summary: dict = {}
+    for system, rows in results.items():
+        by = defaultdict(list)
+        for r in rows:
+            by[("part", r.split, r.part)].append(r)
+            by[("category", r.part, r.category or r.family)].append(r)
+            by[("family", r.family, "")].append(r)
+        q = [r.timings["planner_s"] for r in rows]
+        summary[system] = {
+            "table2": {s: {"w/o failure": rate(by[("part", s, "planning")]),
+                           "explanation": rate(by[("part", s, "explanation")]),
+                           "recovery": rate(by[("part", s, "recovery")]),
+                           "w/ failure": rate(by[("part", s, "explanation")] + by[("part", s, "recovery")])}
+                       for s in SPLITS},
+            "explanation_by_category": {k[2]: rate(v) for k, v in sorted(by.items())
+                                        if k[0] == "category" and k[1] == "explanation"},
+            "recovery_by_category": {k[2]: rate(v) for k, v in sorted(by.items())
+                                     if k[0] == "category" and k[1] == "recovery"},
+            "by_family": {k[1]: rate(v) for k, v in sorted(by.items()) if k[0] == "family"},
+            "planner_s": {"median": statistics.median(q), "p95": sorted(q)[int(0.95 * (len(q) - 1))],
+                          "n": len(q)} if q else None,
+        }
+    return summary
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.1f}"
+
+
+def report_markdown(template: str, summary: dict, results: dict[str, list[Scored]], info: dict) -> str:
+    lines = [f"# InteLiPlan evaluation: template `{template}`", "",
+             f"Command: `{info['command']}`", "",
+             f"Base: {info['base']}  ", f"Adapter: {info['adapter']}  ",
+             f"Dataset manifest sha256: {info['dataset_sha256']}  ", f"Seed: {info['seed']}  ",
+             f"Wall time: {info['wall_s']:.0f} s on this machine", "",
+             "## Table II: task planning success (%)", "",
+             "| scenario | system | w/o failure | w/ failure | explanation | recovery |",
+             "|---|---|---:|---:|---:|---:|"]
+    for split in SPLITS:
+        for system, s in summary.items():
+            t = s["table2"][split]
+            lines.append(f"| {split} | {system} | {_fmt(t['w/o failure'])} | {_fmt(t['w/ failure'])} | "
+                         f"{_fmt(t['explanation'])} | {_fmt(t['recovery'])} |")
+    for title, key in (("Fig. 4: failure explanation by category (%)", "explanation_by_category"),
+                       ("Fig. 5: failure recovery by category (%)", "recovery_by_category"),
+                       ("Planning success by family (%)", "by_family")):
+        cats = sorted({c for s in summary.values() for c in s[key]})
+        lines += ["", f"## {title}", "", "| | " + " | ".join(summary) + " |",
+                  "|---|" + "---:|" * len(summary)]
+        lines += [f"| {c} | " + " | ".join(_fmt(s[key].get(c)) for s in summary.values()) + " |"
+                  for c in cats]
+    lines += ["", "## Table V: planner query time (s)", "", "| system | median | p95 | queries |",
+              "|---|---:|---:|---:|"]
+    lines += [f"| {n} | {t['median']:.2f} | {t['p95']:.2f} | {t['n']} |"
+              for n, s in summary.items() if (t := s["planner_s"])]
+    lines += ["", "Vision and feasibility come from the split's recorded inputs here, so only the "
+              "planner is timed; execution success needs the MuJoCo world.", ""]
+    for system, rows in results.items():
+        bad = [r for r in rows if not r.ok][:40]
+        lines += [f"## Failing replies: {system} ({sum(not r.ok for r in rows)} of {len(rows)})", ""]
+        lines += [f"- `{r.split}/{r.part}/{r.family}`: got `{r.got}`; expected `{r.expected}`; {r.why}"
+                  for r in bad]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot_categories(summary: dict, key: str, title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cats = sorted({c for s in summary.values() for c in s[key]})
+    fig, ax = plt.subplots(figsize=(max(6, 1.4 * len(cats)), 4))
+    width = 0.8 / max(1, len(summary))
+    for i, (system, s) in enumerate(summary.items()):
+        ax.bar([j + i * width for j in range(len(cats))], [s[key].get(c) or 0 for c in cats], width,
+               label=system)
+    ax.set_xticks([j + width * (len(summary) - 1) / 2 for j in range(len(cats))], cats, rotation=20)
+    ax.set(ylabel="success (%)", ylim=(0, 105), title=title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(out: Path, template: str, results: dict[str, list[Scored]], info: dict) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results)
+    (out / "report.md").write_text(report_markdown(template, summary, results, info))
+    (out / "summary.json").write_text(json.dumps({"info": info, "summary": summary}, indent=2))
+    with (out / "results.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["system", "split", "part", "family", "category", "ok", "why", "expected", "got",
+                    "planner_s"])
+        for system, rows in results.items():
+            for r in rows:
+                w.writerow([system, r.split, r.part, r.family, r.category, r.ok, r.why, r.expected, r.got,
+                            f"{r.timings.get('planner_s', 0):.3f}"])
+    plot_categories(summary, "explanation_by_category", "Failure explanation (Fig. 4)", out / "fig4.png")
+    plot_categories(summary, "recovery_by_category", "Failure recovery (Fig. 5)", out / "fig5.png")
+    return summary
+
+
+def evaluate(data_dir: Path, out: Path, systems: list[str], base: str | None, adapter: str | None,
+             limit: int | None, shots: int, command: str, seed: int = 0) -> dict:
+    manifest = json.loads((data_dir / "manifest.json").read_text())
+    template = load_template(manifest["template"])
+    started = time.perf_counter()
+    results: dict[str, list[Scored]] = {}
+    tuned = Planner.load(template, base, adapter or "default") if {"ours", "ours-unconstrained"} & set(
+        systems) else None
+    for system in systems:
+        if system in ("ours", "ours-unconstrained"):
+            results[system] = run_system(tuned, data_dir, system, system == "ours", limit)
+        elif system == "prompt":
+            bare = Planner.load(template, base, None)
+            bare.shots = few_shots(data_dir, shots)
+            results[system] = run_system(bare, data_dir, system, False, limit)
+    lm = (tuned or bare).lm
+    info = {"command": command, "base": f"{lm.identity['name']} sha256 {lm.identity['sha256']}",
+            "adapter": _adapter_info(tuned), "seed": seed, "limit_per_part": limit,
+            "dataset_sha256": hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest(),
+            "wall_s": time.perf_counter() - started}
+    return write_outputs(out, template.name, results, info)
+
+
+def _adapter_info(planner: Planner | None) -> str:
+    if planner is None or planner.adapter is None:
+        return "none"
+    digest = planner.adapter.manifest["files"]["adapter_model.safetensors"]
+    return f"{planner.adapter.folder} sha256 {digest}"

@@ -1,0 +1,53 @@
+"""`inteliplan plan "bring me an orange"`: the planner loop with the person in the loop."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("request", help='what the person asks, e.g. "bring me an orange"')
+    p.add_argument("--template", default="hsr")
+    p.add_argument("--scene", type=Path, default=None,
+                   help="a scene file (default: the template's scenes/default.json)")
+    p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
+    p.add_argument("--adapter", default="default", help="adapter folder, 'default' or 'none'")
+    p.add_argument("--guidance", action="append", default=[], help="scripted replies of the person")
+    p.add_argument("--rounds", type=int, default=3, help="round limit")
+    p.add_argument("--timeout", type=float, default=300.0, help="seconds")
+    p.add_argument("--unconstrained", action="store_true", help="switch constrained decoding off")
+    p.add_argument("--fault", action="append", default=[], metavar="SKILL=REASON",
+                   help="inject an execution failure the first time SKILL runs")
+    p.add_argument("--json", type=Path, default=None, help="write the full trace here")
+
+
+def run(args: argparse.Namespace) -> int:
+    from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
+    from runtime.planner import Planner, PlannerConfig
+    from runtime.template import load_template, templates_root
+    from runtime.world import load_scene
+
+    template = load_template(args.template)
+    scene = args.scene or templates_root() / template.name / "scenes" / "default.json"
+    robot = load_scene(scene, template)
+    for f in args.fault:
+        skill, _, reason = f.partition("=")
+        robot.faults[skill] = reason or "the action failed"
+    adapter = None if args.adapter == "none" else args.adapter
+    planner = Planner.load(template, args.base, adapter, PlannerConfig(constrained=not args.unconstrained))
+    scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
+    person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()
+    print(f"scene: {scene}")
+    episode = run_episode(planner, robot, args.request, person, args.rounds, args.timeout)
+    for r in episode.rounds:
+        t = r.timings
+        print(f"[round {r.index} timings] vision {t['vision_s'] * 1000:.1f} ms, "
+              f"feasibility {t['feasibility_s'] * 1000:.1f} ms, planner {t['planner_s']:.2f} s"
+              + (f", execution {t['execution_s']:.2f} s" if "execution_s" in t else ""))
+    print(f"final status: {episode.status}")
+    if args.json:
+        args.json.write_text(json.dumps(episode.to_dict(), indent=2))
+    return 0 if episode.status == "success" else 1

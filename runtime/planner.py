@@ -1,0 +1,117 @@
+"""The planner query: structured inputs -> prompt -> (constrained) LLM call -> parsed reply.
+
+The LLM's output is untrusted text: it is parsed against the contract's grammar and validated
+against this scene's names, never evaluated.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from runtime import contract as C
+from runtime.errors import ConfigError, InteLiPlanError, PlanValidationError, ReplyParseError
+from runtime.llm.adapter import Adapter, apply_adapter, default_adapter_dir
+from runtime.llm.constrained import ReplyConstraint
+from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, generate
+from runtime.llm.loading import LoadedModel, load_model
+from runtime.template import Template
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    constrained: bool = True
+    max_new_tokens: int = 160
+    temperature: float = 0.0
+    seed: int | None = None
+    threads: int | None = None
+
+    def __post_init__(self):
+        if self.max_new_tokens < 16:
+            raise ConfigError("max_new_tokens must be >= 16")
+        SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed)  # validates
+
+
+@dataclass
+class PlanResult:
+    text: str  # the raw reply, as the model wrote it
+    reply: C.Reply | None  # None when it did not parse or validate
+    error: str | None
+    constrained: bool
+    timings: dict = field(default_factory=dict)
+    tokens: dict = field(default_factory=dict)
+
+
+@dataclass
+class Planner:
+    lm: LoadedModel
+    template: Template
+    cfg: PlannerConfig
+    adapter: Adapter | None
+    shots: tuple[list[dict], ...] = ()  # few-shot examples for the prompt baseline
+    _prefix: PrefixCache | None = None
+
+    @classmethod
+    def load(cls, template: Template, base: str | None = None, adapter: str | Path | None = "default",
+             cfg: PlannerConfig | None = None, lm: LoadedModel | None = None) -> Planner:
+        """`adapter`: "default" for the shipped adapter, a folder, or None for the bare base."""
+        cfg = cfg or PlannerConfig()
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        lm = lm or load_model(base)
+        applied = None
+        if adapter is not None:
+            applied = apply_adapter(lm, default_adapter_dir() if adapter == "default" else adapter)
+        return cls(lm, template, cfg, applied)
+
+    def messages(self, inputs: C.PromptInputs) -> list[dict[str, str]]:
+        msgs = C.build_messages(self.template, inputs)
+        # Few-shot turns go between the system message and the query, as earlier conversation.
+        return [msgs[0], *[m for shot in self.shots for m in shot[1:]], *msgs[1:]]
+
+    def prompt_ids(self, inputs: C.PromptInputs) -> list[int]:
+        text = C.render_chat(self.messages(inputs), self.lm.tokenizer.chat_template, True)
+        return self.lm.tokenizer.encode(text)
+
+    def prefix(self) -> PrefixCache:
+        """The system message (and shots) are the same for every query: compute them once."""
+        if self._prefix is None:
+            probe = self.prompt_ids(C.PromptInputs("x", (), (), C.RobotState(self.template.home)))
+            system = C.render_chat(self.messages(C.PromptInputs("x", (), (), C.RobotState("x")))[:-1],
+                                   self.lm.tokenizer.chat_template, False)
+            n = len(self.lm.tokenizer.encode(system))
+            self._prefix = build_prefix_cache(self.lm.model, probe[:n])
+        return self._prefix
+
+    def query(self, inputs: C.PromptInputs, constrained: bool | None = None, on_text=None) -> PlanResult:
+        constrained = self.cfg.constrained if constrained is None else constrained
+        vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
+        t0 = time.perf_counter()
+        ids = self.prompt_ids(inputs)
+        cons = ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens) if constrained else None
+        sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
+        g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix())
+        reply, error = None, None
+        try:
+            reply = C.parse_reply(g.text)
+            if isinstance(reply, C.Plan):
+                C.validate_plan(reply, vocab)
+        except (ReplyParseError, PlanValidationError) as e:
+            reply, error = None, str(e)
+        if g.stopped == "length" and error is None and reply is None:
+            error = "the reply did not end within the token budget"
+        timings = {"planner_s": time.perf_counter() - t0, "prefill_s": g.prefill_s, "decode_s": g.decode_s}
+        tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced}
+        return PlanResult(g.text, reply, error, constrained, timings, tokens)
+
+
+def describe(result: PlanResult) -> str:
+    if result.reply is None:
+        return f"planner failure: {result.error}"
+    return result.reply.render()
+
+
+__all__ = ["InteLiPlanError", "PlanResult", "Planner", "PlannerConfig", "describe"]

@@ -1,0 +1,112 @@
+"""The robot interface the planner talks to, and a symbolic implementation of it.
+
+A robot (the MuJoCo HSR, a ROS 2 bridge) implements `Robot`: observe what the mentioned things
+look like to its camera and arm, report its own state, and execute one skill. `SymbolicRobot`
+implements it over the skills' symbolic preconditions and effects: partial observability comes
+from the scene (things inside closed containers or out of view are not seen), and execution
+faults can be injected with a seed, so that the planner's failure handling can be exercised.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Protocol
+
+from runtime import contract as C
+from runtime.errors import DataError
+from runtime.symbolic import WorldState, base_name, observe, step
+from runtime.template import Template
+
+
+@dataclass(frozen=True)
+class SkillResult:
+    ok: bool
+    reason: str = ""
+
+
+class Robot(Protocol):
+    template: Template
+
+    def observe(self, mentions: tuple[tuple[str, bool], ...]) -> tuple[tuple[C.Sighting, ...], tuple]: ...
+    def robot_state(self) -> C.RobotState: ...
+    def execute(self, action: C.Action) -> SkillResult: ...
+
+
+@dataclass
+class SymbolicRobot:
+    template: Template
+    world: WorldState
+    out_of_view: set[str] = field(default_factory=set)
+    faults: dict[str, str] = field(default_factory=dict)  # skill -> reason, fired once each
+    fault_rate: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        self.rng = random.Random(self.seed)
+
+    def observe(self, mentions):
+        return observe(self.template, self.world, tuple(mentions), frozenset(self.out_of_view))
+
+    def robot_state(self) -> C.RobotState:
+        return C.RobotState(self.world.robot_at, self.world.holding)
+
+    def execute(self, action: C.Action) -> SkillResult:
+        if action.skill in self.faults:
+            return SkillResult(False, self.faults.pop(action.skill))
+        if action.skill == "pick" and self.rng.random() < self.fault_rate:
+            return SkillResult(False, "the grasp slipped")
+        if action.skill == "search" and action.args[0] in self.out_of_view:
+            if self.world.objects.get(action.args[0]) in self.world.closed:
+                return SkillResult(False, "the object was not found")
+            self.out_of_view.discard(action.args[0])
+        if action.skill == "turn":
+            self.out_of_view.clear()  # turning brings the rest of the room into view
+        if action.skill == "pick" and action.args[0] in self.out_of_view:
+            return SkillResult(False, "the object is not in view")
+        try:
+            self.world = step(self.template, self.world, action)
+        except Exception as e:  # a precondition the world refuses is an execution failure
+            return SkillResult(False, str(e))
+        return SkillResult(True)
+
+
+def load_scene(path: Path, template: Template) -> SymbolicRobot:
+    """A scene file: {"robot": {"at": L, "holding": O|null}, "objects": [{"name", "at",
+    "hidden": false, "unreachable": false}], "open": [containers], "faults": {skill: reason}}."""
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
+    objects, hidden, unreachable = {}, set(), set()
+    for i, o in enumerate(raw.get("objects", [])):
+        name, at = o.get("name"), o.get("at")
+        if base_name(str(name)) not in template.objects:
+            raise DataError(str(path), 0, f"objects[{i}].name to be a {template.name} object, not {name!r}")
+        if at not in template.locations:
+            raise DataError(str(path), 0, f"objects[{i}].at to be a {template.name} location, not {at!r}")
+        objects[name] = at
+        if o.get("hidden"):
+            hidden.add(name)
+        if o.get("unreachable"):
+            unreachable.add(name)
+    robot = raw.get("robot", {})
+    at = robot.get("at", template.home)
+    if at not in template.locations:
+        raise DataError(str(path), 0, f"robot.at to be a {template.name} location, not {at!r}")
+    holding = robot.get("holding")
+    if holding:
+        objects[holding] = "hand"
+    closed = frozenset(c for c in template.containers if c not in raw.get("open", []))
+    world = WorldState(at, holding, objects, closed, frozenset(unreachable))
+    return SymbolicRobot(template, world, hidden, dict(raw.get("faults", {})))
+
+
+def with_object_moved(robot: SymbolicRobot, obj: str, to: str) -> SymbolicRobot:
+    """The person helps: they put the object somewhere reachable."""
+    robot.world = replace(robot.world, objects={**robot.world.objects, obj: to},
+                          unreachable=robot.world.unreachable - {obj})
+    robot.out_of_view.discard(obj)
+    return robot

@@ -1,0 +1,180 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from runtime.errors import ConfigError, DataError
+from runtime.llm.adapter import AdapterMismatchError, apply_adapter, read_adapter
+from runtime.llm.loading import load_model
+from runtime.llm.lora import (
+    LoRALinear,
+    disable_adapter,
+    inject_lora,
+    lora_state_dict,
+    mark_only_lora_trainable,
+    merge_state_dict,
+)
+from train.config import TrainConfig
+from train.recipe import train
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cfg(tiny_base, data, out, **kw) -> TrainConfig:
+    base = dict(data=[str(data)], out=str(out), base=str(tiny_base), rank=4, alpha=8, lr=5e-3,
+                epochs=2, batch_size=4, max_len=2048, eval_every=2, save_every=2, warmup_steps=1,
+                eval_fraction=0.2)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_lora_linear_basics():
+    torch.manual_seed(0)
+    lin = torch.nn.Linear(8, 6)
+    lora = LoRALinear(lin, r=2, alpha=4)
+    x = torch.randn(3, 8)
+    assert torch.equal(lora(x), lin(x))  # B starts at zero
+    torch.nn.init.normal_(lora.lora_B.weight)
+    y = lora(x)
+    lora.merge()
+    lora.merge()  # twice is safe
+    assert torch.allclose(lora(x), y, atol=1e-6)
+    lora.unmerge()
+    lora.unmerge()
+    assert torch.allclose(lora(x), y, atol=1e-6)
+    model = torch.nn.Sequential(lora)
+    with disable_adapter(model):
+        assert torch.allclose(model(x), lin(x), atol=1e-6)
+    assert torch.allclose(model(x), y, atol=1e-6)
+
+
+def test_tiny_model_overfits_8_samples_and_base_is_unchanged(tmp_path):
+    from tests.runtime.llm.conftest import write_tiny_checkpoint
+    # A wider init than the default 0.02: behind the final RMSNorm, a 64-wide random head with
+    # 0.02 weights cannot express a confident prediction at all.
+    tiny_base = tmp_path / "base"
+    write_tiny_checkpoint(tiny_base, initializer_range=0.3)
+    lm = load_model(tiny_base)
+    before = {k: v.clone() for k, v in lm.model.state_dict().items()}
+    objs = ["apple", "mug", "orange", "can", "lime", "cup", "glass", "lemon"]
+    rows = [{"messages": [{"role": "system", "content": "plan"}, {"role": "user", "content": f"get {o}"},
+                          {"role": "assistant", "content": f"<robot>: pick({o})"}]} for o in objs]
+    (tmp_path / "eight.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    c = cfg(tiny_base, tmp_path / "eight.jsonl", tmp_path / "a", epochs=80, eval_fraction=0.0, lr=3e-2,
+            rank=16, alpha=32, batch_size=8, warmup_steps=5, eval_every=1000, save_every=1000)
+    out = train(c)
+    metrics = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert metrics[-1]["loss"] < 0.1 * metrics[0]["loss"], (metrics[0]["loss"], metrics[-1]["loss"])
+    after = load_model(tiny_base).model.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before)
+    assert (out / "loss.png").stat().st_size > 1000
+
+
+def test_merged_equals_unmerged_and_round_trip(tiny_base, small_data, tmp_path):
+    out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=3))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["datasets"][0]["manifest_sha256"]
+    assert manifest["base"]["sha256"] and manifest["metrics"]["steps"] == 3
+    lm = load_model(tiny_base)
+    inject_lora(lm.model, 4, 8)
+    from runtime.llm.lora import load_lora_state_dict
+    load_lora_state_dict(lm.model, load_file(str(out / "adapter_model.safetensors")))
+    x = torch.randint(0, 200, (2, 20))
+    with torch.no_grad():
+        unmerged = lm.model(x)
+    merged_lm = load_model(tiny_base)
+    apply_adapter(merged_lm, out)
+    with torch.no_grad():
+        assert torch.allclose(merged_lm.model(x), unmerged, atol=1e-5)
+    # the pure merge leaves its input untouched
+    base = {k: v.clone() for k, v in load_model(tiny_base).model.state_dict().items()}
+    adapter = read_adapter(out, load_model(tiny_base))
+    merged = merge_state_dict(base, adapter.weights, adapter.scaling)
+    assert not torch.equal(merged["model.layers.0.self_attn.q_proj.weight"],
+                           base["model.layers.0.self_attn.q_proj.weight"])
+
+
+def test_exact_resume(tiny_base, small_data, tmp_path):
+    full = train(cfg(tiny_base, small_data, tmp_path / "full", dropout=0.1))
+    assert train(cfg(tiny_base, small_data, tmp_path / "part", dropout=0.1, stop_after=3)) is None
+    resumed = train(cfg(tiny_base, small_data, tmp_path / "part", dropout=0.1, resume=True))
+    a = load_file(str(full / "adapter_model.safetensors"))
+    b = load_file(str(resumed / "adapter_model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ConfigError, match="different config"):
+        train(cfg(tiny_base, small_data, tmp_path / "part", resume=True, lr=1e-3))
+
+
+def test_wrong_base_is_refused(tiny_base, small_data, tmp_path):
+    out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=1))
+    from tests.runtime.llm.conftest import write_tiny_checkpoint
+    other = tmp_path / "other"
+    write_tiny_checkpoint(other, num_hidden_layers=1)
+    with pytest.raises(AdapterMismatchError, match="trained on base"):
+        apply_adapter(load_model(other), out)
+
+
+def test_malformed_jsonl_names_the_line(tiny_base, tmp_path):
+    bad = tmp_path / "bad.jsonl"
+    good = '{"messages": [{"role": "user", "content": "hi"}, {"role": "assistant", "content": "x"}]}'
+    bad.write_text(good + '\n{"messages": oops}\n')
+    with pytest.raises(DataError, match=r"bad.jsonl:2: expected one JSON object per line"):
+        train(cfg(tiny_base, bad, tmp_path / "a"))
+    bad.write_text('{"messages": [{"role": "user", "content": "hi"}]}\n')
+    with pytest.raises(DataError, match=r"bad.jsonl:1: expected the last message to be the assistant"):
+        train(cfg(tiny_base, bad, tmp_path / "a"))
+
+
+def test_config_rejects_unknown_keys_and_bad_values(tmp_path):
+    with pytest.raises(ConfigError, match="unknown train config key 'learning_rate'"):
+        TrainConfig.from_dict({"data": ["x"], "learning_rate": 1.0})
+    with pytest.raises(ConfigError, match="rank"):
+        TrainConfig(data=["x"], rank=0)
+
+
+def test_lora_layers_trains_only_the_top(tiny_base, small_data, tmp_path):
+    out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=2, lora_layers=1))
+    keys = load_file(str(out / "adapter_model.safetensors")).keys()
+    assert keys and all(".layers.1." in k for k in keys)
+    assert json.loads((out / "adapter_config.json").read_text())["layers_to_transform"] == [1]
+
+
+def test_peft_loads_our_adapter(tiny_base, small_data, tmp_path):
+    peft = pytest.importorskip("peft")
+    import transformers
+    out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=3))
+    ref = transformers.AutoModelForCausalLM.from_pretrained(tiny_base, dtype=torch.float32)
+    ref = peft.PeftModel.from_pretrained(ref, out).eval()
+    ours = load_model(tiny_base)
+    apply_adapter(ours, out)
+    x = torch.randint(0, 200, (1, 16))
+    with torch.no_grad():
+        assert torch.allclose(ref(x).logits, ours.model(x), atol=1e-4)
+
+
+def test_ddp_two_processes_match_one(tiny_base, small_data, tmp_path):
+    common = ["--data", str(small_data), "--base", str(tiny_base), "--rank", "4", "--alpha", "8",
+              "--max-steps", "3", "--max-len", "2048", "--warmup-steps", "1", "--eval-fraction", "0.2"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "-m", "train.recipe",
+                    *common, "--batch-size", "2", "--out", str(tmp_path / "ddp")], check=True, env=env,
+                   cwd=ROOT, capture_output=True)
+    subprocess.run([sys.executable, "-m", "train.recipe", *common, "--batch-size", "4",
+                    "--out", str(tmp_path / "one")], check=True, env=env, cwd=ROOT, capture_output=True)
+    a = load_file(str(tmp_path / "ddp" / "adapter_model.safetensors"))
+    b = load_file(str(tmp_path / "one" / "adapter_model.safetensors"))
+    assert all(torch.allclose(a[k], b[k], atol=1e-5) for k in a)
+
+
+def test_mark_only_lora_trainable():
+    model = torch.nn.Sequential(torch.nn.Linear(4, 4))
+    model[0].q_proj = torch.nn.Linear(4, 4)
+    inject_lora(model, 2, 4, targets=("q_proj",))
+    params = mark_only_lora_trainable(model)
+    assert len(params) == 2 and all(p.requires_grad for p in params)
+    assert not model[0].weight.requires_grad and len(lora_state_dict(model)) == 2
