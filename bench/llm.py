@@ -1,0 +1,137 @@
+"""LLM speed: our pure-torch stack against transformers, on the same weights and prompts, in one run.
+
+    .venv/bin/python bench/llm.py [--data out/data/hsr] [--prompts 20] [--new-tokens 32]
+
+Prints prefill and decode tokens/s for both, the ratios, and the latency of real planner queries
+(prompts from the datagen evaluation splits) with the shipped adapter, constrained and not.
+llama-cpp-python is measured too when it is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from runtime import contract as C  # noqa: E402
+from runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
+from runtime.llm.loading import _cache_dir, default_base_path, file_sha256, load_model  # noqa: E402
+from runtime.planner import Planner  # noqa: E402
+from runtime.template import load_template  # noqa: E402
+
+
+def real_inputs(data: Path, n: int) -> list[C.PromptInputs]:
+    rows = []
+    for f in sorted((data / "eval").glob("*/*.jsonl")):
+        rows += [json.loads(x)["meta"]["inputs"] for x in f.read_text().splitlines()[:3]]
+    step = max(1, len(rows) // n)
+    return [C.PromptInputs.from_dict(r) for r in rows[::step][:n]]
+
+
+def time_ours(lm, prompts: list[list[int]], new: int) -> tuple[float, float]:
+    pre_tok, pre_s, dec_tok, dec_s = 0, 0.0, 0, 0.0
+    for ids in prompts:
+        lm.model.setup_caches(1, len(ids) + 1)
+        t = time.perf_counter()
+        forward_chunk(lm.model, ids, 0)
+        pre_s += time.perf_counter() - t
+        pre_tok += len(ids)
+        lm.model.caches = None
+        g = generate(lm.model, lm.tokenizer, ids, SamplingConfig(max_new_tokens=new))
+        dec_tok, dec_s = dec_tok + g.sampled, dec_s + g.decode_s
+    return pre_tok / pre_s, dec_tok / dec_s
+
+
+@torch.inference_mode()
+def time_hf(model, prompts: list[list[int]], new: int) -> tuple[float, float]:
+    pre_tok, pre_s, dec_tok, dec_s = 0, 0.0, 0, 0.0
+    for ids in prompts:
+        x = torch.tensor([ids])
+        t = time.perf_counter()
+        model(x)
+        prefill = time.perf_counter() - t
+        pre_s, pre_tok = pre_s + prefill, pre_tok + len(ids)
+        t = time.perf_counter()
+        out = model.generate(x, max_new_tokens=new, min_new_tokens=new, do_sample=False)
+        # generate's time includes one prefill; subtract it to compare decode alone
+        dec_s += time.perf_counter() - t - prefill
+        dec_tok += out.shape[1] - len(ids) - 1
+    return pre_tok / pre_s, dec_tok / dec_s
+
+
+def time_llama_cpp(path: Path, prompts: list[list[int]], new: int) -> tuple[float, float] | None:
+    try:
+        import llama_cpp
+    except ImportError:
+        return None
+    params = llama_cpp.llama_model_default_params()
+    if hasattr(params, "use_extra_bufts"):
+        params.use_extra_bufts = False  # the AMX path segfaults on this VM (environment notes)
+    llm = llama_cpp.Llama(str(path), n_ctx=1024, verbose=False, n_threads=torch.get_num_threads())
+    pre_tok, pre_s, dec_tok, dec_s = 0, 0.0, 0, 0.0
+    for ids in prompts:
+        llm.reset()
+        t = time.perf_counter()
+        llm.eval(ids)
+        pre_s, pre_tok = pre_s + time.perf_counter() - t, pre_tok + len(ids)
+        t = time.perf_counter()
+        for _ in range(new):
+            llm.eval([int(llm.sample(temp=0.0))])
+        dec_s, dec_tok = dec_s + time.perf_counter() - t, dec_tok + new
+    return pre_tok / pre_s, dec_tok / dec_s
+
+
+def planner_latency(template, data: Path, n: int) -> dict:
+    planner = Planner.load(template)
+    out = {}
+    for constrained in (True, False):
+        times = [planner.query(i, constrained=constrained).timings["planner_s"] for i in real_inputs(data, n)]
+        out["constrained" if constrained else "unconstrained"] = (statistics.median(times), max(times))
+    return out
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--data", type=Path, default=Path("out/data/hsr"))
+    p.add_argument("--prompts", type=int, default=20)
+    p.add_argument("--new-tokens", type=int, default=32)
+    args = p.parse_args()
+    import transformers
+
+    template = load_template(json.loads((args.data / "manifest.json").read_text())["template"])
+    lm = load_model()
+    inputs = real_inputs(args.data, args.prompts)
+    prompts = [lm.tokenizer.encode(C.render_prompt(template, i, lm.tokenizer.chat_template)) for i in inputs]
+    # transformers reads the same dequantized weights from the converted cache folder
+    hf_dir = _cache_dir() / f"gguf-{file_sha256(default_base_path())[:32]}"
+    hf = transformers.AutoModelForCausalLM.from_pretrained(hf_dir, dtype=torch.float32).eval()
+    print(f"threads {torch.get_num_threads()}, {len(prompts)} prompts of median "
+          f"{statistics.median(len(x) for x in prompts)} tokens, {args.new_tokens} new tokens, fp32")
+    rows = {"ours": time_ours(lm, prompts, args.new_tokens),
+            "transformers": time_hf(hf, prompts, args.new_tokens)}
+    cpp = time_llama_cpp(default_base_path(), prompts, args.new_tokens)
+    if cpp:
+        rows["llama.cpp (Q4_1)"] = cpp
+    print(f"{'system':18s} {'prefill tok/s':>14s} {'decode tok/s':>13s}")
+    for name, (pre, dec) in rows.items():
+        print(f"{name:18s} {pre:14.1f} {dec:13.1f}")
+    ours, ref = rows["ours"], rows["transformers"]
+    print(f"ratio ours/transformers: prefill {ours[0] / ref[0]:.2f}x, decode {ours[1] / ref[1]:.2f}x")
+    if cpp:
+        print(f"ratio ours/llama.cpp: prefill {ours[0] / cpp[0]:.2f}x, decode {ours[1] / cpp[1]:.2f}x")
+    else:
+        print("llama.cpp: llama-cpp-python is not installed; not measured")
+    for mode, (median, worst) in planner_latency(template, args.data, args.prompts).items():
+        print(f"planner query ({mode}, shipped adapter): median {median:.2f} s, max {worst:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,107 @@
+"""End-to-end episodes: the real SmolLM2, the shipped adapter, constrained decoding, the symbolic
+robot, and a scripted person. Each asserts the final world state, not the text."""
+
+import json
+
+import pytest
+
+from runtime.episode import ScriptedPerson, run_episode
+from runtime.planner import Planner
+from runtime.symbolic import WorldState
+from runtime.template import load_template
+from runtime.world import SymbolicRobot, with_object_moved
+
+HSR = load_template("hsr")
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner.load(HSR)
+
+
+def robot(objects, hidden=(), unreachable=(), at="home", faults=None):
+    world = WorldState(at, None, dict(objects), frozenset(HSR.containers), frozenset(unreachable))
+    return SymbolicRobot(HSR, world, set(hidden), dict(faults or {}))
+
+
+def episode(planner, r, request, replies):
+    return run_episode(planner, r, request, ScriptedPerson(list(replies)), say=lambda s: None)
+
+
+def test_fetch_without_failure(planner):
+    r = robot({"apple": "dining_table", "mug": "shelf"})
+    e = episode(planner, r, "bring me the apple", [])
+    assert e.status == "success" and r.world.objects["apple"] == "user"
+
+
+def test_vision_failure_then_cupboard_guidance(planner):
+    r = robot({"orange": "cupboard", "apple": "dining_table"})
+    e = episode(planner, r, "bring me an orange", ["it's in the cupboard"])
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and r.world.objects["orange"] == "user"
+
+
+def test_feasibility_failure_then_the_person_moves_it(planner):
+    r = robot({"can": "shelf", "apple": "dining_table"}, unreachable={"can"})
+
+    class Helper(ScriptedPerson):
+        def guidance(self, robot_says):
+            with_object_moved(r, "can", "dining_table")
+            return super().guidance(robot_says)
+
+    e = run_episode(planner, r, "get me the can", Helper(["I moved it to the dining table, try again"]),
+                    say=lambda s: None)
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and r.world.objects["can"] == "user"
+
+
+def test_ambiguous_reference_resolved_by_side(planner):
+    r = robot({"apple_1": "dining_table", "apple_2": "dining_table"})
+    e = episode(planner, r, "bring me the apple", ["the one on the left"])
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and r.world.objects["apple_1"] == "user"
+    assert r.world.objects["apple_2"] == "dining_table"
+
+
+def test_ambiguous_task_answered_with_a_choice(planner):
+    r = robot({"bottle": "living_table", "can": "kitchen_counter", "mug": "shelf"})
+    e = episode(planner, r, "I want something to drink", ["the bottle please"])
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and r.world.objects["bottle"] == "user"
+    assert r.world.objects["can"] == "kitchen_counter"
+
+
+def test_injected_execution_failure_recovered(planner):
+    r = robot({"lemon": "kitchen_counter"}, faults={"pick": "the grasp slipped"})
+    e = episode(planner, r, "fetch the lemon for me", ["try again"])
+    assert e.rounds[0].results[-1]["ok"] is False
+    assert e.status == "success" and r.world.objects["lemon"] == "user"
+
+
+def test_two_round_case(planner):
+    r = robot({"orange_1": "dining_table", "orange_2": "dining_table", "banana": "living_table"})
+    e = episode(planner, r, "bring me some fruit", ["the orange please", "the one on the right"])
+    assert [x.reply_kind for x in e.rounds[:2]] == ["message", "message"]
+    assert e.status == "success" and r.world.objects["orange_2"] == "user"
+
+
+def test_no_guidance_left_stops_cleanly(planner):
+    r = robot({"orange": "cupboard"})
+    e = episode(planner, r, "bring me an orange", [])
+    assert e.status == "needs_guidance"
+    json.dumps(e.to_dict())
+
+
+def test_overlong_request_is_refused(planner):
+    e = episode(planner, robot({}), "bring me " + "a" * 400, [])
+    assert e.status == "refused" and not e.rounds
+
+
+def test_shipped_adapter_matches_a_fresh_datagen_run(tmp_path):
+    """The adapter is only valid for the prompt format and data it was trained on."""
+    from datagen.generate import DatagenConfig, generate, manifest_hash
+    from runtime.llm.adapter import default_adapter_dir, read_manifest
+
+    manifest = read_manifest(default_adapter_dir())
+    fresh = {manifest_hash(generate(DatagenConfig(t, tmp_path / t))) for t in ("hsr", "kitchen")}
+    assert {d["manifest_sha256"] for d in manifest["datasets"]} == fresh
