@@ -11,7 +11,9 @@ SYSTEMS = ("ours", "ours-unconstrained", "prompt")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", type=Path, required=True, help="a datagen output folder (with eval/)")
+    p.add_argument("--data", type=Path, default=None, help="a datagen output folder (with eval/)")
+    p.add_argument("--tasks", type=Path, default=None, help="a task file (JSONL, schema in the README)")
+    p.add_argument("--template", default="hsr", help="the template a task file refers to")
     p.add_argument("--out", type=Path, required=True, help="report folder")
     p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
     p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
@@ -21,9 +23,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.evaluate import SPLITS, evaluate
+    from runtime.errors import ConfigError
+    from runtime.evaluate import SPLITS, evaluate, evaluate_tasks
 
     command = "inteliplan " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    if (args.data is None) == (args.tasks is None):
+        raise ConfigError("eval: give exactly one of --data DIR or --tasks FILE")
+    if args.tasks:
+        summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
+                                 command)
+        for system, s in summary.items():
+            print(f"{system:20s} plan={s['plan']:.1f} execute={s['execute']:.1f} tasks={s['n']}")
+        print(f"report: {args.out / 'tasks_report.md'}")
+        return 0
     summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,
                        args.shots, command)
     for system, s in summary.items():

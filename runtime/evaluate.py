@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from runtime import contract as C
 from runtime.errors import DataError
-from runtime.planner import Planner, PlanResult
+from runtime.planner import Planner, PlannerConfig, PlanResult
 from runtime.symbolic import Goal, WorldState, evaluate_plan
 from runtime.template import load_template
 
@@ -237,3 +237,94 @@ def _adapter_info(planner: Planner | None) -> str:
         return "none"
     digest = planner.adapter.manifest["files"]["adapter_model.safetensors"]
     return f"{planner.adapter.folder} sha256 {digest}"
+
+
+# --- task files (Table IV: plan and execute rates) ----------------------------------------------
+@dataclass
+class TaskScore:
+    id: str
+    instruction: str
+    plan_ok: bool
+    execute_ok: bool
+    status: str
+    replies: list[str]
+    why: str
+    planner_s: float
+
+
+def score_task(planner: Planner, task) -> TaskScore:
+    from runtime.episode import ScriptedPerson, run_episode
+    from runtime.symbolic import goal_problems
+    from runtime.world import SymbolicRobot
+
+    snapshots: list[WorldState] = []
+
+    class Recording(SymbolicRobot):
+        def observe(self, mentions):
+            snapshots.append(self.world)  # the state each round plans from
+            return super().observe(mentions)
+
+    robot = Recording(planner.template, task.start, set(task.hidden))
+    episode = run_episode(planner, robot, task.instruction, ScriptedPerson(list(task.guidance)),
+                          say=lambda s: None)
+    replies = [r.raw_reply for r in episode.rounds]
+    planner_s = sum(r.timings["planner_s"] for r in episode.rounds)
+    if task.expect not in (None, "plan"):
+        first = episode.rounds[0] if episode.rounds else None
+        got = C.classify_message(C.parse_reply(first.raw_reply).text).category if (
+            first and first.reply_kind == "message") else None
+        ok = got == task.expect
+        return TaskScore(task.id, task.instruction, ok, ok, episode.status, replies,
+                         "" if ok else f"expected a {task.expect} message, got {got}", planner_s)
+    plans = [(i, r) for i, r in enumerate(episode.rounds) if r.reply_kind == "plan"]
+    plan_ok, why = False, "no plan"
+    if plans:
+        i, r = plans[-1]
+        outcome = evaluate_plan(planner.template, snapshots[i], C.parse_reply(r.raw_reply), task.goal)
+        plan_ok, why = outcome.ok, outcome.reason
+    problems = goal_problems(task.start, robot.world, task.goal)
+    execute_ok = episode.status == "success" and not problems
+    return TaskScore(task.id, task.instruction, plan_ok, execute_ok, episode.status, replies,
+                     why or "; ".join(problems), planner_s)
+
+
+def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
+                   command: str) -> dict:
+    from runtime.tasks import load_tasks
+
+    template = load_template(template_name)
+    tasks = load_tasks(tasks_file, template)
+    started = time.perf_counter()
+    results: dict[str, list[TaskScore]] = {}
+    for system in systems:
+        cfg = PlannerConfig(constrained=system == "ours")
+        planner = Planner.load(template, base, None if system == "prompt" else (adapter or "default"), cfg)
+        bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
+        rows = []
+        for task in bar:
+            rows.append(score_task(planner, task))
+            bar.set_postfix(plan=f"{sum(r.plan_ok for r in rows) / len(rows):.0%}")
+        results[system] = rows
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {s: {"plan": rate_tasks(r, "plan_ok"), "execute": rate_tasks(r, "execute_ok"), "n": len(r)}
+               for s, r in results.items()}
+    lines = [f"# Task file evaluation: `{tasks_file}` on `{template_name}`", "", f"Command: `{command}`", "",
+             f"Wall time: {time.perf_counter() - started:.0f} s", "",
+             "## Table IV: plan and execute success (%)", "", "| system | plan | execute | tasks |",
+             "|---|---:|---:|---:|"]
+    lines += [f"| {s} | {v['plan']:.1f} | {v['execute']:.1f} | {v['n']} |" for s, v in summary.items()]
+    lines += ["", "Execution here is the symbolic robot; the MuJoCo world will replace it.", ""]
+    for s, rows in results.items():
+        lines += [f"## Failing tasks: {s}", ""]
+        lines += [f"- `{r.id}` {r.instruction!r}: {r.status}; replies {r.replies}; {r.why}"
+                  for r in rows if not (r.plan_ok and r.execute_ok)]
+        lines.append("")
+    (out / "tasks_report.md").write_text("\n".join(lines))
+    (out / "tasks_summary.json").write_text(json.dumps(
+        {"command": command, "summary": summary,
+         "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
+    return summary
+
+
+def rate_tasks(rows: list[TaskScore], key: str) -> float:
+    return 100.0 * sum(getattr(r, key) for r in rows) / len(rows) if rows else 0.0
