@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The main job on a fresh machine: set up, then generate both templates' datasets.
+# The main job on a fresh machine: set up, then a `plan` episode with one failure and one recovery
+# (the real SmolLM2, the shipped adapter, constrained decoding).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-.venv/bin/inteliplan datagen --template hsr --out out/data/hsr
-.venv/bin/inteliplan datagen --template kitchen --out out/data/kitchen
+.venv/bin/inteliplan plan "bring me an orange" --guidance "it's in the cupboard" "$@"

@@ -158,6 +158,19 @@ class ReplyConstraint:
                     stack.append((child, g2))
         return found
 
+    def candidates(self) -> torch.Tensor | None:
+        """The allowed ids when they are a short list (inside a plan), so that the LM head runs
+        on those rows only; None where free text is possible and the full mask is needed."""
+        if self._must_end():
+            return torch.tensor([self.eos])
+        at_start = self.state[0] == "P" or self.state == ("A", self.root) and self.actions == 0
+        if self.state[0] == "M" or at_start:
+            return None
+        ids = self.allowed_plan_tokens(start_actions=True)
+        if self.state[0] == "E":
+            ids.append(self.eos)
+        return torch.tensor(sorted(set(ids)))
+
     def mask(self, logits: torch.Tensor) -> torch.Tensor:
         allowed = torch.zeros_like(logits, dtype=torch.bool)
         if self._must_end():

@@ -37,6 +37,7 @@ class SamplingConfig:
 
 class Constraint(Protocol):
     def forced(self) -> list[int]: ...
+    def candidates(self) -> torch.Tensor | None: ...
     def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
     def advance(self, token: int) -> None: ...
     def accepts_end(self) -> bool: ...
@@ -84,10 +85,31 @@ def _restore_prefix(model: Transformer, prompt: list[int], prefix: PrefixCache |
 
 
 @torch.inference_mode()
-def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
-    """Feed tokens at positions start.. into the cache; return the last position's logits."""
+def forward_hidden(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
+    """Feed tokens at positions start.. into the cache; return the last position's hidden state."""
     x = torch.tensor([tokens], dtype=torch.long, device=model.rope_cos.device)
-    return model(x, start=start, use_cache=True, last_only=True)[0, -1].float()
+    return model.hidden(x, start=start, use_cache=True)[0, -1]
+
+
+def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
+    """Like forward_hidden, but the last position's full logits."""
+    with torch.inference_mode():
+        return model.lm_head(forward_hidden(model, tokens, start)).float()
+
+
+@torch.inference_mode()
+def next_token(model: Transformer, hidden: torch.Tensor, cfg: SamplingConfig, gen,
+               constraint: Constraint | None) -> int:
+    """Sample the next token. Inside a constrained plan only the allowed rows of the LM head are
+    computed (a few hundred of ~49k), which is exact: the masked rows would be -inf anyway."""
+    ids = constraint.candidates() if constraint else None
+    if ids is not None:
+        logits = (model.lm_head.weight[ids] @ hidden).float()
+        return int(ids[sample(logits, cfg, gen)])
+    logits = model.lm_head(hidden).float()
+    if constraint:
+        logits = constraint.mask(logits)
+    return sample(logits, cfg, gen)
 
 
 def sample(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator | None) -> int:
@@ -114,16 +136,14 @@ def generate(
     out: list[int] = list(forced)
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
-    logits = forward_chunk(model, prompt[done:] + forced, done)
+    hidden = forward_hidden(model, prompt[done:] + forced, done)
     pos = len(prompt) + len(forced)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0)
     _emit(stream, tokenizer, forced, on_text)
     t1 = time.perf_counter()
     result.stopped = "length"
     while len(out) < cfg.max_new_tokens:
-        if constraint:
-            logits = constraint.mask(logits)
-        token = sample(logits, cfg, gen)
+        token = next_token(model, hidden, cfg, gen, constraint)
         if token in tokenizer.eos_ids:
             result.stopped = "end"
             break
@@ -135,7 +155,7 @@ def generate(
         result.sampled += 1
         result.forced += len(chunk) - 1
         _emit(stream, tokenizer, chunk, on_text)
-        logits = forward_chunk(model, chunk, pos)
+        hidden = forward_hidden(model, chunk, pos)
         pos += len(chunk)
     result.decode_s = time.perf_counter() - t1
     result.tokens, result.text = out, tokenizer.decode(out)
