@@ -98,8 +98,9 @@ def main() -> int:
     for case, v in sorted(by_case.items()):
         print(f"  {case:12s} {100 * sum(v) / len(v):5.1f}% of {len(v)}")
     print(f"rounds per episode: mean {statistics.mean(rounds):.2f}, max {max(rounds)}")
+    p95 = sorted(planner_s)[int(0.95 * len(planner_s))]
     print(f"Table V per round: vision median {1000 * statistics.median(vision_s):.2f} ms (symbolic), "
-          f"planner median {statistics.median(planner_s):.2f} s, p95 {sorted(planner_s)[int(0.95 * len(planner_s))]:.2f} s")
+          f"planner median {statistics.median(planner_s):.2f} s, p95 {p95:.2f} s")
     print(f"ratio against the paper's onboard round (6.5 s): {6.5 / statistics.median(planner_s):.1f}x faster")
     return 0
 
