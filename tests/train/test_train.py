@@ -178,3 +178,28 @@ def test_mark_only_lora_trainable():
     params = mark_only_lora_trainable(model)
     assert len(params) == 2 and all(p.requires_grad for p in params)
     assert not model[0].weight.requires_grad and len(lora_state_dict(model)) == 2
+
+
+def test_export_gguf_and_merged(tiny_base, small_data, tmp_path):
+    import gguf
+
+    from runtime.llm.loading import permute_qk
+    from train.export import export_gguf, export_merged
+    out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=2))
+    lm = load_model(tiny_base)
+    path = export_gguf(out, lm, tmp_path / "lora.gguf")
+    reader = gguf.GGUFReader(str(path))
+    assert reader.fields["general.type"].contents() == "adapter"
+    tensors = {t.name: t for t in reader.tensors}
+    weights = load_file(str(out / "adapter_model.safetensors"))
+    key = "base_model.model.model.layers.0.self_attn.q_proj.lora_B.weight"
+    got = torch.from_numpy(tensors["blk.0.attn_q.weight.lora_b"].data.copy()).reshape(weights[key].shape)
+    assert torch.allclose(got, permute_qk(weights[key], lm.model.cfg.n_heads))
+    merged_dir = export_merged(out, lm, tmp_path / "merged")
+    merged = load_model(merged_dir)
+    applied = load_model(tiny_base)
+    apply_adapter(applied, out)
+    x = torch.randint(0, 200, (1, 12))
+    with torch.no_grad():
+        assert torch.allclose(merged.model(x), applied.model(x), atol=1e-5)
+
