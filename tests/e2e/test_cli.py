@@ -1,0 +1,27 @@
+"""The commands a person runs, end to end, with the real model."""
+
+import json
+
+from inteliplan.cli import main
+
+
+def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
+    trace = tmp_path / "trace.json"
+    code = main(["plan", "bring me an orange", "--guidance", "it's in the cupboard", "--json", str(trace)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "I cannot find the orange" in out and "final status: success" in out
+    assert "planner" in out and "vision" in out  # the Table V breakdown per round
+    data = json.loads(trace.read_text())
+    assert [r["reply_kind"] for r in data["rounds"]] == ["message", "plan"]
+    assert data["rounds"][1]["results"][-1] == {"action": "place(orange, user)", "ok": True, "reason": ""}
+
+
+def test_plan_without_guidance_and_without_a_tty_stops(capsys):
+    assert main(["plan", "bring me an orange"]) == 1
+    assert "final status: needs_guidance" in capsys.readouterr().out
+
+
+def test_chat_answers(capsys):
+    assert main(["chat", "What is the capital of France?", "--max-new-tokens", "16"]) == 0
+    assert "Paris" in capsys.readouterr().out
