@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
     adapter = None if args.adapter == "none" else args.adapter
-    planner = Planner.load(template, args.base, adapter, PlannerConfig(constrained=not args.unconstrained, int8=args.int8))
+    cfg = PlannerConfig(constrained=not args.unconstrained, int8=args.int8)
+    planner = Planner.load(template, args.base, adapter, cfg)
     scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
     person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()
     print(f"scene: {scene}")
