@@ -15,7 +15,7 @@ import torch
 from runtime import contract as C
 from runtime.errors import ConfigError, InteLiPlanError, PlanValidationError, ReplyParseError
 from runtime.llm.adapter import Adapter, apply_adapter, default_adapter_dir
-from runtime.llm.constrained import ReplyConstraint
+from runtime.llm.constrained import ReplyConstraint, token_table
 from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, generate
 from runtime.llm.loading import LoadedModel, load_model
 from runtime.template import Template
@@ -70,7 +70,10 @@ class Planner:
             from runtime.llm.quant import quantize_int8
 
             quantize_int8(lm.model)
-        return cls(lm, template, cfg, applied)
+        planner = cls(lm, template, cfg, applied)
+        planner.prefix()  # one-time work at start-up, not inside the first query's timing
+        token_table(lm.tokenizer)
+        return planner
 
     def messages(self, inputs: C.PromptInputs) -> list[dict[str, str]]:
         msgs = C.build_messages(self.template, inputs)
