@@ -32,14 +32,14 @@ RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
 # Relative weight of each family in train.jsonl, per template kind. The kitchen leans on the
 # SayCan task families (Table III); the apartment on fetch-me with failure recovery.
 WEIGHTS = {
-    "hsr": {"fetch": 6, "fetch_category": 3, "pick": 2, "go": 2, "put_away": 2, "dispose": 1,
-            "put_in": 1, "fetch_from": 2, "fetch_held": 3, "give_held": 1, "put_held": 2,
-            "multi_fetch": 2, "vision_failure": 6, "category_vision_failure": 1,
-            "feasibility_failure": 4, "ambiguous_reference": 3, "ambiguous_task": 3,
-            "two_round_choice": 1, "execution_failure": 3, "two_round_execution": 1},
-    "kitchen": {"fetch": 5, "fetch_category": 4, "pick": 4, "go": 3, "put_away": 4,
-                "dispose": 3, "put_in": 3, "fetch_from": 1, "fetch_held": 3, "give_held": 1,
-                "put_held": 2, "multi_fetch": 4, "vision_failure": 2,
+    "hsr": {"fetch": 5, "fetch_category": 5, "pick": 3, "go": 4, "put_away": 3, "dispose": 2,
+            "put_in": 2, "fetch_from": 2, "fetch_held": 5, "give_held": 2, "put_held": 2,
+            "multi_fetch": 2, "vision_failure": 5, "category_vision_failure": 1,
+            "feasibility_failure": 3, "ambiguous_reference": 3, "ambiguous_task": 3,
+            "two_round_choice": 1, "execution_failure": 2, "two_round_execution": 1},
+    "kitchen": {"fetch": 4, "fetch_category": 5, "pick": 4, "go": 4, "put_away": 4,
+                "dispose": 3, "put_in": 3, "fetch_from": 1, "fetch_held": 4, "give_held": 1,
+                "put_held": 2, "multi_fetch": 3, "vision_failure": 2,
                 "category_vision_failure": 1, "feasibility_failure": 1,
                 "ambiguous_reference": 1, "ambiguous_task": 2, "two_round_choice": 1,
                 "execution_failure": 1, "two_round_execution": 1},

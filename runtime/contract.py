@@ -134,9 +134,12 @@ def render_vision(vision: tuple[Sighting, ...]) -> str:
 
 def _render_sighting(s: Sighting) -> str:
     if s.is_category:
-        if not s.instances:
-            return f"{s.name} candidates: none"
-        return f"{s.name} candidates: " + ", ".join(f"{i.name} at {i.location}" for i in s.instances)
+        # The count is spelled out: one candidate means "fetch it", several mean "ask which".
+        n = len(s.instances)
+        if not n:
+            return f"{s.name}: no candidates"
+        listed = ", ".join(f"{i.name} at {i.location}" for i in s.instances)
+        return f"{s.name}: {n} candidate{'s' if n > 1 else ''}: {listed}"
     if not s.instances:
         return f"{s.name} not seen"
     if len(s.instances) == 1:

@@ -70,7 +70,10 @@ def read_split(path: Path, limit: int | None) -> list[dict]:
             rows.append(json.loads(line)["meta"])
         except (json.JSONDecodeError, KeyError):
             raise DataError(str(path), n, 'a JSON object with a "meta" record') from None
-    return rows[:limit] if limit else rows
+    if not limit or limit >= len(rows):
+        return rows
+    step = len(rows) / limit  # evenly spaced, so that a limited run still covers every family
+    return [rows[int(i * step)] for i in range(limit)]
 
 
 def few_shots(data_dir: Path, k: int) -> tuple[list[dict], ...]:

@@ -106,7 +106,7 @@ def test_vision_and_feasibility_rendering():
          C.Sighting("fruit", (), is_category=True))
     assert C.render_vision(v) == (
         "orange seen at dining_table; pear not seen; apple seen 2 times: apple_1 left at shelf, "
-        "apple_2 right at shelf; drink candidates: can at shelf; fruit candidates: none")
+        "apple_2 right at shelf; drink: 1 candidate: can at shelf; fruit: no candidates")
     assert C.render_feasibility((("orange", True), ("pear", None), ("apple_1", False))) == (
         "orange 1, pear unknown, apple_1 0")
     assert C.render_history(()) == "none"
