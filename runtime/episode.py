@@ -83,10 +83,13 @@ class Episode:
         return {"request": self.request, "status": self.status, "rounds": [asdict(r) for r in self.rounds]}
 
 
-def hand_problems(plan: C.Plan, holding: str | None) -> list[str]:
-    """The symbolic precondition check on what the robot itself knows: its hand."""
+def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset()) -> list[str]:
+    """The symbolic precondition check on what the robot itself knows: its hand, and what the
+    feasibility module found out of reach in this round."""
     problems = []
     for i, a in enumerate(plan.actions, 1):
+        if a.skill == "pick" and a.args[0] in unreachable:
+            problems.append(f"action {i} {a.render()}: the {a.args[0]} is out of reach")
         if a.skill == "pick":
             if holding is not None:
                 problems.append(f"action {i} {a.render()}: the hand already holds {holding}")
@@ -169,13 +172,14 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
         say(f"robot: {result.reply.text}")
         history.append(C.Turn(user, result.reply.text))
         return "asked"
-    return _execute(robot, result.reply, user, history, trace, say)
+    unreachable = frozenset(n for n, f in feasibility if f is False)
+    return _execute(robot, result.reply, user, history, trace, say, unreachable)
 
 
-def _execute(robot, plan: C.Plan, user, history, trace, say) -> str:
+def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset()) -> str:
     trace.reply_kind, trace.actions = "plan", [a.render() for a in plan.actions]
     say(f"robot plans: {plan.render()}")
-    problems = hand_problems(plan, robot.robot_state().holding)
+    problems = hand_problems(plan, robot.robot_state().holding, unreachable)
     if problems:
         message = f"The plan is not executable: {problems[0]}. How should I continue?"
         say(f"robot: {message}")
