@@ -19,7 +19,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rounds", type=int, default=3, help="round limit")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds")
     p.add_argument("--unconstrained", action="store_true", help="switch constrained decoding off")
-    p.add_argument("--int8", action="store_true", help="int8 weight-only decoder layers (faster decode)")
     p.add_argument("--fault", action="append", default=[], metavar="SKILL=REASON",
                    help="inject an execution failure the first time SKILL runs")
     p.add_argument("--json", type=Path, default=None, help="write the full trace here")
@@ -38,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
     adapter = None if args.adapter == "none" else args.adapter
-    cfg = PlannerConfig(constrained=not args.unconstrained, int8=args.int8)
+    cfg = PlannerConfig(constrained=not args.unconstrained)
     planner = Planner.load(template, args.base, adapter, cfg)
     scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
     person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()

@@ -28,7 +28,6 @@ class PlannerConfig:
     temperature: float = 0.0
     seed: int | None = None
     threads: int | None = None
-    int8: bool = False  # int8 weight-only decoder layers (faster decode, slightly different numbers)
 
     def __post_init__(self):
         if self.max_new_tokens < 16:
@@ -66,10 +65,6 @@ class Planner:
         applied = None
         if adapter is not None:
             applied = apply_adapter(lm, default_adapter_dir() if adapter == "default" else adapter)
-        if cfg.int8:
-            from runtime.llm.quant import quantize_int8
-
-            quantize_int8(lm.model)
         planner = cls(lm, template, cfg, applied)
         planner.prefix()  # one-time work at start-up, not inside the first query's timing
         token_table(lm.tokenizer)
