@@ -111,14 +111,21 @@ def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
     return result
 
 
+def _accept(text: str, say) -> str | None:
+    """The person's text, neutralised; None (after telling them why) when it cannot be used."""
+    try:
+        return C.check_user_text(text)
+    except UserInputError as e:
+        say(f"robot: {e}")
+        return None
+
+
 def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
                 timeout_s: float = 300.0, say: Callable[[str], None] = print) -> Episode:
     episode = Episode(request)
     start = time.perf_counter()
-    try:
-        user = C.check_user_text(request)
-    except UserInputError as e:
-        say(f"robot: {e}")
+    user = _accept(request, say)
+    if user is None:
         episode.status = "refused"
         return episode
     mentions = extract_mentions(user, planner.template)
@@ -139,10 +146,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if STOP_WORDS.match(guidance):
             episode.status = "stopped"
             return episode
-        try:
-            user = C.check_user_text(guidance)
-        except UserInputError as e:
-            say(f"robot: {e}")
+        user = _accept(guidance, say)
+        if user is None:
             episode.status = "refused"
             return episode
         mentions += [m for m in extract_mentions(user, planner.template) if m not in mentions]
