@@ -8,7 +8,6 @@ execution failure is written into the history and the person is asked how to con
 from __future__ import annotations
 
 import re
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -204,6 +203,3 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
     trace.timings["execution_s"] = time.perf_counter() - t0
     return "success"
 
-
-def stdout_say(text: str) -> None:
-    print(text, flush=True, file=sys.stdout)

@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 
 from runtime import contract as C
-from runtime.errors import ConfigError, InteLiPlanError, PlanValidationError, ReplyParseError
+from runtime.errors import ConfigError, PlanValidationError, ReplyParseError
 from runtime.llm.adapter import Adapter, apply_adapter, default_adapter_dir
 from runtime.llm.constrained import ReplyConstraint, token_table
 from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, generate
@@ -110,11 +110,3 @@ class Planner:
         tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced}
         return PlanResult(g.text, reply, error, constrained, timings, tokens)
 
-
-def describe(result: PlanResult) -> str:
-    if result.reply is None:
-        return f"planner failure: {result.error}"
-    return result.reply.render()
-
-
-__all__ = ["InteLiPlanError", "PlanResult", "Planner", "PlannerConfig", "describe"]

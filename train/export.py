@@ -7,8 +7,6 @@ import json
 import os
 from pathlib import Path
 
-import torch
-
 from runtime.llm.adapter import ADAPTER_CONFIG, ADAPTER_WEIGHTS, MANIFEST, read_adapter, tokenizer_identity
 from runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
 from runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
@@ -130,6 +128,3 @@ def export_gguf(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
     writer.close()
     return out
 
-
-def lora_weights_equal(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
-    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

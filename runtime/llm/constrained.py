@@ -126,9 +126,6 @@ class ReplyConstraint:
             return ("A", self.root) if ch == " " else None
         return None if ch in "\n\r<>" else ("M",)
 
-    def accepts_end(self) -> bool:
-        return self.state[0] in ("E", "M")
-
     def _may_continue(self) -> bool:
         """Is there room for ", " + the longest action + the end token after one more token?"""
         return self.actions + 1 < MAX_ACTIONS and self.budget - self.used - 1 >= self.longest + 3

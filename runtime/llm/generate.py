@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import torch
@@ -40,7 +40,6 @@ class Constraint(Protocol):
     def candidates(self) -> torch.Tensor | None: ...
     def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
     def advance(self, token: int) -> None: ...
-    def accepts_end(self) -> bool: ...
 
 
 @dataclass
@@ -53,7 +52,6 @@ class Generation:
     prefill_s: float = 0.0
     decode_s: float = 0.0
     stopped: str = "end"  # end | length
-    timings: dict = field(default_factory=dict)
 
 
 @dataclass
