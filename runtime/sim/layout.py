@@ -1,0 +1,259 @@
+"""The furniture of a scene as primitive boxes, from `robot_templates/<t>/world.json`.
+
+Each piece has a local frame on the floor at its footprint centre, with +x pointing out of its
+front, where the robot stands. Everything downstream (MuJoCo, the placo collision model, object
+placement, mapping detections to locations) reads the same boxes, so the planner's world, the
+physics and the kinematics never disagree about where the furniture is.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from runtime.errors import TemplateError
+
+WOOD = (0.62, 0.45, 0.30, 1.0)
+DARK_WOOD = (0.40, 0.28, 0.18, 1.0)
+WHITE = (0.85, 0.85, 0.82, 1.0)
+STEEL = (0.5, 0.52, 0.55, 1.0)
+STANDOFF = 0.36  # base centre to the front edge: 0.24 m base radius plus a margin
+TYPES = ("dock", "user", "table", "counter", "shelf", "cupboard", "drawer", "bin", "bowl")
+
+
+@dataclass(frozen=True)
+class Box:
+    name: str
+    pos: tuple[float, float, float]  # centre, in the owner's frame
+    half: tuple[float, float, float]
+    rgba: tuple[float, ...] = WOOD
+    collide: bool = True
+
+
+@dataclass(frozen=True)
+class Part:
+    """A moving part (a door on a hinge, a drawer on a slide), driven through its joint."""
+
+    name: str
+    joint: str  # "hinge" | "slide"
+    anchor: tuple[float, float, float]  # joint origin in the furniture frame
+    axis: tuple[float, float, float]
+    range: tuple[float, float]
+    open: float
+    boxes: tuple[Box, ...]
+    handle: tuple[float, float, float]  # in the part frame
+
+
+@dataclass(frozen=True)
+class Region:
+    """Where objects rest: a rectangle at height z, in the furniture frame or its part's frame."""
+
+    center: tuple[float, float]
+    half: tuple[float, float]
+    z: float
+    part: str | None = None
+
+
+@dataclass(frozen=True)
+class Furniture:
+    name: str
+    type: str
+    pose: tuple[float, float, float]
+    size: tuple[float, float, float]  # width (local y), depth (local x), height
+    boxes: tuple[Box, ...] = ()
+    parts: tuple[Part, ...] = ()
+    region: Region | None = None
+    stand_override: tuple[float, float, float] | None = None
+
+    @property
+    def width(self) -> float:
+        return self.size[0]
+
+    @property
+    def depth(self) -> float:
+        return self.size[1]
+
+    @property
+    def height(self) -> float:
+        return self.size[2]
+
+    def to_world(self, p: tuple[float, float, float]) -> tuple[float, float, float]:
+        x, y, yaw = self.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1], p[2])
+
+    def to_local(self, p) -> tuple[float, float, float]:
+        x, y, yaw = self.pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = p[0] - x, p[1] - y
+        return (c * dx + s * dy, -s * dx + c * dy, p[2])
+
+    def stand_pose(self) -> tuple[float, float, float]:
+        """Where the base stops for go(this): in front of the front edge, facing it."""
+        if self.stand_override:
+            return self.stand_override
+        reach = self.depth / 2 + STANDOFF + (0.35 if self.type == "drawer" else 0.0)
+        x, y, _ = self.to_world((reach, 0.0, 0.0))
+        return (x, y, _wrap(self.pose[2] + math.pi))
+
+    def contains(self, p, margin: float = 0.06, open_extra: float = 0.0) -> bool:
+        """Is a world point within this piece's volume (drawers reach out by `open_extra`)?"""
+        lx, ly, z = self.to_local(p)
+        front = self.depth / 2 + margin + open_extra
+        top = self.height + 0.3
+        return -self.depth / 2 - margin <= lx <= front and abs(ly) <= self.width / 2 + margin and -0.02 <= z <= top
+
+
+@dataclass(frozen=True)
+class Layout:
+    folder: Path
+    robot_file: Path
+    room: tuple[float, float, float, float]
+    start: tuple[float, float, float]
+    hub: tuple[float, float]
+    furniture: dict[str, Furniture] = field(default_factory=dict)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def load_layout(folder: Path, locations: tuple[str, ...]) -> Layout:
+    path = folder / "world.json"
+    if not path.is_file():
+        raise TemplateError(str(path), "", "a world.json describing the furniture (see robot_templates/README.md)")
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    pieces = {}
+    for name, spec in raw.get("furniture", {}).items():
+        pieces[name] = _furniture(path, name, spec)
+    missing = [loc for loc in locations if loc not in pieces]
+    if missing:
+        raise TemplateError(str(path), "furniture", f"an entry for every location; missing {missing}")
+    try:
+        room = tuple(float(v) for v in raw["room"])
+        start = tuple(float(v) for v in raw["start"])
+        hub = tuple(float(v) for v in raw["hub"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise TemplateError(str(path), str(e), "room [x0,y0,x1,y1], start [x,y,yaw] and hub [x,y]") from None
+    return Layout(folder, (folder / raw.get("robot", "robot.json")).resolve(), room, start, hub, pieces)
+
+
+def _furniture(path: Path, name: str, spec: dict) -> Furniture:
+    kind = spec.get("type")
+    if kind not in TYPES:
+        raise TemplateError(str(path), f"furniture.{name}.type", f"one of {', '.join(TYPES)}, not {kind!r}")
+    try:
+        pose = tuple(float(v) for v in spec["pose"])
+        size = tuple(float(v) for v in spec["size"])
+        assert len(pose) == 3 and len(size) == 3
+    except (KeyError, TypeError, ValueError, AssertionError):
+        raise TemplateError(str(path), f"furniture.{name}", "pose [x, y, yaw] and size [width, depth, height]") from None
+    stand = tuple(float(v) for v in spec["stand"]) if "stand" in spec else None
+    boxes, parts, region = BUILDERS[kind](*size)
+    return Furniture(name, kind, pose, size, tuple(boxes), tuple(parts), region, stand)
+
+
+def _table(w, d, h):
+    legs = [Box(f"leg{i}", (sx * (d / 2 - 0.05), sy * (w / 2 - 0.05), (h - 0.04) / 2), (0.025, 0.025, (h - 0.04) / 2),
+                DARK_WOOD) for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)])]
+    top = Box("top", (0, 0, h - 0.02), (d / 2, w / 2, 0.02))
+    return [top, *legs], [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), h)
+
+
+def _counter(w, d, h):
+    return [Box("block", (0, 0, h / 2), (d / 2, w / 2, h / 2), WHITE)], [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), h)
+
+
+def _shelf(w, d, h):
+    boxes = [
+        Box("back", (-d / 2 + 0.01, 0, (h + 0.4) / 2), (0.01, w / 2, (h + 0.4) / 2), DARK_WOOD),
+        Box("side_l", (0, w / 2 - 0.01, h / 2), (d / 2, 0.01, h / 2), DARK_WOOD),
+        Box("side_r", (0, -w / 2 + 0.01, h / 2), (d / 2, 0.01, h / 2), DARK_WOOD),
+        Box("top", (0, 0, h - 0.015), (d / 2, w / 2 - 0.02, 0.015)),
+        Box("middle", (0, 0, h / 2 - 0.015), (d / 2, w / 2 - 0.02, 0.015)),
+    ]
+    return boxes, [], Region((0.01, 0), (d / 2 - 0.07, w / 2 - 0.08), h)
+
+
+def _carcass(w, d, h, floor):
+    zc, hz = (floor + h) / 2, (h - floor) / 2
+    return [
+        Box("plinth", (0, 0, floor / 2), (d / 2, w / 2, floor / 2), WHITE),
+        Box("side_l", (0, w / 2 - 0.01, zc), (d / 2, 0.01, hz), WHITE),
+        Box("side_r", (0, -w / 2 + 0.01, zc), (d / 2, 0.01, hz), WHITE),
+        Box("back", (-d / 2 + 0.01, 0, zc), (0.01, w / 2, hz), WHITE),
+        Box("top", (0, 0, h - 0.01), (d / 2, w / 2, 0.01), WHITE),
+    ]
+
+
+def _cupboard(w, d, h):
+    floor, zc, hz = 0.30, (0.30 + h) / 2, (h - 0.30) / 2
+    door = Part(
+        "door", "hinge", (d / 2 + 0.012, w / 2, 0.0), (0, 0, 1), (0.0, 1.9), 1.6,
+        (Box("panel", (0, -w / 2, zc), (0.01, w / 2, hz), DARK_WOOD),
+         Box("handle", (0.03, -w + 0.06, zc), (0.015, 0.01, 0.06), STEEL)),
+        (0.03, -w + 0.06, zc),
+    )
+    return _carcass(w, d, h, floor), [door], Region((0, 0), (d / 2 - 0.08, w / 2 - 0.08), floor)
+
+
+def _drawer(w, d, h):
+    floor = h - 0.21
+    boxes = [*_carcass(w, d, h, 0.1), Box("front", (d / 2 - 0.01, 0, (0.1 + floor) / 2), (0.01, w / 2, (floor - 0.1) / 2), WHITE)]
+    drawer = Part(
+        "box", "slide", (0, 0, 0), (1, 0, 0), (0.0, 0.4), 0.35,
+        (Box("floor", (0, 0, floor - 0.01), (d / 2 - 0.03, w / 2 - 0.03, 0.01), DARK_WOOD),
+         Box("wall_b", (-(d / 2 - 0.04), 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
+         Box("wall_l", (0, w / 2 - 0.04, floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
+         Box("wall_r", (0, -(w / 2 - 0.04), floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
+         Box("front", (d / 2 - 0.01, 0, floor + 0.08), (0.01, w / 2 - 0.015, 0.09), WOOD),
+         Box("handle", (d / 2 + 0.02, 0, floor + 0.09), (0.015, 0.06, 0.01), STEEL)),
+        (d / 2 + 0.02, 0, floor + 0.09),
+    )
+    return boxes, [drawer], Region((-0.02, 0), (d / 2 - 0.1, w / 2 - 0.1), floor, "box")
+
+
+def _bin(w, d, h):
+    t = 0.01
+    boxes = [
+        Box("bottom", (0, 0, t), (d / 2, w / 2, t), STEEL),
+        Box("wall_f", (d / 2 - t, 0, h / 2), (t, w / 2, h / 2), STEEL),
+        Box("wall_b", (-d / 2 + t, 0, h / 2), (t, w / 2, h / 2), STEEL),
+        Box("wall_l", (0, w / 2 - t, h / 2), (d / 2, t, h / 2), STEEL),
+        Box("wall_r", (0, -w / 2 + t, h / 2), (d / 2, t, h / 2), STEEL),
+    ]
+    return boxes, [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), 2 * t)
+
+
+def _user(w, d, h):
+    boxes = [
+        Box("body", (-0.12, 0, 0.85), (0.1, 0.2, 0.85), (0.25, 0.35, 0.6, 1.0)),
+        Box("head", (-0.12, 0, 1.78), (0.09, 0.08, 0.11), (0.9, 0.75, 0.6, 1.0)),
+        Box("tray", (0.06, 0, h - 0.01), (d / 2 - 0.06, w / 2, 0.01), (0.9, 0.75, 0.6, 1.0)),
+    ]
+    return boxes, [], Region((0.06, 0), (d / 2 - 0.1, w / 2 - 0.05), h)
+
+
+def _dock(w, d, h):
+    return [Box("plate", (0, 0, 0.003), (d / 2, w / 2, 0.003), (0.2, 0.6, 0.3, 1.0), collide=False)], [], None
+
+
+def _bowl(w, d, h):
+    r, t, zw = 0.14, 0.008, h + 0.03
+    boxes = [
+        Box("stand", (0, 0, h / 2), (d / 2, w / 2, h / 2), WHITE),
+        Box("bowl_bottom", (0, 0, h + t), (r, r, t), (0.9, 0.9, 0.95, 1.0)),
+        *[Box(f"bowl_wall{i}", p, s, (0.9, 0.9, 0.95, 1.0)) for i, (p, s) in enumerate([
+            ((r, 0, zw), (t, r, 0.03)), ((-r, 0, zw), (t, r, 0.03)),
+            ((0, r, zw), (r, t, 0.03)), ((0, -r, zw), (r, t, 0.03))])],
+    ]
+    return boxes, [], Region((0, 0), (r - 0.06, r - 0.06), h + 2 * t)
+
+
+BUILDERS = {"table": _table, "counter": _counter, "shelf": _shelf, "cupboard": _cupboard, "drawer": _drawer,
+            "bin": _bin, "user": _user, "dock": _dock, "bowl": _bowl}
