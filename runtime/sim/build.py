@@ -15,7 +15,6 @@ from pathlib import Path
 
 import mujoco
 
-
 from runtime.errors import TemplateError
 from runtime.sim.layout import Box, Furniture, Layout
 

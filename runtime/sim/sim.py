@@ -1,0 +1,114 @@
+"""One running MuJoCo scene: model, data, the head camera, and small helpers on top of them."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from runtime.sim.build import Placement, RobotSpec, build_model
+from runtime.sim.layout import Layout
+
+
+@dataclass
+class Sim:
+    layout: Layout
+    robot: RobotSpec
+    placements: list[Placement]
+    model: mujoco.MjModel = field(init=False)
+    data: mujoco.MjData = field(init=False)
+
+    def __post_init__(self):
+        self.model = build_model(self.layout, self.robot, self.placements)
+        self.data = mujoco.MjData(self.model)
+        self.objects = {p.name: p for p in self.placements}
+        self._renderer: mujoco.Renderer | None = None
+        self.frames: list[np.ndarray] = []  # filled when recording
+        self.record_every = 0
+        self._steps = 0
+        self.hold_posture()
+
+    # --- names and state -------------------------------------------------------------------
+    def jid(self, joint: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+
+    def qpos(self, joint: str) -> float:
+        return float(self.data.qpos[self.model.jnt_qposadr[self.jid(joint)]])
+
+    def set_qpos(self, joint: str, value: float) -> None:
+        self.data.qpos[self.model.jnt_qposadr[self.jid(joint)]] = value
+
+    def actuator(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+
+    def set_target(self, targets: dict[str, float]) -> None:
+        for name, value in targets.items():
+            self.data.ctrl[self.actuator(name)] = value
+
+    def target(self, name: str) -> float:
+        return float(self.data.ctrl[self.actuator(name)])
+
+    def base_pose(self) -> tuple[float, float, float]:
+        return tuple(self.qpos(j) for j in self.robot.base_joints)
+
+    def body_pos(self, name: str) -> np.ndarray:
+        return self.data.body(name).xpos.copy()
+
+    def frame_pose(self, body: str) -> tuple[np.ndarray, np.ndarray]:
+        b = self.data.body(body)
+        return b.xpos.copy(), b.xmat.reshape(3, 3).copy()
+
+    def hold_posture(self) -> None:
+        """Targets equal to the current joint positions: the robot holds still."""
+        for i in range(self.model.nu):
+            j = self.model.actuator_trnid[i, 0]
+            self.data.ctrl[i] = self.data.qpos[self.model.jnt_qposadr[j]]
+        mujoco.mj_forward(self.model, self.data)
+
+    def place_robot(self, pose: tuple[float, float, float], joints: dict[str, float] | None = None) -> None:
+        for j, v in zip(self.robot.base_joints, pose, strict=True):
+            self.set_qpos(j, v)
+        for j, v in (joints or {}).items():
+            self.set_qpos(j, v)
+        for j, (src, k) in self.robot.mimic.items():
+            self.set_qpos(j, k * self.qpos(src))
+        self.hold_posture()
+
+    # --- time ------------------------------------------------------------------------------
+    def step(self, seconds: float) -> None:
+        for _ in range(max(1, round(seconds / self.model.opt.timestep))):
+            mujoco.mj_step(self.model, self.data)
+            self._steps += 1
+            if self.record_every and self._steps % self.record_every == 0:
+                self.frames.append(self.render_overview())
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    # --- cameras ---------------------------------------------------------------------------
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            cam = self.robot.camera
+            self._renderer = mujoco.Renderer(self.model, cam["height"], cam["width"])
+        return self._renderer
+
+    def render_overview(self) -> np.ndarray:
+        cam = mujoco.MjvCamera()
+        x, y, _ = self.base_pose()
+        cam.lookat[:] = [x, y, 0.6]
+        cam.distance, cam.elevation, cam.azimuth = 3.5, -35.0, 210.0
+        self.renderer.update_scene(self.data, cam)
+        return self.renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

@@ -1,0 +1,104 @@
+"""Head-camera vision: render RGB/depth/segmentation headless and detect objects with OpenCV.
+
+The default `SegmentationDetector` reads the simulator's segmentation image (pixel-exact labels),
+then does what a detector on a real robot does downstream: connected components, a bounding box
+and centroid, the median depth inside the mask, and back-projection to the map frame. A real
+robot plugs in its own `Detector` (a YOLO/ONNX model through cv2.dnn or onnxruntime) that maps
+an RGB-D `Frame` to the same `Detection`s; nothing else changes. What the camera cannot see
+(outside the view, occluded, inside a closed container) is simply not in the image.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import cv2
+import mujoco
+import numpy as np
+
+from runtime.sim.sim import Sim
+
+MIN_PIXELS = 6  # smaller blobs are noise at 640x480
+
+
+@dataclass(frozen=True)
+class Frame:
+    rgb: np.ndarray | None  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres along the camera axis
+    segmentation: np.ndarray | None  # (H, W) int32 geom ids, -1 background (simulator only)
+    cam_pos: np.ndarray  # (3,)
+    cam_mat: np.ndarray  # (3, 3), MuJoCo convention: looks along -z, +y up
+    fovy_deg: float
+
+
+@dataclass(frozen=True)
+class Detection:
+    label: str  # the object kind, e.g. "apple"
+    instance: str  # e.g. "apple_2"
+    position: tuple[float, float, float]  # map frame
+    box: tuple[int, int, int, int]  # x0, y0, x1, y1 in pixels
+    pixels: int
+    visible_fraction: float  # seen pixels over the pixels the whole object would cover
+
+
+class Detector(Protocol):
+    def detect(self, frame: Frame) -> list[Detection]: ...
+
+
+def back_project(frame: Frame, u: float, v: float, z: float) -> np.ndarray:
+    h, w = frame.depth.shape
+    f = (h / 2) / math.tan(math.radians(frame.fovy_deg) / 2)
+    x, y = (u - (w - 1) / 2) * z / f, -(v - (h - 1) / 2) * z / f
+    return frame.cam_pos + frame.cam_mat @ np.array([x, y, -z])
+
+
+@dataclass
+class SegmentationDetector:
+    """Detect from the simulator's segmentation: geom id -> (instance, label, radius)."""
+
+    geoms: dict[int, tuple[str, str, float]]
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        out = []
+        h, _ = frame.depth.shape
+        f = (h / 2) / math.tan(math.radians(frame.fovy_deg) / 2)
+        for gid in np.intersect1d(np.unique(frame.segmentation), list(self.geoms)):
+            instance, label, radius = self.geoms[int(gid)]
+            mask = (frame.segmentation == gid).astype(np.uint8)
+            n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))  # the largest blob; label 0 is background
+            area = int(stats[k, cv2.CC_STAT_AREA])
+            if area < MIN_PIXELS:
+                continue
+            x0, y0, bw, bh = (int(stats[k, i]) for i in range(4))
+            z = float(np.median(frame.depth[mask > 0])) + radius  # depth hits the front surface
+            u, v = centroids[k]
+            expected = math.pi * (radius * f / z) ** 2
+            out.append(Detection(label, instance, tuple(back_project(frame, u, v, z).round(4)),
+                                 (x0, y0, x0 + bw, y0 + bh), area, round(min(1.0, area / expected), 3)))
+        return out
+
+
+def capture(sim: Sim, rgb: bool = False) -> Frame:
+    r = sim.renderer
+    cam = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_CAMERA, "head_rgbd")
+    r.update_scene(sim.data, camera=cam)
+    image = r.render().copy() if rgb else None
+    r.enable_depth_rendering()
+    depth = r.render().copy()
+    r.disable_depth_rendering()
+    r.enable_segmentation_rendering()
+    seg = r.render()[:, :, 0].copy()  # [:, :, 1] is the object type; 5 = geom
+    r.disable_segmentation_rendering()
+    return Frame(image, depth, seg, sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
+                 float(sim.model.cam_fovy[cam]))
+
+
+def object_geoms(sim: Sim, base_name) -> dict[int, tuple[str, str, float]]:
+    out = {}
+    for name, p in sim.objects.items():
+        gid = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        out[gid] = (name, base_name(name), float(p.size[0]) if p.shape != "box" else float(min(p.size[:2])))
+    return out
