@@ -147,6 +147,9 @@ class Reachability:
         return q, self.robot.get_T_world_frame(self.spec.grasp_frame).copy()
 
     def set_config(self, q: dict[str, float], parts: dict[str, float] | None = None) -> None:
+        g = self.spec.gripper
+        for j in (g["joint"], *[m for m, (src, _) in self.spec.mimic.items() if src == g["joint"]]):
+            self.robot.set_joint(j, g["open"])  # plans assume the open hand, the widest it gets
         for j, v in q.items():
             self.robot.set_joint(j, v)
         for j, v in (parts or {}).items():
@@ -186,9 +189,9 @@ class Reachability:
                 ok, why = self._solve(T, seed, parts)
                 if ok:
                     grasp_q = self.config()
-                    ok, why = self._pregrasp(grasp_q, posture, parts)
-                if ok:
-                    return Reach(True, "", why, grasp_q, tuple(float(c) for c in T[:3, 2]))
+                    pre_q, why = self._pregrasp(grasp_q, posture, parts)
+                    if pre_q:
+                        return Reach(True, "", pre_q, grasp_q, tuple(float(c) for c in T[:3, 2]))
                 reasons.append(why)
         return Reach(False, _worst(reasons))
 

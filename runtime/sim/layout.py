@@ -204,16 +204,17 @@ def _cupboard(w, d, h):
 
 def _drawer(w, d, h):
     floor = h - 0.21
-    boxes = [*_carcass(w, d, h, 0.1), Box("front", (d / 2 - 0.01, 0, (0.1 + floor) / 2), (0.01, w / 2, (floor - 0.1) / 2), WHITE)]
+    boxes = [*_carcass(w, d, h, 0.1), Box("front", (d / 2 - 0.01, 0, (0.1 + floor - 0.025) / 2),
+                                          (0.01, w / 2, (floor - 0.125) / 2), WHITE)]
     drawer = Part(
         "box", "slide", (0, 0, 0), (1, 0, 0), (0.0, 0.4), 0.35,
         (Box("floor", (0, 0, floor - 0.01), (d / 2 - 0.03, w / 2 - 0.03, 0.01), DARK_WOOD),
          Box("wall_b", (-(d / 2 - 0.04), 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
          Box("wall_l", (0, w / 2 - 0.04, floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
          Box("wall_r", (0, -(w / 2 - 0.04), floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
-         Box("front", (d / 2 - 0.01, 0, floor + 0.08), (0.01, w / 2 - 0.015, 0.09), WOOD),
-         Box("handle", (d / 2 + 0.02, 0, floor + 0.09), (0.015, 0.06, 0.01), STEEL)),
-        (d / 2 + 0.02, 0, floor + 0.09),
+         Box("front", (d / 2 - 0.01, 0, floor + 0.09), (0.01, w / 2 - 0.025, 0.085), WOOD),
+         Box("handle", (d / 2 + 0.02, 0, floor + 0.08), (0.015, 0.01, 0.05), STEEL)),
+        (d / 2 + 0.02, 0, floor + 0.08),
     )
     return boxes, [drawer], Region((-0.02, 0), (d / 2 - 0.1, w / 2 - 0.1), floor, "box")
 

@@ -1,0 +1,183 @@
+"""`MujocoRobot`: the `Robot` the planner talks to, as a simulated HSR in MuJoCo.
+
+observe() turns the head through a short scan, detects objects in the rendered images and asks
+placo whether each one can be grasped; robot_state() reports where the base stands and what the
+gripper holds; execute() runs one skill in physics (see skills.py). Partial observability is
+real: what the camera does not see is not reported.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco loads
+
+from runtime import contract as C  # noqa: E402
+from runtime.errors import DataError  # noqa: E402
+from runtime.sim.build import load_robot_spec  # noqa: E402
+from runtime.sim.feasibility import Reach, Reachability  # noqa: E402
+from runtime.sim.layout import load_layout  # noqa: E402
+from runtime.sim.motion import attach, drive  # noqa: E402
+from runtime.sim.scene import SceneSetup, setup_scene  # noqa: E402
+from runtime.sim.sim import Sim  # noqa: E402
+from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, object_geoms  # noqa: E402
+from runtime.symbolic import HAND, SIDES, base_name  # noqa: E402
+from runtime.template import Template, templates_root  # noqa: E402
+from runtime.world import SkillResult  # noqa: E402
+
+LOOK_LIFT = 0.6  # camera at 1.27 m
+SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (-0.9, -0.6), (0.0, -0.6), (0.9, -0.6))  # (pan, tilt)
+
+
+@dataclass
+class MujocoRobot:
+    template: Template
+    setup: SceneSetup
+    seed: int = 0
+    fault_rate: float = 0.0
+    detector: Detector | None = None
+    last_timings: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.rng = random.Random(self.seed)
+        self.layout = self.setup.layout
+        self.spec = load_robot_spec(self.layout.robot_file)
+        self.sim = Sim(self.layout, self.spec, self.setup.placements)
+        self.reach = Reachability(self.layout, self.spec)
+        self.detector = self.detector or SegmentationDetector(object_geoms(self.sim, base_name))
+        self.faults = dict(self.setup.faults)
+        self.at, self.holding = self.setup.at, None
+        self.sim.place_robot(self.setup.start, self.spec.postures["carry"])
+        for c in self.setup.open:
+            self.sim.set_qpos(self.part_joint(c), self.part(c).open)
+        self.sim.hold_posture()
+        if self.setup.holding:
+            self._put_in_hand(self.setup.holding)
+        self.sim.step(0.5)  # let the objects settle on their supports
+
+    # --- scene facts -----------------------------------------------------------------------
+    def part(self, container: str):
+        return self.layout.furniture[container].parts[0]
+
+    def part_joint(self, container: str) -> str:
+        return f"{container}_{self.part(container).name}"
+
+    def part_state(self) -> dict[str, float]:
+        return {j: self.sim.qpos(j) for j in self.reach.part_joints}
+
+    def is_open(self, container: str) -> bool:
+        return self.sim.qpos(self.part_joint(container)) > 0.6 * self.part(container).open
+
+    def locate(self, p) -> str | None:
+        """The location whose volume holds a point, the smallest first (a bowl on a counter)."""
+        found = []
+        for name in self.template.locations:
+            piece = self.layout.furniture[name]
+            extra = self.sim.qpos(self.part_joint(name)) if piece.type == "drawer" else 0.0
+            if piece.contains(p, open_extra=extra):
+                found.append((piece.width * piece.depth, name))
+        return min(found)[1] if found else None
+
+    def _put_in_hand(self, obj: str) -> None:
+        gp, _ = self.sim.frame_pose(self.spec.grasp_frame)
+        self.sim.data.qpos[self.sim.model.jnt_qposadr[self.sim.jid(obj)]: ][:3] = gp
+        self.sim.hold_posture()
+        attach(self.sim, obj)
+        self.holding = obj
+
+    # --- the Robot protocol ----------------------------------------------------------------
+    def robot_state(self) -> C.RobotState:
+        return C.RobotState(self.at, self.holding)
+
+    def look(self, views=SCAN) -> dict[str, Detection]:
+        """Scan with the head; keep each instance's best view."""
+        best: dict[str, Detection] = {}
+        if self.holding is None:  # raise the torso (it follows the arm lift) to see over a high shelf
+            drive(self.sim, {"arm_lift_joint": LOOK_LIFT})
+        for pan, tilt in views:
+            drive(self.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=2.0)
+            for d in self.detector.detect(capture(self.sim)):
+                if d.instance != self.holding and (d.instance not in best or d.pixels > best[d.instance].pixels):
+                    best[d.instance] = d
+        drive(self.sim, {"head_pan_joint": 0.0, "head_tilt_joint": -0.4}, speed=2.0)
+        return best
+
+    def observe(self, mentions):
+        t0 = time.perf_counter()
+        seen = self.look()
+        t1 = time.perf_counter()
+        sightings, feasibility = [], []
+        for name, is_category in mentions:
+            found = [d for d in seen.values() if self._matches(d.label, name, is_category)]
+            found = [d for d in found if self.locate(d.position)]
+            held = self.holding and self._matches(base_name(self.holding), name, is_category)
+            sides = SIDES.get(len(found), ("",) * len(found)) if not is_category else ()
+            found.sort(key=lambda d: -self._lateral(d.position))
+            instances = [C.Instance(d.instance, self.locate(d.position), (sides[i] or None) if sides else None)
+                         for i, d in enumerate(found)]
+            if held:
+                instances.insert(0, C.Instance(self.holding, HAND))
+            sightings.append(C.Sighting(name, tuple(instances), is_category))
+            if not instances:
+                feasibility.append((name, None))
+            feasibility += [(i.name, True if i.location == HAND else self.can_pick(seen[i.name]).ok) for i in instances]
+        self.last_timings = {"vision_s": t1 - t0, "feasibility_s": time.perf_counter() - t1}
+        return tuple(sightings), tuple(dict.fromkeys(feasibility))
+
+    def _matches(self, label: str, name: str, is_category: bool) -> bool:
+        return name in self.template.objects[label].categories if is_category else label == name
+
+    def _lateral(self, p) -> float:
+        x, y, yaw = self.sim.base_pose()
+        return -math.sin(yaw) * (p[0] - x) + math.cos(yaw) * (p[1] - y)
+
+    def can_pick(self, d: Detection) -> Reach:
+        where = self.locate(d.position)
+        piece = self.layout.furniture[where]
+        down = piece.type in ("drawer", "bin")
+        target = list(d.position)
+        if down:  # from above: close the fingers around the object's upper part, clear of the floor
+            target[2] = max(target[2], piece.region.z + 0.045)
+        return self.reach.query(target, piece.stand_pose()[2], self.part_state(), down)
+
+    def execute(self, action: C.Action) -> SkillResult:
+        from runtime.sim import skills
+
+        if action.skill in self.faults and not skills.PHYSICAL_FAULTS.get(action.skill):
+            return SkillResult(False, self.faults.pop(action.skill))
+        return getattr(skills, f"skill_{action.skill}")(self, *action.args)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def load_mujoco_scene(path: Path, template: Template, seed: int = 0) -> MujocoRobot:
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
+    layout = load_layout(templates_root() / template.name if (templates_root() / template.name).is_dir()
+                         else Path(template.name), tuple(template.locations))
+    return MujocoRobot(template, setup_scene(raw, template, layout, str(path), seed), seed)
+
+
+def move_object(robot: MujocoRobot, obj: str, to: str) -> MujocoRobot:
+    """The person helps: they put the object on a free spot of `to`."""
+    from runtime.sim.scene import _spot
+
+    piece = robot.layout.furniture[to]
+    others = [p for n, p in robot.sim.objects.items() if n != obj]
+    p = _spot(robot.template, piece, obj, others, robot.rng, back=False)
+    adr = robot.sim.model.jnt_qposadr[robot.sim.jid(obj)]
+    robot.sim.data.qpos[adr:adr + 3] = p.pos
+    robot.sim.data.qvel[robot.sim.model.jnt_dofadr[robot.sim.jid(obj)]:][:6] = 0
+    robot.sim.step(0.3)
+    return robot
+
+

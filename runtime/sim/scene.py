@@ -1,0 +1,110 @@
+"""Where the objects go: an explicit scene file, or one generated from a seed.
+
+Scene files are the same JSON the symbolic world reads (objects with their locations and
+`hidden`/`unreachable` flags, the robot's start and what it holds, open containers, faults).
+Here the flags become geometry: an unreachable object stands at the back of its surface (the back
+of the high shelf), a hidden one stands behind a screen that blocks the camera's line of sight
+from the start pose. Whether the robot can then see or reach it is up to vision and placo.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field, replace
+
+from runtime.errors import DataError
+from runtime.sim.build import Placement, rest_height
+from runtime.sim.layout import Box, Furniture, Layout
+from runtime.symbolic import base_name
+from runtime.template import Template
+
+SCREEN = (0.02, 0.09, 0.16)  # half sizes of the box that hides an object: 18 cm wide, 32 cm tall
+
+
+@dataclass
+class SceneSetup:
+    placements: list[Placement]
+    layout: Layout  # with the screens added as furniture
+    start: tuple[float, float, float]
+    at: str
+    holding: str | None = None
+    open: tuple[str, ...] = ()
+    faults: dict[str, str] = field(default_factory=dict)
+
+
+def object_radius(p: Placement) -> float:
+    if p.shape == "box":
+        return math.hypot(p.size[0], p.size[1])
+    if p.shape == "capsule" and p.lying:
+        return p.size[0] + p.size[1]
+    return p.size[0]
+
+
+def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: int = 0) -> SceneSetup:
+    rng = random.Random(seed)
+    robot = raw.get("robot", {})
+    at = robot.get("at", template.home)
+    if at not in layout.furniture:
+        raise DataError(path, 0, f"robot.at to be a {template.name} location, not {at!r}")
+    start = layout.furniture[at].stand_pose() if at != template.home else layout.start
+    placed: list[Placement] = []
+    screens: dict[str, Furniture] = {}
+    for i, o in enumerate(raw.get("objects", [])):
+        name, where = str(o.get("name")), o.get("at")
+        if base_name(name) not in template.objects:
+            raise DataError(path, 0, f"objects[{i}].name to be a {template.name} object, not {name!r}")
+        if where not in layout.furniture or layout.furniture[where].region is None:
+            raise DataError(path, 0, f"objects[{i}].at to be a {template.name} location objects can stand on, not {where!r}")
+        p = _spot(template, layout.furniture[where], name, placed, rng, back=bool(o.get("hidden") or o.get("unreachable")))
+        if p is None:
+            raise DataError(path, 0, f"objects[{i}] to fit on {where} (it is full)")
+        placed.append(p)
+        if o.get("hidden"):
+            screens[f"screen_{name}"] = _screen(f"screen_{name}", p, start)
+    holding = robot.get("holding")
+    if holding and base_name(holding) not in template.objects:
+        raise DataError(path, 0, f"robot.holding to be a {template.name} object, not {holding!r}")
+    if holding:
+        spec = template.objects[base_name(holding)]
+        placed.append(Placement(holding, spec.shape, spec.size, spec.rgba, (start[0], start[1], 0.1)))
+    opened = tuple(raw.get("open", []))
+    for c in opened:
+        if c not in template.containers:
+            raise DataError(path, 0, f"open to list containers of {template.name}, not {c!r}")
+    layout = replace(layout, furniture={**layout.furniture, **screens})
+    return SceneSetup(placed, layout, start, at, holding, opened, dict(raw.get("faults", {})))
+
+
+def _spot(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,
+          back: bool) -> Placement | None:
+    spec = template.objects[base_name(name)]
+    region = piece.region
+    probe = Placement(name, spec.shape, spec.size, spec.rgba, (0, 0, 0), lying=spec.shape == "capsule")
+    r = object_radius(probe)
+    (cx, cy), (hx, hy) = region.center, region.half
+    # Reachable objects stand in the front 60% of the surface, "back" ones on the rearmost strip.
+    x_lo, x_hi = (cx - hx, cx - hx + 0.06) if back else (cx - 0.2 * hx, cx + hx - r)
+    part = next((pt for pt in piece.parts if pt.name == region.part), None)
+    offset = part.anchor if part else (0.0, 0.0, 0.0)
+    for _ in range(200):
+        lx, ly = rng.uniform(x_lo, max(x_lo, x_hi)), rng.uniform(cy - hy + r, cy + hy - r)
+        x, y, _ = piece.to_world((lx + offset[0], ly + offset[1], 0.0))
+        if all(math.dist((x, y), q.pos[:2]) > r + object_radius(q) + 0.03 for q in placed):
+            z = region.z + offset[2] + rest_height(probe) + 0.002
+            # Boxes turn their thin side to the gripper, which closes along the surface's width.
+            yaw = piece.pose[2] + (math.pi / 2 if spec.shape == "box" and spec.size[0] > spec.size[1] else 0.0)
+            return replace(probe, pos=(x, y, z), yaw=yaw)
+    return None
+
+
+def _screen(name: str, target: Placement, start) -> Furniture:
+    """A tall box on the line from the start pose to the object, just in front of it."""
+    dx, dy = start[0] - target.pos[0], start[1] - target.pos[1]
+    d = math.hypot(dx, dy) or 1.0
+    gap = object_radius(target) + 0.05
+    x, y = target.pos[0] + gap * dx / d, target.pos[1] + gap * dy / d
+    z0 = target.pos[2] - rest_height(target)
+    box = Box("box", (0.0, 0.0, z0 + SCREEN[2]), SCREEN, (0.3, 0.3, 0.75, 1.0))
+    return Furniture(name, "screen", (x, y, math.atan2(dy, dx)), (2 * SCREEN[1], 2 * SCREEN[0], z0 + 2 * SCREEN[2]),
+                     (box,))

@@ -1,0 +1,253 @@
+"""The HSR's skills in MuJoCo physics: go, pick, place, open, close, search, turn.
+
+Each skill plans with placo (reach) and the base path check, tracks the plan with position
+actuators while the physics steps, then verifies the outcome in the simulated world, and returns
+a typed failure with a reason when it does not hold: not grasped, slipped, blocked, not found.
+Faults are injected physically (the weld is released mid-lift, a door is jammed, the grasp is
+aimed off the object), so that what the robot reports comes from what the physics did.
+"""
+
+from __future__ import annotations
+
+import math
+
+from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
+from runtime.sim.scene import _spot
+from runtime.world import SkillResult
+
+PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
+TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
+
+
+def _carry(robot) -> None:
+    drive(robot.sim, dict(robot.spec.postures["carry"]))
+
+
+def _drive_base(robot, goal, ends: tuple[str, ...]) -> SkillResult:
+    route = base_route(robot.layout, robot.sim.base_pose(), goal, robot.spec.base_radius, ends)
+    if route is None:
+        return SkillResult(False, "the way is blocked")
+    for waypoint in route:
+        drive(robot.sim, dict(zip(robot.spec.base_joints, waypoint, strict=True)))
+    return SkillResult(True)
+
+
+def skill_go(robot, location: str) -> SkillResult:
+    piece = robot.layout.furniture[location]
+    _carry(robot)
+    goal = robot.layout.start if location == robot.template.home else piece.stand_pose()
+    result = _drive_base(robot, goal, (robot.at, location))
+    if result.ok:
+        robot.at = location
+    return result
+
+
+def skill_turn(robot, direction: str) -> SkillResult:
+    x, y, yaw = robot.sim.base_pose()
+    drive(robot.sim, {robot.spec.base_joints[2]: yaw + TURNS[direction]})
+    return SkillResult(True)
+
+
+def _follow(robot, reach, ends) -> SkillResult:
+    """Base to the pre-grasp pose with the arm tucked; lift high, arm out, lift down; approach.
+
+    The same waypoints are collision-checked against the furniture before anything moves.
+    """
+    base = robot.spec.base_joints
+    _carry(robot)
+    here = {j: robot.sim.qpos(j) for j in robot.spec.arm_joints} | {j: reach.pregrasp[j] for j in base}
+    high = max(here["arm_lift_joint"], reach.pregrasp["arm_lift_joint"])
+    waypoints = [here | {"arm_lift_joint": high}, reach.pregrasp | {"arm_lift_joint": high}, reach.pregrasp]
+    for a, b in zip([here, *waypoints], waypoints, strict=False):
+        ok, why = robot.reach.path_clear(a, b, robot.part_state())
+        if not ok:
+            return SkillResult(False, f"blocked: {why}")
+    r = _drive_base(robot, tuple(reach.pregrasp[j] for j in base), ends)
+    if not r.ok:
+        return r
+    for w in waypoints:
+        drive(robot.sim, {j: w[j] for j in robot.spec.arm_joints})
+    drive(robot.sim, dict(reach.grasp), speed=0.5)
+    return SkillResult(True)
+
+
+def _retreat(robot, reach) -> None:
+    """Lift clear, back the base out to the pre-grasp pose, tuck the arm."""
+    lift = max(robot.sim.qpos("arm_lift_joint"), reach.pregrasp["arm_lift_joint"]) + 0.04
+    drive(robot.sim, {"arm_lift_joint": min(0.69, lift)}, speed=0.5)
+    drive(robot.sim, {j: reach.pregrasp[j] for j in robot.spec.base_joints}, speed=0.5)
+    _carry(robot)
+
+
+def _fault(robot, skill: str) -> str | None:
+    if skill in robot.faults:
+        return robot.faults.pop(skill)
+    if skill == "pick" and robot.rng.random() < robot.fault_rate:
+        return "slip"
+    return None
+
+
+def skill_pick(robot, obj: str) -> SkillResult:
+    if robot.holding:
+        return SkillResult(False, f"the hand already holds the {robot.holding}")
+    seen = robot.look()
+    if obj not in seen:
+        return SkillResult(False, "the object is not in view")
+    reach = robot.can_pick(seen[obj])
+    if not reach.ok:
+        return SkillResult(False, f"cannot reach it: {reach.reason}")
+    fault = _fault(robot, "pick") or ""
+    if "not grasped" in fault:  # aim 6 cm to the side of the object
+        reach.grasp["base_y_joint"] += 0.06
+    gripper = robot.spec.gripper
+    set_gripper(robot.sim, gripper["open"])
+    r = _follow(robot, reach, (robot.at, robot.locate(seen[obj].position)))
+    if not r.ok:
+        return r
+    if not in_grasp(robot.sim, obj, gripper["open"]):
+        set_gripper(robot.sim, gripper["open"])
+        _retreat(robot, reach)
+        return SkillResult(False, "the object was not grasped")
+    set_gripper(robot.sim, gripper["closed"] + _half_width(robot, obj))
+    attach(robot.sim, obj)
+    if "slip" in fault:
+        detach(robot.sim, obj)  # the grasp gives way as the arm lifts
+    _retreat(robot, reach)
+    gp, _ = robot.sim.frame_pose(robot.spec.grasp_frame)
+    if math.dist(gp, robot.sim.body_pos(obj)) > 0.08:
+        detach(robot.sim, obj)
+        return SkillResult(False, "the grasp slipped")
+    robot.holding = obj
+    return SkillResult(True)
+
+
+def _half_width(robot, obj: str) -> float:
+    p = robot.sim.objects[obj]
+    return min(p.size[:2]) if p.shape == "box" else p.size[0]
+
+
+def _place_target(robot, obj: str, location: str):
+    """A free spot on the location, and the grasp-frame target that puts the object there."""
+    piece = robot.layout.furniture[location]
+    others = [p for n, p in robot.sim.objects.items() if n != obj and robot.locate(robot.sim.body_pos(n)) == location]
+    others = [p.__class__(**{**p.__dict__, "pos": tuple(robot.sim.body_pos(p.name))}) for p in others]
+    spot = _spot(robot.template, piece, obj, others, robot.rng, back=False)
+    if spot is None:
+        return None, None
+    part = next((pt for pt in piece.parts if pt.name == piece.region.part), None)
+    if part is not None:  # a drawer: its region moves with the slide
+        dx = robot.sim.qpos(robot.part_joint(location))
+        yaw = piece.pose[2]
+        spot = spot.__class__(**{**spot.__dict__, "pos": (spot.pos[0] + dx * math.cos(yaw),
+                                                          spot.pos[1] + dx * math.sin(yaw), spot.pos[2])})
+    gp, _ = robot.sim.frame_pose(robot.spec.grasp_frame)
+    offset = gp - robot.sim.body_pos(obj)  # the object hangs where it was grasped
+    lift = 0.12 if piece.type == "bin" else 0.015  # drop into the bin; set down elsewhere
+    return spot, [spot.pos[0] + offset[0], spot.pos[1] + offset[1], spot.pos[2] + offset[2] + lift]
+
+
+def skill_place(robot, obj: str, location: str) -> SkillResult:
+    if robot.holding != obj:
+        return SkillResult(False, f"the hand does not hold the {obj}")
+    piece = robot.layout.furniture[location]
+    if piece.parts and not robot.is_open(location):
+        return SkillResult(False, f"the {location} is closed")
+    spot, target = _place_target(robot, obj, location)
+    if spot is None:
+        return SkillResult(False, f"there is no free space on the {location}")
+    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type in ("drawer", "bin"))
+    if not reach.ok:
+        return SkillResult(False, f"cannot reach the {location}: {reach.reason}")
+    r = _follow(robot, reach, (robot.at, location))
+    if not r.ok:
+        return r
+    detach(robot.sim, obj)
+    robot.holding = None
+    set_gripper(robot.sim, robot.spec.gripper["open"])
+    _retreat(robot, reach)
+    robot.sim.step(0.5)
+    if robot.locate(robot.sim.body_pos(obj)) != location:
+        return SkillResult(False, f"the {obj} fell off")
+    return SkillResult(True)
+
+
+def _handle(robot, container: str):
+    """The handle's world position and the heading that faces it (doors swing, drawers slide)."""
+    piece, part = robot.layout.furniture[container], robot.part(container)
+    pos = robot.sim.data.geom(f"{robot.part_joint(container)}/handle").xpos.copy()
+    angle = robot.sim.qpos(robot.part_joint(container)) if part.joint == "hinge" else 0.0
+    toward = math.remainder(piece.pose[2] + angle + math.pi, 2 * math.pi)
+    pos[:2] -= 0.012 * math.cos(toward), 0.012 * math.sin(toward)  # fingertips clear of the panel
+    return pos, toward
+
+
+def _jam(robot, joint: str, jammed: bool) -> None:
+    """An injected fault: the joint will not move (something blocks the door or the drawer)."""
+    dof = robot.sim.model.jnt_dofadr[robot.sim.jid(joint)]
+    robot.sim.model.dof_damping[dof] = 1e7 if jammed else 5.0
+
+
+def _move_part(robot, container: str, value: float) -> SkillResult:
+    if robot.holding:
+        return SkillResult(False, f"the hand is full (it holds the {robot.holding})")
+    if (robot.is_open(container)) == (value > 0):
+        return SkillResult(True)  # already so
+    pos, toward = _handle(robot, container)
+    reach = robot.reach.query(pos, toward, robot.part_state())
+    if not reach.ok:
+        return SkillResult(False, f"cannot reach the handle: {reach.reason}")
+    r = _follow(robot, reach, (robot.at, container))
+    if not r.ok:
+        return r
+    joint, part = robot.part_joint(container), robot.part(container)
+    jammed = bool(_fault(robot, "open" if value > 0 else "close"))
+    _jam(robot, joint, jammed)
+    set_gripper(robot.sim, 0.01)
+    goal = {joint: value}
+    if part.joint == "slide":  # the base pulls (or pushes) the drawer along with the hand
+        dx = value - robot.sim.qpos(joint)
+        bx, by, byaw = robot.spec.base_joints
+        c, s = math.cos(robot.layout.furniture[container].pose[2]), math.sin(robot.layout.furniture[container].pose[2])
+        goal |= {bx: robot.sim.qpos(bx) + dx * c, by: robot.sim.qpos(by) + dx * s}
+        reach.pregrasp.update({bx: reach.pregrasp[bx] + dx * c, by: reach.pregrasp[by] + dx * s})
+    drive(robot.sim, goal, speed=0.5)
+    robot.sim.step(0.5)
+    _jam(robot, joint, False)
+    set_gripper(robot.sim, robot.spec.gripper["open"])
+    _retreat(robot, reach)
+    if abs(robot.sim.qpos(joint) - value) > 0.2 * part.open:
+        return SkillResult(False, f"the {container} is blocked")
+    return SkillResult(True)
+
+
+def skill_open(robot, container: str) -> SkillResult:
+    return _move_part(robot, container, robot.part(container).open)
+
+
+def skill_close(robot, container: str) -> SkillResult:
+    return _move_part(robot, container, 0.0)
+
+
+WIDE_SCAN = tuple((pan, tilt) for tilt in (-0.15, -0.6) for pan in (-1.5, -0.75, 0.0, 0.75, 1.5))
+
+
+def skill_search(robot, obj: str) -> SkillResult:
+    """Pan and tilt the head; then look from a step to either side; then turn the base round."""
+    if obj in robot.look(WIDE_SCAN):
+        return SkillResult(True)
+    x, y, yaw = robot.sim.base_pose()
+    bx, by, byaw = robot.spec.base_joints
+    for side in (0.5, -0.5):
+        p = (x - side * math.sin(yaw), y + side * math.cos(yaw))
+        if base_route(robot.layout, robot.sim.base_pose(), (*p, yaw), robot.spec.base_radius, ()) is None:
+            continue
+        drive(robot.sim, {bx: p[0], by: p[1]})
+        if obj in robot.look(WIDE_SCAN):
+            return SkillResult(True)
+        drive(robot.sim, {bx: x, by: y})
+    for k in (1, 2, 3):
+        drive(robot.sim, {byaw: yaw + k * math.pi / 2})
+        if obj in robot.look(WIDE_SCAN):
+            return SkillResult(True)
+    drive(robot.sim, {byaw: yaw})
+    return SkillResult(False, "the object was not found")
