@@ -15,6 +15,7 @@ from runtime.errors import InteLiPlanError
 # subcommand -> (module with `add_arguments(parser)` and `run(args)`, one-line help)
 JOBS = {
     "plan": ("runtime.plan_cli", "plan and execute a request, asking the person when blocked"),
+    "scene": ("runtime.scene_cli", "write a seeded MuJoCo scene file (objects, distractors, hidden, twins)"),
     "datagen": ("datagen.cli", "generate the fine-tuning set and the evaluation splits"),
     "train": ("train.cli", "LoRA fine-tune the base model on datagen's train.jsonl"),
     "export": ("train.export_cli", "export an adapter as a llama.cpp GGUF or merged safetensors"),

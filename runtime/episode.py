@@ -161,7 +161,9 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
     result = _query(planner, inputs)
-    timings = {"vision_s": t1 - t0, "feasibility_s": 0.0, "planner_s": result.timings["planner_s"]}
+    # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
+    split = getattr(robot, "last_timings", None) or {"vision_s": t1 - t0, "feasibility_s": 0.0}
+    timings = {**split, "planner_s": result.timings["planner_s"]}
     trace = RoundTrace(index, user, {"history": C.render_history(inputs.history), "user": user,
                                      "vision": C.render_vision(vision),
                                      "feasibility": C.render_feasibility(feasibility),

@@ -22,17 +22,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SKILL=REASON",
                    help="inject an execution failure the first time SKILL runs")
     p.add_argument("--json", type=Path, default=None, help="write the full trace here")
+    p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",
+                   help="mujoco: the simulated HSR (camera vision, placo reach, physics skills); "
+                        "symbolic: the skills' preconditions and effects only")
+    p.add_argument("--seed", type=int, default=0, help="object placement and fault seed")
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="save PNG frames of the episode (MuJoCo world) and an mp4 when OpenCV can write one")
+    p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
 
 
 def run(args: argparse.Namespace) -> int:
     from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
     from runtime.planner import Planner, PlannerConfig
     from runtime.template import load_template, templates_root
-    from runtime.world import load_scene
+    from runtime.world import load_robot
 
     template = load_template(args.template)
     scene = args.scene or templates_root() / template.name / "scenes" / "default.json"
-    robot = load_scene(scene, template)
+    robot = load_robot(args.world, scene, template, args.seed, record=args.record, viewer=args.viewer)
     for f in args.fault:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
@@ -51,4 +58,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"final status: {episode.status}")
     if args.json:
         args.json.write_text(json.dumps(episode.to_dict(), indent=2))
+    if hasattr(robot, "finish"):
+        for line in robot.finish():
+            print(line)
     return 0 if episode.status == "success" else 1

@@ -104,9 +104,26 @@ def load_scene(path: Path, template: Template) -> SymbolicRobot:
     return SymbolicRobot(template, world, hidden, dict(raw.get("faults", {})))
 
 
-def with_object_moved(robot: SymbolicRobot, obj: str, to: str) -> SymbolicRobot:
+def with_object_moved(robot, obj: str, to: str):
     """The person helps: they put the object somewhere reachable."""
+    if hasattr(robot, "move_object"):
+        return robot.move_object(obj, to)
     robot.world = replace(robot.world, objects={**robot.world.objects, obj: to},
                           unreachable=robot.world.unreachable - {obj})
     robot.out_of_view.discard(obj)
+    return robot
+
+
+def load_robot(world: str, scene: Path, template: Template, seed: int = 0, record: Path | None = None,
+               viewer: bool = False) -> Robot:
+    """The robot for `--world`: the MuJoCo HSR (imported only when asked for) or the symbolic one."""
+    if world == "symbolic":
+        return load_scene(scene, template)
+    from runtime.sim.robot import load_mujoco_scene
+
+    robot = load_mujoco_scene(scene, template, seed)
+    if record:
+        robot.start_recording(record)
+    if viewer:
+        robot.open_viewer()
     return robot

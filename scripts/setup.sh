@@ -9,6 +9,19 @@ PY=${PYTHON:-python3}
 extra=""
 [ "${1:-}" = "--dev" ] && extra="[dev]"
 
+# MuJoCo renders headless through EGL (Mesa). Install the system libraries when we can.
+egl_pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri"
+missing=$(for p in $egl_pkgs; do dpkg -s "$p" >/dev/null 2>&1 || echo "$p"; done)
+if [ -n "$missing" ] && command -v apt-get >/dev/null; then
+  if [ "$(id -u)" = 0 ]; then
+    apt-get install -y -q $missing >/dev/null || (apt-get update -q && apt-get install -y -q $missing)
+  elif command -v sudo >/dev/null; then
+    sudo apt-get install -y -q $missing
+  else
+    echo "setup: MuJoCo rendering needs: apt-get install $missing" >&2
+  fi
+fi
+
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi

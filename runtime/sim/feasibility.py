@@ -21,10 +21,14 @@ import numpy as np
 import placo
 
 from runtime.sim.build import RobotSpec
-from runtime.sim.layout import Layout
+from runtime.sim.layout import Furniture, Layout
 
 TOLERANCE = 0.005  # m: the residual at which a solve counts as reached
 MAX_HEIGHT = 1.6  # above this no posture of the HSR gets the hand there (facts table)
+# The grasp frame is at most 0.70 m ahead of the base centre (arm horizontal) and the base cannot
+# come closer than its 0.225 m radius to a front edge, so nothing deeper than ~0.48 m behind the
+# edge is reachable from the front (the facts table measured 0.47 m). Checked before any solve.
+MAX_DEPTH = 0.50
 ITERATIONS = 10
 APPROACHES = (0.0, 0.45, -0.45)  # rad around the direction from the stand pose: the base-placement search
 PREGRASP = 0.10  # m back along the approach
@@ -109,7 +113,7 @@ class Reachability:
         tmp = Path(tempfile.mkdtemp(prefix="inteliplan-placo-"))
         (tmp / "scene.urdf").write_text(urdf)
         (tmp / "pairs.json").write_text(json.dumps([[a, b] for a in robot.collision_links for b in links]))
-        self.robot = placo.RobotWrapper(str(tmp / "scene.urdf"), 0)
+        self.robot = placo.RobotWrapper(str(tmp / "scene.urdf"), placo.Flags.ignore_collisions)
         self.robot.load_collision_pairs(str(tmp / "pairs.json"))
         self.spec = robot
         self.links = links
@@ -173,14 +177,19 @@ class Reachability:
         return set(self.spec.collision_links)
 
     # --- queries -----------------------------------------------------------------------------
-    def query(self, target, toward: float, parts: dict[str, float], down: bool = False) -> Reach:
+    def query(self, target, toward: float, parts: dict[str, float], down: bool = False,
+              support: Furniture | None = None) -> Reach:
         """Reach `target` (the grasp frame, world) with the base facing about heading `toward`.
 
         `down` approaches from above (into a drawer or a bin); otherwise level or pitched down.
+        `support` is the furniture the target stands on, for the quick geometric rejections.
         """
         p = np.asarray(target, dtype=float)
         if p[2] > MAX_HEIGHT:
             return Reach(False, f"too high ({p[2]:.2f} m)")
+        why = self._quick_reject(p, parts, down, support) if support is not None else ""
+        if why:
+            return Reach(False, why)
         reasons = []
         for posture in self._postures(p[2], down):
             for delta in APPROACHES:
@@ -194,6 +203,15 @@ class Reachability:
                         return Reach(True, "", pre_q, grasp_q, tuple(float(c) for c in T[:3, 2]))
                 reasons.append(why)
         return Reach(False, _worst(reasons))
+
+    def _quick_reject(self, p, parts, down: bool, support: Furniture) -> str:
+        lx = support.to_local(p)[0]
+        for part in support.parts:
+            if parts.get(f"{support.name}_{part.name}", 0.0) < 0.5 * part.open and lx < support.depth / 2:
+                return f"inside the closed {support.name}"
+        if not down and support.depth / 2 - lx > MAX_DEPTH:
+            return f"too far behind the front of the {support.name} ({support.depth / 2 - lx:.2f} m)"
+        return ""
 
     def _postures(self, z: float, down: bool) -> list[str]:
         """The postures whose exact seed needs a lift within limits, nearest first."""

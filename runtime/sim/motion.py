@@ -123,4 +123,4 @@ def in_grasp(sim: Sim, obj: str, half_gap: float) -> bool:
     """Is the object's centre between the open fingers, near the grasp frame?"""
     gp, gR = sim.frame_pose(sim.robot.grasp_frame)
     local = gR.T @ (sim.body_pos(obj) - gp)
-    return abs(local[0]) < 0.04 and abs(local[1]) < half_gap and abs(local[2]) < 0.05
+    return abs(local[0]) < 0.05 and abs(local[1]) < half_gap and abs(local[2]) < 0.05

@@ -16,23 +16,21 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco loads
+from runtime import contract as C
+from runtime.errors import DataError, UserInputError
+from runtime.sim.build import load_robot_spec
+from runtime.sim.feasibility import Reach, Reachability
+from runtime.sim.layout import load_layout
+from runtime.sim.motion import attach, drive
+from runtime.sim.scene import SceneSetup, find_spot, setup_scene
+from runtime.sim.sim import Sim
+from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, object_geoms
+from runtime.symbolic import HAND, SIDES, base_name
+from runtime.template import Template, templates_root
+from runtime.world import SkillResult
 
-from runtime import contract as C  # noqa: E402
-from runtime.errors import DataError  # noqa: E402
-from runtime.sim.build import load_robot_spec  # noqa: E402
-from runtime.sim.feasibility import Reach, Reachability  # noqa: E402
-from runtime.sim.layout import load_layout  # noqa: E402
-from runtime.sim.motion import attach, drive  # noqa: E402
-from runtime.sim.scene import SceneSetup, setup_scene  # noqa: E402
-from runtime.sim.sim import Sim  # noqa: E402
-from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, object_geoms  # noqa: E402
-from runtime.symbolic import HAND, SIDES, base_name  # noqa: E402
-from runtime.template import Template, templates_root  # noqa: E402
-from runtime.world import SkillResult  # noqa: E402
-
-LOOK_LIFT = 0.6  # camera at 1.27 m
-SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (-0.9, -0.6), (0.0, -0.6), (0.9, -0.6))  # (pan, tilt)
+# (pan, tilt): two rows across the room, then one steep look at what is right in front.
+SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (-0.9, -0.6), (0.0, -0.6), (0.9, -0.6), (0.0, -1.0))
 
 
 @dataclass
@@ -98,8 +96,8 @@ class MujocoRobot:
     def look(self, views=SCAN) -> dict[str, Detection]:
         """Scan with the head; keep each instance's best view."""
         best: dict[str, Detection] = {}
-        if self.holding is None:  # raise the torso (it follows the arm lift) to see over a high shelf
-            drive(self.sim, {"arm_lift_joint": LOOK_LIFT})
+        if self.holding is None:  # torso up (it follows the arm lift) to see over a high shelf, arm down
+            drive(self.sim, dict(self.spec.postures["look"]))
         for pan, tilt in views:
             drive(self.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=2.0)
             for d in self.detector.detect(capture(self.sim)):
@@ -142,9 +140,9 @@ class MujocoRobot:
         piece = self.layout.furniture[where]
         down = piece.type in ("drawer", "bin")
         target = list(d.position)
-        if down:  # from above: close the fingers around the object's upper part, clear of the floor
-            target[2] = max(target[2], piece.region.z + 0.045)
-        return self.reach.query(target, piece.stand_pose()[2], self.part_state(), down)
+        # Keep the palm clear of the support: close the fingers higher up on small objects.
+        target[2] = max(target[2], piece.region.z + (0.045 if down else 0.035))
+        return self.reach.query(target, piece.stand_pose()[2], self.part_state(), down, piece)
 
     def execute(self, action: C.Action) -> SkillResult:
         from runtime.sim import skills
@@ -152,6 +150,37 @@ class MujocoRobot:
         if action.skill in self.faults and not skills.PHYSICAL_FAULTS.get(action.skill):
             return SkillResult(False, self.faults.pop(action.skill))
         return getattr(skills, f"skill_{action.skill}")(self, *action.args)
+
+    def move_object(self, obj: str, to: str) -> MujocoRobot:
+        """The person helps: they put the object on a free spot of `to`."""
+        others = [p for n, p in self.sim.objects.items() if n != obj]
+        p = find_spot(self.template, self.layout.furniture[to], obj, others, self.rng, back=False)
+        adr, dof = self.sim.model.jnt_qposadr[self.sim.jid(obj)], self.sim.model.jnt_dofadr[self.sim.jid(obj)]
+        self.sim.data.qpos[adr:adr + 3] = p.pos
+        self.sim.data.qvel[dof:dof + 6] = 0.0
+        self.sim.step(0.3)
+        return self
+
+    # --- watching ----------------------------------------------------------------------------
+    def start_recording(self, folder: Path, every_s: float = 0.5) -> None:
+        self.record_dir = folder
+        folder.mkdir(parents=True, exist_ok=True)
+        self.sim.record_every = max(1, round(every_s / self.sim.model.opt.timestep))
+
+    def open_viewer(self) -> None:
+        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+            raise UserInputError("--viewer needs a display (DISPLAY is not set); use --record DIR instead")
+        import mujoco.viewer
+
+        self.sim.viewer = mujoco.viewer.launch_passive(self.sim.model, self.sim.data)
+
+    def finish(self) -> list[str]:
+        """Write the recording, if any; returns lines to print."""
+        if not getattr(self, "record_dir", None) or not self.sim.frames:
+            return []
+        from runtime.sim.record import write_recording
+
+        return write_recording(self.sim.frames, self.record_dir)
 
     def close(self) -> None:
         self.sim.close()
@@ -165,19 +194,3 @@ def load_mujoco_scene(path: Path, template: Template, seed: int = 0) -> MujocoRo
     layout = load_layout(templates_root() / template.name if (templates_root() / template.name).is_dir()
                          else Path(template.name), tuple(template.locations))
     return MujocoRobot(template, setup_scene(raw, template, layout, str(path), seed), seed)
-
-
-def move_object(robot: MujocoRobot, obj: str, to: str) -> MujocoRobot:
-    """The person helps: they put the object on a free spot of `to`."""
-    from runtime.sim.scene import _spot
-
-    piece = robot.layout.furniture[to]
-    others = [p for n, p in robot.sim.objects.items() if n != obj]
-    p = _spot(robot.template, piece, obj, others, robot.rng, back=False)
-    adr = robot.sim.model.jnt_qposadr[robot.sim.jid(obj)]
-    robot.sim.data.qpos[adr:adr + 3] = p.pos
-    robot.sim.data.qvel[robot.sim.model.jnt_dofadr[robot.sim.jid(obj)]:][:6] = 0
-    robot.sim.step(0.3)
-    return robot
-
-

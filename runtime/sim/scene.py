@@ -56,7 +56,7 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
             raise DataError(path, 0, f"objects[{i}].name to be a {template.name} object, not {name!r}")
         if where not in layout.furniture or layout.furniture[where].region is None:
             raise DataError(path, 0, f"objects[{i}].at to be a {template.name} location objects can stand on, not {where!r}")
-        p = _spot(template, layout.furniture[where], name, placed, rng, back=bool(o.get("hidden") or o.get("unreachable")))
+        p = find_spot(template, layout.furniture[where], name, placed, rng, back=bool(o.get("hidden") or o.get("unreachable")))
         if p is None:
             raise DataError(path, 0, f"objects[{i}] to fit on {where} (it is full)")
         placed.append(p)
@@ -76,7 +76,7 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
     return SceneSetup(placed, layout, start, at, holding, opened, dict(raw.get("faults", {})))
 
 
-def _spot(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,
+def find_spot(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,
           back: bool) -> Placement | None:
     spec = template.objects[base_name(name)]
     region = piece.region
@@ -108,3 +108,24 @@ def _screen(name: str, target: Placement, start) -> Furniture:
     box = Box("box", (0.0, 0.0, z0 + SCREEN[2]), SCREEN, (0.3, 0.3, 0.75, 1.0))
     return Furniture(name, "screen", (x, y, math.atan2(dy, dx)), (2 * SCREEN[1], 2 * SCREEN[0], z0 + 2 * SCREEN[2]),
                      (box,))
+
+
+def generate_scene(template: Template, seed: int, n_objects: int = 4, n_distractors: int = 2) -> dict:
+    """A scene file from a seed: which objects, where, plus distractors (held-out objects), one
+    hidden inside a closed container, one at the back of the highest surface, and duplicates."""
+    rng = random.Random(seed)
+    surfaces = [s for s in template.surfaces]
+    highest = max(surfaces, key=lambda s: template.locations[s].height or 0.0)
+    objects = []
+    for name in rng.sample(template.objects_where(True), n_objects):
+        objects.append({"name": name, "at": rng.choice(surfaces)})
+    for name in rng.sample(template.objects_where(False), n_distractors):
+        objects.append({"name": name, "at": rng.choice(surfaces)})
+    if template.containers and rng.random() < 0.6:
+        objects[0]["at"] = rng.choice(template.containers)  # hidden: the container starts closed
+    if rng.random() < 0.5 and (template.locations[highest].height or 0) >= 1.0:
+        objects[1] |= {"at": highest, "unreachable": True}  # the back of the high shelf
+    if rng.random() < 0.5:
+        twin = objects[2]
+        objects.append({"name": f"{twin['name']}_2", "at": rng.choice([twin["at"], rng.choice(surfaces)])})
+    return {"seed": seed, "robot": {"at": template.home, "holding": None}, "objects": objects, "open": []}

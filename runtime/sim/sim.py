@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from runtime.errors import InteLiPlanError
 from runtime.sim.build import Placement, RobotSpec, build_model
 from runtime.sim.layout import Layout
+
+
+class RenderError(InteLiPlanError):
+    pass
 
 
 @dataclass
@@ -27,6 +33,7 @@ class Sim:
         self._renderer: mujoco.Renderer | None = None
         self.frames: list[np.ndarray] = []  # filled when recording
         self.record_every = 0
+        self.viewer = None
         self._steps = 0
         self.hold_posture()
 
@@ -83,6 +90,8 @@ class Sim:
             self._steps += 1
             if self.record_every and self._steps % self.record_every == 0:
                 self.frames.append(self.render_overview())
+            if self.viewer is not None and self._steps % 20 == 0:
+                self.viewer.sync()
 
     @property
     def time(self) -> float:
@@ -93,7 +102,13 @@ class Sim:
     def renderer(self) -> mujoco.Renderer:
         if self._renderer is None:
             cam = self.robot.camera
-            self._renderer = mujoco.Renderer(self.model, cam["height"], cam["width"])
+            try:
+                self._renderer = mujoco.Renderer(self.model, cam["height"], cam["width"])
+            except Exception as e:  # mujoco.FatalError: no OpenGL context
+                raise RenderError(
+                    f"MuJoCo could not render ({e}). Headless rendering needs MUJOCO_GL=egl (set now: "
+                    f"{os.environ.get('MUJOCO_GL')!r}) and the system packages libegl1 libegl-mesa0 "
+                    "libgl1-mesa-dri (scripts/setup.sh installs them)") from None
         return self._renderer
 
     def render_overview(self) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
-from runtime.sim.scene import _spot
+from runtime.sim.scene import find_spot
 from runtime.world import SkillResult
 
 PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
@@ -131,7 +131,7 @@ def _place_target(robot, obj: str, location: str):
     piece = robot.layout.furniture[location]
     others = [p for n, p in robot.sim.objects.items() if n != obj and robot.locate(robot.sim.body_pos(n)) == location]
     others = [p.__class__(**{**p.__dict__, "pos": tuple(robot.sim.body_pos(p.name))}) for p in others]
-    spot = _spot(robot.template, piece, obj, others, robot.rng, back=False)
+    spot = find_spot(robot.template, piece, obj, others, robot.rng, back=False)
     if spot is None:
         return None, None
     part = next((pt for pt in piece.parts if pt.name == piece.region.part), None)
@@ -155,7 +155,8 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     spot, target = _place_target(robot, obj, location)
     if spot is None:
         return SkillResult(False, f"there is no free space on the {location}")
-    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type in ("drawer", "bin"))
+    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type in ("drawer", "bin"),
+                              piece)
     if not reach.ok:
         return SkillResult(False, f"cannot reach the {location}: {reach.reason}")
     r = _follow(robot, reach, (robot.at, location))
@@ -212,12 +213,12 @@ def _move_part(robot, container: str, value: float) -> SkillResult:
         reach.pregrasp.update({bx: reach.pregrasp[bx] + dx * c, by: reach.pregrasp[by] + dx * s})
     drive(robot.sim, goal, speed=0.5)
     robot.sim.step(0.5)
+    moved = abs(robot.sim.qpos(joint) - value) <= 0.2 * part.open
+    robot.sim.set_target({joint: robot.sim.qpos(joint)})  # the motor gives up where the part stopped
     _jam(robot, joint, False)
     set_gripper(robot.sim, robot.spec.gripper["open"])
     _retreat(robot, reach)
-    if abs(robot.sim.qpos(joint) - value) > 0.2 * part.open:
-        return SkillResult(False, f"the {container} is blocked")
-    return SkillResult(True)
+    return SkillResult(True) if moved else SkillResult(False, f"the {container} is blocked")
 
 
 def skill_open(robot, container: str) -> SkillResult:

@@ -1,0 +1,90 @@
+"""Skills run in physics and are verified in the simulated world."""
+
+import math
+
+import pytest
+
+from runtime import contract as C
+from tests.runtime.sim.conftest import hsr_robot
+
+
+def act(robot, text: str):
+    skill, _, rest = text.partition("(")
+    return robot.execute(C.Action(skill, tuple(a.strip() for a in rest.rstrip(")").split(","))))
+
+
+def run(robot, *steps):
+    for s in steps:
+        r = act(robot, s)
+        assert r.ok, (s, r.reason)
+
+
+def test_pick_and_place_moves_the_object_to_the_target_in_physics(scene_file):
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
+    start = r.sim.time
+    run(r, "go(dining_table)", "pick(apple)")
+    assert r.holding == "apple" and r.robot_state() == C.RobotState("dining_table", "apple")
+    run(r, "go(kitchen_counter)", "place(apple, kitchen_counter)")
+    p = r.sim.body_pos("apple")
+    assert r.locate(p) == "kitchen_counter" and p[2] == pytest.approx(0.9 + 0.04, abs=0.02)
+    assert r.holding is None and r.sim.time - start > 20  # simulated seconds of motion, not a teleport
+
+
+def test_open_and_close_move_the_container_joints(scene_file):
+    r = hsr_robot(scene_file, [], start={"at": "cupboard"})
+    run(r, "open(cupboard)")
+    assert r.sim.qpos("cupboard_door") > 1.2
+    run(r, "close(cupboard)")
+    assert r.sim.qpos("cupboard_door") < 0.2
+    run(r, "go(drawer)", "open(drawer)")
+    assert r.sim.qpos("drawer_box") > 0.28
+    run(r, "close(drawer)")
+    assert r.sim.qpos("drawer_box") < 0.07
+
+
+def test_put_in_drawer_then_take_out(scene_file):
+    r = hsr_robot(scene_file, [{"name": "can", "at": "kitchen_counter"}])
+    run(r, "go(drawer)", "open(drawer)", "go(kitchen_counter)", "pick(can)", "go(drawer)", "place(can, drawer)",
+        "close(drawer)")
+    assert r.locate(r.sim.body_pos("can")) == "drawer" and "can" not in r.look()  # out of sight when closed
+    run(r, "open(drawer)", "pick(can)")
+    assert r.holding == "can"
+
+
+@pytest.mark.parametrize("fault,reason", [("slip", "slipped"), ("not grasped", "not grasped")])
+def test_an_injected_grasp_fault_is_reported_and_the_object_stays_put(scene_file, fault, reason):
+    r = hsr_robot(scene_file, [{"name": "mug", "at": "dining_table"}], faults={"pick": fault})
+    run(r, "go(dining_table)")
+    result = act(r, "pick(mug)")
+    assert not result.ok and reason in result.reason and r.holding is None
+    assert r.locate(r.sim.body_pos("mug")) == "dining_table"
+    run(r, "pick(mug)")  # the fault fires once; the retry works
+
+
+def test_a_jammed_door_is_reported_blocked(scene_file):
+    r = hsr_robot(scene_file, [], start={"at": "cupboard"}, faults={"open": "blocked"})
+    result = act(r, "open(cupboard)")
+    assert not result.ok and "blocked" in result.reason and r.sim.qpos("cupboard_door") < 0.3
+
+
+def test_unreachable_pick_fails_with_a_reason(scene_file):
+    r = hsr_robot(scene_file, [{"name": "can", "at": "shelf", "unreachable": True}])
+    run(r, "go(shelf)")
+    result = act(r, "pick(can)")
+    assert not result.ok and "cannot reach" in result.reason
+
+
+def test_search_turns_until_the_camera_sees_it_and_turn_rotates_the_base(scene_file):
+    r = hsr_robot(scene_file, [{"name": "bottle", "at": "shelf"}], start={"at": "kitchen_counter"})
+    assert "bottle" not in r.look()  # the shelf is behind the robot
+    run(r, "search(bottle)")
+    assert "bottle" in r.look()
+    yaw = r.sim.base_pose()[2]
+    run(r, "turn(left)")
+    assert math.remainder(r.sim.base_pose()[2] - yaw - math.pi / 2, 2 * math.pi) == pytest.approx(0, abs=0.05)
+
+
+def test_search_reports_not_found_for_a_closed_container(scene_file):
+    r = hsr_robot(scene_file, [{"name": "orange", "at": "cupboard"}])
+    result = act(r, "search(orange)")
+    assert not result.ok and "not found" in result.reason

@@ -1,0 +1,73 @@
+"""Vision sees what the camera sees; placo says what the arm can reach."""
+
+import math
+
+import pytest
+
+from runtime.sim.vision import Detection, Frame
+from tests.runtime.sim.conftest import hsr_robot
+
+
+def test_vision_finds_visible_objects_and_misses_hidden_ones(scene_file):
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}, {"name": "orange", "at": "cupboard"},
+                               {"name": "banana", "at": "dining_table", "hidden": True}])
+    seen = r.look()
+    assert "apple" in seen and "orange" not in seen and "banana" not in seen
+    d = seen["apple"]
+    assert math.dist(d.position, r.sim.body_pos("apple")) < 0.03  # depth back-projection, in the map frame
+    assert d.label == "apple" and d.pixels > 20 and 0 < d.visible_fraction <= 1
+    x0, y0, x1, y1 = d.box
+    assert 0 <= x0 < x1 <= 640 and 0 <= y0 < y1 <= 480
+
+
+def test_opening_the_cupboard_reveals_what_is_inside(scene_file):
+    r = hsr_robot(scene_file, [{"name": "orange", "at": "cupboard"}], start={"at": "cupboard"})
+    assert "orange" not in r.look()
+    r.sim.set_qpos("cupboard_door", 1.6)
+    r.sim.hold_posture()
+    assert "orange" in r.look()
+
+
+def test_observe_reports_twins_left_and_right_of_the_robot(scene_file):
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
+    (sighting,), feasibility = r.observe((("apple", False),))
+    sides = {i.name: i.side for i in sighting.instances}
+    # From the dock the kitchen counter is ahead-left and the dining table is to the right.
+    assert sides == {"apple_2": "left", "apple": "right"}
+    assert dict(feasibility) == {"apple": True, "apple_2": True}
+    assert r.last_timings["vision_s"] > 0 and r.last_timings["feasibility_s"] > 0
+
+
+def test_a_custom_detector_plugs_in(scene_file):
+    class Nothing:
+        def detect(self, frame: Frame) -> list[Detection]:
+            assert frame.depth.shape == (480, 640)
+            return []
+
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
+    r.detector = Nothing()
+    assert r.look() == {}
+
+
+@pytest.mark.parametrize("where,flags,ok,why", [
+    ("dining_table", {}, True, ""),
+    ("living_table", {}, True, ""),
+    ("shelf", {}, True, ""),
+    ("shelf", {"unreachable": True}, False, "shelf"),  # too deep, or placo finds the shelf in the way
+    ("cupboard", {}, False, "inside the closed cupboard"),
+])
+def test_feasibility_on_tables_shelves_and_containers(scene_file, where, flags, ok, why):
+    r = hsr_robot(scene_file, [{"name": "mug", "at": where, **flags}])
+    from runtime.sim.vision import Detection as D
+
+    p = tuple(r.sim.body_pos("mug"))
+    reach = r.can_pick(D("mug", "mug", p, (0, 0, 1, 1), 1, 1.0))
+    assert reach.ok is ok and why in reach.reason
+    if ok:  # the solution is a whole-body configuration: base and arm joints
+        assert {"base_x_joint", "arm_lift_joint", "wrist_flex_joint"} <= set(reach.grasp)
+
+
+def test_nothing_above_reach_height(scene_file):
+    r = hsr_robot(scene_file, [])
+    reach = r.reach.query((1.0, -2.2, 1.7), -math.pi / 2, r.part_state())
+    assert not reach.ok and "too high" in reach.reason
