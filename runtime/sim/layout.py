@@ -152,7 +152,8 @@ def _furniture(path: Path, name: str, spec: dict) -> Furniture:
         size = tuple(float(v) for v in spec["size"])
         assert len(pose) == 3 and len(size) == 3
     except (KeyError, TypeError, ValueError, AssertionError):
-        raise TemplateError(str(path), f"furniture.{name}", "pose [x, y, yaw] and size [width, depth, height]") from None
+        expected = "pose [x, y, yaw] and size [width, depth, height]"
+        raise TemplateError(str(path), f"furniture.{name}", expected) from None
     stand = tuple(float(v) for v in spec["stand"]) if "stand" in spec else None
     boxes, parts, region = BUILDERS[kind](*size)
     return Furniture(name, kind, pose, size, tuple(boxes), tuple(parts), region, stand)
@@ -166,7 +167,8 @@ def _table(w, d, h):
 
 
 def _counter(w, d, h):
-    return [Box("block", (0, 0, h / 2), (d / 2, w / 2, h / 2), WHITE)], [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), h)
+    block = Box("block", (0, 0, h / 2), (d / 2, w / 2, h / 2), WHITE)
+    return [block], [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), h)
 
 
 def _shelf(w, d, h):

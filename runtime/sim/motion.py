@@ -25,7 +25,8 @@ def drive(sim: Sim, goal: dict[str, float], speed: float = 1.0) -> float:
     """Move actuator targets linearly to `goal` at the joints' velocity limits; returns the error."""
     start = {j: sim.target(j) for j in goal}
     if "base_yaw_joint" in goal:  # turn the short way round
-        goal = goal | {"base_yaw_joint": start["base_yaw_joint"] + wrap(goal["base_yaw_joint"] - start["base_yaw_joint"])}
+        yaw = start["base_yaw_joint"]
+        goal = goal | {"base_yaw_joint": yaw + wrap(goal["base_yaw_joint"] - yaw)}
     duration = max([abs(goal[j] - start[j]) / (VMAX.get(j, 1.0) * speed) for j in goal] + [CONTROL_DT])
     steps = max(1, math.ceil(duration / CONTROL_DT))
     for k in range(1, steps + 1):

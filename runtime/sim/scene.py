@@ -55,8 +55,9 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
         if base_name(name) not in template.objects:
             raise DataError(path, 0, f"objects[{i}].name to be a {template.name} object, not {name!r}")
         if where not in layout.furniture or layout.furniture[where].region is None:
-            raise DataError(path, 0, f"objects[{i}].at to be a {template.name} location objects can stand on, not {where!r}")
-        p = find_spot(template, layout.furniture[where], name, placed, rng, back=bool(o.get("hidden") or o.get("unreachable")))
+            raise DataError(path, 0, f"objects[{i}].at to be a {template.name} location with a surface, not {where!r}")
+        back = bool(o.get("hidden") or o.get("unreachable"))
+        p = find_spot(template, layout.furniture[where], name, placed, rng, back=back)
         if p is None:
             raise DataError(path, 0, f"objects[{i}] to fit on {where} (it is full)")
         placed.append(p)
