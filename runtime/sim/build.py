@@ -64,12 +64,13 @@ def yaw_quat(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
 
-def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement]) -> mujoco.MjModel:
+def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_file(str(robot.urdf))
     spec.option.timestep = 0.002
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.visual.quality.shadowsize = 0  # shadows and multisampling off: 5 ms a frame instead of 75
-    spec.visual.quality.offsamples = 0
+    if fast_render:  # shadows and multisampling off: about 5 ms a frame instead of 75
+        spec.visual.quality.shadowsize = 0
+        spec.visual.quality.offsamples = 0
     spec.visual.global_.offwidth = max(640, robot.camera["width"])
     spec.visual.global_.offheight = max(480, robot.camera["height"])
     _robot_extras(spec, robot)

@@ -23,11 +23,12 @@ class Sim:
     layout: Layout
     robot: RobotSpec
     placements: list[Placement]
+    fast_render: bool = True
     model: mujoco.MjModel = field(init=False)
     data: mujoco.MjData = field(init=False)
 
     def __post_init__(self):
-        self.model = build_model(self.layout, self.robot, self.placements)
+        self.model = build_model(self.layout, self.robot, self.placements, self.fast_render)
         self.data = mujoco.MjData(self.model)
         self.objects = {p.name: p for p in self.placements}
         self._renderer: mujoco.Renderer | None = None
