@@ -92,8 +92,7 @@ def _robot_extras(spec: mujoco.MjSpec, robot: RobotSpec) -> None:
     spec.body(cam["body"]).add_camera(name="head_rgbd", quat=cam["quat"], fovy=cam["fovy_deg"])
     for joint, kp in robot.gains.items():
         act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        m = 30.0 if joint.startswith("base") else 2.0
-        act.set_to_position(kp=kp, kv=2.0 * math.sqrt(kp * m))  # roughly critically damped
+        act.set_to_position(kp=kp, dampratio=1.0)  # critically damped at the compiled joint inertia
         j = spec.joint(joint)
         if j.range[1] > j.range[0]:
             act.ctrlrange = j.range

@@ -212,11 +212,13 @@ def _drawer(w, d, h):
         "box", "slide", (0, 0, 0), (1, 0, 0), (0.0, 0.4), 0.35,
         (Box("floor", (0, 0, floor - 0.01), (d / 2 - 0.03, w / 2 - 0.03, 0.01), DARK_WOOD),
          Box("wall_b", (-(d / 2 - 0.04), 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
+         Box("wall_f", (d / 2 - 0.04, 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
          Box("wall_l", (0, w / 2 - 0.04, floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
          Box("wall_r", (0, -(w / 2 - 0.04), floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
-         Box("front", (d / 2 - 0.01, 0, floor + 0.09), (0.01, w / 2 - 0.025, 0.085), WOOD),
-         Box("handle", (d / 2 + 0.02, 0, floor + 0.08), (0.015, 0.01, 0.05), STEEL)),
-        (d / 2 + 0.02, 0, floor + 0.08),
+         # The front sits just outside the carcass and covers it up to the top: no slit to see through.
+         Box("front", (d / 2 + 0.022, 0, (floor - 0.02 + h) / 2), (0.01, w / 2 - 0.005, (h - floor + 0.02) / 2), WOOD),
+         Box("handle", (d / 2 + 0.047, 0, floor + 0.08), (0.015, 0.01, 0.05), STEEL)),
+        (d / 2 + 0.047, 0, floor + 0.08),
     )
     return boxes, [drawer], Region((-0.02, 0), (d / 2 - 0.1, w / 2 - 0.1), floor, "box")
 

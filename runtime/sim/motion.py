@@ -121,7 +121,9 @@ def detach(sim: Sim, obj: str) -> None:
 
 
 def in_grasp(sim: Sim, obj: str, half_gap: float) -> bool:
-    """Is the object's centre between the open fingers, near the grasp frame?"""
+    """Is the object between the open fingers: its centre within the gap across them, and close
+    enough along the fingers' width and length for the 3 cm wide, 8 cm long fingers to hold it?"""
     gp, gR = sim.frame_pose(sim.robot.grasp_frame)
     local = gR.T @ (sim.body_pos(obj) - gp)
-    return abs(local[0]) < 0.05 and abs(local[1]) < half_gap and abs(local[2]) < 0.05
+    extent = max(sim.objects[obj].size)  # the largest half-size: a lying can is long
+    return abs(local[0]) < 0.015 + extent and abs(local[1]) < half_gap and abs(local[2]) < 0.04 + extent

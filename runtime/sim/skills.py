@@ -48,25 +48,33 @@ def skill_turn(robot, direction: str) -> SkillResult:
     return SkillResult(True)
 
 
-def _follow(robot, reach, ends) -> SkillResult:
-    """Base to the pre-grasp pose with the arm tucked; lift high, arm out, lift down; approach.
+STAGE = 0.3  # m behind the pre-grasp base pose: where the arm unfolds, clear of the furniture
 
-    The same waypoints are collision-checked against the furniture before anything moves.
+
+def _follow(robot, reach, ends) -> SkillResult:
+    """Drive to a staging pose with the arm tucked, unfold the arm there 10 cm above the pre-grasp
+    height, drive in, lower to the pre-grasp pose, then the straight approach to the grasp.
+
+    Every waypoint pair is collision-checked against the furniture before anything moves.
     """
-    base = robot.spec.base_joints
-    _carry(robot)
-    here = {j: robot.sim.qpos(j) for j in robot.spec.arm_joints} | {j: reach.pregrasp[j] for j in base}
-    high = max(here["arm_lift_joint"], reach.pregrasp["arm_lift_joint"])
-    waypoints = [here | {"arm_lift_joint": high}, reach.pregrasp | {"arm_lift_joint": high}, reach.pregrasp]
-    for a, b in zip([here, *waypoints], waypoints, strict=False):
+    bx, by, byaw = base = robot.spec.base_joints
+    pre = reach.pregrasp
+    stage = {bx: pre[bx] - STAGE * math.cos(pre[byaw]), by: pre[by] - STAGE * math.sin(pre[byaw]), byaw: pre[byaw]}
+    tucked = dict(robot.spec.postures["carry"]) | stage
+    high = min(0.69, pre["arm_lift_joint"] + 0.1)  # swing the arm out above edges
+    arm = {j: pre[j] for j in robot.spec.arm_joints}
+    up = {"arm_lift_joint": high}
+    waypoints = [tucked | up, arm | stage | up, pre | up, pre]
+    for a, b in zip([tucked, *waypoints], waypoints, strict=False):
         ok, why = robot.reach.path_clear(a, b, robot.part_state())
         if not ok:
             return SkillResult(False, f"blocked: {why}")
-    r = _drive_base(robot, tuple(reach.pregrasp[j] for j in base), ends)
+    _carry(robot)
+    r = _drive_base(robot, tuple(stage[j] for j in base), ends)
     if not r.ok:
         return r
     for w in waypoints:
-        drive(robot.sim, {j: w[j] for j in robot.spec.arm_joints})
+        drive(robot.sim, w)
     drive(robot.sim, dict(reach.grasp), speed=0.5)
     return SkillResult(True)
 
@@ -97,8 +105,11 @@ def skill_pick(robot, obj: str) -> SkillResult:
     if not reach.ok:
         return SkillResult(False, f"cannot reach it: {reach.reason}")
     fault = _fault(robot, "pick") or ""
-    if "not grasped" in fault:  # aim 6 cm to the side of the object
-        reach.grasp["base_y_joint"] += 0.06
+    if "not grasped" in fault:  # aim the whole approach 10 cm to the side of the object
+        bx, by, byaw = robot.spec.base_joints
+        for q in (reach.pregrasp, reach.grasp):
+            q[bx] -= 0.10 * math.sin(q[byaw])
+            q[by] += 0.10 * math.cos(q[byaw])
     gripper = robot.spec.gripper
     set_gripper(robot.sim, gripper["open"])
     r = _follow(robot, reach, (robot.at, robot.locate(seen[obj].position)))

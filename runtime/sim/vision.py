@@ -21,6 +21,7 @@ import numpy as np
 from runtime.sim.sim import Sim
 
 MIN_PIXELS = 6  # smaller blobs are noise at 640x480
+MIN_VISIBLE = 0.1  # a sliver through a gap is not a detection a real detector would make
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,8 @@ class SegmentationDetector:
             z = float(np.median(frame.depth[mask > 0])) + radius  # depth hits the front surface
             u, v = centroids[k]
             expected = math.pi * (radius * f / z) ** 2
+            if area / expected < MIN_VISIBLE:
+                continue
             out.append(Detection(label, instance, tuple(back_project(frame, u, v, z).round(4)),
                                  (x0, y0, x0 + bw, y0 + bh), area, round(min(1.0, area / expected), 3)))
         return out

@@ -1,0 +1,75 @@
+"""End-to-end episodes in MuJoCo: the real SmolLM2 with the shipped adapter plans, the simulated
+HSR sees with its head camera, checks reach with placo and executes in physics. Each test
+asserts where the object physically ends up."""
+
+import json
+
+import pytest
+
+from runtime.episode import ScriptedPerson, run_episode
+from runtime.planner import Planner
+from runtime.sim.robot import load_mujoco_scene
+from runtime.template import load_template
+from runtime.world import with_object_moved
+
+HSR = load_template("hsr")
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Planner.load(HSR)
+
+
+@pytest.fixture
+def robot(tmp_path):
+    def make(objects, **extra):
+        path = tmp_path / "scene.json"
+        path.write_text(json.dumps({"robot": {"at": "home", "holding": None}, "objects": objects, **extra}))
+        return load_mujoco_scene(path, HSR)
+
+    return make
+
+
+def where(r, obj):
+    return r.locate(r.sim.body_pos(obj))
+
+
+def episode(planner, r, request, replies):
+    return run_episode(planner, r, request, ScriptedPerson(list(replies)), say=lambda s: None)
+
+
+def test_fetch_without_failure(planner, robot):
+    r = robot([{"name": "apple", "at": "dining_table"}, {"name": "mug", "at": "kitchen_counter"}])
+    e = episode(planner, r, "bring me the apple", [])
+    assert e.status == "success" and where(r, "apple") == "user"
+    assert where(r, "mug") == "kitchen_counter"
+    t = e.rounds[0].timings
+    assert t["vision_s"] > 0 and t["feasibility_s"] > 0 and t["execution_s"] > 0
+
+
+def test_vision_failure_then_cupboard_guidance(planner, robot):
+    r = robot([{"name": "orange", "at": "cupboard"}, {"name": "apple", "at": "dining_table"}])
+    e = episode(planner, r, "bring me an orange", ["it's in the cupboard"])
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and where(r, "orange") == "user"
+
+
+def test_feasibility_failure_then_the_person_moves_it(planner, robot):
+    r = robot([{"name": "can", "at": "shelf", "unreachable": True}, {"name": "apple", "at": "dining_table"}])
+
+    class Helper(ScriptedPerson):
+        def guidance(self, robot_says):
+            with_object_moved(r, "can", "dining_table")
+            return super().guidance(robot_says)
+
+    e = run_episode(planner, r, "get me the can", Helper(["I moved it to the dining table, try again"]),
+                    say=lambda s: None)
+    assert e.rounds[0].prompt_fields["feasibility"].startswith("can 0")  # seen, and placo says out of reach
+    assert e.status == "success" and where(r, "can") == "user"
+
+
+def test_injected_grasp_slip_is_recovered(planner, robot):
+    r = robot([{"name": "lemon", "at": "kitchen_counter"}], faults={"pick": "slip"})
+    e = episode(planner, r, "fetch the lemon for me", ["try again"])
+    assert e.rounds[0].results[-1] == {"action": "pick(lemon)", "ok": False, "reason": "the grasp slipped"}
+    assert e.status == "success" and where(r, "lemon") == "user"
