@@ -49,3 +49,25 @@ class ModelLoadError(InteLiPlanError):
 
 class ConfigError(InteLiPlanError):
     """A typed config got a value outside its domain."""
+
+
+def line_of(file: str, value: object) -> int:
+    """The first line of a JSON file that mentions `value` (1-based; 0 when not found), so that
+    an error about a parsed value can still point at the line it came from."""
+    import json
+    from pathlib import Path
+
+    try:
+        lines = Path(file).read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return 0
+    needle = json.dumps(value)
+    return next((i for i, line in enumerate(lines, 1) if needle in line), 0)
+
+
+def closest(name: object, known) -> str:
+    """`; did you mean 'x'?` for a misspelt name, or nothing."""
+    import difflib
+
+    match = difflib.get_close_matches(str(name), list(known), n=1)
+    return f"; did you mean {match[0]!r}?" if match else ""

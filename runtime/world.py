@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Protocol
 
 from runtime import contract as C
-from runtime.errors import DataError
+from runtime.errors import DataError, closest, line_of
 from runtime.symbolic import WorldState, base_name, observe, step
 from runtime.template import Template
 
@@ -84,9 +84,11 @@ def load_scene(path: Path, template: Template) -> SymbolicRobot:
     for i, o in enumerate(raw.get("objects", [])):
         name, at = o.get("name"), o.get("at")
         if base_name(str(name)) not in template.objects:
-            raise DataError(str(path), 0, f"objects[{i}].name to be a {template.name} object, not {name!r}")
+            raise DataError(str(path), line_of(str(path), name), f"objects[{i}].name to be a {template.name} object, "
+                            f"not {name!r}{closest(name, template.objects)}")
         if at not in template.locations:
-            raise DataError(str(path), 0, f"objects[{i}].at to be a {template.name} location, not {at!r}")
+            raise DataError(str(path), line_of(str(path), at), f"objects[{i}].at to be a {template.name} location, "
+                            f"not {at!r}{closest(at, template.locations)}")
         objects[name] = at
         if o.get("hidden"):
             hidden.add(name)
@@ -95,7 +97,8 @@ def load_scene(path: Path, template: Template) -> SymbolicRobot:
     robot = raw.get("robot", {})
     at = robot.get("at", template.home)
     if at not in template.locations:
-        raise DataError(str(path), 0, f"robot.at to be a {template.name} location, not {at!r}")
+        raise DataError(str(path), line_of(str(path), at), f"robot.at to be a {template.name} location, "
+                        f"not {at!r}{closest(at, template.locations)}")
     holding = robot.get("holding")
     if holding:
         objects[holding] = "hand"

@@ -66,7 +66,7 @@ def yaw_quat(yaw: float) -> list[float]:
 
 def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_file(str(robot.urdf))
-    spec.option.timestep = 0.002
+    spec.option.timestep = 0.004
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     if fast_render:  # shadows and multisampling off: about 5 ms a frame instead of 75
         spec.visual.quality.shadowsize = 0

@@ -21,7 +21,7 @@ CONTROL_DT = 0.02  # s between target updates
 SETTLE = 0.3  # s to let the tracking error die out after a trajectory
 
 
-def drive(sim: Sim, goal: dict[str, float], speed: float = 1.0) -> float:
+def drive(sim: Sim, goal: dict[str, float], speed: float = 1.0, settle: float = SETTLE) -> float:
     """Move actuator targets linearly to `goal` at the joints' velocity limits; returns the error."""
     start = {j: sim.target(j) for j in goal}
     if "base_yaw_joint" in goal:  # turn the short way round
@@ -33,7 +33,7 @@ def drive(sim: Sim, goal: dict[str, float], speed: float = 1.0) -> float:
         t = k / steps
         sim.set_target({j: (1 - t) * start[j] + t * goal[j] for j in goal})
         sim.step(CONTROL_DT)
-    sim.step(SETTLE)
+    sim.step(settle)
     return max(abs(sim.qpos(j) - goal[j]) for j in goal)
 
 

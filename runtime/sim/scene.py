@@ -13,7 +13,7 @@ import math
 import random
 from dataclasses import dataclass, field, replace
 
-from runtime.errors import DataError
+from runtime.errors import DataError, closest, line_of
 from runtime.sim.build import Placement, rest_height
 from runtime.sim.layout import Box, Furniture, Layout
 from runtime.symbolic import base_name
@@ -46,33 +46,37 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
     robot = raw.get("robot", {})
     at = robot.get("at", template.home)
     if at not in layout.furniture:
-        raise DataError(path, 0, f"robot.at to be a {template.name} location, not {at!r}")
+        raise DataError(path, line_of(path, at), f"robot.at to be a {template.name} location, "
+                        f"not {at!r}{closest(at, template.locations)}")
     start = layout.furniture[at].stand_pose() if at != template.home else layout.start
     placed: list[Placement] = []
     screens: dict[str, Furniture] = {}
     for i, o in enumerate(raw.get("objects", [])):
         name, where = str(o.get("name")), o.get("at")
         if base_name(name) not in template.objects:
-            raise DataError(path, 0, f"objects[{i}].name to be a {template.name} object, not {name!r}")
+            raise DataError(path, line_of(path, name), f"objects[{i}].name to be a {template.name} object, "
+                            f"not {name!r}{closest(name, template.objects)}")
         if where not in layout.furniture or layout.furniture[where].region is None:
-            raise DataError(path, 0, f"objects[{i}].at to be a {template.name} location with a surface, not {where!r}")
+            raise DataError(path, line_of(path, where), f"objects[{i}].at to be a {template.name} location with a "
+                            f"surface, not {where!r}{closest(where, template.locations)}")
         back = bool(o.get("hidden") or o.get("unreachable"))
         p = find_spot(template, layout.furniture[where], name, placed, rng, back=back)
         if p is None:
-            raise DataError(path, 0, f"objects[{i}] to fit on {where} (it is full)")
+            raise DataError(path, line_of(path, name), f"objects[{i}] to fit on {where} (it is full)")
         placed.append(p)
         if o.get("hidden"):
             screens[f"screen_{name}"] = _screen(f"screen_{name}", p, start)
     holding = robot.get("holding")
     if holding and base_name(holding) not in template.objects:
-        raise DataError(path, 0, f"robot.holding to be a {template.name} object, not {holding!r}")
+        raise DataError(path, line_of(path, holding), f"robot.holding to be a {template.name} object, "
+                        f"not {holding!r}{closest(holding, template.objects)}")
     if holding:
         spec = template.objects[base_name(holding)]
         placed.append(Placement(holding, spec.shape, spec.size, spec.rgba, (start[0], start[1], 0.1)))
     opened = tuple(raw.get("open", []))
     for c in opened:
         if c not in template.containers:
-            raise DataError(path, 0, f"open to list containers of {template.name}, not {c!r}")
+            raise DataError(path, line_of(path, c), f"open to list containers of {template.name}, not {c!r}")
     layout = replace(layout, furniture={**layout.furniture, **screens})
     return SceneSetup(placed, layout, start, at, holding, opened, dict(raw.get("faults", {})))
 

@@ -1,0 +1,47 @@
+"""Scene files and seeded scene generation."""
+
+import json
+
+import pytest
+
+from runtime.errors import DataError
+from runtime.sim.robot import load_mujoco_scene
+from runtime.sim.scene import generate_scene
+from tests.runtime.sim.conftest import HSR, KITCHEN
+
+
+def test_a_misspelt_object_names_the_file_line_and_the_closest_name(tmp_path):
+    path = tmp_path / "scene.json"
+    lines = ["{", '  "robot": {"at": "home"},', '  "objects": [',
+             '    {"name": "aple", "at": "dining_table"}', "  ]", "}"]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError) as e:
+        load_mujoco_scene(path, HSR)
+    assert e.value.line == 4 and "scene.json:4" in str(e.value) and "did you mean 'apple'" in str(e.value)
+
+
+def test_an_unknown_location_is_reported(tmp_path):
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps({"objects": [{"name": "apple", "at": "the_moon"}]}))
+    with pytest.raises(DataError, match="location with a surface, not 'the_moon'"):
+        load_mujoco_scene(path, HSR)
+
+
+@pytest.mark.parametrize("template", [HSR, KITCHEN], ids=["hsr", "kitchen"])
+def test_generated_scenes_are_seeded_and_load(tmp_path, template):
+    a, b = generate_scene(template, 7), generate_scene(template, 7)
+    assert a == b and a != generate_scene(template, 8)
+    assert len(a["objects"]) >= 6 and any(not template.objects[o["name"].split("_2")[0]].seen for o in a["objects"])
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(a))
+    robot = load_mujoco_scene(path, template, 7)
+    for o in a["objects"]:
+        assert robot.locate(robot.sim.body_pos(o["name"])) == o["at"], o
+
+
+def test_generation_covers_hidden_unreachable_and_twins():
+    scenes = [generate_scene(HSR, s) for s in range(20)]
+    objs = [o for s in scenes for o in s["objects"]]
+    assert any(o["at"] in HSR.containers for o in objs)
+    assert any(o.get("unreachable") for o in objs)
+    assert any(o["name"].endswith("_2") for o in objs)
