@@ -1,47 +1,59 @@
-"""Seeded fetch-me episodes with a scripted person, on the symbolic robot.
+"""Seeded fetch-me episodes with a scripted person, in MuJoCo (or on the symbolic robot).
 
-    .venv/bin/python bench/plan.py [--episodes 100] [--template hsr] [--seed 0]
+    .venv/bin/python bench/plan.py [--episodes 100] [--template hsr] [--seed 0] [--world mujoco|symbolic]
 
 Each episode draws a scene: the target is visible (50%), inside a closed container (20%), out of
 view (10%), out of reach (10%), or there are two of it (10%). The scripted person answers from
 the scene's ground truth (where the hidden object really is, which instance they want; for an
-unreachable one they move it within reach). Reports the success rate, the rounds used, and the
-Table V timings. The paper's headline is 93-95% fetch-me success with failure recovery, with about
+unreachable one they move it within reach). In MuJoCo the cases are physical: a closed container,
+a screen that blocks the camera, the back of the high shelf, two instances left and right.
+Reports the success rate, the rounds used, and the Table V timings, and lists the failed
+episodes. The paper's headline is 93-95% fetch-me success with failure recovery, with about
 6.5 s per planning round on the HSR.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import random
 import statistics
 import sys
+import tempfile
 from pathlib import Path
+
+from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
 from runtime.planner import Planner  # noqa: E402
-from runtime.symbolic import WorldState  # noqa: E402
+from runtime.symbolic import HAND  # noqa: E402
 from runtime.template import load_template  # noqa: E402
-from runtime.world import SymbolicRobot, with_object_moved  # noqa: E402
+from runtime.world import load_robot, with_object_moved  # noqa: E402
+
+
+def where(robot, obj: str) -> str | None:
+    """Where an object really is: the symbolic state, or the physics."""
+    if hasattr(robot, "world"):
+        return robot.world.objects.get(obj)
+    return HAND if robot.holding == obj else robot.locate(robot.sim.body_pos(obj))
 
 
 class GroundTruthPerson(ScriptedPerson):
-    def __init__(self, robot, target, case, rng):
+    def __init__(self, robot, target, case, rng, start_at):
         super().__init__([])
-        self.robot, self.target, self.case, self.rng = robot, target, case, rng
+        self.robot, self.target, self.case, self.rng, self.start_at = robot, target, case, rng, start_at
 
     def guidance(self, robot_says: str) -> str | None:
-        world = self.robot.world
         if "failed" in robot_says:
             return "try again"
         if self.case == "container":
-            return f"it's in the {world.objects[self.target]}"
+            return f"it's in the {self.start_at}"
         if self.case == "out_of_view":
-            return self.rng.choice(["search for it yourself", "turn around"])
+            return f"it's on the {self.start_at.replace('_', ' ')}, have a look there"
         if self.case == "unreachable":
-            dest = next(s for s in self.robot.template.surfaces if s != world.objects[self.target])
+            dest = next(s for s in self.robot.template.surfaces if s not in (self.start_at, "shelf"))
             with_object_moved(self.robot, self.target, dest)
             return f"I moved it to the {dest.replace('_', ' ')}, try again"
         if self.case == "twins":
@@ -49,24 +61,33 @@ class GroundTruthPerson(ScriptedPerson):
         return None
 
 
-def scene(template, rng: random.Random):
+def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     seen = list(template.objects_where(True))
     target, *others = rng.sample(seen, 3)
     case = rng.choices(["visible", "container", "out_of_view", "unreachable", "twins"], [5, 2, 1, 1, 1])[0]
-    surfaces = template.surfaces
-    objects = {o: rng.choice(surfaces) for o in others}
-    hidden, unreachable = set(), set()
-    if case == "container":
-        objects[target] = rng.choice(template.containers)
-    elif case == "twins":
-        spot = rng.choice(surfaces)
-        objects[f"{target}_1"] = objects[f"{target}_2"] = spot
-    else:
-        objects[target] = rng.choice(surfaces)
-        hidden = {target} if case == "out_of_view" else set()
-        unreachable = {target} if case == "unreachable" else set()
-    world = WorldState(template.home, None, objects, frozenset(template.containers), frozenset(unreachable))
-    return SymbolicRobot(template, world, hidden), target, case
+    surfaces = list(template.surfaces)
+    high = max(surfaces, key=lambda s: template.locations[s].height or 0)
+    objects = [{"name": o, "at": rng.choice(surfaces)} for o in others]
+    at = rng.choice(template.containers) if case == "container" else rng.choice(surfaces)
+    if case == "unreachable":
+        at = high
+    first = {"name": target, "at": at, "hidden": case == "out_of_view", "unreachable": case == "unreachable"}
+    objects.append(first)
+    if case == "twins":
+        objects.append({"name": f"{target}_2", "at": at})
+    return {"robot": {"at": template.home, "holding": None}, "objects": objects, "open": []}, target, case, at
+
+
+def describe(ep) -> str:
+    def results(r):
+        return [x["action"] + ("" if x["ok"] else " FAILED " + x["reason"]) for x in r.results]
+
+    return " | ".join(f"r{r.index}: {r.raw_reply} {results(r)}" for r in ep.rounds)
+
+
+def left_twin(robot, target: str) -> str:
+    (sighting,), _ = robot.observe(((target, False),))
+    return next((i.name for i in sighting.instances if i.side == "left"), target)
 
 
 def main() -> int:
@@ -74,35 +95,58 @@ def main() -> int:
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--template", default="hsr")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco")
     args = p.parse_args()
     template = load_template(args.template)
     planner = Planner.load(template)
     rng = random.Random(args.seed)
     by_case: dict[str, list[bool]] = {}
-    rounds, planner_s, vision_s = [], [], []
-    for _ in range(args.episodes):
-        robot, target, case = scene(template, rng)
-        person = GroundTruthPerson(robot, target, case, rng)
+    rounds, failures, times = (
+        [],
+        [],
+        {k: [] for k in ("vision_s", "feasibility_s", "planner_s", "execution_s", "round_s")},
+    )
+    tmp = Path(tempfile.mkdtemp())
+    for i in tqdm(range(args.episodes), desc="episodes"):
+        raw, target, case, at = scene(template, rng)
+        (tmp / "scene.json").write_text(json.dumps(raw))
+        robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
+        wanted = left_twin(robot, target) if case == "twins" else target
+        person = GroundTruthPerson(robot, target, case, rng, at)
         request = f"bring me the {rng.choice(template.objects[target].phrases)}"
         ep = run_episode(planner, robot, request, person, say=lambda s: None)
-        delivered = [o for o, at in robot.world.objects.items() if at == template.user]
-        ok = ep.status == "success" and len(delivered) == 1 and delivered[0].startswith(target)
-        if case == "twins":
-            ok = ok and delivered[0] == f"{target}_1"
+        delivered = [o["name"] for o in raw["objects"] if where(robot, o["name"]) == template.user]
+        ok = ep.status == "success" and delivered == [wanted]
         by_case.setdefault(case, []).append(ok)
+        if not ok:
+            failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; {describe(ep)}")
         rounds.append(len(ep.rounds))
-        planner_s += [r.timings["planner_s"] for r in ep.rounds]
-        vision_s += [r.timings["vision_s"] for r in ep.rounds]
+        for r in ep.rounds:
+            for k in times:
+                if k in r.timings:
+                    times[k].append(r.timings[k])
+            times["round_s"].append(r.timings["vision_s"] + r.timings["feasibility_s"] + r.timings["planner_s"])
+    report(args, template, by_case, rounds, times)
+    print("failed episodes:" if failures else "no failed episodes", *failures, sep="\n  ")
+    return 0
+
+
+def report(args, template, by_case, rounds, times) -> None:
     total = [x for v in by_case.values() for x in v]
-    print(f"{args.episodes} fetch-me episodes on {template.name}: success {100 * sum(total) / len(total):.1f}%")
+    print(
+        f"{args.episodes} fetch-me episodes on {template.name} ({args.world}): "
+        f"success {100 * sum(total) / len(total):.1f}% (paper: 93-95%)"
+    )
     for case, v in sorted(by_case.items()):
         print(f"  {case:12s} {100 * sum(v) / len(v):5.1f}% of {len(v)}")
     print(f"rounds per episode: mean {statistics.mean(rounds):.2f}, max {max(rounds)}")
-    p95 = sorted(planner_s)[int(0.95 * len(planner_s))]
-    print(f"Table V per round: vision median {1000 * statistics.median(vision_s):.2f} ms (symbolic), "
-          f"planner median {statistics.median(planner_s):.2f} s, p95 {p95:.2f} s")
-    print(f"ratio against the paper's onboard round (6.5 s): {6.5 / statistics.median(planner_s):.1f}x faster")
-    return 0
+    med = {k: statistics.median(v) for k, v in times.items() if v}
+    print("Table V per round (median): " + ", ".join(f"{k[:-2]} {v * 1000:.1f} ms" for k, v in med.items()))
+    print(
+        f"planning round (vision + feasibility + planner) median {med['round_s']:.2f} s (target 0.6 s); "
+        f"feasibility median {med['feasibility_s'] * 1000:.1f} ms (target 20 ms)"
+    )
+    print(f"ratio against the paper's onboard round (6.5 s): {6.5 / med['round_s']:.1f}x faster")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
     p.add_argument("--limit", type=int, default=None, help="samples per split part")
     p.add_argument("--shots", type=int, default=3, help="few-shot samples for the prompt baseline")
+    p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",
+                   help="where task-file plans execute (the splits are scored symbolically either way)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -31,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("eval: give exactly one of --data DIR or --tasks FILE")
     if args.tasks:
         summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
-                                 command)
+                                 command, args.world)
         for system, s in summary.items():
             print(f"{system:20s} plan={s['plan']:.1f} execute={s['execute']:.1f} tasks={s['n']}")
         print(f"report: {args.out / 'tasks_report.md'}")

@@ -15,7 +15,7 @@ import statistics
 import sys
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from tqdm import tqdm
@@ -23,7 +23,7 @@ from tqdm import tqdm
 from runtime import contract as C
 from runtime.errors import DataError
 from runtime.planner import Planner, PlannerConfig, PlanResult
-from runtime.symbolic import Goal, WorldState, evaluate_plan
+from runtime.symbolic import Goal, WorldState, evaluate_plan, goal_problems
 from runtime.template import load_template
 
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
@@ -243,6 +243,46 @@ def _adapter_info(planner: Planner | None) -> str:
 
 
 # --- task files (Table IV: plan and execute rates) ----------------------------------------------
+class _Snapshots(list):
+    """The symbolic state each round planned from, and a way to read the final one."""
+
+    def __init__(self, final):
+        super().__init__()
+        self.final = final
+
+
+def _task_robot(template, task, world: str):
+    from runtime.world import SymbolicRobot, scene_from_state
+
+    if world == "symbolic":
+        class Recording(SymbolicRobot):
+            def observe(self, mentions):
+                snapshots.append(self.world)  # the state each round plans from
+                return super().observe(mentions)
+
+        robot = Recording(template, task.start, set(task.hidden))
+        snapshots = _Snapshots(lambda: robot.world)
+        return robot, snapshots
+    from runtime.sim.layout import load_layout
+    from runtime.sim.robot import MujocoRobot
+    from runtime.sim.scene import setup_scene
+    from runtime.template import templates_root
+
+    class Watched(MujocoRobot):
+        def observe(self, mentions):
+            out = super().observe(mentions)
+            # Plans are scored against the task's own flags as well as what placo found.
+            state = self.symbolic_state()
+            snapshots.append(replace(state, unreachable=state.unreachable | task.start.unreachable))
+            return out
+
+    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    robot = Watched(template, setup_scene(scene_from_state(task.start, template, task.hidden), template, layout,
+                                          f"task {task.id}", 0), 0)
+    snapshots = _Snapshots(robot.symbolic_state)
+    return robot, snapshots
+
+
 @dataclass
 class TaskScore:
     id: str
@@ -255,21 +295,19 @@ class TaskScore:
     planner_s: float
 
 
-def score_task(planner: Planner, task) -> TaskScore:
+def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
+    """One task: the planner's loop with the scripted guidance, in MuJoCo or on the symbolic robot.
+
+    The last plan is scored by goal from the state it was planned in (read back from the physics
+    in MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
+    """
     from runtime.episode import ScriptedPerson, run_episode
-    from runtime.symbolic import goal_problems
-    from runtime.world import SymbolicRobot
 
-    snapshots: list[WorldState] = []
-
-    class Recording(SymbolicRobot):
-        def observe(self, mentions):
-            snapshots.append(self.world)  # the state each round plans from
-            return super().observe(mentions)
-
-    robot = Recording(planner.template, task.start, set(task.hidden))
+    robot, snapshots = _task_robot(planner.template, task, world)
     episode = run_episode(planner, robot, task.instruction, ScriptedPerson(list(task.guidance)),
                           say=lambda s: None)
+    if hasattr(robot, "close"):
+        robot.close()
     replies = [r.raw_reply for r in episode.rounds]
     planner_s = sum(r.timings["planner_s"] for r in episode.rounds)
     if task.expect not in (None, "plan"):
@@ -285,14 +323,14 @@ def score_task(planner: Planner, task) -> TaskScore:
         i, r = plans[-1]
         outcome = evaluate_plan(planner.template, snapshots[i], C.parse_reply(r.raw_reply), task.goal)
         plan_ok, why = outcome.ok, outcome.reason
-    problems = goal_problems(task.start, robot.world, task.goal)
+    problems = goal_problems(task.start, snapshots.final(), task.goal)
     execute_ok = episode.status == "success" and not problems
     return TaskScore(task.id, task.instruction, plan_ok, execute_ok, episode.status, replies,
                      why or "; ".join(problems), planner_s)
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
-                   command: str) -> dict:
+                   command: str, world: str = "mujoco") -> dict:
     from runtime.tasks import load_tasks
 
     template = load_template(template_name)
@@ -305,7 +343,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
         for task in bar:
-            rows.append(score_task(planner, task))
+            rows.append(score_task(planner, task, world))
             bar.set_postfix(plan=f"{sum(r.plan_ok for r in rows) / len(rows):.0%}")
         results[system] = rows
     out.mkdir(parents=True, exist_ok=True)
@@ -316,7 +354,9 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
              "## Table IV: plan and execute success (%)", "", "| system | plan | execute | tasks |",
              "|---|---:|---:|---:|"]
     lines += [f"| {s} | {v['plan']:.1f} | {v['execute']:.1f} | {v['n']} |" for s, v in summary.items()]
-    lines += ["", "Execution here is the symbolic robot; the MuJoCo world will replace it.", ""]
+    lines += ["", f"Execution world: {world} ("
+              + ("the simulated HSR: head-camera vision, placo reach, physics skills" if world == "mujoco"
+                 else "the skills' symbolic preconditions and effects") + ").", ""]
     for s, rows in results.items():
         lines += [f"## Failing tasks: {s}", ""]
         lines += [f"- `{r.id}` {r.instruction!r}: {r.status}; replies {r.replies}; {r.why}"

@@ -25,7 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",
                    help="mujoco: the simulated HSR (camera vision, placo reach, physics skills); "
                         "symbolic: the skills' preconditions and effects only")
-    p.add_argument("--seed", type=int, default=0, help="object placement and fault seed")
+    p.add_argument("--seed", type=int, default=None,
+                   help="without --scene: a scene generated from this seed (see `inteliplan scene`); "
+                        "with it: the seed for object placement and random faults")
     p.add_argument("--record", type=Path, default=None, metavar="DIR",
                    help="save PNG frames of the episode (MuJoCo world) and an mp4 when OpenCV can write one")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
@@ -39,7 +41,9 @@ def run(args: argparse.Namespace) -> int:
 
     template = load_template(args.template)
     scene = args.scene or templates_root() / template.name / "scenes" / "default.json"
-    robot = load_robot(args.world, scene, template, args.seed, record=args.record, viewer=args.viewer)
+    if args.scene is None and args.seed is not None:
+        scene = _generated_scene(template, args.seed)
+    robot = load_robot(args.world, scene, template, args.seed or 0, record=args.record, viewer=args.viewer)
     for f in args.fault:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
@@ -62,3 +66,13 @@ def run(args: argparse.Namespace) -> int:
         for line in robot.finish():
             print(line)
     return 0 if episode.status == "success" else 1
+
+
+def _generated_scene(template, seed: int) -> Path:
+    import tempfile
+
+    from runtime.sim.scene import generate_scene
+
+    path = Path(tempfile.mkdtemp(prefix="inteliplan-scene-")) / f"{template.name}_seed{seed}.json"
+    path.write_text(json.dumps(generate_scene(template, seed), indent=2) + "\n")
+    return path

@@ -17,7 +17,7 @@ from typing import Protocol
 
 from runtime import contract as C
 from runtime.errors import DataError, closest, line_of
-from runtime.symbolic import WorldState, base_name, observe, step
+from runtime.symbolic import HAND, WorldState, base_name, observe, step
 from runtime.template import Template
 
 
@@ -130,3 +130,11 @@ def load_robot(world: str, scene: Path, template: Template, seed: int = 0, recor
     if viewer:
         robot.open_viewer()
     return robot
+
+
+def scene_from_state(state: WorldState, template: Template, hidden=frozenset()) -> dict:
+    """The scene-file form of a symbolic state, so that a task's start can be built in MuJoCo."""
+    objects = [{"name": o, "at": at, "hidden": o in hidden, "unreachable": o in state.unreachable}
+               for o, at in state.objects.items() if at != HAND]
+    return {"robot": {"at": state.robot_at, "holding": state.holding}, "objects": objects,
+            "open": [c for c in template.containers if c not in state.closed]}

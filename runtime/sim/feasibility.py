@@ -236,7 +236,7 @@ class Reachability:
         """The pre-grasp is the grasp posture moved rigidly back: the base backs off along its
         heading (or the lift rises, from above), so the final approach is a straight line."""
         bx, by, byaw = self.spec.base_joints
-        if posture == "down":
+        if posture.startswith("down"):
             q = grasp_q | {"arm_lift_joint": min(0.69, grasp_q["arm_lift_joint"] + PREGRASP)}
         else:
             c, s = math.cos(grasp_q[byaw]), math.sin(grasp_q[byaw])

@@ -25,7 +25,7 @@ from runtime.sim.motion import attach, drive
 from runtime.sim.scene import SceneSetup, find_spot, setup_scene
 from runtime.sim.sim import Sim
 from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, object_geoms
-from runtime.symbolic import HAND, SIDES, base_name
+from runtime.symbolic import HAND, SIDES, WorldState, base_name
 from runtime.template import Template, templates_root
 from runtime.world import SkillResult
 
@@ -51,6 +51,7 @@ class MujocoRobot:
         self.detector = self.detector or SegmentationDetector(object_geoms(self.sim, base_name))
         self.faults = dict(self.setup.faults)
         self.at, self.holding = self.setup.at, None
+        self.unreachable: set[str] = set()  # what the last observation found out of reach
         self.sim.place_robot(self.setup.start, self.spec.postures["carry"])
         for c in self.setup.open:
             self.sim.set_qpos(self.part_joint(c), self.part(c).open)
@@ -128,6 +129,7 @@ class MujocoRobot:
                 feasibility.append((name, None))
             feasibility += [(i.name, True if i.location == HAND else self.can_pick(seen[i.name]).ok) for i in instances]
         self.last_timings = {"vision_s": t1 - t0, "feasibility_s": time.perf_counter() - t1}
+        self.unreachable = {n for n, ok in feasibility if ok is False}
         return tuple(sightings), tuple(dict.fromkeys(feasibility))
 
     def _matches(self, label: str, name: str, is_category: bool) -> bool:
@@ -139,6 +141,8 @@ class MujocoRobot:
 
     def can_pick(self, d: Detection) -> Reach:
         where = self.locate(d.position)
+        if where is None:  # on the floor, say, after a drop: no support surface to plan against
+            return Reach(False, "it is not on any known location")
         piece = self.layout.furniture[where]
         down = piece.type in ("drawer", "bin")
         target = list(d.position)
@@ -162,6 +166,14 @@ class MujocoRobot:
         self.sim.data.qvel[dof:dof + 6] = 0.0
         self.sim.step(0.3)
         return self
+
+    def symbolic_state(self) -> WorldState:
+        """The physics read back as a symbolic state: where each object is, what is held and closed,
+        and what placo last found out of reach; the scorer checks goals against it."""
+        objects = {n: HAND if n == self.holding else self.locate(self.sim.body_pos(n)) or "floor"
+                   for n in self.sim.objects}
+        closed = frozenset(c for c in self.template.containers if not self.is_open(c))
+        return WorldState(self.at, self.holding, objects, closed, frozenset(self.unreachable))
 
     # --- watching ----------------------------------------------------------------------------
     def start_recording(self, folder: Path, every_s: float = 0.5) -> None:
@@ -193,6 +205,10 @@ def load_mujoco_scene(path: Path, template: Template, seed: int = 0) -> MujocoRo
         raw = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
-    layout = load_layout(templates_root() / template.name if (templates_root() / template.name).is_dir()
-                         else Path(template.name), tuple(template.locations))
-    return MujocoRobot(template, setup_scene(raw, template, layout, str(path), seed), seed)
+    return mujoco_robot(raw, template, seed, str(path))
+
+
+def mujoco_robot(raw: dict, template: Template, seed: int = 0, source: str = "<scene>") -> MujocoRobot:
+    """A robot from a scene dict (the scene-file format); `source` names it in errors."""
+    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    return MujocoRobot(template, setup_scene(raw, template, layout, source, seed), seed)

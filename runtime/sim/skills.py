@@ -153,8 +153,12 @@ def _place_target(robot, obj: str, location: str):
                                                           spot.pos[1] + dx * math.sin(yaw), spot.pos[2])})
     gp, _ = robot.sim.frame_pose(robot.spec.grasp_frame)
     offset = gp - robot.sim.body_pos(obj)  # the object hangs where it was grasped
-    lift = 0.12 if piece.type == "bin" else 0.015  # drop into the bin; set down elsewhere
-    return spot, [spot.pos[0] + offset[0], spot.pos[1] + offset[1], spot.pos[2] + offset[2] + lift]
+    z = spot.pos[2] + 0.015  # set it down just above the surface
+    if piece.type == "drawer":  # from above, with the arm clear of the drawer's front: a short drop
+        z = spot.pos[2] + 0.05
+    if piece.type == "bin":  # drop it from above the rim
+        z = piece.height + max(robot.sim.objects[obj].size) + 0.06
+    return spot, [spot.pos[0] + offset[0], spot.pos[1] + offset[1], z + offset[2]]
 
 
 def skill_place(robot, obj: str, location: str) -> SkillResult:
@@ -166,8 +170,7 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     spot, target = _place_target(robot, obj, location)
     if spot is None:
         return SkillResult(False, f"there is no free space on the {location}")
-    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type in ("drawer", "bin"),
-                              piece)
+    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece)
     if not reach.ok:
         return SkillResult(False, f"cannot reach the {location}: {reach.reason}")
     r = _follow(robot, reach, (robot.at, location))
