@@ -25,6 +25,9 @@ from runtime.template import Template
 class SkillResult:
     ok: bool
     reason: str = ""
+    # A failure's kind, for code that branches on it: not_grasped, slipped, blocked, not_found,
+    # unreachable, precondition (the skill could not start: full hand, closed container, ...).
+    kind: str = ""
 
 
 class Robot(Protocol):

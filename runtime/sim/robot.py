@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from runtime import contract as C
 from runtime.errors import DataError, UserInputError
 from runtime.sim.build import load_robot_spec
@@ -31,6 +33,14 @@ from runtime.world import SkillResult
 
 # (pan, tilt): two rows across the room, then one steep look at what is right in front.
 SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (-0.9, -0.6), (0.0, -0.6), (0.9, -0.6), (0.0, -1.0))
+
+
+@dataclass(frozen=True)
+class Observation:
+    joints: dict[str, float]
+    rgb: np.ndarray
+    depth: np.ndarray
+    detections: list[Detection]
 
 
 @dataclass
@@ -89,6 +99,18 @@ class MujocoRobot:
         self.sim.hold_posture()
         attach(self.sim, obj)
         self.holding = obj
+
+    # --- the thin robot interface: connect, sense, execute, close ----------------------------
+    def connect(self) -> MujocoRobot:
+        """The simulation is live once built; a ROS 2 bridge would open its connection here."""
+        return self
+
+    def sense(self) -> Observation:
+        """Joint state, the head camera's images and what the detector finds in them, as they are now."""
+        frame = capture(self.sim, rgb=True)
+        joints = {self.sim.model.joint(j).name: float(self.sim.data.qpos[self.sim.model.jnt_qposadr[j]])
+                  for j in range(self.sim.model.njnt) if self.sim.model.jnt_type[j] in (2, 3)}  # slide, hinge
+        return Observation(joints, frame.rgb, frame.depth, self.detector.detect(frame))
 
     # --- the Robot protocol ----------------------------------------------------------------
     def robot_state(self) -> C.RobotState:
@@ -154,7 +176,7 @@ class MujocoRobot:
         from runtime.sim import skills
 
         if action.skill in self.faults and not skills.PHYSICAL_FAULTS.get(action.skill):
-            return SkillResult(False, self.faults.pop(action.skill))
+            return SkillResult(False, self.faults.pop(action.skill), "injected")
         return getattr(skills, f"skill_{action.skill}")(self, *action.args)
 
     def move_object(self, obj: str, to: str) -> MujocoRobot:

@@ -26,7 +26,7 @@ def _carry(robot) -> None:
 def _drive_base(robot, goal, ends: tuple[str, ...]) -> SkillResult:
     route = base_route(robot.layout, robot.sim.base_pose(), goal, robot.spec.base_radius, ends)
     if route is None:
-        return SkillResult(False, "the way is blocked")
+        return SkillResult(False, "the way is blocked", "blocked")
     for waypoint in route:
         drive(robot.sim, dict(zip(robot.spec.base_joints, waypoint, strict=True)))
     return SkillResult(True)
@@ -68,7 +68,7 @@ def _follow(robot, reach, ends) -> SkillResult:
     for a, b in zip([tucked, *waypoints], waypoints, strict=False):
         ok, why = robot.reach.path_clear(a, b, robot.part_state())
         if not ok:
-            return SkillResult(False, f"blocked: {why}")
+            return SkillResult(False, f"blocked: {why}", "blocked")
     _carry(robot)
     r = _drive_base(robot, tuple(stage[j] for j in base), ends)
     if not r.ok:
@@ -97,13 +97,13 @@ def _fault(robot, skill: str) -> str | None:
 
 def skill_pick(robot, obj: str) -> SkillResult:
     if robot.holding:
-        return SkillResult(False, f"the hand already holds the {robot.holding}")
+        return SkillResult(False, f"the hand already holds the {robot.holding}", "precondition")
     seen = robot.look()
     if obj not in seen:
-        return SkillResult(False, "the object is not in view")
+        return SkillResult(False, "the object is not in view", "not_found")
     reach = robot.can_pick(seen[obj])
     if not reach.ok:
-        return SkillResult(False, f"cannot reach it: {reach.reason}")
+        return SkillResult(False, f"cannot reach it: {reach.reason}", "unreachable")
     fault = _fault(robot, "pick") or ""
     if "not grasped" in fault:  # aim the whole approach 10 cm to the side of the object
         bx, by, byaw = robot.spec.base_joints
@@ -118,7 +118,7 @@ def skill_pick(robot, obj: str) -> SkillResult:
     if not in_grasp(robot.sim, obj, gripper["open"]):
         set_gripper(robot.sim, gripper["open"])
         _retreat(robot, reach)
-        return SkillResult(False, "the object was not grasped")
+        return SkillResult(False, "the object was not grasped", "not_grasped")
     set_gripper(robot.sim, gripper["closed"] + _half_width(robot, obj))
     attach(robot.sim, obj)
     if "slip" in fault:
@@ -127,7 +127,7 @@ def skill_pick(robot, obj: str) -> SkillResult:
     gp, _ = robot.sim.frame_pose(robot.spec.grasp_frame)
     if math.dist(gp, robot.sim.body_pos(obj)) > 0.08:
         detach(robot.sim, obj)
-        return SkillResult(False, "the grasp slipped")
+        return SkillResult(False, "the grasp slipped", "slipped")
     robot.holding = obj
     return SkillResult(True)
 
@@ -163,16 +163,16 @@ def _place_target(robot, obj: str, location: str):
 
 def skill_place(robot, obj: str, location: str) -> SkillResult:
     if robot.holding != obj:
-        return SkillResult(False, f"the hand does not hold the {obj}")
+        return SkillResult(False, f"the hand does not hold the {obj}", "precondition")
     piece = robot.layout.furniture[location]
     if piece.parts and not robot.is_open(location):
-        return SkillResult(False, f"the {location} is closed")
+        return SkillResult(False, f"the {location} is closed", "precondition")
     spot, target = _place_target(robot, obj, location)
     if spot is None:
-        return SkillResult(False, f"there is no free space on the {location}")
+        return SkillResult(False, f"there is no free space on the {location}", "blocked")
     reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece)
     if not reach.ok:
-        return SkillResult(False, f"cannot reach the {location}: {reach.reason}")
+        return SkillResult(False, f"cannot reach the {location}: {reach.reason}", "unreachable")
     r = _follow(robot, reach, (robot.at, location))
     if not r.ok:
         return r
@@ -182,7 +182,7 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     _retreat(robot, reach)
     robot.sim.step(0.5)
     if robot.locate(robot.sim.body_pos(obj)) != location:
-        return SkillResult(False, f"the {obj} fell off")
+        return SkillResult(False, f"the {obj} fell off", "slipped")
     return SkillResult(True)
 
 
@@ -204,13 +204,13 @@ def _jam(robot, joint: str, jammed: bool) -> None:
 
 def _move_part(robot, container: str, value: float) -> SkillResult:
     if robot.holding:
-        return SkillResult(False, f"the hand is full (it holds the {robot.holding})")
+        return SkillResult(False, f"the hand is full (it holds the {robot.holding})", "precondition")
     if (robot.is_open(container)) == (value > 0):
         return SkillResult(True)  # already so
     pos, toward = _handle(robot, container)
     reach = robot.reach.query(pos, toward, robot.part_state())
     if not reach.ok:
-        return SkillResult(False, f"cannot reach the handle: {reach.reason}")
+        return SkillResult(False, f"cannot reach the handle: {reach.reason}", "unreachable")
     r = _follow(robot, reach, (robot.at, container))
     if not r.ok:
         return r
@@ -232,7 +232,7 @@ def _move_part(robot, container: str, value: float) -> SkillResult:
     _jam(robot, joint, False)
     set_gripper(robot.sim, robot.spec.gripper["open"])
     _retreat(robot, reach)
-    return SkillResult(True) if moved else SkillResult(False, f"the {container} is blocked")
+    return SkillResult(True) if moved else SkillResult(False, f"the {container} is blocked", "blocked")
 
 
 def skill_open(robot, container: str) -> SkillResult:
@@ -265,4 +265,4 @@ def skill_search(robot, obj: str) -> SkillResult:
         if obj in robot.look(WIDE_SCAN):
             return SkillResult(True)
     drive(robot.sim, {byaw: yaw})
-    return SkillResult(False, "the object was not found")
+    return SkillResult(False, "the object was not found", "not_found")

@@ -71,3 +71,13 @@ def test_nothing_above_reach_height(scene_file):
     r = hsr_robot(scene_file, [])
     reach = r.reach.query((1.0, -2.2, 1.7), -math.pi / 2, r.part_state())
     assert not reach.ok and "too high" in reach.reason
+
+
+def test_sense_returns_joint_state_images_and_detections(scene_file):
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}]).connect()
+    r.sim.set_qpos("head_pan_joint", -0.5)
+    r.sim.hold_posture()
+    o = r.sense()
+    assert o.rgb.shape == (480, 640, 3) and o.depth.shape == (480, 640)
+    assert o.joints["head_pan_joint"] == pytest.approx(-0.5) and "arm_lift_joint" in o.joints
+    assert [d.instance for d in o.detections] == ["apple"]
