@@ -73,3 +73,34 @@ def test_injected_grasp_slip_is_recovered(planner, robot):
     e = episode(planner, r, "fetch the lemon for me", ["try again"])
     assert e.rounds[0].results[-1] == {"action": "pick(lemon)", "ok": False, "reason": "the grasp slipped"}
     assert e.status == "success" and where(r, "lemon") == "user"
+
+
+def test_ambiguous_task_answered_with_a_choice(planner, robot):
+    r = robot([{"name": "bottle", "at": "living_table"}, {"name": "can", "at": "kitchen_counter"},
+               {"name": "mug", "at": "dining_table"}])
+    e = episode(planner, r, "I want something to drink", ["the bottle please"])
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and where(r, "bottle") == "user" and where(r, "can") == "kitchen_counter"
+
+
+KNOWN = ("a known failure of the shipped 135M adapter: with two instances in view it often plans for "
+         "the first instead of asking, or confuses left and right (see the eval report's ambiguous_reference "
+         "and reference_choose_side rows)")
+
+
+@pytest.mark.xfail(reason=KNOWN, strict=False)
+def test_ambiguous_reference_resolved_by_side(planner, robot):
+    # From the dock the kitchen counter is ahead-left and the dining table to the right.
+    r = robot([{"name": "apple", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
+    e = episode(planner, r, "bring me the apple", ["the one on the left"])
+    assert e.rounds[0].reply_kind == "message"
+    assert e.status == "success" and where(r, "apple_2") == "user" and where(r, "apple") == "dining_table"
+
+
+@pytest.mark.xfail(reason=KNOWN, strict=False)
+def test_two_round_case(planner, robot):
+    r = robot([{"name": "orange", "at": "dining_table"}, {"name": "orange_2", "at": "kitchen_counter"},
+               {"name": "banana", "at": "living_table"}])
+    e = episode(planner, r, "bring me some fruit", ["the orange please", "the one on the right"])
+    assert [x.reply_kind for x in e.rounds[:2]] == ["message", "message"]
+    assert e.status == "success" and where(r, "orange") == "user"
