@@ -27,9 +27,16 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
+from runtime.errors import DataError  # noqa: E402
 from runtime.planner import Planner  # noqa: E402
+from runtime.sim.layout import load_layout  # noqa: E402
+from runtime.sim.scene import object_fits  # noqa: E402
 from runtime.symbolic import HAND  # noqa: E402
-from runtime.template import load_template  # noqa: E402
+from runtime.template import load_template, templates_root  # noqa: E402
+
+# Surfaces whose front is seen at an angle from the start pose, so that a screen on the line of
+# sight does not stand in the arm's way (measured: scene setup finds no such spot on the others).
+HIDEABLE = {"hsr": ("dining_table", "living_table")}
 from runtime.world import load_robot, with_object_moved  # noqa: E402
 
 
@@ -68,9 +75,15 @@ def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     surfaces = list(template.surfaces)
     high = max(surfaces, key=lambda s: template.locations[s].height or 0)
     objects = [{"name": o, "at": rng.choice(surfaces)} for o in others]
-    at = rng.choice(template.containers) if case == "container" else rng.choice(surfaces)
+    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    fitting = [c for c in template.containers if object_fits(template, layout, target, c)]
+    if case == "container" and not fitting:
+        case = "visible"
+    at = rng.choice(fitting) if case == "container" else rng.choice(surfaces)
     if case == "unreachable":
         at = high
+    if case == "out_of_view":  # behind a screen: only where one can hide it and leave the approach free
+        at = rng.choice([s for s in surfaces if s in HIDEABLE.get(template.name, surfaces)])
     first = {"name": target, "at": at, "hidden": case == "out_of_view", "unreachable": case == "unreachable"}
     objects.append(first)
     if case == "twins":
@@ -108,9 +121,14 @@ def main() -> int:
     )
     tmp = Path(tempfile.mkdtemp())
     for i in tqdm(range(args.episodes), desc="episodes"):
-        raw, target, case, at = scene(template, rng)
-        (tmp / "scene.json").write_text(json.dumps(raw))
-        robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
+        robot = None
+        while robot is None:  # a draw that cannot be set up physically (nowhere to hide it) is redrawn
+            raw, target, case, at = scene(template, rng)
+            (tmp / "scene.json").write_text(json.dumps(raw))
+            try:
+                robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
+            except DataError as e:
+                print(f"redrawn: {e}", file=sys.stderr)
         wanted = left_twin(robot, target) if case == "twins" else target
         person = GroundTruthPerson(robot, target, case, rng, at)
         request = f"bring me the {rng.choice(template.objects[target].phrases)}"

@@ -48,6 +48,18 @@ class Reach:
     pregrasp: dict[str, float] = field(default_factory=dict)  # joint -> value, base included
     grasp: dict[str, float] = field(default_factory=dict)
     approach: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    posture: str = ""  # the seed posture it was solved from: level, pitched, high or down
+
+
+def grasp_target(piece: Furniture, position) -> tuple[list[float], bool]:
+    """Where the grasp frame goes for an object at `position` on `piece`, and whether from above.
+
+    The fingers close higher up on small objects, so that the palm stays clear of the support.
+    """
+    down = piece.type in ("drawer", "bin")
+    target = [float(c) for c in position]
+    target[2] = max(target[2], piece.region.z + (0.045 if down else 0.035))
+    return target, down
 
 
 def scene_urdf(layout: Layout, robot: RobotSpec) -> tuple[str, list[str], list[str]]:
@@ -178,11 +190,12 @@ class Reachability:
 
     # --- queries -----------------------------------------------------------------------------
     def query(self, target, toward: float, parts: dict[str, float], down: bool = False,
-              support: Furniture | None = None) -> Reach:
+              support: Furniture | None = None, prefer: str = "") -> Reach:
         """Reach `target` (the grasp frame, world) with the base facing about heading `toward`.
 
         `down` approaches from above (into a drawer or a bin); otherwise level or pitched down.
-        `support` is the furniture the target stands on, for the quick geometric rejections.
+        `support` is the furniture the target stands on, for the quick geometric rejections;
+        `prefer` tries that posture first (place with the hand as it grasped, so the object stays upright).
         """
         p = np.asarray(target, dtype=float)
         if p[2] > MAX_HEIGHT:
@@ -191,7 +204,7 @@ class Reachability:
         if why:
             return Reach(False, why)
         reasons = []
-        for posture in self._postures(p[2], down):
+        for posture in sorted(self._postures(p[2], down), key=lambda n: n != prefer):
             for delta in APPROACHES:
                 yaw = math.remainder(toward + delta, 2 * math.pi)
                 seed, T = self._seed(p, yaw, posture)
@@ -200,7 +213,7 @@ class Reachability:
                     grasp_q = self.config()
                     pre_q, why = self._pregrasp(grasp_q, posture, parts)
                     if pre_q:
-                        return Reach(True, "", pre_q, grasp_q, tuple(float(c) for c in T[:3, 2]))
+                        return Reach(True, "", pre_q, grasp_q, tuple(float(c) for c in T[:3, 2]), posture)
                 reasons.append(why)
         return Reach(False, _worst(reasons))
 
@@ -280,6 +293,13 @@ class Reachability:
             return False, f"blocked by the {what}"
         return False, f"out of reach ({p[2]:.2f} m high)"
 
+    def waypoints_clear(self, waypoints: list[dict[str, float]], parts) -> tuple[bool, str]:
+        for a, b in zip(waypoints, waypoints[1:], strict=False):
+            ok, why = self.path_clear(a, b, parts)
+            if not ok:
+                return ok, why
+        return True, ""
+
     def path_clear(self, start: dict[str, float], goal: dict[str, float], parts, steps: int = 8) -> tuple[bool, str]:
         """Check joint-space interpolation between two configurations for furniture collisions."""
         for k in range(1, steps + 1):
@@ -289,6 +309,23 @@ class Reachability:
             if gap < 0:
                 return False, f"the path hits the {what}"
         return True, ""
+
+
+STAGE = 0.3  # m behind the pre-grasp base pose: where the arm unfolds, clear of the furniture
+
+
+def approach_waypoints(spec: RobotSpec, reach: Reach) -> tuple[dict[str, float], list[dict[str, float]]]:
+    """The staged approach the skills execute: (staging base pose, whole-body waypoints).
+
+    Tucked at the staging pose, lift 10 cm above the pre-grasp height, arm out, base in, lower.
+    """
+    bx, by, byaw = spec.base_joints
+    pre = reach.pregrasp
+    stage = {bx: pre[bx] - STAGE * math.cos(pre[byaw]), by: pre[by] - STAGE * math.sin(pre[byaw]), byaw: pre[byaw]}
+    tucked = dict(spec.postures["carry"]) | stage
+    up = {"arm_lift_joint": min(0.69, pre["arm_lift_joint"] + 0.1)}
+    arm = {j: pre[j] for j in spec.arm_joints}
+    return stage, [tucked, tucked | up, arm | stage | up, pre | up, pre]
 
 
 def _worst(reasons: list[str]) -> str:

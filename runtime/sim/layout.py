@@ -94,7 +94,7 @@ class Furniture:
         """Where the base stops for go(this): in front of the front edge, facing it."""
         if self.stand_override:
             return self.stand_override
-        reach = self.depth / 2 + STANDOFF + (0.35 if self.type == "drawer" else 0.0)
+        reach = self.depth / 2 + STANDOFF + (0.45 if self.type == "drawer" else 0.0)
         x, y, _ = self.to_world((reach, 0.0, 0.0))
         return (x, y, _wrap(self.pose[2] + math.pi))
 
@@ -209,7 +209,7 @@ def _drawer(w, d, h):
     boxes = [*_carcass(w, d, h, 0.1), Box("front", (d / 2 - 0.01, 0, (0.1 + floor - 0.025) / 2),
                                           (0.01, w / 2, (floor - 0.125) / 2), WHITE)]
     drawer = Part(
-        "box", "slide", (0, 0, 0), (1, 0, 0), (0.0, 0.4), 0.35,
+        "box", "slide", (0, 0, 0), (1, 0, 0), (0.0, 0.5), 0.45,
         (Box("floor", (0, 0, floor - 0.01), (d / 2 - 0.03, w / 2 - 0.03, 0.01), DARK_WOOD),
          Box("wall_b", (-(d / 2 - 0.04), 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
          Box("wall_f", (d / 2 - 0.04, 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
@@ -220,7 +220,8 @@ def _drawer(w, d, h):
          Box("handle", (d / 2 + 0.047, 0, floor + 0.08), (0.015, 0.01, 0.05), STEEL)),
         (d / 2 + 0.047, 0, floor + 0.08),
     )
-    return boxes, [drawer], Region((-0.02, 0), (d / 2 - 0.1, w / 2 - 0.1), floor, "box")
+    # Where objects go: the front part, which clears the carcass top when the drawer is open.
+    return boxes, [drawer], Region((0.05, 0), (d / 2 - 0.13, w / 2 - 0.1), floor, "box")
 
 
 def _bin(w, d, h):
@@ -239,9 +240,9 @@ def _user(w, d, h):
     boxes = [
         Box("body", (-0.12, 0, 0.85), (0.1, 0.2, 0.85), (0.25, 0.35, 0.6, 1.0)),
         Box("head", (-0.12, 0, 1.78), (0.09, 0.08, 0.11), (0.9, 0.75, 0.6, 1.0)),
-        Box("tray", (0.06, 0, h - 0.01), (d / 2 - 0.06, w / 2, 0.01), (0.9, 0.75, 0.6, 1.0)),
+        Box("tray", (0.1, 0, h - 0.01), (0.1, w / 2, 0.01), (0.9, 0.75, 0.6, 1.0)),  # held out in front
     ]
-    return boxes, [], Region((0.06, 0), (d / 2 - 0.1, w / 2 - 0.05), h)
+    return boxes, [], Region((0.12, 0), (0.05, w / 2 - 0.07), h)
 
 
 def _dock(w, d, h):

@@ -50,7 +50,8 @@ def footprints(layout: Layout) -> list[tuple[Furniture, tuple[float, float, floa
         if not boxes:
             continue
         x0 = min(b.pos[0] - b.half[0] for b in boxes)
-        x1 = max(b.pos[0] + b.half[0] for b in boxes) + (0.4 if piece.parts else 0.0)  # doors, drawers swing out
+        swing = max([p.range[1] if p.joint == "slide" else piece.width for p in piece.parts] + [0.0])
+        x1 = max(b.pos[0] + b.half[0] for b in boxes) + swing  # room for the door or drawer to open
         y0 = min(b.pos[1] - b.half[1] for b in boxes)
         y1 = max(b.pos[1] + b.half[1] for b in boxes)
         out.append((piece, (x0, x1, y0, y1)))
@@ -126,4 +127,4 @@ def in_grasp(sim: Sim, obj: str, half_gap: float) -> bool:
     gp, gR = sim.frame_pose(sim.robot.grasp_frame)
     local = gR.T @ (sim.body_pos(obj) - gp)
     extent = max(sim.objects[obj].size)  # the largest half-size: a lying can is long
-    return abs(local[0]) < 0.015 + extent and abs(local[1]) < half_gap and abs(local[2]) < 0.04 + extent
+    return abs(local[0]) < 0.02 + extent and abs(local[1]) < half_gap and abs(local[2]) < 0.04 + extent

@@ -21,7 +21,7 @@ import numpy as np
 from runtime import contract as C
 from runtime.errors import DataError, UserInputError
 from runtime.sim.build import load_robot_spec
-from runtime.sim.feasibility import Reach, Reachability
+from runtime.sim.feasibility import Reach, Reachability, grasp_target
 from runtime.sim.layout import load_layout
 from runtime.sim.motion import attach, drive
 from runtime.sim.scene import SceneSetup, find_spot, setup_scene
@@ -62,6 +62,7 @@ class MujocoRobot:
         self.faults = dict(self.setup.faults)
         self.at, self.holding = self.setup.at, None
         self.unreachable: set[str] = set()  # what the last observation found out of reach
+        self.grasp_posture = ""  # how the held object was grasped
         self.sim.place_robot(self.setup.start, self.spec.postures["carry"])
         for c in self.setup.open:
             self.sim.set_qpos(self.part_joint(c), self.part(c).open)
@@ -166,10 +167,7 @@ class MujocoRobot:
         if where is None:  # on the floor, say, after a drop: no support surface to plan against
             return Reach(False, "it is not on any known location")
         piece = self.layout.furniture[where]
-        down = piece.type in ("drawer", "bin")
-        target = list(d.position)
-        # Keep the palm clear of the support: close the fingers higher up on small objects.
-        target[2] = max(target[2], piece.region.z + (0.045 if down else 0.035))
+        target, down = grasp_target(piece, d.position)
         return self.reach.query(target, piece.stand_pose()[2], self.part_state(), down, piece)
 
     def execute(self, action: C.Action) -> SkillResult:

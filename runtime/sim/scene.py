@@ -14,10 +14,11 @@ import random
 from dataclasses import dataclass, field, replace
 
 from runtime.errors import DataError, closest, line_of
-from runtime.sim.build import Placement, rest_height
-from runtime.sim.layout import Box, Furniture, Layout
+from runtime.sim.build import Placement, load_robot_spec, rest_height
+from runtime.sim.feasibility import Reachability, approach_waypoints, grasp_target
+from runtime.sim.layout import Box, Furniture, Layout, load_layout
 from runtime.symbolic import base_name
-from runtime.template import Template
+from runtime.template import Template, templates_root
 
 SCREEN = (0.02, 0.09, 0.16)  # half sizes of the box that hides an object: 18 cm wide, 32 cm tall
 
@@ -59,13 +60,14 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
         if where not in layout.furniture or layout.furniture[where].region is None:
             raise DataError(path, line_of(path, where), f"objects[{i}].at to be a {template.name} location with a "
                             f"surface, not {where!r}{closest(where, template.locations)}")
-        back = bool(o.get("hidden") or o.get("unreachable"))
-        p = find_spot(template, layout.furniture[where], name, placed, rng, back=back)
+        p, screen = _checked_spot(template, layout, where, name, placed, rng, o, start)
         if p is None:
-            raise DataError(path, line_of(path, name), f"objects[{i}] to fit on {where} (it is full)")
+            raise DataError(path, line_of(path, name), f"objects[{i}] to fit on {where}, "
+                            + ("out of reach" if o.get("unreachable") else "within reach")
+                            + (" and out of sight" if o.get("hidden") else ""))
         placed.append(p)
-        if o.get("hidden"):
-            screens[f"screen_{name}"] = _screen(f"screen_{name}", p, start)
+        if screen is not None:
+            screens[screen.name] = screen
     holding = robot.get("holding")
     if holding and base_name(holding) not in template.objects:
         raise DataError(path, line_of(path, holding), f"robot.holding to be a {template.name} object, "
@@ -81,11 +83,54 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
     return SceneSetup(placed, layout, start, at, holding, opened, dict(raw.get("faults", {})))
 
 
+def _checked_spot(template, layout, where, name, placed, rng, flags, start):
+    """A spot whose reachability is what the scene says, checked with placo, and for a hidden
+    object a screen that stands on the surface and leaves the approach free."""
+    piece = layout.furniture[where]
+    want = not flags.get("unreachable")
+    for attempt in range(30):
+        p = find_spot(template, piece, name, placed, rng, back=not want)
+        if p is None:
+            return None, None
+        # The screen stands on the line of sight from the start pose; further from the object it
+        # still hides it (the camera is far) and leaves the arm's approach from the front free.
+        screen = _screen(f"screen_{name}", p, start, 0.1 + 0.1 * (attempt % 3)) if flags.get("hidden") else None
+        if screen is not None and not _on_surface(piece, screen):
+            continue
+        if piece.parts or _reachable(layout, piece, p, screen) == want:
+            return p, screen  # inside a container reach depends on its opening: not checked here
+    return None, None
+
+
+def _on_surface(piece: Furniture, screen: Furniture) -> bool:
+    (cx, cy), (hx, hy) = piece.region.center, piece.region.half
+    lx, ly, _ = piece.to_local((screen.pose[0], screen.pose[1], 0.0))
+    return abs(lx - cx) <= hx and abs(ly - cy) <= hy
+
+
+_REACH: dict[tuple, Reachability] = {}  # built once per layout: loading placo takes ~20 ms
+
+
+def _reachable(layout: Layout, piece: Furniture, p: Placement, screen: Furniture | None) -> bool:
+    if screen is not None:
+        layout = replace(layout, furniture={**layout.furniture, screen.name: screen})
+    key = (layout.folder, tuple(sorted(layout.furniture)), screen.pose if screen else None)
+    if key not in _REACH:
+        if len(_REACH) > 8:
+            _REACH.clear()
+        _REACH[key] = Reachability(layout, load_robot_spec(layout.robot_file))
+    target, down = grasp_target(piece, p.pos)
+    reach = _REACH[key].query(target, piece.stand_pose()[2], {}, down, piece)
+    return reach.ok and _REACH[key].waypoints_clear(approach_waypoints(_REACH[key].spec, reach)[1], {})[0]
+
+
 def find_spot(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,
           back: bool) -> Placement | None:
     spec = template.objects[base_name(name)]
     region = piece.region
     probe = Placement(name, spec.shape, spec.size, spec.rgba, (0, 0, 0), lying=spec.shape == "capsule")
+    if not fits(probe, piece):
+        return None
     r = object_radius(probe)
     (cx, cy), (hx, hy) = region.center, region.half
     # Reachable objects stand in the front 60% of the surface, "back" ones on the rearmost strip.
@@ -103,11 +148,24 @@ def find_spot(template: Template, piece: Furniture, name: str, placed: list[Plac
     return None
 
 
-def _screen(name: str, target: Placement, start) -> Furniture:
-    """A tall box on the line from the start pose to the object, just in front of it."""
+def fits(p: Placement, piece: Furniture) -> bool:
+    """Does the object stand upright under the container's ceiling (a drawer is 19 cm tall)?"""
+    if piece.type not in ("cupboard", "drawer"):
+        return True
+    return 2 * rest_height(p) <= piece.height - 0.03 - piece.region.z
+
+
+def object_fits(template: Template, layout: Layout, name: str, location: str) -> bool:
+    spec = template.objects[base_name(name)]
+    return fits(Placement(name, spec.shape, spec.size, spec.rgba, (0, 0, 0), lying=spec.shape == "capsule"),
+                layout.furniture[location])
+
+
+def _screen(name: str, target: Placement, start, gap: float) -> Furniture:
+    """A tall box on the line from the start pose to the object, `gap` in front of it."""
     dx, dy = start[0] - target.pos[0], start[1] - target.pos[1]
     d = math.hypot(dx, dy) or 1.0
-    gap = object_radius(target) + 0.05
+    gap += object_radius(target)
     x, y = target.pos[0] + gap * dx / d, target.pos[1] + gap * dy / d
     z0 = target.pos[2] - rest_height(target)
     box = Box("box", (0.0, 0.0, z0 + SCREEN[2]), SCREEN, (0.3, 0.3, 0.75, 1.0))
@@ -126,8 +184,10 @@ def generate_scene(template: Template, seed: int, n_objects: int = 4, n_distract
         objects.append({"name": name, "at": rng.choice(surfaces)})
     for name in rng.sample(template.objects_where(False), n_distractors):
         objects.append({"name": name, "at": rng.choice(surfaces)})
-    if template.containers and rng.random() < 0.6:
-        objects[0]["at"] = rng.choice(template.containers)  # hidden: the container starts closed
+    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    fitting = [c for c in template.containers if object_fits(template, layout, objects[0]["name"], c)]
+    if fitting and rng.random() < 0.6:
+        objects[0]["at"] = rng.choice(fitting)  # hidden: the container starts closed
     if rng.random() < 0.5 and (template.locations[highest].height or 0) >= 1.0:
         objects[1] |= {"at": highest, "unreachable": True}  # the back of the high shelf
     if rng.random() < 0.5:

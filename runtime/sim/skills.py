@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from runtime.sim.feasibility import approach_waypoints
 from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
 from runtime.sim.scene import find_spot
 from runtime.world import SkillResult
@@ -48,32 +49,21 @@ def skill_turn(robot, direction: str) -> SkillResult:
     return SkillResult(True)
 
 
-STAGE = 0.3  # m behind the pre-grasp base pose: where the arm unfolds, clear of the furniture
-
-
 def _follow(robot, reach, ends) -> SkillResult:
     """Drive to a staging pose with the arm tucked, unfold the arm there 10 cm above the pre-grasp
     height, drive in, lower to the pre-grasp pose, then the straight approach to the grasp.
 
     Every waypoint pair is collision-checked against the furniture before anything moves.
     """
-    bx, by, byaw = base = robot.spec.base_joints
-    pre = reach.pregrasp
-    stage = {bx: pre[bx] - STAGE * math.cos(pre[byaw]), by: pre[by] - STAGE * math.sin(pre[byaw]), byaw: pre[byaw]}
-    tucked = dict(robot.spec.postures["carry"]) | stage
-    high = min(0.69, pre["arm_lift_joint"] + 0.1)  # swing the arm out above edges
-    arm = {j: pre[j] for j in robot.spec.arm_joints}
-    up = {"arm_lift_joint": high}
-    waypoints = [tucked | up, arm | stage | up, pre | up, pre]
-    for a, b in zip([tucked, *waypoints], waypoints, strict=False):
-        ok, why = robot.reach.path_clear(a, b, robot.part_state())
-        if not ok:
-            return SkillResult(False, f"blocked: {why}", "blocked")
+    stage, waypoints = approach_waypoints(robot.spec, reach)
+    ok, why = robot.reach.waypoints_clear(waypoints, robot.part_state())
+    if not ok:
+        return SkillResult(False, f"blocked: {why}", "blocked")
     _carry(robot)
-    r = _drive_base(robot, tuple(stage[j] for j in base), ends)
+    r = _drive_base(robot, tuple(stage[j] for j in robot.spec.base_joints), ends)
     if not r.ok:
         return r
-    for w in waypoints:
+    for w in waypoints[1:]:
         drive(robot.sim, w)
     drive(robot.sim, dict(reach.grasp), speed=0.5)
     return SkillResult(True)
@@ -128,7 +118,7 @@ def skill_pick(robot, obj: str) -> SkillResult:
     if math.dist(gp, robot.sim.body_pos(obj)) > 0.08:
         detach(robot.sim, obj)
         return SkillResult(False, "the grasp slipped", "slipped")
-    robot.holding = obj
+    robot.holding, robot.grasp_posture = obj, reach.posture
     return SkillResult(True)
 
 
@@ -170,7 +160,8 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     spot, target = _place_target(robot, obj, location)
     if spot is None:
         return SkillResult(False, f"there is no free space on the {location}", "blocked")
-    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece)
+    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece,
+                              prefer=robot.grasp_posture)
     if not reach.ok:
         return SkillResult(False, f"cannot reach the {location}: {reach.reason}", "unreachable")
     r = _follow(robot, reach, (robot.at, location))
