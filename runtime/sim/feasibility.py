@@ -112,7 +112,7 @@ def _box_link(root, name, box, parent, pos, yaw) -> str:
     return name
 
 
-def _rz(yaw: float) -> np.ndarray:
+def rz(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
 
@@ -236,7 +236,7 @@ class Reachability:
     def _seed(self, p, yaw: float, posture: str) -> tuple[dict[str, float], np.ndarray]:
         """An exact whole-body seed: the base placed so that the posture's grasp frame lands on p."""
         q, T0 = self.seeds[posture]
-        Rz = _rz(yaw)
+        Rz = rz(yaw)
         off = Rz @ T0[:3, 3]
         lift = float(np.clip(p[2] - off[2], 0.0, 0.69))
         bx, by, byaw = self.spec.base_joints

@@ -62,7 +62,8 @@ class MujocoRobot:
         self.faults = dict(self.setup.faults)
         self.at, self.holding = self.setup.at, None
         self.unreachable: set[str] = set()  # what the last observation found out of reach
-        self.grasp_posture = ""  # how the held object was grasped
+        self.grasp_posture = ""  # how the held object was grasped, and where it sits in the hand
+        self.grasp_offset = np.zeros(3)
         self.sim.place_robot(self.setup.start, self.spec.postures["carry"])
         for c in self.setup.open:
             self.sim.set_qpos(self.part_joint(c), self.part(c).open)

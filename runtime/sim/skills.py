@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from runtime.sim.feasibility import approach_waypoints
+from runtime.sim.feasibility import approach_waypoints, rz
 from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
 from runtime.sim.scene import find_spot
 from runtime.world import SkillResult
@@ -118,7 +118,9 @@ def skill_pick(robot, obj: str) -> SkillResult:
     if math.dist(gp, robot.sim.body_pos(obj)) > 0.08:
         detach(robot.sim, obj)
         return SkillResult(False, "the grasp slipped", "slipped")
+    gp, gR = robot.sim.frame_pose(robot.spec.grasp_frame)
     robot.holding, robot.grasp_posture = obj, reach.posture
+    robot.grasp_offset = gR.T @ (robot.sim.body_pos(obj) - gp)  # where it sits in the hand
     return SkillResult(True)
 
 
@@ -141,8 +143,11 @@ def _place_target(robot, obj: str, location: str):
         yaw = piece.pose[2]
         spot = spot.__class__(**{**spot.__dict__, "pos": (spot.pos[0] + dx * math.cos(yaw),
                                                           spot.pos[1] + dx * math.sin(yaw), spot.pos[2])})
-    gp, _ = robot.sim.frame_pose(robot.spec.grasp_frame)
-    offset = gp - robot.sim.body_pos(obj)  # the object hangs where it was grasped
+    # The object hangs in the hand as it was grasped: turn that offset with the hand's orientation
+    # at placing (the posture it was grasped with, facing the location) to aim the grasp frame.
+    posture = "down" if piece.type == "drawer" else robot.grasp_posture or "level"
+    R = rz(piece.stand_pose()[2]) @ robot.reach.seeds[posture][1][:3, :3]
+    offset = -(R @ robot.grasp_offset)
     z = spot.pos[2] + 0.015  # set it down just above the surface
     if piece.type == "drawer":  # from above, with the arm clear of the drawer's front: a short drop
         z = spot.pos[2] + 0.05
@@ -223,6 +228,7 @@ def _move_part(robot, container: str, value: float) -> SkillResult:
     _jam(robot, joint, False)
     set_gripper(robot.sim, robot.spec.gripper["open"])
     _retreat(robot, reach)
+    _drive_base(robot, robot.layout.furniture[container].stand_pose(), (container,))  # back in front, to look in
     return SkillResult(True) if moved else SkillResult(False, f"the {container} is blocked", "blocked")
 
 

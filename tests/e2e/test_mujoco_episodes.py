@@ -10,7 +10,7 @@ from runtime.episode import ScriptedPerson, run_episode
 from runtime.planner import Planner
 from runtime.sim.robot import load_mujoco_scene
 from runtime.template import load_template
-from runtime.world import with_object_moved
+from tests.e2e.helpers import MovingPerson
 
 HSR = load_template("hsr")
 
@@ -56,14 +56,8 @@ def test_vision_failure_then_cupboard_guidance(planner, robot):
 
 def test_feasibility_failure_then_the_person_moves_it(planner, robot):
     r = robot([{"name": "can", "at": "shelf", "unreachable": True}, {"name": "apple", "at": "dining_table"}])
-
-    class Helper(ScriptedPerson):
-        def guidance(self, robot_says):
-            with_object_moved(r, "can", "dining_table")
-            return super().guidance(robot_says)
-
-    e = run_episode(planner, r, "get me the can", Helper(["I moved it to the dining table, try again"]),
-                    say=lambda s: None)
+    person = MovingPerson(r, "can", "dining_table", ["I moved it to the dining table, try again"])
+    e = run_episode(planner, r, "get me the can", person, say=lambda s: None)
     assert e.rounds[0].prompt_fields["feasibility"].startswith("can 0")  # seen, and placo says out of reach
     assert e.status == "success" and where(r, "can") == "user"
 

@@ -9,7 +9,8 @@ from runtime.episode import ScriptedPerson, run_episode
 from runtime.planner import Planner
 from runtime.symbolic import WorldState
 from runtime.template import load_template
-from runtime.world import SymbolicRobot, with_object_moved
+from runtime.world import SymbolicRobot
+from tests.e2e.helpers import MovingPerson
 
 HSR = load_template("hsr")
 
@@ -43,14 +44,8 @@ def test_vision_failure_then_cupboard_guidance(planner):
 
 def test_feasibility_failure_then_the_person_moves_it(planner):
     r = robot({"can": "shelf", "apple": "dining_table"}, unreachable={"can"})
-
-    class Helper(ScriptedPerson):
-        def guidance(self, robot_says):
-            with_object_moved(r, "can", "dining_table")
-            return super().guidance(robot_says)
-
-    e = run_episode(planner, r, "get me the can", Helper(["I moved it to the dining table, try again"]),
-                    say=lambda s: None)
+    person = MovingPerson(r, "can", "dining_table", ["I moved it to the dining table, try again"])
+    e = run_episode(planner, r, "get me the can", person, say=lambda s: None)
     # Whether the model explains (a message) or plans anyway, nothing infeasible is executed:
     # the runtime refuses a pick of what the feasibility module found out of reach.
     assert not any(x["action"] == "pick(can)" and not x["ok"] for x in e.rounds[0].results)
