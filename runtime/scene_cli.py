@@ -14,6 +14,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distractors", type=int, default=2, help="held-out objects added as distractors")
     p.add_argument("--out", type=Path, required=True, help="the scene JSON to write")
     p.add_argument("--png", type=Path, default=None, help="also render an overview and the head camera here")
+    p.add_argument("--mjcf", type=Path, default=None, help="also write the compiled scene as MJCF XML here")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -25,6 +26,15 @@ def run(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(scene, indent=2) + "\n")
     print(f"scene: {args.out} ({len(scene['objects'])} objects)")
+    if args.mjcf:
+        from runtime.sim.build import build_spec
+        from runtime.sim.robot import load_mujoco_scene
+
+        robot = load_mujoco_scene(args.out, template, args.seed)
+        spec = build_spec(robot.layout, robot.spec, robot.setup.placements)
+        spec.compile()
+        args.mjcf.write_text(spec.to_xml())
+        print(f"mjcf: {args.mjcf}")
     if args.png:
         import cv2
         import numpy as np

@@ -65,6 +65,11 @@ def yaw_quat(yaw: float) -> list[float]:
 
 
 def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjModel:
+    return build_spec(layout, robot, objects, fast_render).compile()
+
+
+def build_spec(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjSpec:
+    """The whole scene as an MjSpec: the URDF robot plus what MuJoCo's URDF import leaves out."""
     spec = mujoco.MjSpec.from_file(str(robot.urdf))
     spec.option.timestep = 0.004
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -79,7 +84,7 @@ def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast
         _furniture(spec, piece)
     for obj in objects:
         _object(spec, obj, robot.hand_body)
-    return spec.compile()
+    return spec
 
 
 def _robot_extras(spec: mujoco.MjSpec, robot: RobotSpec) -> None:
