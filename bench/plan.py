@@ -87,6 +87,7 @@ def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     first = {"name": target, "at": at, "hidden": case == "out_of_view", "unreachable": case == "unreachable"}
     objects.append(first)
     if case == "twins":
+        first["name"] = f"{target}_1"  # instances are named as in the training data
         objects.append({"name": f"{target}_2", "at": at})
     return {"robot": {"at": template.home, "holding": None}, "objects": objects, "open": []}, target, case, at
 

@@ -191,6 +191,7 @@ def generate_scene(template: Template, seed: int, n_objects: int = 4, n_distract
     if rng.random() < 0.5 and (template.locations[highest].height or 0) >= 1.0:
         objects[1] |= {"at": highest, "unreachable": True}  # the back of the high shelf
     if rng.random() < 0.5:
-        twin = objects[2]
+        twin = objects[2]  # instances are named as in the training data: apple_1, apple_2
         objects.append({"name": f"{twin['name']}_2", "at": rng.choice([twin["at"], rng.choice(surfaces)])})
+        twin["name"] += "_1"
     return {"seed": seed, "robot": {"at": template.home, "holding": None}, "objects": objects, "open": []}

@@ -51,7 +51,7 @@ def test_vision_failure_then_cupboard_guidance(planner, robot):
     r = robot([{"name": "orange", "at": "cupboard"}, {"name": "apple", "at": "dining_table"}])
     e = episode(planner, r, "bring me an orange", ["it's in the cupboard"])
     assert e.rounds[0].reply_kind == "message"
-    assert e.status == "success" and where(r, "orange") == "user"
+    assert e.status == "success" and where(r, "orange_1") == "user"
 
 
 def test_feasibility_failure_then_the_person_moves_it(planner, robot):
@@ -85,16 +85,16 @@ KNOWN = ("a known failure of the shipped 135M adapter: with two instances in vie
 @pytest.mark.xfail(reason=KNOWN, strict=False)
 def test_ambiguous_reference_resolved_by_side(planner, robot):
     # From the dock the kitchen counter is ahead-left and the dining table to the right.
-    r = robot([{"name": "apple", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
+    r = robot([{"name": "apple_1", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
     e = episode(planner, r, "bring me the apple", ["the one on the left"])
     assert e.rounds[0].reply_kind == "message"
-    assert e.status == "success" and where(r, "apple_2") == "user" and where(r, "apple") == "dining_table"
+    assert e.status == "success" and where(r, "apple_2") == "user" and where(r, "apple_1") == "dining_table"
 
 
 @pytest.mark.xfail(reason=KNOWN, strict=False)
 def test_two_round_case(planner, robot):
-    r = robot([{"name": "orange", "at": "dining_table"}, {"name": "orange_2", "at": "kitchen_counter"},
+    r = robot([{"name": "orange_1", "at": "dining_table"}, {"name": "orange_2", "at": "kitchen_counter"},
                {"name": "banana", "at": "living_table"}])
     e = episode(planner, r, "bring me some fruit", ["the orange please", "the one on the right"])
     assert [x.reply_kind for x in e.rounds[:2]] == ["message", "message"]
-    assert e.status == "success" and where(r, "orange") == "user"
+    assert e.status == "success" and where(r, "orange_1") == "user"

@@ -7,6 +7,7 @@ import pytest
 from runtime.errors import DataError
 from runtime.sim.robot import load_mujoco_scene
 from runtime.sim.scene import generate_scene
+from runtime.symbolic import base_name
 from tests.runtime.sim.conftest import HSR, KITCHEN
 
 
@@ -31,7 +32,7 @@ def test_an_unknown_location_is_reported(tmp_path):
 def test_generated_scenes_are_seeded_and_load(tmp_path, template):
     a, b = generate_scene(template, 7), generate_scene(template, 7)
     assert a == b and a != generate_scene(template, 8)
-    assert len(a["objects"]) >= 6 and any(not template.objects[o["name"].split("_2")[0]].seen for o in a["objects"])
+    assert len(a["objects"]) >= 6 and any(not template.objects[base_name(o["name"])].seen for o in a["objects"])
     path = tmp_path / "scene.json"
     path.write_text(json.dumps(a))
     robot = load_mujoco_scene(path, template, 7)
