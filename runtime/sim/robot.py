@@ -174,6 +174,10 @@ class MujocoRobot:
     def execute(self, action: C.Action) -> SkillResult:
         from runtime.sim import skills
 
+        kinds = self.template.skills.get(action.skill, ())
+        for kind, arg in zip(kinds, action.args, strict=False):  # never act on what is not in the scene
+            if kind == "object" and arg not in self.sim.objects:
+                return SkillResult(False, f"there is no {arg} here", "precondition")
         if action.skill in self.faults and not skills.PHYSICAL_FAULTS.get(action.skill):
             return SkillResult(False, self.faults.pop(action.skill), "injected")
         return getattr(skills, f"skill_{action.skill}")(self, *action.args)

@@ -51,7 +51,7 @@ def test_vision_failure_then_cupboard_guidance(planner, robot):
     r = robot([{"name": "orange", "at": "cupboard"}, {"name": "apple", "at": "dining_table"}])
     e = episode(planner, r, "bring me an orange", ["it's in the cupboard"])
     assert e.rounds[0].reply_kind == "message"
-    assert e.status == "success" and where(r, "orange_1") == "user"
+    assert e.status == "success" and where(r, "orange") == "user"
 
 
 def test_feasibility_failure_then_the_person_moves_it(planner, robot):

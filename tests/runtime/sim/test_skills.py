@@ -88,3 +88,9 @@ def test_search_reports_not_found_for_a_closed_container(scene_file):
     r = hsr_robot(scene_file, [{"name": "orange", "at": "cupboard"}])
     result = act(r, "search(orange)")
     assert not result.ok and "not found" in result.reason
+
+
+def test_an_object_that_is_not_in_the_scene_is_refused(scene_file):
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
+    result = act(r, "pick(apple_7)")
+    assert not result.ok and result.kind == "precondition" and "no apple_7" in result.reason
