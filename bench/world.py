@@ -65,16 +65,23 @@ def unseeded(robot: MujocoRobot):
     return seed
 
 
-def feasibility(robot: MujocoRobot, peer: bool) -> dict[bool, list[float]]:
-    out: dict[bool, list[float]] = {True: [], False: []}
+def feasibility(robot: MujocoRobot) -> tuple[dict[bool, list[float]], dict[bool, list[float]]]:
+    """Ours and the peer on the same detections, grouped by our answer."""
+    ours: dict[bool, list[float]] = {True: [], False: []}
+    peer: dict[bool, list[float]] = {True: [], False: []}
     seen = robot.look()
-    if peer:
-        robot.reach._seed, robot.reach._quick_reject = unseeded(robot), lambda *a: ""
+    reach = robot.reach
+    seed, reject = reach._seed, reach._quick_reject
     for d in seen.values():
         t = time.perf_counter()
         ok = robot.can_pick(d).ok
-        out[ok].append(time.perf_counter() - t)
-    return out
+        ours[ok].append(time.perf_counter() - t)
+        reach._seed, reach._quick_reject = unseeded(robot), lambda *a: ""
+        t = time.perf_counter()
+        robot.can_pick(d)
+        peer[ok].append(time.perf_counter() - t)
+        reach._seed, reach._quick_reject = seed, reject
+    return ours, peer
 
 
 def skills(robot: MujocoRobot, seen) -> tuple[float, float, int]:
@@ -110,17 +117,16 @@ def main() -> None:
         slow.hold_posture()
         ours_r += render_detect(robot, robot.sim)
         peer_r += render_detect(robot, slow)
-        for k, v in feasibility(robot, peer=False).items():
-            ours_f[k] += v
+        ours, peer = feasibility(robot)
+        for k in (True, False):
+            ours_f[k] += ours[k]
+            peer_f[k] += peer[k]
         w, s, n = skills(robot, robot.look())
         wall, sim, count = wall + w, sim + s, count + n
-        peer = load_mujoco_scene(path, template, seed)
-        for k, v in feasibility(peer, peer=True).items():
-            peer_f[k] += v
     print(f"render+detect 640x480  ours: {ms(ours_r)} | default quality: {ms(peer_r)} | "
           f"ratio {statistics.median(peer_r) / statistics.median(ours_r):.1f}x")
     for ok in (True, False):
-        label = "reachable  " if ok else "unreachable"
+        label = "reachable  " if ok else "unreachable"  # by our answer; the peer solved the same queries
         if ours_f[ok] and peer_f[ok]:
             print(f"feasibility {label} ours: {ms(ours_f[ok])} | unseeded placo: {ms(peer_f[ok])} | "
                   f"ratio {statistics.median(peer_f[ok]) / statistics.median(ours_f[ok]):.1f}x")

@@ -242,7 +242,7 @@ def _user(w, d, h):
         Box("head", (-0.12, 0, 1.78), (0.09, 0.08, 0.11), (0.9, 0.75, 0.6, 1.0)),
         Box("tray", (0.1, 0, h - 0.01), (0.1, w / 2, 0.01), (0.9, 0.75, 0.6, 1.0)),  # held out in front
     ]
-    return boxes, [], Region((0.12, 0), (0.05, w / 2 - 0.07), h)
+    return boxes, [], Region((0.12, 0), (0.05, w / 2 - 0.05), h)
 
 
 def _dock(w, d, h):
