@@ -6,7 +6,8 @@ Peers measured in the same run:
 - render+detect: the same head-camera frame at MuJoCo's default visual quality (shadows and 4x
   multisampling on) against ours (off);
 - feasibility: the same placo solve started from a fixed neutral posture at the location's stand
-  pose (no analytic seed, no quick geometric rejection) against ours; the issue's budget is a
+  pose (no analytic seed, no quick geometric rejection) against ours, on the same queries (the
+  objects seen from the dock, plus probes at the back and the middle of every surface); the issue's budget is a
   median of 20 ms and a p95 of 50 ms (the paper's reachability graph takes 5 s);
 - skills: simulated seconds per wall-clock second (the real-time factor; the peer is the clock).
 """
@@ -29,7 +30,7 @@ from runtime import contract as C  # noqa: E402
 from runtime.sim.robot import MujocoRobot, load_mujoco_scene  # noqa: E402
 from runtime.sim.scene import generate_scene  # noqa: E402
 from runtime.sim.sim import Sim  # noqa: E402
-from runtime.sim.vision import capture  # noqa: E402
+from runtime.sim.vision import Detection, capture  # noqa: E402
 from runtime.template import load_template  # noqa: E402
 
 
@@ -65,14 +66,26 @@ def unseeded(robot: MujocoRobot):
     return seed
 
 
+def probes(robot: MujocoRobot) -> list[Detection]:
+    """Targets 4 cm above the back strip and the middle of every surface: far and near queries."""
+    out = []
+    for name in robot.template.surfaces:
+        piece = robot.layout.furniture[name]
+        (cx, cy), (hx, _) = piece.region.center, piece.region.half
+        for lx in (cx - hx + 0.02, cx):
+            p = piece.to_world((lx, cy, piece.region.z + 0.04))
+            out.append(Detection("probe", f"probe_{name}", p, (0, 0, 1, 1), 1, 1.0))
+    return out
+
+
 def feasibility(robot: MujocoRobot) -> tuple[dict[bool, list[float]], dict[bool, list[float]]]:
     """Ours and the peer on the same detections, grouped by our answer."""
     ours: dict[bool, list[float]] = {True: [], False: []}
     peer: dict[bool, list[float]] = {True: [], False: []}
-    seen = robot.look()
+    seen = list(robot.look().values()) + probes(robot)
     reach = robot.reach
     seed, reject = reach._seed, reach._quick_reject
-    for d in seen.values():
+    for d in seen:
         t = time.perf_counter()
         ok = robot.can_pick(d).ok
         ours[ok].append(time.perf_counter() - t)
