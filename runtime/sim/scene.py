@@ -125,7 +125,9 @@ def _reachable(layout: Layout, piece: Furniture, p: Placement, screen: Furniture
 
 
 def find_spot(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,
-          back: bool) -> Placement | None:
+          back: bool, spread: bool = False) -> Placement | None:
+    """A free spot for the object on the piece's region. `spread` takes the freest of many
+    candidates instead of the first, so that a small surface (the person's tray) fits several."""
     spec = template.objects[base_name(name)]
     region = piece.region
     probe = Placement(name, spec.shape, spec.size, spec.rgba, (0, 0, 0), lying=spec.shape == "capsule")
@@ -137,15 +139,22 @@ def find_spot(template: Template, piece: Furniture, name: str, placed: list[Plac
     x_lo, x_hi = (cx - hx, cx - hx + 0.06) if back else (cx - 0.2 * hx, cx + hx - r)
     part = next((pt for pt in piece.parts if pt.name == region.part), None)
     offset = part.anchor if part else (0.0, 0.0, 0.0)
+    free = []
     for _ in range(200):
         lx, ly = rng.uniform(x_lo, max(x_lo, x_hi)), rng.uniform(cy - hy + r, cy + hy - r)
         x, y, _ = piece.to_world((lx + offset[0], ly + offset[1], 0.0))
-        if all(math.dist((x, y), q.pos[:2]) > r + object_radius(q) + 0.03 for q in placed):
-            z = region.z + offset[2] + rest_height(probe) + 0.002
-            # Boxes turn their thin side to the gripper, which closes along the surface's width.
-            yaw = piece.pose[2] + (math.pi / 2 if spec.shape == "box" and spec.size[0] > spec.size[1] else 0.0)
-            return replace(probe, pos=(x, y, z), yaw=yaw)
-    return None
+        gap = min([math.dist((x, y), q.pos[:2]) - r - object_radius(q) for q in placed] + [1.0])
+        if gap > 0.03:
+            free.append((gap, x, y))
+            if not spread:
+                break
+    if not free:
+        return None
+    _, x, y = max(free) if spread else free[0]
+    z = region.z + offset[2] + rest_height(probe) + 0.002
+    # Boxes turn their thin side to the gripper, which closes along the surface's width.
+    yaw = piece.pose[2] + (math.pi / 2 if spec.shape == "box" and spec.size[0] > spec.size[1] else 0.0)
+    return replace(probe, pos=(x, y, z), yaw=yaw)
 
 
 def fits(p: Placement, piece: Furniture) -> bool:

@@ -134,7 +134,7 @@ def _place_target(robot, obj: str, location: str):
     piece = robot.layout.furniture[location]
     others = [p for n, p in robot.sim.objects.items() if n != obj and robot.locate(robot.sim.body_pos(n)) == location]
     others = [p.__class__(**{**p.__dict__, "pos": tuple(robot.sim.body_pos(p.name))}) for p in others]
-    spot = find_spot(robot.template, piece, obj, others, robot.rng, back=False)
+    spot = find_spot(robot.template, piece, obj, others, robot.rng, back=False, spread=True)
     if spot is None:
         return None, None
     part = next((pt for pt in piece.parts if pt.name == piece.region.part), None)
