@@ -221,7 +221,8 @@ def _drawer(w, d, h):
         (d / 2 + 0.047, 0, floor + 0.08),
     )
     # Where objects go: the front part, which clears the carcass top when the drawer is open.
-    return boxes, [drawer], Region((0.05, 0), (d / 2 - 0.13, w / 2 - 0.1), floor, "box")
+    # Across, the 17 cm palm reaching down must clear the side walls.
+    return boxes, [drawer], Region((0.05, 0), (d / 2 - 0.13, w / 2 - 0.15), floor, "box")
 
 
 def _bin(w, d, h):
