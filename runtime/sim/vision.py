@@ -32,6 +32,7 @@ class Frame:
     cam_pos: np.ndarray  # (3,)
     cam_mat: np.ndarray  # (3, 3), MuJoCo convention: looks along -z, +y up
     fovy_deg: float
+    base_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the robot's (x, y, yaw) in the map
 
 
 @dataclass(frozen=True)
@@ -42,10 +43,17 @@ class Detection:
     box: tuple[int, int, int, int]  # x0, y0, x1, y1 in pixels
     pixels: int
     visible_fraction: float  # seen pixels over the pixels the whole object would cover
+    side: str = ""  # "left" or "right" of the robot's heading
 
 
 class Detector(Protocol):
     def detect(self, frame: Frame) -> list[Detection]: ...
+
+
+def side_of(frame: Frame, p) -> str:
+    x, y, yaw = frame.base_pose
+    lateral = -math.sin(yaw) * (p[0] - x) + math.cos(yaw) * (p[1] - y)
+    return "left" if lateral > 0 else "right"
 
 
 def back_project(frame: Frame, u: float, v: float, z: float) -> np.ndarray:
@@ -79,8 +87,9 @@ class SegmentationDetector:
             expected = math.pi * (radius * f / z) ** 2
             if area / expected < MIN_VISIBLE:
                 continue
-            out.append(Detection(label, instance, tuple(back_project(frame, u, v, z).round(4)),
-                                 (x0, y0, x0 + bw, y0 + bh), area, round(min(1.0, area / expected), 3)))
+            p = tuple(back_project(frame, u, v, z).round(4))
+            out.append(Detection(label, instance, p, (x0, y0, x0 + bw, y0 + bh), area,
+                                 round(min(1.0, area / expected), 3), side_of(frame, p)))
         return out
 
 
@@ -98,7 +107,7 @@ def capture(sim: Sim, rgb: bool = False, skip_depth_unless: list[int] | None = N
         depth = r.render().copy()
         r.disable_depth_rendering()
     return Frame(image, depth, seg, sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
-                 float(sim.model.cam_fovy[cam]))
+                 float(sim.model.cam_fovy[cam]), sim.base_pose())
 
 
 def object_geoms(sim: Sim, base_name) -> dict[int, tuple[str, str, float]]:

@@ -16,6 +16,7 @@ def test_vision_finds_visible_objects_and_misses_hidden_ones(scene_file):
     d = seen["apple"]
     assert math.dist(d.position, r.sim.body_pos("apple")) < 0.03  # depth back-projection, in the map frame
     assert d.label == "apple" and d.pixels > 20 and 0 < d.visible_fraction <= 1
+    assert d.side == "right"  # the dining table is to the right of the dock's heading
     x0, y0, x1, y1 = d.box
     assert 0 <= x0 < x1 <= 640 and 0 <= y0 < y1 <= 480
 
