@@ -244,11 +244,24 @@ def _adapter_info(planner: Planner | None) -> str:
 
 # --- task files (Table IV: plan and execute rates) ----------------------------------------------
 class _Snapshots(list):
-    """The symbolic state each round planned from, and a way to read the final one."""
+    """The symbolic state each round planned from (with the task's goal in that round's names),
+    and a way to read the final one."""
 
     def __init__(self, final):
         super().__init__()
         self.final = final
+        self.goals: list[Goal] = []
+
+    def goal(self, i: int, goal: Goal) -> Goal:
+        return self.goals[i] if i < len(self.goals) else goal
+
+
+def _renamed(goal: Goal, names: dict[str, str]) -> Goal:
+    def n(o):
+        return names.get(o, o) if o else o
+
+    return replace(goal, at=tuple((n(o), loc) for o, loc in goal.at), holding=n(goal.holding),
+                   touches=tuple(n(o) for o in goal.touches))
 
 
 def _task_robot(template, task, world: str):
@@ -272,8 +285,11 @@ def _task_robot(template, task, world: str):
         def observe(self, mentions):
             out = super().observe(mentions)
             # Plans are scored against the task's own flags as well as what placo found.
-            state = self.symbolic_state()
-            snapshots.append(replace(state, unreachable=state.unreachable | task.start.unreachable))
+            state = self.symbolic_state(shown=True)
+            shown = {n: self.shown(n) for n in self.sim.objects}
+            snapshots.append(replace(state, unreachable=state.unreachable | {shown.get(n, n) for n in
+                                                                             task.start.unreachable}))
+            snapshots.goals.append(_renamed(task.goal, shown))
             return out
 
     layout = load_layout(templates_root() / template.name, tuple(template.locations))
@@ -321,7 +337,8 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
     plan_ok, why = False, "no plan"
     if plans:
         i, r = plans[-1]
-        outcome = evaluate_plan(planner.template, snapshots[i], C.parse_reply(r.raw_reply), task.goal)
+        goal = snapshots.goal(i, task.goal)
+        outcome = evaluate_plan(planner.template, snapshots[i], C.parse_reply(r.raw_reply), goal)
         plan_ok, why = outcome.ok, outcome.reason
     problems = goal_problems(task.start, snapshots.final(), task.goal)
     execute_ok = episode.status == "success" and not problems

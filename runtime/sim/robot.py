@@ -62,6 +62,7 @@ class MujocoRobot:
         self.faults = dict(self.setup.faults)
         self.at, self.holding = self.setup.at, None
         self.unreachable: set[str] = set()  # what the last observation found out of reach
+        self.names: dict[str, str] = {}  # the planner's instance names -> the scene's (see observe)
         self.grasp_posture = ""  # how the held object was grasped, and where it sits in the hand
         self.grasp_offset = np.zeros(3)
         self.sim.place_robot(self.setup.start, self.spec.postures["carry"])
@@ -116,7 +117,7 @@ class MujocoRobot:
 
     # --- the Robot protocol ----------------------------------------------------------------
     def robot_state(self) -> C.RobotState:
-        return C.RobotState(self.at, self.holding)
+        return C.RobotState(self.at, self.shown(self.holding) if self.holding else None)
 
     def look(self, views=SCAN) -> dict[str, Detection]:
         """Scan with the head; keep each instance's best view."""
@@ -135,26 +136,46 @@ class MujocoRobot:
 
     def observe(self, mentions):
         t0 = time.perf_counter()
-        seen = self.look()
+        seen = {n: d for n, d in self.look().items() if self.locate(d.position)}
         t1 = time.perf_counter()
+        self._name_instances(seen)
         sightings, feasibility = [], []
         for name, is_category in mentions:
-            found = [d for d in seen.values() if self._matches(d.label, name, is_category)]
-            found = [d for d in found if self.locate(d.position)]
-            held = self.holding and self._matches(base_name(self.holding), name, is_category)
+            found = sorted((d for d in seen.values() if self._matches(d.label, name, is_category)),
+                           key=lambda d: -self._lateral(d.position))  # left to right
             sides = SIDES.get(len(found), ("",) * len(found)) if not is_category else ()
-            found.sort(key=lambda d: -self._lateral(d.position))
-            instances = [C.Instance(d.instance, self.locate(d.position), (sides[i] or None) if sides else None)
-                         for i, d in enumerate(found)]
-            if held:
-                instances.insert(0, C.Instance(self.holding, HAND))
+            instances = [C.Instance(self.shown(d.instance), self.locate(d.position), (sides[k] or None) if sides
+                                    else None) for k, d in enumerate(found)]
+            if self.holding and self._matches(base_name(self.holding), name, is_category):
+                instances.insert(0, C.Instance(self.shown(self.holding), HAND))
             sightings.append(C.Sighting(name, tuple(instances), is_category))
             if not instances:
                 feasibility.append((name, None))
-            feasibility += [(i.name, True if i.location == HAND else self.can_pick(seen[i.name]).ok) for i in instances]
+            feasibility += [(i.name, True if i.location == HAND else self.can_pick(seen[self.scene_name(i.name)]).ok)
+                            for i in instances]
         self.last_timings = {"vision_s": t1 - t0, "feasibility_s": time.perf_counter() - t1}
-        self.unreachable = {n for n, ok in feasibility if ok is False}
+        self.unreachable = {self.scene_name(n) for n, ok in feasibility if ok is False}
         return tuple(sightings), tuple(dict.fromkeys(feasibility))
+
+    def _name_instances(self, seen: dict[str, Detection]) -> None:
+        """Perception names what it sees, as the training data does: one apple is `apple`, two are
+        `apple_1` and `apple_2` from left to right. Execution maps the names back to the scene's."""
+        groups: dict[str, list[str]] = {}
+        for d in sorted(seen.values(), key=lambda d: -self._lateral(d.position)):
+            groups.setdefault(d.label, []).append(d.instance)
+        if self.holding:
+            groups.setdefault(base_name(self.holding), []).insert(0, self.holding)
+        self.names = {}
+        for label, members in groups.items():
+            for k, scene in enumerate(members, 1):
+                self.names[label if len(members) == 1 else f"{label}_{k}"] = scene
+
+    def shown(self, scene: str) -> str:
+        """The name the planner sees for a scene object."""
+        return next((n for n, s in self.names.items() if s == scene), scene)
+
+    def scene_name(self, name: str) -> str:
+        return self.names.get(name, name)
 
     def _matches(self, label: str, name: str, is_category: bool) -> bool:
         return name in self.template.objects[label].categories if is_category else label == name
@@ -175,12 +196,13 @@ class MujocoRobot:
         from runtime.sim import skills
 
         kinds = self.template.skills.get(action.skill, ())
-        for kind, arg in zip(kinds, action.args, strict=False):  # never act on what is not in the scene
+        args = tuple(self.scene_name(a) if k == "object" else a for k, a in zip(kinds, action.args, strict=False))
+        for kind, arg in zip(kinds, args, strict=False):  # never act on what is not in the scene
             if kind == "object" and arg not in self.sim.objects:
                 return SkillResult(False, f"there is no {arg} here", "precondition")
         if action.skill in self.faults and not skills.PHYSICAL_FAULTS.get(action.skill):
             return SkillResult(False, self.faults.pop(action.skill), "injected")
-        return getattr(skills, f"skill_{action.skill}")(self, *action.args)
+        return getattr(skills, f"skill_{action.skill}")(self, *args)
 
     def move_object(self, obj: str, to: str) -> MujocoRobot:
         """The person helps: they put the object on a free spot of `to`."""
@@ -192,13 +214,16 @@ class MujocoRobot:
         self.sim.step(0.3)
         return self
 
-    def symbolic_state(self) -> WorldState:
+    def symbolic_state(self, shown: bool = False) -> WorldState:
         """The physics read back as a symbolic state: where each object is, what is held and closed,
-        and what placo last found out of reach; the scorer checks goals against it."""
-        objects = {n: HAND if n == self.holding else self.locate(self.sim.body_pos(n)) or "floor"
+        and what placo last found out of reach; the scorer checks goals against it. `shown` names
+        the objects as the planner saw them (apple_1 is the left one of two)."""
+        name = self.shown if shown else (lambda n: n)
+        objects = {name(n): HAND if n == self.holding else self.locate(self.sim.body_pos(n)) or "floor"
                    for n in self.sim.objects}
         closed = frozenset(c for c in self.template.containers if not self.is_open(c))
-        return WorldState(self.at, self.holding, objects, closed, frozenset(self.unreachable))
+        holding = name(self.holding) if self.holding else None
+        return WorldState(self.at, holding, objects, closed, frozenset(name(n) for n in self.unreachable))
 
     # --- watching ----------------------------------------------------------------------------
     def start_recording(self, folder: Path, every_s: float = 0.5) -> None:

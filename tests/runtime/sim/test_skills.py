@@ -94,3 +94,10 @@ def test_an_object_that_is_not_in_the_scene_is_refused(scene_file):
     r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
     result = act(r, "pick(apple_7)")
     assert not result.ok and result.kind == "precondition" and "no apple_7" in result.reason
+
+
+def test_the_planners_instance_names_map_back_to_the_scene(scene_file):
+    r = hsr_robot(scene_file, [{"name": "apple_1", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
+    r.observe((("apple", False),))
+    run(r, "go(kitchen_counter)", "pick(apple_1)")  # apple_1 is the left one: the scene's apple_2
+    assert r.holding == "apple_2" and r.robot_state().holding == "apple_1"  # names hold until the next look
