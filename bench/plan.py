@@ -101,7 +101,8 @@ def describe(ep) -> str:
 
 def left_twin(robot, target: str) -> str:
     (sighting,), _ = robot.observe(((target, False),))
-    return next((i.name for i in sighting.instances if i.side == "left"), target)
+    left = next((i.name for i in sighting.instances if i.side == "left"), target)
+    return robot.scene_name(left) if hasattr(robot, "scene_name") else left  # perception's name -> the scene's
 
 
 def main() -> int:
