@@ -111,6 +111,7 @@ def main() -> int:
     p.add_argument("--template", default="hsr")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco")
+    p.add_argument("--plot", type=Path, default=None, help="write a success-by-case bar chart (PNG) here")
     args = p.parse_args()
     template = load_template(args.template)
     planner = Planner.load(template)
@@ -147,8 +148,31 @@ def main() -> int:
                     times[k].append(r.timings[k])
             times["round_s"].append(r.timings["vision_s"] + r.timings["feasibility_s"] + r.timings["planner_s"])
     report(args, template, by_case, rounds, times)
+    if args.plot:
+        plot(by_case, args.plot, f"fetch-me success on {template.name} ({args.world}), {args.episodes} episodes")
     print("failed episodes:" if failures else "no failed episodes", *failures, sep="\n  ")
     return 0
+
+
+def plot(by_case: dict[str, list[bool]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = sorted(by_case)
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.bar(cases, [100 * sum(by_case[c]) / len(by_case[c]) for c in cases], color="#4c72b0")
+    ax.axhspan(93, 95, color="#dd8452", alpha=0.3, label="paper: 93-95%")
+    for i, c in enumerate(cases):
+        ax.text(i, 2, f"n={len(by_case[c])}", ha="center", color="white")
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("success (%)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"plot: {path}")
 
 
 def report(args, template, by_case, rounds, times) -> None:
