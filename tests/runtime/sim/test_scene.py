@@ -8,7 +8,10 @@ from runtime.errors import DataError
 from runtime.sim.robot import load_mujoco_scene
 from runtime.sim.scene import generate_scene
 from runtime.symbolic import base_name
+from runtime.template import templates_root
 from tests.runtime.sim.conftest import HSR, KITCHEN
+
+HSR_DEFAULT = templates_root() / "hsr" / "scenes" / "default.json"
 
 
 def test_a_misspelt_object_names_the_file_line_and_the_closest_name(tmp_path):
@@ -46,3 +49,25 @@ def test_generation_covers_hidden_unreachable_and_twins():
     assert any(o["at"] in HSR.containers for o in objs)
     assert any(o.get("unreachable") for o in objs)
     assert any(o["name"].endswith("_2") for o in objs)
+
+
+def test_scene_command_writes_the_scene_a_render_and_the_mjcf(tmp_path):
+    import mujoco
+
+    from inteliplan.cli import main
+
+    out, png, xml = tmp_path / "s.json", tmp_path / "s.png", tmp_path / "s.xml"
+    assert main(["scene", "--seed", "3", "--out", str(out), "--png", str(png), "--mjcf", str(xml)]) == 0
+    assert json.loads(out.read_text())["seed"] == 3 and png.stat().st_size > 10_000
+    assert mujoco.MjModel.from_xml_path(str(xml)).nu == 13  # 11 robot actuators, the door, the drawer
+
+
+def test_recording_writes_frames_and_a_video(tmp_path):
+    from runtime import contract as C
+
+    robot = load_mujoco_scene(HSR_DEFAULT, HSR)
+    robot.start_recording(tmp_path / "rec", every_s=1.0)
+    assert robot.execute(C.Action("go", ("dining_table",))).ok
+    lines = robot.finish()
+    frames = sorted((tmp_path / "rec").glob("frame_*.png"))
+    assert len(frames) >= 5 and lines[0].startswith(f"recording: {len(frames)} frames")
