@@ -124,11 +124,9 @@ class MujocoRobot:
         best: dict[str, Detection] = {}
         if self.holding is None:  # torso up (it follows the arm lift) to see over a high shelf, arm down
             drive(self.sim, dict(self.spec.postures["look"]))
-        # Only the simulator's own detector may skip the depth pass when no object is in view.
-        skip = list(self.detector.geoms) if isinstance(self.detector, SegmentationDetector) else None
         for pan, tilt in views:
             drive(self.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=3.0, settle=0.1)
-            for d in self.detector.detect(capture(self.sim, skip_depth_unless=skip)):
+            for d in self.detector.detect(capture(self.sim)):
                 if d.instance != self.holding and (d.instance not in best or d.pixels > best[d.instance].pixels):
                     best[d.instance] = d
         drive(self.sim, {"head_pan_joint": 0.0, "head_tilt_joint": -0.4}, speed=3.0, settle=0.1)

@@ -32,6 +32,7 @@ class Sim:
         self.data = mujoco.MjData(self.model)
         self.objects = {p.name: p for p in self.placements}
         self._renderer: mujoco.Renderer | None = None
+        self._head_camera = None
         self.frames: list[np.ndarray] = []  # filled when recording
         self.record_every = 0
         self.viewer = None
@@ -106,11 +107,20 @@ class Sim:
             try:
                 self._renderer = mujoco.Renderer(self.model, cam["height"], cam["width"])
             except Exception as e:  # mujoco.FatalError: no OpenGL context
-                raise RenderError(
-                    f"MuJoCo could not render ({e}). Headless rendering needs MUJOCO_GL=egl (set now: "
-                    f"{os.environ.get('MUJOCO_GL')!r}) and the system packages libegl1 libegl-mesa0 "
-                    "libgl1-mesa-dri (scripts/setup.sh installs them)") from None
+                raise RenderError(_no_gl(e)) from None
         return self._renderer
+
+    @property
+    def head_camera(self):
+        if self._head_camera is None:
+            from runtime.sim.camera import HeadCamera
+
+            cam = self.robot.camera
+            try:
+                self._head_camera = HeadCamera(self.model, "head_rgbd", cam["width"], cam["height"])
+            except Exception as e:  # mujoco.FatalError or a GL error: no OpenGL context
+                raise RenderError(_no_gl(e)) from None
+        return self._head_camera
 
     def render_overview(self) -> np.ndarray:
         cam = mujoco.MjvCamera()
@@ -124,6 +134,15 @@ class Sim:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._head_camera is not None:
+            self._head_camera.close()
+            self._head_camera = None
+
+
+def _no_gl(e: Exception) -> str:
+    return (f"MuJoCo could not render ({e}). Headless rendering needs MUJOCO_GL=egl (set now: "
+            f"{os.environ.get('MUJOCO_GL')!r}) and the system packages libegl1 libegl-mesa0 "
+            "libgl1-mesa-dri (scripts/setup.sh installs them)")
 
 
 def wrap(a: float) -> float:

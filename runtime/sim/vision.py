@@ -93,21 +93,14 @@ class SegmentationDetector:
         return out
 
 
-def capture(sim: Sim, rgb: bool = False, skip_depth_unless: list[int] | None = None) -> Frame:
-    r = sim.renderer
-    cam = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_CAMERA, "head_rgbd")
-    r.update_scene(sim.data, camera=cam)
-    image = r.render().copy() if rgb else None
-    r.enable_segmentation_rendering()
-    seg = r.render()[:, :, 0].copy()  # [:, :, 1] is the object type; 5 = geom
-    r.disable_segmentation_rendering()
-    depth = np.full(seg.shape, np.inf, dtype=np.float32)
-    if skip_depth_unless is None or np.isin(seg, skip_depth_unless).any():  # no object in view: no depth pass
-        r.enable_depth_rendering()
-        depth = r.render().copy()
-        r.disable_depth_rendering()
-    return Frame(image, depth, seg, sim.data.cam_xpos[cam].copy(), sim.data.cam_xmat[cam].reshape(3, 3).copy(),
-                 float(sim.model.cam_fovy[cam]), sim.base_pose())
+def capture(sim: Sim, rgb: bool = False) -> Frame:
+    """One head-camera frame: depth and segmentation from one render pass, RGB when asked for."""
+    cam = sim.head_camera
+    image = cam.rgb(sim.data) if rgb else None
+    depth, seg = cam.depth_and_segmentation(sim.data)
+    c = cam.cam.fixedcamid
+    return Frame(image, depth, seg, sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
+                 float(sim.model.cam_fovy[c]), sim.base_pose())
 
 
 def object_geoms(sim: Sim, base_name) -> dict[int, tuple[str, str, float]]:

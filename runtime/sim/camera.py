@@ -1,0 +1,68 @@
+"""The head camera's offscreen renderer: depth and segmentation from one pass.
+
+mujoco.Renderer renders once per image kind; with the segment flags on, one pass fills both the
+colour buffer (segment ids) and the depth buffer, so reading them together halves the work of a
+vision scan. RGB, when asked for, is a second, ordinary pass.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+class HeadCamera:
+    def __init__(self, model: mujoco.MjModel, camera: str, width: int, height: int):
+        self.model, self.width, self.height = model, width, height
+        self.gl = mujoco.GLContext(width, height)
+        self.gl.make_current()
+        self.ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.ctx)
+        self.ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reversed Z: precise far away
+        self.scene = mujoco.MjvScene(model, maxgeom=10000)
+        self.opt = mujoco.MjvOption()
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        self.rect = mujoco.MjrRect(0, 0, width, height)
+        self._rgb = np.empty((height, width, 3), dtype=np.uint8)
+        self._depth = np.empty((height, width), dtype=np.float32)
+
+    def _render(self, data: mujoco.MjData, segment: bool) -> None:
+        self.gl.make_current()
+        mujoco.mjv_updateScene(self.model, data, self.opt, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
+        mujoco.mjr_render(self.rect, self.scene, self.ctx)
+
+    def rgb(self, data: mujoco.MjData) -> np.ndarray:
+        self._render(data, segment=False)
+        mujoco.mjr_readPixels(self._rgb, None, self.rect, self.ctx)
+        return np.flipud(self._rgb).copy()  # OpenGL rows run bottom to top
+
+    def depth_and_segmentation(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Metres along the camera axis, and geom ids (-1 where no geom is)."""
+        self._render(data, segment=True)
+        mujoco.mjr_readPixels(self._rgb, self._depth, self.rect, self.ctx)
+        return np.flipud(self._metres(self._depth)), np.flipud(self._geom_ids(self._rgb))
+
+    def _metres(self, z: np.ndarray) -> np.ndarray:
+        extent = self.model.stat.extent
+        near, far = np.float32(self.model.vis.map.znear * extent), np.float32(self.model.vis.map.zfar * extent)
+        # Undo the reversed-Z perspective projection MuJoCo renders with.
+        c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
+        d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
+        return (d / (z.astype(np.float64) + c)).astype(np.float32)
+
+    def _geom_ids(self, rgb: np.ndarray) -> np.ndarray:
+        c = rgb.astype(np.int32)
+        segid = c[:, :, 0] | (c[:, :, 1] << 8) | (c[:, :, 2] << 16)
+        lookup = np.full(self.scene.ngeom + 1, -1, dtype=np.int32)
+        for g in self.scene.geoms[: self.scene.ngeom]:
+            if g.segid != -1 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                lookup[g.segid + 1] = g.objid
+        return lookup[np.minimum(segid, self.scene.ngeom)]
+
+    def close(self) -> None:
+        self.ctx.free()
+        self.gl.free()
