@@ -96,7 +96,7 @@ def describe(ep) -> str:
     def results(r):
         return [x["action"] + ("" if x["ok"] else " FAILED " + x["reason"]) for x in r.results]
 
-    return " | ".join(f"r{r.index}: {r.raw_reply} {results(r)}" for r in ep.rounds)
+    return " | ".join(f"r{r.index}: [{r.prompt_fields['vision']}] {r.raw_reply} {results(r)}" for r in ep.rounds)
 
 
 def left_twin(robot, target: str) -> str:
@@ -140,8 +140,11 @@ def main() -> int:
         ok = ep.status == "success" and delivered == [wanted]
         by_case.setdefault(case, []).append(ok)
         if not ok:
+            (tmp / f"failed_{i}.json").write_text(json.dumps(raw))  # to replay: plan --scene FILE
             failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; {describe(ep)}")
         rounds.append(len(ep.rounds))
+        if hasattr(robot, "close"):
+            robot.close()
         for r in ep.rounds:
             for k in times:
                 if k in r.timings:
@@ -150,7 +153,7 @@ def main() -> int:
     report(args, template, by_case, rounds, times)
     if args.plot:
         plot(by_case, args.plot, f"fetch-me success on {template.name} ({args.world}), {args.episodes} episodes")
-    print("failed episodes:" if failures else "no failed episodes", *failures, sep="\n  ")
+    print(f"failed episodes (scenes in {tmp}):" if failures else "no failed episodes", *failures, sep="\n  ")
     return 0
 
 

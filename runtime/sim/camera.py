@@ -29,7 +29,7 @@ class HeadCamera:
         self._depth = np.empty((height, width), dtype=np.float32)
 
     def _render(self, data: mujoco.MjData, segment: bool) -> None:
-        self.gl.make_current()
+        self.gl.make_current()  # another robot's camera may have been current
         mujoco.mjv_updateScene(self.model, data, self.opt, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segment
         self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segment
@@ -64,5 +64,14 @@ class HeadCamera:
         return lookup[np.minimum(segid, self.scene.ngeom)]
 
     def close(self) -> None:
+        """Free the GL resources in this camera's own context: freeing them while another
+        context is current would delete that context's buffers instead."""
+        if self.gl is None:
+            return
+        self.gl.make_current()
         self.ctx.free()
         self.gl.free()
+        self.gl = None
+
+    def __del__(self):
+        self.close()
