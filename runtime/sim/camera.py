@@ -74,4 +74,7 @@ class HeadCamera:
         self.gl = None
 
     def __del__(self):
-        self.close()
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - at interpreter exit EGL may already be torn down
+            self.gl = None
