@@ -169,10 +169,6 @@ def _object(spec: mujoco.MjSpec, obj: Placement, hand: str) -> None:
                       objtype=mujoco.mjtObj.mjOBJ_BODY, active=False)
 
 
-def joint_qpos_index(model: mujoco.MjModel, joint: str) -> int:
-    return int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
-
-
 def rest_height(obj: Placement) -> float:
     """Centre height above the support for an upright object."""
     if obj.shape == "sphere":

@@ -131,10 +131,10 @@ class Reachability:
         self.links = links
         self.free = [*robot.base_joints, *robot.arm_joints]
         self.posture = dict(robot.postures["reach"])
-        self.solvers = {c: self._solver(c) for c in (False, True)}
+        self.solver, self.task = self._solver()
         self.seeds = {name: self._grasp_frame_at(q) for name, q in POSTURES.items()}
 
-    def _solver(self, collide: bool):
+    def _solver(self):
         s = placo.KinematicsSolver(self.robot)
         s.mask_fbase(True)
         for j in self.robot.joint_names():
@@ -149,11 +149,10 @@ class Reachability:
         posture.set_joints(self.posture)
         posture.configure("posture", "soft", 1e-3)
         s.add_regularization_task(1e-4)
-        if collide:
-            c = s.add_avoid_self_collisions_constraint()
-            c.configure("collisions", "hard")
-            c.self_collisions_margin = 0.005
-            c.self_collisions_trigger = 0.06
+        c = s.add_avoid_self_collisions_constraint()  # the robot-furniture pairs loaded above
+        c.configure("collisions", "hard")
+        c.self_collisions_margin = 0.005
+        c.self_collisions_trigger = 0.06
         return s, task
 
     def _grasp_frame_at(self, joints: dict[str, float]) -> tuple[dict[str, float], np.ndarray]:
@@ -271,7 +270,7 @@ class Reachability:
 
     def _solve(self, T: np.ndarray, seed: dict[str, float] | None, parts) -> tuple[bool, str]:
         """Iterate the QP towards T; a seed frees and places the base, None keeps it where it is."""
-        solver, task = self.solvers[True]
+        solver, task = self.solver, self.task
         task.T_world_frame = T
         if seed is not None:
             self.set_config(self._back_off(seed, parts), parts)

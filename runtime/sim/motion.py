@@ -37,10 +37,6 @@ def drive(sim: Sim, goal: dict[str, float], speed: float = 1.0, settle: float = 
     return max(abs(sim.qpos(j) - goal[j]) for j in goal)
 
 
-def mimic_goal(sim: Sim, goal: dict[str, float]) -> dict[str, float]:
-    return {j: v for j, v in goal.items() if j not in sim.robot.mimic}
-
-
 # --- base paths --------------------------------------------------------------------------------
 def footprints(layout: Layout) -> list[tuple[Furniture, tuple[float, float, float, float]]]:
     """Each colliding piece's floor rectangle in its own frame: (piece, (x0, x1, y0, y1))."""

@@ -9,7 +9,6 @@ real: what the camera does not see is not reported.
 from __future__ import annotations
 
 import json
-import math
 import os
 import random
 import time
@@ -26,7 +25,7 @@ from runtime.sim.layout import load_layout
 from runtime.sim.motion import attach, drive
 from runtime.sim.scene import SceneSetup, find_spot, setup_scene
 from runtime.sim.sim import Sim
-from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, object_geoms
+from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, lateral, object_geoms
 from runtime.symbolic import HAND, SIDES, WorldState, base_name
 from runtime.template import Template, templates_root
 from runtime.world import SkillResult
@@ -179,8 +178,7 @@ class MujocoRobot:
         return name in self.template.objects[label].categories if is_category else label == name
 
     def _lateral(self, p) -> float:
-        x, y, yaw = self.sim.base_pose()
-        return -math.sin(yaw) * (p[0] - x) + math.cos(yaw) * (p[1] - y)
+        return lateral(self.sim.base_pose(), p)
 
     def can_pick(self, d: Detection) -> Reach:
         where = self.locate(d.position)

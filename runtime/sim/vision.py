@@ -50,10 +50,14 @@ class Detector(Protocol):
     def detect(self, frame: Frame) -> list[Detection]: ...
 
 
+def lateral(base_pose, p) -> float:
+    """How far left of the robot's heading a map point lies (negative: to the right)."""
+    x, y, yaw = base_pose
+    return -math.sin(yaw) * (p[0] - x) + math.cos(yaw) * (p[1] - y)
+
+
 def side_of(frame: Frame, p) -> str:
-    x, y, yaw = frame.base_pose
-    lateral = -math.sin(yaw) * (p[0] - x) + math.cos(yaw) * (p[1] - y)
-    return "left" if lateral > 0 else "right"
+    return "left" if lateral(frame.base_pose, p) > 0 else "right"
 
 
 def back_project(frame: Frame, u: float, v: float, z: float) -> np.ndarray:
