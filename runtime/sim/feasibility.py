@@ -122,11 +122,14 @@ class Reachability:
 
     def __init__(self, layout: Layout, robot: RobotSpec):
         urdf, links, self.part_joints = scene_urdf(layout, robot)
-        tmp = Path(tempfile.mkdtemp(prefix="inteliplan-placo-"))
-        (tmp / "scene.urdf").write_text(urdf)
-        (tmp / "pairs.json").write_text(json.dumps([[a, b] for a in robot.collision_links for b in links]))
-        self.robot = placo.RobotWrapper(str(tmp / "scene.urdf"), placo.Flags.ignore_collisions)
-        self.robot.load_collision_pairs(str(tmp / "pairs.json"))
+        # placo reads files only; they are parsed here and not needed afterwards
+        with tempfile.TemporaryDirectory(prefix="inteliplan-placo-") as name:
+            tmp = Path(name)
+            (tmp / "scene.urdf").write_text(urdf)
+            pairs = [[a, b] for a in robot.collision_links for b in links]
+            (tmp / "pairs.json").write_text(json.dumps(pairs))
+            self.robot = placo.RobotWrapper(str(tmp / "scene.urdf"), placo.Flags.ignore_collisions)
+            self.robot.load_collision_pairs(str(tmp / "pairs.json"))
         self.spec = robot
         self.links = links
         self.free = [*robot.base_joints, *robot.arm_joints]

@@ -84,3 +84,13 @@ def test_sense_returns_joint_state_images_and_detections(scene_file):
     assert o.rgb.shape == (480, 640, 3) and o.depth.shape == (480, 640)
     assert o.joints["head_pan_joint"] == pytest.approx(-0.5) and "arm_lift_joint" in o.joints
     assert [d.instance for d in o.detections] == ["apple"]
+
+
+def test_reachability_leaves_no_files_behind(scene_file, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
+    assert r.can_pick(r.look()["apple"]).ok
+    assert list((tmp_path / "tmp").iterdir()) == []  # placo's URDF copies were removed once parsed
