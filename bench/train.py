@@ -30,7 +30,7 @@ def ours(cfg: TrainConfig, steps: int):
     run, _, _ = setup(cfg)
     t0, tokens = time.perf_counter(), 0
     for _ in range(steps):
-        tokens += sum(int((D.collate(b, run.pad_id)[0] != run.pad_id).sum()) for b in step_batches(run, run.step))
+        tokens += sum(sum(len(e.ids) for e in b) for b in step_batches(run, run.step))  # the samples' own tokens
         train_step(run)
     return tokens / (time.perf_counter() - t0), eval_loss(run), run
 
@@ -52,13 +52,13 @@ def reference(cfg: TrainConfig, run, steps: int):
     t0, tokens = time.perf_counter(), 0
     for step in range(steps):
         batches = [D.collate(b, run.pad_id) for b in step_batches(run, step)]
-        n_sup = sum(int((lb != D.IGNORE).sum()) for _, lb, _ in batches)
+        n_sup = sum(int((b.labels != D.IGNORE).sum()) for b in batches)
         opt.zero_grad()
-        for ids, labels, _ in batches:
-            logits = model(ids).logits  # the full LM head: how peft + transformers usually run
-            loss = F.cross_entropy(logits.flatten(0, 1).float(), labels.flatten(), reduction="sum")
+        for b in batches:
+            logits = model(b.ids).logits  # the full LM head: how peft + transformers usually run
+            loss = F.cross_entropy(logits.flatten(0, 1).float(), b.labels.flatten(), reduction="sum")
             (loss / n_sup).backward()
-            tokens += int((ids != run.pad_id).sum())
+            tokens += b.sample_tokens
         torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
         for g in opt.param_groups:
             from train.recipe import lr_at
@@ -69,7 +69,8 @@ def reference(cfg: TrainConfig, run, steps: int):
     total, count = 0.0, 0
     with torch.no_grad():
         for i in range(0, len(run.eval), cfg.batch_size):
-            ids, labels, _ = D.collate(run.eval[i:i + cfg.batch_size], run.pad_id)
+            b = D.collate(run.eval[i:i + cfg.batch_size], run.pad_id)
+            ids, labels = b.ids, b.labels
             logits = model(ids).logits
             total += float(F.cross_entropy(logits.flatten(0, 1).float(), labels.flatten(), reduction="sum"))
             count += int((labels != D.IGNORE).sum())

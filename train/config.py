@@ -33,6 +33,8 @@ class TrainConfig:
     max_grad_norm: float = 1.0
     max_len: int = 512
     bf16_base: bool = False
+    # Pack each micro-batch into one row that computes the shared system prompt once (same loss).
+    packing: bool = True
     seed: int = 0
     eval_fraction: float = 0.05
     eval_every: int = 50
@@ -84,7 +86,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         hint = hints[f.name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         if hint is bool:
-            p.add_argument(flag, action="store_true", default=default)
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=default)
         elif f.name in ("data", "targets"):
             p.add_argument(flag, nargs="+", default=default)
         else:

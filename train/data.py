@@ -7,6 +7,7 @@ and its end token).
 
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,7 +81,17 @@ def encode(rows: list[dict], tok: TextTokenizer, max_len: int, source: str) -> l
     return out
 
 
-def collate(batch: list[Example], pad_id: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+@dataclass(frozen=True)
+class Batch:
+    ids: torch.Tensor  # [B, T]
+    labels: torch.Tensor  # [B, T], IGNORE outside the replies
+    bottoms: torch.Tensor | None  # [B, T, dim]: the cached frozen bottom, if any
+    packing: tuple[torch.Tensor, torch.Tensor] | None = None  # (positions [T], mask [T, T])
+    sample_tokens: int = 0  # the samples' own tokens: no padding, a shared prefix counted per sample
+    rows: tuple[torch.Tensor, ...] = ()  # packed: each sample's positions in the row, in order
+
+
+def collate(batch: list[Example], pad_id: int) -> Batch:
     """Right-padded inputs, next-token labels (IGNORE outside the reply) and cached bottoms."""
     width = max(len(e.ids) for e in batch)
     ids = torch.full((len(batch), width), pad_id, dtype=torch.long)
@@ -94,4 +105,79 @@ def collate(batch: list[Example], pad_id: int) -> tuple[torch.Tensor, torch.Tens
         labels[i, e.n_prompt - 1: len(e.ids) - 1] = torch.tensor(e.ids[e.n_prompt:])
         if bottoms is not None:
             bottoms[i, : len(e.ids)] = e.bottom
-    return ids, labels, bottoms
+    return Batch(ids, labels, bottoms, None, sum(len(e.ids) for e in batch))
+
+
+def shared_prefix(batch: list[Example]) -> int:
+    """Tokens every sample starts with (the system prompt), stopping before any supervised label."""
+    first = batch[0].ids
+    n = min(e.n_prompt for e in batch) - 1  # the position predicting a reply's first token stays per sample
+    for e in batch[1:]:
+        k = 0
+        while k < n and e.ids[k] == first[k]:
+            k += 1
+        n = k
+    return max(n, 0)
+
+
+def prefix_groups(batch: list[Example]) -> list[list[int]]:
+    """Indices grouped by a shared prefix (samples of one template share their system prompt).
+
+    A group of n samples with prefix p computes (n-1)*p fewer tokens than padding; a sample joins the
+    group where that saving grows most, or starts its own."""
+    groups: list[tuple[list[int], int]] = []  # (members, their shared prefix)
+    for i, e in enumerate(batch):
+        best, gain = None, 0
+        for k, (members, p) in enumerate(groups):
+            q = shared_prefix([batch[members[0]], e]) if p else 0
+            q = min(q, p)
+            saving = len(members) * q - (len(members) - 1) * p
+            if saving > gain:
+                best, gain = k, saving
+        if best is None:
+            groups.append(([i], e.n_prompt - 1))
+        else:
+            members, p = groups[best]
+            groups[best] = ([*members, i], min(p, shared_prefix([batch[members[0]], e])))
+    return [members for members, _ in groups]
+
+
+def pack(batch: list[Example], window: int | None = None) -> Batch:
+    """One row: each group's shared prefix once, then each sample's remainder, with a mask that lets
+    a remainder see its group's prefix and itself only. Same loss as `collate`, fewer tokens
+    computed: the system prompt is more than half of a planner sample."""
+    ids: list[int] = []
+    labels: list[int] = []
+    seg: list[int] = []
+    parent: list[int] = []
+    pos: list[int] = []
+    bottoms: list[torch.Tensor] = []
+    rows: list[list[int]] = [[] for _ in batch]  # where each sample's tokens sit in the row
+    segments = itertools.count()
+
+    def put(e: Example, a: int, b: int, supervised: bool, up: int | None = None) -> int:
+        me = next(segments)
+        if supervised:  # position t predicts token t+1, inside the reply only
+            labels.extend([IGNORE] * (e.n_prompt - 1 - a) + list(e.ids[e.n_prompt:b]) + [IGNORE])
+        else:
+            labels.extend([IGNORE] * (b - a))
+        ids.extend(e.ids[a:b])
+        seg.extend([me] * (b - a))
+        parent.extend([me if up is None else up] * (b - a))
+        pos.extend(range(a, b))
+        if e.bottom is not None:
+            bottoms.append(e.bottom[a:b])
+        return me
+
+    for g in prefix_groups(batch):
+        p, start = shared_prefix([batch[i] for i in g]), len(ids)
+        root = put(batch[g[0]], 0, p, False)
+        for i in g:
+            rows[i] = [*range(start, start + p), *range(len(ids), len(ids) + len(batch[i].ids) - p)]
+            put(batch[i], p, len(batch[i].ids), True, root)
+    s, up, q = torch.tensor(seg), torch.tensor(parent), torch.tensor(pos)
+    mask = ((s[None, :] == s[:, None]) | (s[None, :] == up[:, None])) & (q[None, :] <= q[:, None])
+    if window is not None:
+        mask &= q[None, :] > q[:, None] - window
+    return Batch(torch.tensor([ids]), torch.tensor([labels]), torch.cat(bottoms)[None] if bottoms else None,
+                 (q, mask), sum(len(e.ids) for e in batch), tuple(torch.tensor(r) for r in rows))

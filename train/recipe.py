@@ -110,33 +110,37 @@ def lr_at(cfg: TrainConfig, step: int, total: int) -> float:
     return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * cosine)
 
 
-def loss_sum(model, ids: torch.Tensor, labels: torch.Tensor, bottoms: torch.Tensor | None = None,
-             first: int = 0) -> tuple[torch.Tensor, int]:
+def loss_sum(model, b: D.Batch, first: int = 0) -> tuple[torch.Tensor, int]:
     """Summed cross-entropy over supervised positions; the LM head runs only there."""
-    if bottoms is None:
-        hidden = model.hidden(ids)
-    else:
-        hidden = model.model.norm(model.run_layers(bottoms, first, model.cfg.n_layers))
-    mask = labels != D.IGNORE
+    x = model.model.embed_tokens(b.ids) if b.bottoms is None else b.bottoms
+    hidden = model.model.norm(model.run_layers(x, first if b.bottoms is not None else 0,
+                                               model.cfg.n_layers, packing=b.packing))
+    mask = b.labels != D.IGNORE
     logits = model.lm_head(hidden[mask]).float()
-    return F.cross_entropy(logits, labels[mask], reduction="sum"), int(mask.sum())
+    return F.cross_entropy(logits, b.labels[mask], reduction="sum"), int(mask.sum())
+
+
+def make_batch(run: Run, examples: list[D.Example]) -> D.Batch:
+    if run.cfg.packing:
+        return D.pack(examples, run.model.cfg.sliding_window)
+    return D.collate(examples, run.pad_id)
 
 
 def train_step(run: Run) -> dict:
     t0 = time.perf_counter()
-    batches = [D.collate(b, run.pad_id) for b in step_batches(run, run.step)]
-    n_tokens = run.world.all_sum(torch.tensor(float(sum(int((b[1] != D.IGNORE).sum()) for b in batches))))
+    batches = [make_batch(run, b) for b in step_batches(run, run.step)]
+    n_tokens = run.world.all_sum(torch.tensor(float(sum(int((b.labels != D.IGNORE).sum()) for b in batches))))
     lr = lr_at(run.cfg, run.step, run.total_steps)
     for g in run.opt.param_groups:
         g["lr"] = lr
     run.opt.zero_grad(set_to_none=True)
     total = torch.zeros(())
     seen = 0
-    for ids, labels, bottoms in batches:
-        loss, _ = loss_sum(run.model, ids, labels, bottoms, run.first)
+    for b in batches:
+        loss, _ = loss_sum(run.model, b, run.first)
         (loss / n_tokens).backward()
         total += loss.detach()
-        seen += int((ids != run.pad_id).sum())
+        seen += b.sample_tokens
     for p in run.params:
         if p.grad is None:
             p.grad = torch.zeros_like(p)
@@ -156,8 +160,7 @@ def eval_loss(run: Run) -> float | None:
     run.model.eval()
     total, n = 0.0, 0
     for i in range(0, len(run.eval), run.cfg.batch_size):
-        ids, labels, bottoms = D.collate(run.eval[i:i + run.cfg.batch_size], run.pad_id)
-        loss, k = loss_sum(run.model, ids, labels, bottoms, run.first)
+        loss, k = loss_sum(run.model, make_batch(run, run.eval[i:i + run.cfg.batch_size]), run.first)
         total, n = total + float(loss), n + k
     run.model.train()
     return total / n
@@ -222,11 +225,10 @@ def cache_bottom(model, examples: list[D.Example], first: int, batch: int = 8) -
     order = sorted(range(len(examples)), key=lambda i: len(examples[i].ids))
     for k in tqdm(range(0, len(order), batch), desc=f"cache layers 0-{first - 1}", unit="batch"):
         rows = [examples[i] for i in order[k:k + batch]]
-        ids, _, _ = D.collate(rows, 0)
-        x = model.run_layers(model.model.embed_tokens(ids), 0, first)
+        b = D.pack(rows, model.cfg.sliding_window)  # the shared system prompt is computed once
+        x = model.run_layers(model.model.embed_tokens(b.ids), 0, first, packing=b.packing)[0]
         for j, i in enumerate(order[k:k + batch]):
-            e = examples[i]
-            out[i] = D.Example(e.ids, e.n_prompt, x[j, : len(e.ids)].clone())
+            out[i] = D.Example(examples[i].ids, examples[i].n_prompt, x[b.rows[j]].clone())
     return out
 
 

@@ -122,7 +122,7 @@ class Attention(nn.Module):
         self.v_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
         self.o_proj = nn.Linear(q_dim, cfg.dim, bias=False)
 
-    def forward(self, x, cos, sin, start: int, cache: KVCache | None) -> torch.Tensor:
+    def forward(self, x, cos, sin, start: int, cache: KVCache | None, mask=None) -> torch.Tensor:
         b, t, _ = x.shape
         c = self.cfg
         q = self.q_proj(x).view(b, t, c.n_heads, c.head_dim).transpose(1, 2)
@@ -131,7 +131,8 @@ class Attention(nn.Module):
         q, k = apply_rope(q, cos, sin), apply_rope(k, cos, sin)
         if cache is not None:
             k, v = cache.update(start, k, v)
-        mask = attention_mask(t, k.shape[2], c.sliding_window, x.device)
+        if mask is None:  # a packed batch brings its own mask (train.data.pack)
+            mask = attention_mask(t, k.shape[2], c.sliding_window, x.device)
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, is_causal=mask is None and t > 1,
             enable_gqa=c.n_kv_heads != c.n_heads,
@@ -174,8 +175,8 @@ class Block(nn.Module):
         self.post_attention_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
         self.mlp = MLP(cfg)
 
-    def forward(self, x, cos, sin, start: int, cache: KVCache | None) -> torch.Tensor:
-        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache)
+    def forward(self, x, cos, sin, start: int, cache: KVCache | None, mask=None) -> torch.Tensor:
+        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache, mask)
         return x + self.mlp(self.post_attention_layernorm(x))
 
 
@@ -218,14 +219,18 @@ class Transformer(nn.Module):
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
 
     def run_layers(self, x: torch.Tensor, first: int, last: int, start: int = 0,
-                   use_cache: bool = False) -> torch.Tensor:
-        """Residual stream through layers first..last-1 (the trainer caches a frozen bottom)."""
+                   use_cache: bool = False, packing: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """Residual stream through layers first..last-1 (the trainer caches a frozen bottom).
+
+        `packing` is (positions [T], mask [T, T]) for several sequences packed into one row.
+        """
         t = x.shape[1]
-        cos = self.rope_cos[start:start + t].to(x.dtype)
-        sin = self.rope_sin[start:start + t].to(x.dtype)
+        where = slice(start, start + t) if packing is None else packing[0]
+        cos, sin = self.rope_cos[where].to(x.dtype), self.rope_sin[where].to(x.dtype)
+        mask = None if packing is None else packing[1]
         caches = self.caches if use_cache else None
         for i in range(first, last):
-            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None)
+            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None, mask)
         return x
 
     def forward(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False,

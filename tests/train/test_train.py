@@ -203,3 +203,30 @@ def test_export_gguf_and_merged(tiny_base, small_data, tmp_path):
     with torch.no_grad():
         assert torch.allclose(merged.model(x), applied.model(x), atol=1e-5)
 
+
+
+@pytest.mark.parametrize("cached_bottom", [False, True])
+def test_packed_batch_has_the_padded_batch_loss(tiny_base, small_data, tmp_path, cached_bottom):
+    from datagen.generate import DatagenConfig, generate
+    from train import data as D
+    from train.recipe import cache_bottom, loss_sum
+
+    lm = load_model(tiny_base)
+    kitchen = generate(DatagenConfig("kitchen", tmp_path / "kitchen", seed=1, size=3, eval_size=1))
+    rows = D.read_jsonl(small_data / "train.jsonl")[:4] + D.read_jsonl(kitchen / "train.jsonl")
+    examples = D.encode(rows, lm.tokenizer, 2048, "x")  # two templates: two system prompts
+    assert len(D.prefix_groups(examples)) == 2
+    first = 1 if cached_bottom else 0
+    if cached_bottom:
+        examples = cache_bottom(lm.model, examples, first, batch=3)
+    torch.manual_seed(0)
+    inject_lora(lm.model, 4, 8, 0.0, ("q_proj", "v_proj"), tuple(range(first, lm.model.cfg.n_layers)))
+    for m in lm.model.modules():
+        if isinstance(m, LoRALinear):
+            torch.nn.init.normal_(m.lora_B.weight)  # a non-zero adapter, so the LoRA path matters
+    padded = D.collate(examples, lm.tokenizer.eos_ids[0])
+    packed = D.pack(examples)
+    assert packed.ids.shape[1] < 0.6 * sum(len(e.ids) for e in examples)  # each system prompt once
+    a, n = loss_sum(lm.model, padded, first)
+    b, m = loss_sum(lm.model, packed, first)
+    assert n == m and torch.allclose(a, b, rtol=1e-5)
