@@ -12,7 +12,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--template", default="hsr", help="robot_templates/<name> or a folder")
     p.add_argument("--out", type=Path, required=True, help="output folder (replaced atomically)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--size", type=int, default=300, help="train.jsonl samples")
+    p.add_argument("--size", type=int, default=400, help="train.jsonl samples")
     p.add_argument("--eval-size", type=int, default=40, help="samples per evaluation part")
 
 

@@ -326,6 +326,7 @@ def feasibility_failure(ctx: Ctx) -> list[Round]:
     msg = C.Message(C.msg_unreachable(o))
     r1 = make_round(ctx, "feasibility_failure", "feasibility", 1, text, state, [(o, False)], msg,
                     None, ids=[pid])
+    r0 = contrast(ctx, text, replace(state, unreachable=frozenset()), o, pid)
     hist = (Turn(text, msg.text),)
     kind = ctx.rng.choice(["substitute", "moved"])
     if kind == "substitute":
@@ -339,7 +340,15 @@ def feasibility_failure(ctx: Ctx) -> list[Round]:
     reply = plan(fetch_actions(s2, target, t.user))
     r2 = make_round(ctx, f"feasibility_{kind}", "feasibility", 2, g, s2,
                     mentions, reply, fetch_goal(target, user=t.user), hist, ids=[pid, gid])
-    return [r1, r2]
+    return [r0, r1, r2]
+
+
+def contrast(ctx: Ctx, text: str, state: WorldState, o: str, pid: str) -> Round:
+    """The same request in a scene where nothing blocks it: a minimal pair with the failure round,
+    so that the one line that differs (out of reach, two instances) is what decides the reply."""
+    reply = plan(fetch_actions(state, o, ctx.template.user))
+    return make_round(ctx, "fetch", None, 1, text, state, [(o, False)], reply,
+                      fetch_goal(o, user=ctx.template.user), ids=[pid])
 
 
 def _twins(ctx: Ctx, o: str, n: int) -> dict[str, str]:
@@ -370,7 +379,8 @@ def ambiguous_reference(ctx: Ctx) -> list[Round]:
     r1 = make_round(ctx, "ambiguous_reference", "ambiguous_reference", 1, text, state,
                     [(o, False)], msg, None, ids=[pid])
     r2 = _choose_side(ctx, state, o, r1, (Turn(text, msg.text),), [pid], 2)
-    return [r1, r2]
+    objects = {k: v for k, v in state.objects.items() if k not in twins} | {o: twins[f"{o}_1"]}
+    return [contrast(ctx, text, replace(state, objects=objects), o, pid), r1, r2]
 
 
 def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:

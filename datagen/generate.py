@@ -23,26 +23,28 @@ from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
 RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
 
-# Relative weight of each family in train.jsonl, per template kind. The kitchen leans on the
-# SayCan task families (Table III); the apartment on fetch-me with failure recovery.
+# Each family's share of train.jsonl, in samples (a failure family's draw writes 2-3 samples: its
+# rounds and a minimal pair). The kitchen leans on the SayCan task families (Table III); the
+# apartment on fetch-me with failure recovery. Every family gets enough samples that its verbs
+# are learned: with random draws, the rarer ones ended with ten or fewer.
 WEIGHTS = {
-    "hsr": {"fetch": 5, "fetch_category": 5, "pick": 3, "go": 4, "put_away": 3, "dispose": 2,
-            "put_in": 2, "fetch_from": 2, "fetch_held": 5, "give_held": 2, "put_held": 2,
-            "multi_fetch": 2, "vision_failure": 5, "category_vision_failure": 1,
-            "feasibility_failure": 3, "ambiguous_reference": 3, "ambiguous_task": 3,
-            "two_round_choice": 1, "execution_failure": 2, "two_round_execution": 1},
-    "kitchen": {"fetch": 4, "fetch_category": 5, "pick": 4, "go": 4, "put_away": 4,
-                "dispose": 3, "put_in": 3, "fetch_from": 1, "fetch_held": 4, "give_held": 1,
-                "put_held": 2, "multi_fetch": 3, "vision_failure": 2,
-                "category_vision_failure": 1, "feasibility_failure": 1,
-                "ambiguous_reference": 1, "ambiguous_task": 2, "two_round_choice": 1,
-                "execution_failure": 1, "two_round_execution": 1},
+    "hsr": {"fetch": 14, "fetch_category": 24, "pick": 28, "go": 24, "put_away": 28, "dispose": 22,
+            "put_in": 24, "fetch_from": 20, "fetch_held": 10, "give_held": 10, "put_held": 24,
+            "multi_fetch": 22, "vision_failure": 26, "category_vision_failure": 8,
+            "feasibility_failure": 42, "ambiguous_reference": 36, "ambiguous_task": 24,
+            "two_round_choice": 30, "execution_failure": 12, "two_round_execution": 9},
+    "kitchen": {"fetch": 14, "fetch_category": 30, "pick": 32, "go": 24, "put_away": 32,
+                "dispose": 26, "put_in": 28, "fetch_from": 16, "fetch_held": 10, "give_held": 8,
+                "put_held": 20, "multi_fetch": 26, "vision_failure": 20,
+                "category_vision_failure": 6, "feasibility_failure": 24,
+                "ambiguous_reference": 24, "ambiguous_task": 14, "two_round_choice": 16,
+                "execution_failure": 8, "two_round_execution": 6},
 }
 
 
@@ -51,7 +53,7 @@ class DatagenConfig:
     template: str
     out: Path
     seed: int = 0
-    size: int = 300
+    size: int = 400  # 300 left the rarer families (pick, put away) with a dozen samples each
     eval_size: int = 40  # samples per split part
 
     def __post_init__(self):
@@ -85,21 +87,40 @@ def draw(ctx: Ctx, families: dict[str, int]) -> list[Round]:
             continue
 
 
+def most_behind(weights: dict[str, int], made: Counter, total: int) -> str:
+    """The family furthest below its share of the samples written so far (ties: by name)."""
+    scale = (total + 1) / sum(weights.values())
+    return max(sorted(weights), key=lambda f: weights[f] * scale - made[f])
+
+
 def make_train(t: Template, cfg: DatagenConfig, rng: random.Random) -> list[dict]:
     seen = t.objects_where(True)
     ctx = Ctx(t, rng, seen, "seen", seen)
-    weights = WEIGHTS.get(t.name, WEIGHTS["hsr"])
-    out, keys = [], set()
+    weights = dict(WEIGHTS.get(t.name, WEIGHTS["hsr"]))
+    out, keys, made, misses = [], set(), Counter(), Counter()
     with tqdm(total=cfg.size, desc=f"train {t.name}", unit="sample") as bar:
         while len(out) < cfg.size:
-            for r in draw(ctx, weights):
+            family = most_behind(weights, made, len(out))
+            try:
+                rounds = FAMILIES[family](ctx)
+            except Unfit:
+                rounds = []
+            new = 0
+            for r in rounds:
                 rec = sample_record(t, r, "train", "train")
                 key = json.dumps(rec["messages"])
                 if key in keys or len(out) >= cfg.size:
                     continue
                 keys.add(key)
                 out.append(rec)
+                new += 1
                 bar.update(1)
+            made[family] += new
+            misses[family] = 0 if new else misses[family] + 1
+            if misses[family] >= 200:  # this template cannot give this family (or no new samples)
+                del weights[family]
+                if not weights:
+                    raise ConfigError(f"template {t.name!r}: no family can produce new samples")
     return out
 
 

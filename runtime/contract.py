@@ -151,7 +151,8 @@ def _render_sighting(s: Sighting) -> str:
 def render_feasibility(feasibility: tuple[tuple[str, bool | None], ...]) -> str:
     if not feasibility:
         return "none"
-    mark = {True: "1", False: "0", None: "unknown"}
+    # words, not 0/1: "out of reach" is what the reply then says ("I cannot reach it")
+    mark = {True: "reachable", False: "out of reach", None: "unknown"}
     return ", ".join(f"{n} {mark[f]}" for n, f in feasibility)
 
 
@@ -442,6 +443,9 @@ _CLASSIFIERS = (
 )
 
 
+_LIST_WORDS = frozenset({"and", "the", "a", "an"})
+
+
 @dataclass(frozen=True)
 class FailureReport:
     category: str | None  # None when the message follows no known pattern
@@ -456,5 +460,6 @@ def classify_message(text: str) -> FailureReport:
             names = IDENT_RE.findall(m.group(1))
             if category == "execution":
                 names = names[1:]  # drop the skill name, keep its arguments
-            return FailureReport(category, tuple(n for n in names if n != "and"))
+            # "I found the remote and the phone" names the same objects as "I found remote and phone"
+            return FailureReport(category, tuple(n for n in names if n not in _LIST_WORDS))
     return FailureReport(None, ())

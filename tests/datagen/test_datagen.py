@@ -27,7 +27,7 @@ def test_same_seed_gives_identical_bytes(tmp_path):
 
 
 def test_layout_and_sizes(dataset):
-    assert len(rows(dataset / "train.jsonl")) == 300
+    assert len(rows(dataset / "train.jsonl")) == 400
     for split in SPLITS:
         for part in PARTS:
             recs = rows(dataset / "eval" / split / f"{part}.jsonl")

@@ -58,7 +58,7 @@ def test_feasibility_failure_then_the_person_moves_it(planner, robot):
     r = robot([{"name": "can", "at": "shelf", "unreachable": True}, {"name": "apple", "at": "dining_table"}])
     person = MovingPerson(r, "can", "dining_table", ["I moved it to the dining table, try again"])
     e = run_episode(planner, r, "get me the can", person, say=lambda s: None)
-    assert e.rounds[0].prompt_fields["feasibility"].startswith("can 0")  # seen, and placo says out of reach
+    assert e.rounds[0].prompt_fields["feasibility"].startswith("can out of reach")  # seen, and placo says out of reach
     assert e.status == "success" and where(r, "can") == "user"
 
 
@@ -82,7 +82,6 @@ KNOWN = ("a known failure of the shipped 135M adapter: with two instances in vie
          "and reference_choose_side rows)")
 
 
-@pytest.mark.xfail(reason=KNOWN, strict=False)
 def test_ambiguous_reference_resolved_by_side(planner, robot):
     # From the dock the kitchen counter is ahead-left and the dining table to the right.
     r = robot([{"name": "apple_1", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])

@@ -57,7 +57,6 @@ KNOWN = ("a known failure of the shipped 135M adapter: with two instances in vie
          "the first instead of asking (see the eval report's ambiguous_reference rows)")
 
 
-@pytest.mark.xfail(reason=KNOWN, strict=False)
 def test_ambiguous_reference_resolved_by_side(planner):
     r = robot({"apple_1": "dining_table", "apple_2": "dining_table"})
     e = episode(planner, r, "bring me the apple", ["the one on the left"])
@@ -66,8 +65,6 @@ def test_ambiguous_reference_resolved_by_side(planner):
     assert r.world.objects["apple_2"] == "dining_table"
 
 
-@pytest.mark.xfail(reason="a known failure of the shipped 135M adapter: it confuses left and right "
-                   "instances (see the eval report's reference_choose_side rows)", strict=False)
 def test_ambiguous_reference_after_the_question_is_resolved_by_side(planner):
     """Given the question in the history, "the one on the left" picks apple_1."""
     from runtime import contract as C

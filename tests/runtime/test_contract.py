@@ -108,7 +108,7 @@ def test_vision_and_feasibility_rendering():
         "orange seen at dining_table; pear not seen; apple seen 2 times: apple_1 left at shelf, "
         "apple_2 right at shelf; drink: 1 candidate: can at shelf; fruit: no candidates")
     assert C.render_feasibility((("orange", True), ("pear", None), ("apple_1", False))) == (
-        "orange 1, pear unknown, apple_1 0")
+        "orange reachable, pear unknown, apple_1 out of reach")
     assert C.render_history(()) == "none"
     assert C.render_state(C.RobotState("home", "cup")) == "at home, holding cup"
 
@@ -124,6 +124,7 @@ def test_classifier_recovers_category_and_object():
             ("ambiguous_task", ("can", "bottle", "wine_bottle")),
         C.msg_action_failed(C.Action("pick", ("orange",)), "the grasp slipped"):
             ("execution", ("orange",)),
+        "I found the can and the bottle. Which one would you like?": ("ambiguous_task", ("can", "bottle")),
         "Hello there.": (None, ()),
     }
     for text, (cat, objs) in cases.items():
