@@ -127,18 +127,16 @@ def prefix_groups(batch: list[Example]) -> list[list[int]]:
     group where that saving grows most, or starts its own."""
     groups: list[tuple[list[int], int]] = []  # (members, their shared prefix)
     for i, e in enumerate(batch):
-        best, gain = None, 0
+        best, gain, joined = None, 0, 0
         for k, (members, p) in enumerate(groups):
-            q = shared_prefix([batch[members[0]], e]) if p else 0
-            q = min(q, p)
+            q = min(p, shared_prefix([batch[members[0]], e]))
             saving = len(members) * q - (len(members) - 1) * p
             if saving > gain:
-                best, gain = k, saving
+                best, gain, joined = k, saving, q
         if best is None:
             groups.append(([i], e.n_prompt - 1))
         else:
-            members, p = groups[best]
-            groups[best] = ([*members, i], min(p, shared_prefix([batch[members[0]], e])))
+            groups[best] = ([*groups[best][0], i], joined)
     return [members for members, _ in groups]
 
 

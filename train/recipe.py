@@ -228,7 +228,7 @@ def cache_bottom(model, examples: list[D.Example], first: int, batch: int = 8) -
         b = D.pack(rows, model.cfg.sliding_window)  # the shared system prompt is computed once
         x = model.run_layers(model.model.embed_tokens(b.ids), 0, first, packing=b.packing)[0]
         for j, i in enumerate(order[k:k + batch]):
-            out[i] = D.Example(examples[i].ids, examples[i].n_prompt, x[b.rows[j]].clone())
+            out[i] = D.Example(examples[i].ids, examples[i].n_prompt, x[b.rows[j]])  # indexing copies
     return out
 
 
