@@ -18,6 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
     p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
+    p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
+                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
     p.add_argument("--limit", type=int, default=None, help="samples per split part")
     p.add_argument("--shots", type=int, default=3, help="few-shot samples for the prompt baseline")
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",
@@ -33,13 +35,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("eval: give exactly one of --data DIR or --tasks FILE")
     if args.tasks:
         summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
-                                 command, args.world)
+                                 command, args.world, args.weights)
         for system, s in summary.items():
             print(f"{system:20s} plan={s['plan']:.1f} execute={s['execute']:.1f} tasks={s['n']}")
         print(f"report: {args.out / 'tasks_report.md'}")
         return 0
     summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,
-                       args.shots, command)
+                       args.shots, command, weights=args.weights)
     for system, s in summary.items():
         for split in SPLITS:
             t = s["table2"][split]

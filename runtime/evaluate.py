@@ -213,23 +213,24 @@ def write_outputs(out: Path, template: str, results: dict[str, list[Scored]], in
 
 
 def evaluate(data_dir: Path, out: Path, systems: list[str], base: str | None, adapter: str | None,
-             limit: int | None, shots: int, command: str, seed: int = 0) -> dict:
+             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "int4") -> dict:
     manifest = json.loads((data_dir / "manifest.json").read_text())
     template = load_template(manifest["template"])
     started = time.perf_counter()
     results: dict[str, list[Scored]] = {}
-    tuned = Planner.load(template, base, adapter or "default") if {"ours", "ours-unconstrained"} & set(
+    cfg = PlannerConfig(weights=weights)
+    tuned = Planner.load(template, base, adapter or "default", cfg) if {"ours", "ours-unconstrained"} & set(
         systems) else None
     for system in systems:
         if system in ("ours", "ours-unconstrained"):
             results[system] = run_system(tuned, data_dir, system, system == "ours", limit)
         elif system == "prompt":
-            bare = Planner.load(template, base, None)
+            bare = Planner.load(template, base, None, cfg)
             bare.shots = few_shots(data_dir, shots)
             results[system] = run_system(bare, data_dir, system, False, limit)
     lm = (tuned or bare).lm
     info = {"command": command, "base": f"{lm.identity['name']} sha256 {lm.identity['sha256']}",
-            "adapter": _adapter_info(tuned), "seed": seed, "limit_per_part": limit,
+            "adapter": _adapter_info(tuned), "weights": weights, "seed": seed, "limit_per_part": limit,
             "dataset_sha256": hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest(),
             "wall_s": time.perf_counter() - started}
     return write_outputs(out, template.name, results, info)
@@ -347,7 +348,7 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
-                   command: str, world: str = "mujoco") -> dict:
+                   command: str, world: str = "mujoco", weights: str = "int4") -> dict:
     from runtime.tasks import load_tasks
 
     template = load_template(template_name)
@@ -355,7 +356,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     started = time.perf_counter()
     results: dict[str, list[TaskScore]] = {}
     for system in systems:
-        cfg = PlannerConfig(constrained=system == "ours")
+        cfg = PlannerConfig(constrained=system == "ours", weights=weights)
         planner = Planner.load(template, base, None if system == "prompt" else (adapter or "default"), cfg)
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []

@@ -18,6 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guidance", action="append", default=[], help="scripted replies of the person")
     p.add_argument("--rounds", type=int, default=3, help="round limit")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds")
+    p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
+                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
     p.add_argument("--unconstrained", action="store_true", help="switch constrained decoding off")
     p.add_argument("--fault", action="append", default=[], metavar="SKILL=REASON",
                    help="inject an execution failure the first time SKILL runs")
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
     adapter = None if args.adapter == "none" else args.adapter
-    cfg = PlannerConfig(constrained=not args.unconstrained)
+    cfg = PlannerConfig(constrained=not args.unconstrained, weights=args.weights)
     planner = Planner.load(template, args.base, adapter, cfg)
     scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
     person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()

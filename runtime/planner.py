@@ -14,11 +14,14 @@ import torch
 
 from runtime import contract as C
 from runtime.errors import ConfigError, PlanValidationError, ReplyParseError
-from runtime.llm.adapter import Adapter, apply_adapter, default_adapter_dir
+from runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
 from runtime.llm.constrained import ReplyConstraint, token_table
 from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, generate
 from runtime.llm.loading import LoadedModel, load_model
+from runtime.llm.quant import pack_int4
 from runtime.template import Template
+
+WEIGHTS = ("int4", "fp32")
 
 
 @dataclass(frozen=True)
@@ -28,8 +31,13 @@ class PlannerConfig:
     temperature: float = 0.0
     seed: int | None = None
     threads: int | None = None
+    # int4: the decoder's projections packed 4-bit (the default GGUF base is 4-bit already; see
+    # runtime/llm/quant.py); fp32: dense weights, the adapter merged in.
+    weights: str = "int4"
 
     def __post_init__(self):
+        if self.weights not in WEIGHTS:
+            raise ConfigError(f"weights: expected one of {', '.join(WEIGHTS)}, got {self.weights!r}")
         if self.max_new_tokens < 16:
             raise ConfigError("max_new_tokens must be >= 16")
         SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed)  # validates
@@ -62,9 +70,13 @@ class Planner:
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         lm = lm or load_model(base)
+        folder = default_adapter_dir() if adapter == "default" else adapter
         applied = None
-        if adapter is not None:
-            applied = apply_adapter(lm, default_adapter_dir() if adapter == "default" else adapter)
+        if cfg.weights == "fp32" and folder is not None:
+            applied = apply_adapter(lm, folder)
+        elif cfg.weights == "int4":
+            applied = read_adapter(folder, lm) if folder is not None else None
+            pack_int4(lm.model, adapter_deltas(lm, applied) if applied else None)
         planner = cls(lm, template, cfg, applied)
         planner.prefix()  # one-time work at start-up, not inside the first query's timing
         token_table(lm.tokenizer)

@@ -83,17 +83,29 @@ def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
     return Adapter(folder, manifest, weights, float(cfg["lora_alpha"]), int(cfg["r"]))
 
 
+def adapter_deltas(lm: LoadedModel, adapter: Adapter) -> dict[str, tuple[torch.Tensor, torch.Tensor, float]]:
+    """Module name -> (A, B, scaling) for every module the adapter adapts; checked against the base."""
+    modules = dict(lm.model.named_modules())
+    deltas = {}
+    for key in sorted(adapter.weights):
+        if not key.endswith(".lora_A.weight"):
+            continue
+        name = key[len(PEFT_PREFIX):-len(".lora_A.weight")]
+        b_key = key.replace(".lora_A.", ".lora_B.")
+        if name not in modules or not hasattr(modules[name], "weight"):
+            raise AdapterMismatchError(f"{adapter.folder}: adapts {name}.weight, which the base model lacks")
+        if b_key not in adapter.weights:
+            raise AdapterMismatchError(f"{adapter.folder}: {key} has no matching {b_key}")
+        deltas[name] = (adapter.weights[key], adapter.weights[b_key], adapter.scaling)
+    return deltas
+
+
 @torch.no_grad()
 def apply_adapter(lm: LoadedModel, folder: str | Path) -> Adapter:
-    """Merge the adapter into the base weights in place (fastest for inference)."""
+    """Merge the adapter into the base weights in place (fastest for dense inference)."""
     adapter = read_adapter(folder, lm)
     params = dict(lm.model.named_parameters())
-    modules = {k[len(PEFT_PREFIX):-len(".lora_A.weight")] + ".weight"
-               for k in adapter.weights if k.endswith(".lora_A.weight")}
-    missing = sorted(m for m in modules if m not in params)
-    if missing:
-        raise AdapterMismatchError(f"{folder}: adapts {missing[0]}, which the base model lacks")
-    base = {m: params[m].detach() for m in modules}
+    base = {f"{m}.weight": params[f"{m}.weight"].detach() for m in adapter_deltas(lm, adapter)}
     for name, w in merge_state_dict(base, adapter.weights, adapter.scaling).items():
         params[name].copy_(w)
     return adapter

@@ -59,8 +59,7 @@ class RMSNorm(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         # Normalise in fp32 like the reference implementations, then cast back.
-        h = x.float()
-        h = h * torch.rsqrt(h.pow(2).mean(-1, keepdim=True) + self.eps)
+        h = F.rms_norm(x.float(), self.weight.shape, eps=self.eps)
         return self.weight * h.to(x.dtype)
 
 
@@ -121,13 +120,21 @@ class Attention(nn.Module):
         self.k_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
         self.v_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
         self.o_proj = nn.Linear(q_dim, cfg.dim, bias=False)
+        self.qkv: nn.Module | None = None  # q, k and v in one matmul, set by inference packing (quant.py)
+
+    def project(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        if self.qkv is None:
+            return self.q_proj(x), self.k_proj(x), self.v_proj(x)
+        kv_dim = self.cfg.n_kv_heads * self.cfg.head_dim
+        return self.qkv(x).split([self.cfg.n_heads * self.cfg.head_dim, kv_dim, kv_dim], -1)
 
     def forward(self, x, cos, sin, start: int, cache: KVCache | None, mask=None) -> torch.Tensor:
         b, t, _ = x.shape
         c = self.cfg
-        q = self.q_proj(x).view(b, t, c.n_heads, c.head_dim).transpose(1, 2)
-        k = self.k_proj(x).view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
-        v = self.v_proj(x).view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
+        q, k, v = self.project(x)
+        q = q.view(b, t, c.n_heads, c.head_dim).transpose(1, 2)
+        k = k.view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
+        v = v.view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
         q, k = apply_rope(q, cos, sin), apply_rope(k, cos, sin)
         if cache is not None:
             k, v = cache.update(start, k, v)
@@ -162,9 +169,13 @@ class MLP(nn.Module):
         self.gate_proj = nn.Linear(cfg.dim, cfg.ffn_dim, bias=False)
         self.up_proj = nn.Linear(cfg.dim, cfg.ffn_dim, bias=False)
         self.down_proj = nn.Linear(cfg.ffn_dim, cfg.dim, bias=False)
+        self.gate_up: nn.Module | None = None  # gate and up in one matmul, set by inference packing
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.down_proj(F.silu(self.gate_proj(x)) * self.up_proj(x))
+        if self.gate_up is None:
+            return self.down_proj(F.silu(self.gate_proj(x)) * self.up_proj(x))
+        gate, up = self.gate_up(x).chunk(2, -1)
+        return self.down_proj(F.silu(gate) * up)
 
 
 class Block(nn.Module):

@@ -70,3 +70,17 @@ def test_chat_answers_sensibly(ours):
                          ours.tokenizer.chat_template, add_generation_prompt=True)
     g = generate(ours.model, ours.tokenizer, ours.tokenizer.encode(prompt), SamplingConfig(max_new_tokens=20))
     assert "Paris" in g.text
+
+
+def test_packed_int4_follows_the_dense_model(ours):
+    """The GGUF's projections are Q4_1, so packing them 4-bit again loses almost nothing."""
+    from runtime.llm.quant import pack_int4
+
+    packed = load_model()
+    pack_int4(packed.model)
+    ids = torch.tensor([ours.tokenizer.encode(TEXT)])
+    with torch.no_grad():
+        dense, got = ours.model(ids), packed.model(ids)
+    agree = (got.argmax(-1) == dense.argmax(-1)).float().mean().item()
+    assert agree >= 0.95
+    assert abs(perplexity(got, ids) / perplexity(dense, ids) - 1) < 0.02

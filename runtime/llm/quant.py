@@ -1,0 +1,131 @@
+"""4-bit weights for CPU inference: one `Int4Linear` plus two free functions.
+
+Why: decoding one token reads every weight once, so on a 2-core CPU it is bound by memory
+traffic. fp32 weights are 425 MB per token for SmolLM2-135M; packed 4-bit weights are 53 MB, and
+torch's `_weight_int4pack_mm_for_cpu` kernel (bf16 activations, fp32 accumulation) runs the
+decode GEMVs about 3x faster.
+
+Why it loses almost nothing for the default base: the GGUF ships its projections as Q4_1, that is
+4-bit codes in groups of 32 with a scale and a minimum per group. Such a group's own minimum and
+maximum are codes 0 and 15, so re-deriving scale and minimum from the dequantized weights gives the
+GGUF's codes back; only the scale and offset are rounded to bf16 for the kernel.
+
+The adapter is not merged into the packed weights (its small update would drown in the 4-bit
+steps): it runs beside them in fp32 as a low-rank delta, like an unmerged LoRALinear.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from runtime.errors import ConfigError
+
+GROUP = 32
+_INNER_K_TILES = 2  # the kernel's packing parameter; 2 suits K = 576 and 1536
+
+
+Delta = tuple[torch.Tensor, torch.Tensor, float]  # LoRA's (A [r, in], B [out, r], scaling)
+
+
+class Int4Linear(nn.Module):
+    """y = x W^T + b + scaling * B A x, with W packed as 4-bit codes in groups of GROUP inputs."""
+
+    def __init__(self, packed: torch.Tensor, scales_zeros: torch.Tensor, in_features: int,
+                 out_features: int, bias: torch.Tensor | None = None, lora: Delta | None = None):
+        super().__init__()
+        self.in_features, self.out_features = in_features, out_features
+        self.register_buffer("packed", packed)
+        self.register_buffer("scales_zeros", scales_zeros)
+        self.register_buffer("bias", None if bias is None else bias.float())
+        a, b, self.scaling = lora if lora is not None else (None, None, 0.0)
+        self.register_buffer("lora_A", None if a is None else a.float().contiguous())
+        self.register_buffer("lora_B", None if b is None else b.float().contiguous())
+
+    @classmethod
+    @torch.no_grad()
+    def from_weight(cls, weight: torch.Tensor, bias: torch.Tensor | None = None,
+                    lora: Delta | None = None) -> Int4Linear:
+        codes, scales_zeros = quantize(weight.detach().float())
+        packed = torch.ops.aten._convert_weight_to_int4pack_for_cpu(codes, _INNER_K_TILES)
+        return cls(packed, scales_zeros, weight.shape[1], weight.shape[0], bias, lora)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        flat = x.reshape(-1, self.in_features)
+        y = torch.ops.aten._weight_int4pack_mm_for_cpu(
+            flat.to(torch.bfloat16), self.packed, GROUP, self.scales_zeros).to(x.dtype)
+        if self.bias is not None:
+            y = y + self.bias.to(y.dtype)
+        if self.lora_A is not None:
+            y = torch.addmm(y, flat.float() @ self.lora_A.t(), self.lora_B.t(), alpha=self.scaling)
+        return y.view(*x.shape[:-1], self.out_features)
+
+
+def quantize(w: torch.Tensor, group: int = GROUP) -> tuple[torch.Tensor, torch.Tensor]:
+    """Asymmetric 4-bit codes [N, K] (int32, 0..15) and the kernel's scales and zeros
+    [K / group, N, 2] (bf16), where w ≈ (code - 8) * scale + zero."""
+    n, k = w.shape
+    if k % group or n % 8:
+        raise ConfigError(f"int4 weights: a {n}x{k} projection does not split into groups of {group}")
+    g = w.view(n, k // group, group)
+    lo, hi = g.amin(-1), g.amax(-1)
+    scale = ((hi - lo) / 15).clamp_min(torch.finfo(torch.float32).tiny)
+    codes = ((g - lo[..., None]) / scale[..., None]).round().clamp(0, 15).to(torch.int32)
+    zero = lo + 8 * scale
+    scales_zeros = torch.stack([scale.t(), zero.t()], -1).to(torch.bfloat16).contiguous()
+    return codes.view(n, k), scales_zeros
+
+
+def dequantize(codes: torch.Tensor, scales_zeros: torch.Tensor, group: int = GROUP) -> torch.Tensor:
+    """The weights the kernel computes with (for checks and tests)."""
+    n, k = codes.shape
+    scale, zero = scales_zeros.float().unbind(-1)  # [K / group, N] each
+    g = codes.view(n, k // group, group).float() - 8
+    return (g * scale.t()[..., None] + zero.t()[..., None]).view(n, k)
+
+
+@torch.no_grad()
+def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None) -> int:
+    """Pack every decoder layer's projections 4-bit, in place, fusing q/k/v and gate/up into one
+    matmul each (fewer, larger kernel calls); `lora` maps a module name to its delta. The LM head
+    stays dense: the constrained decoder reads only a few of its rows. Returns the layers packed."""
+    if model.lm_head.weight.device.type != "cpu":
+        raise ConfigError("int4 weights run on the CPU kernel only; use fp32 or bf16 weights on a GPU")
+    lora = dict(lora or {})
+    for i, layer in enumerate(model.model.layers):
+        attn, mlp, prefix = layer.self_attn, layer.mlp, f"model.layers.{i}"
+        for owner, fused, parts, path in ((attn, "qkv", ("q_proj", "k_proj", "v_proj"), "self_attn"),
+                                          (mlp, "gate_up", ("gate_proj", "up_proj"), "mlp")):
+            names = [f"{prefix}.{path}.{p}" for p in parts]
+            linears = [getattr(owner, p) for p in parts]
+            setattr(owner, fused, _fuse(linears, [lora.pop(n, None) for n in names]))
+            for p in parts:
+                delattr(owner, p)
+        for owner, path, name in ((attn, "self_attn", "o_proj"), (mlp, "mlp", "down_proj")):
+            base = getattr(owner, name)
+            delta = lora.pop(f"{prefix}.{path}.{name}", None)
+            setattr(owner, name, Int4Linear.from_weight(base.weight, base.bias, delta))
+    if lora:
+        raise ConfigError(f"int4 weights: the adapter adapts {sorted(lora)[0]}, which is not a decoder projection")
+    return len(model.model.layers)
+
+
+def _fuse(linears: list[nn.Linear], deltas: list[Delta | None]) -> Int4Linear:
+    """One Int4Linear for projections that read the same input, stacked along the output.
+    Their LoRA deltas stack too: A along the rank, B block-diagonally, scaling folded into B."""
+    weight = torch.cat([m.weight for m in linears])
+    biases = [m.bias for m in linears]
+    bias = torch.cat(biases) if all(b is not None for b in biases) else None
+    if any(b is not None for b in biases) and bias is None:
+        raise ConfigError("int4 weights: fused projections must all have a bias or none")
+    present = [(k, d) for k, d in enumerate(deltas) if d is not None]
+    if not present:
+        return Int4Linear.from_weight(weight, bias)
+    rows = [0, *torch.tensor([m.out_features for m in linears]).cumsum(0).tolist()]
+    a = torch.cat([d[0].float() for _, d in present])
+    b = torch.zeros(rows[-1], a.shape[0])
+    col = 0
+    for k, (da, db, scaling) in present:
+        b[rows[k]:rows[k + 1], col:col + da.shape[0]] = db.float() * scaling
+        col += da.shape[0]
+    return Int4Linear.from_weight(weight, bias, (a, b, 1.0))

@@ -1,0 +1,81 @@
+"""4-bit packed inference weights (runtime/llm/quant.py)."""
+
+import pytest
+import torch
+from torch import nn
+
+from runtime.errors import ConfigError
+from runtime.llm.loading import load_model
+from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
+from runtime.llm.quant import Int4Linear, dequantize, pack_int4, quantize
+
+
+def q4_grid(w: torch.Tensor) -> torch.Tensor:
+    """Weights that already lie on a 4-bit grid, as the GGUF's Q4_1 projections do."""
+    return dequantize(*quantize(w))
+
+
+def test_quantize_recovers_weights_already_on_the_grid():
+    w = q4_grid(torch.randn(64, 96))
+    codes, sz = quantize(w)
+    assert codes.min() >= 0 and codes.max() <= 15 and sz.shape == (3, 64, 2)
+    assert torch.allclose(dequantize(codes, sz), w, atol=1e-6)
+    off = torch.randn(64, 96)  # off the grid it is an approximation: within about half a step
+    codes, sz = quantize(off)
+    step = sz[..., 0].float().t().repeat_interleave(32, 1)
+    assert ((dequantize(codes, sz) - off).abs() <= 0.52 * step).all()
+
+
+def test_int4_linear_with_delta_equals_dense_math():
+    torch.manual_seed(0)
+    w, bias = q4_grid(torch.randn(48, 64)), torch.randn(48)
+    a, b = torch.randn(4, 64), torch.randn(48, 4)
+    x = torch.randn(2, 5, 64)
+    expected = x @ (w + 0.5 * b @ a).t() + bias
+    got = Int4Linear.from_weight(w, bias, (a, b, 0.5))(x)
+    assert got.shape == (2, 5, 48)
+    assert (got - expected).abs().max() < 0.02 * expected.abs().max()  # bf16 activations
+
+
+def _adapter(model: nn.Module, rank: int = 4) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(3)
+    out = {}
+    for name, m in model.named_modules():
+        if isinstance(m, nn.Linear) and ".layers.1." in name and not name.endswith("k_proj"):
+            out[f"{PEFT_PREFIX}{name}.lora_A.weight"] = torch.randn(rank, m.in_features, generator=g) * 0.1
+            out[f"{PEFT_PREFIX}{name}.lora_B.weight"] = torch.randn(m.out_features, rank, generator=g) * 0.1
+    return out
+
+
+@pytest.mark.parametrize("arch", ["llama", "qwen2"])
+def test_packed_model_follows_the_dense_merged_model(tiny_ckpt, arch):
+    folder = tiny_ckpt(arch, intermediate_size=128)
+    dense, packed = load_model(folder).model, load_model(folder).model
+    with torch.no_grad():
+        for m in (dense, packed):  # the base on the 4-bit grid, like the GGUF's projections
+            for name, p in m.named_parameters():
+                if ".layers." in name and name.endswith("proj.weight"):
+                    p.copy_(q4_grid(p))
+    adapter = _adapter(dense)
+    params = dict(dense.named_parameters())
+    base = {k: params[k].detach() for k in params if ".layers." in k and k.endswith("proj.weight")}
+    with torch.no_grad():
+        for k, v in merge_state_dict(base, adapter, 0.5).items():
+            params[k].copy_(v)
+    deltas = {k[len(PEFT_PREFIX):-len(".lora_A.weight")]: (v, adapter[k.replace("lora_A", "lora_B")], 0.5)
+              for k, v in adapter.items() if k.endswith("lora_A.weight")}
+    assert pack_int4(packed, deltas) == 2
+    assert packed.model.layers[0].self_attn.qkv is not None
+    tokens = torch.randint(0, dense.cfg.vocab_size, (1, 30), generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        expected, got = dense(tokens), packed(tokens)
+    assert (got - expected).abs().max() < 0.03 * expected.abs().max()
+    assert (got.argmax(-1) == expected.argmax(-1)).float().mean() >= 0.9
+
+
+def test_packing_errors_are_clear(tiny_ckpt):
+    with pytest.raises(ConfigError, match="112 .*groups of 32|groups of 32"):
+        pack_int4(load_model(tiny_ckpt()).model)  # the tiny default's MLP is 112 wide
+    model = load_model(tiny_ckpt(intermediate_size=128)).model
+    with pytest.raises(ConfigError, match="lm_head"):
+        pack_int4(model, {"lm_head": (torch.zeros(2, 64), torch.zeros(10, 2), 1.0)})
