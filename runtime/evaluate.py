@@ -213,7 +213,7 @@ def write_outputs(out: Path, template: str, results: dict[str, list[Scored]], in
 
 
 def evaluate(data_dir: Path, out: Path, systems: list[str], base: str | None, adapter: str | None,
-             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "int4") -> dict:
+             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "fp32") -> dict:
     manifest = json.loads((data_dir / "manifest.json").read_text())
     template = load_template(manifest["template"])
     started = time.perf_counter()
@@ -348,7 +348,7 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
-                   command: str, world: str = "mujoco", weights: str = "int4") -> dict:
+                   command: str, world: str = "mujoco", weights: str = "fp32") -> dict:
     from runtime.tasks import load_tasks
 
     template = load_template(template_name)
