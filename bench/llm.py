@@ -2,7 +2,8 @@
 
     .venv/bin/python bench/llm.py [--data out/data/hsr] [--prompts 20] [--new-tokens 32]
 
-Prints prefill and decode tokens/s for both, the ratios, and the latency of real planner queries
+Prints prefill and decode tokens/s for ours (fp32, and int4: the GGUF's 4-bit projections packed
+for torch's CPU kernel) and for transformers (fp32), the ratios, and the latency of real planner queries
 (prompts from the datagen evaluation splits) with the shipped adapter, constrained and not.
 llama-cpp-python is measured too when it is installed.
 """
@@ -23,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from runtime import contract as C  # noqa: E402
 from runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
 from runtime.llm.loading import _cache_dir, default_base_path, file_sha256, load_model  # noqa: E402
-from runtime.planner import Planner  # noqa: E402
+from runtime.llm.quant import pack_int4  # noqa: E402
+from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
 from runtime.template import load_template  # noqa: E402
 
 
@@ -89,11 +91,13 @@ def time_llama_cpp(path: Path, prompts: list[list[int]], new: int) -> tuple[floa
 
 
 def planner_latency(template, data: Path, n: int) -> dict:
-    planner = Planner.load(template)
     out = {}
-    for constrained in (True, False):
-        times = [planner.query(i, constrained=constrained).timings["planner_s"] for i in real_inputs(data, n)]
-        out["constrained" if constrained else "unconstrained"] = (statistics.median(times), max(times))
+    for weights in WEIGHTS:
+        planner = Planner.load(template, cfg=PlannerConfig(weights=weights))
+        for constrained in (True, False):
+            times = [planner.query(i, constrained=constrained).timings["planner_s"] for i in real_inputs(data, n)]
+            out[f"{weights}, {'constrained' if constrained else 'unconstrained'}"] = (
+                statistics.median(times), max(times))
     return out
 
 
@@ -114,18 +118,23 @@ def main() -> int:
     hf = transformers.AutoModelForCausalLM.from_pretrained(hf_dir, dtype=torch.float32).eval()
     print(f"threads {torch.get_num_threads()}, {len(prompts)} prompts of median "
           f"{statistics.median(len(x) for x in prompts)} tokens, {args.new_tokens} new tokens, fp32")
-    rows = {"ours": time_ours(lm, prompts, args.new_tokens),
-            "transformers": time_hf(hf, prompts, args.new_tokens)}
+    rows = {"ours fp32": time_ours(lm, prompts, args.new_tokens),
+            "transformers fp32": time_hf(hf, prompts, args.new_tokens)}
+    packed = load_model()
+    pack_int4(packed.model)  # the GGUF's Q4_1 projections, packed for torch's int4 CPU kernel
+    rows["ours int4"] = time_ours(packed, prompts, args.new_tokens)
     cpp = time_llama_cpp(default_base_path(), prompts, args.new_tokens)
     if cpp:
         rows["llama.cpp (Q4_1)"] = cpp
     print(f"{'system':18s} {'prefill tok/s':>14s} {'decode tok/s':>13s}")
     for name, (pre, dec) in rows.items():
         print(f"{name:18s} {pre:14.1f} {dec:13.1f}")
-    ours, ref = rows["ours"], rows["transformers"]
-    print(f"ratio ours/transformers: prefill {ours[0] / ref[0]:.2f}x, decode {ours[1] / ref[1]:.2f}x")
-    if cpp:
-        print(f"ratio ours/llama.cpp: prefill {ours[0] / cpp[0]:.2f}x, decode {ours[1] / cpp[1]:.2f}x")
+    ref = rows["transformers fp32"]
+    for name in ("ours fp32", "ours int4"):
+        ours = rows[name]
+        print(f"ratio {name}/transformers fp32: prefill {ours[0] / ref[0]:.2f}x, decode {ours[1] / ref[1]:.2f}x")
+        if cpp:
+            print(f"ratio {name}/llama.cpp: prefill {ours[0] / cpp[0]:.2f}x, decode {ours[1] / cpp[1]:.2f}x")
     else:
         print("llama.cpp: llama-cpp-python is not installed; not measured")
     for mode, (median, worst) in planner_latency(template, args.data, args.prompts).items():

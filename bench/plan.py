@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
 from runtime.errors import DataError  # noqa: E402
-from runtime.planner import Planner  # noqa: E402
+from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
 from runtime.sim.layout import load_layout  # noqa: E402
 from runtime.sim.scene import object_fits  # noqa: E402
 from runtime.symbolic import HAND  # noqa: E402
@@ -112,9 +112,10 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco")
     p.add_argument("--plot", type=Path, default=None, help="write a success-by-case bar chart (PNG) here")
+    p.add_argument("--weights", choices=WEIGHTS, default="int4")
     args = p.parse_args()
     template = load_template(args.template)
-    planner = Planner.load(template)
+    planner = Planner.load(template, cfg=PlannerConfig(weights=args.weights))
     rng = random.Random(args.seed)
     by_case: dict[str, list[bool]] = {}
     rounds, failures, times = (

@@ -60,8 +60,16 @@ def a(skill: str, *args: str) -> Action:
     return Action(skill, args)
 
 
+MASS_NOUNS = frozenset({"jam", "wine", "tea", "iced tea", "water", "juice", "orange juice"})
+
+
 def obj_phrase(ctx: Ctx, obj: str) -> str:
-    return "the " + ctx.rng.choice(ctx.template.objects[obj].phrases)
+    """Mostly "the orange", sometimes "an orange": people ask for one of a kind too, and without
+    such requests in training the model read "an orange" as a category ("I cannot find any ...")."""
+    p = ctx.rng.choice(ctx.template.objects[obj].phrases)
+    if ctx.rng.random() < 0.3 and not p.endswith("s") and p not in MASS_NOUNS:
+        return ("an " if p[0] in "aeiou" else "a ") + p
+    return "the " + p
 
 
 def loc_phrase(ctx: Ctx, loc: str) -> str:
@@ -280,14 +288,25 @@ def _hidden_world(ctx: Ctx, o: str, in_container: bool):
 
 
 def vision_failure(ctx: Ctx) -> list[Round]:
-    """Not seen; then, with guidance, a plan that goes where the person says."""
-    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    """Not seen; then, with guidance, a plan that goes where the person says. Guidance that names
+    a place comes with its minimal pair, the other kind of place ("it's in the cupboard": open it;
+    "check the table": go and search), so that the place's kind is what decides the plan."""
+    (o,) = pick_objects(ctx, 1)
     kind = ctx.rng.choice(["in_container", "search_self", "turn", "at_location"])
-    state, hidden = _hidden_world(ctx, o, in_container=kind == "in_container")
     text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
     msg = C.Message(C.msg_not_seen(o))
+    state, hidden, r2 = _vision_recovery(ctx, o, kind, text, pid, msg)
     r1 = make_round(ctx, "vision_failure", "vision", 1, text, state, [(o, False)], msg, None,
                     out_of_view=hidden, ids=[pid])
+    if kind not in ("in_container", "at_location"):
+        return [r1, r2]
+    other = "at_location" if kind == "in_container" else "in_container"
+    return [r1, r2, _vision_recovery(ctx, o, other, text, pid, msg)[2]]
+
+
+def _vision_recovery(ctx: Ctx, o: str, kind: str, text: str, pid: str, msg: C.Message):
+    t = ctx.template
+    state, hidden = _hidden_world(ctx, o, in_container=kind == "in_container")
     where = state.objects[o]
     slots = {"c": loc_phrase(ctx, where) if kind == "in_container" else "",
              "l": loc_phrase(ctx, where), "d": ctx.rng.choice(t.directions)}
@@ -302,10 +321,9 @@ def vision_failure(ctx: Ctx) -> list[Round]:
     else:
         steps = [a("go", where), a("search", o)]
     reply = plan([*steps, a("pick", o), a("go", t.user), a("place", o, t.user)])
-    hist = (Turn(text, msg.text),)
     r2 = make_round(ctx, f"vision_{kind}", "vision", 2, g, state, [(o, False)], reply,
-                    fetch_goal(o, user=t.user), hist, hidden, [pid, gid])
-    return [r1, r2]
+                    fetch_goal(o, user=t.user), (Turn(text, msg.text),), hidden, [pid, gid])
+    return state, hidden, r2
 
 
 def category_vision_failure(ctx: Ctx) -> list[Round]:
@@ -446,7 +464,7 @@ def two_round_execution(ctx: Ctx) -> list[Round]:
     rounds = None
     while rounds is None or rounds[1].family != "vision_in_container":
         rounds = vision_failure(ctx)
-    r1, r2 = rounds
+    r1, r2 = rounds[:2]  # the third is the minimal pair
     o = r1.mentions[0][0]
     actions = r2.reply.actions
     bad = next(x for x in actions if x.skill == "pick")

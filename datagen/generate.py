@@ -23,7 +23,7 @@ from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 4
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
@@ -36,12 +36,12 @@ RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
 WEIGHTS = {
     "hsr": {"fetch": 14, "fetch_category": 24, "pick": 28, "go": 24, "put_away": 28, "dispose": 22,
             "put_in": 24, "fetch_from": 20, "fetch_held": 10, "give_held": 10, "put_held": 24,
-            "multi_fetch": 22, "vision_failure": 26, "category_vision_failure": 8,
+            "multi_fetch": 22, "vision_failure": 32, "category_vision_failure": 8,
             "feasibility_failure": 42, "ambiguous_reference": 36, "ambiguous_task": 24,
             "two_round_choice": 30, "execution_failure": 12, "two_round_execution": 9},
     "kitchen": {"fetch": 14, "fetch_category": 30, "pick": 32, "go": 24, "put_away": 32,
                 "dispose": 26, "put_in": 28, "fetch_from": 16, "fetch_held": 10, "give_held": 8,
-                "put_held": 20, "multi_fetch": 26, "vision_failure": 20,
+                "put_held": 20, "multi_fetch": 26, "vision_failure": 24,
                 "category_vision_failure": 6, "feasibility_failure": 24,
                 "ambiguous_reference": 24, "ambiguous_task": 14, "two_round_choice": 16,
                 "execution_failure": 8, "two_round_execution": 6},

@@ -140,7 +140,7 @@ def _fmt(x: float | None) -> str:
 def report_markdown(template: str, summary: dict, results: dict[str, list[Scored]], info: dict) -> str:
     lines = [f"# InteLiPlan evaluation: template `{template}`", "",
              f"Command: `{info['command']}`", "",
-             f"Base: {info['base']}  ", f"Adapter: {info['adapter']}  ",
+             f"Base: {info['base']}  ", f"Adapter: {info['adapter']}  ", f"Weights: {info.get('weights', 'fp32')}  ",
              f"Dataset manifest sha256: {info['dataset_sha256']}  ", f"Seed: {info['seed']}  ",
              f"Wall time: {info['wall_s']:.0f} s on this machine", "",
              "## Table II: task planning success (%)", "",
@@ -213,7 +213,7 @@ def write_outputs(out: Path, template: str, results: dict[str, list[Scored]], in
 
 
 def evaluate(data_dir: Path, out: Path, systems: list[str], base: str | None, adapter: str | None,
-             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "fp32") -> dict:
+             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "int4") -> dict:
     manifest = json.loads((data_dir / "manifest.json").read_text())
     template = load_template(manifest["template"])
     started = time.perf_counter()
@@ -348,7 +348,7 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
-                   command: str, world: str = "mujoco", weights: str = "fp32") -> dict:
+                   command: str, world: str = "mujoco", weights: str = "int4") -> dict:
     from runtime.tasks import load_tasks
 
     template = load_template(template_name)

@@ -33,7 +33,7 @@ class PlannerConfig:
     threads: int | None = None
     # int4: the decoder's projections packed 4-bit (the default GGUF base is 4-bit already; see
     # runtime/llm/quant.py); fp32: dense weights, the adapter merged in.
-    weights: str = "fp32"
+    weights: str = "int4"
 
     def __post_init__(self):
         if self.weights not in WEIGHTS:

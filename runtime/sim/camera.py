@@ -27,6 +27,7 @@ class HeadCamera:
         self.rect = mujoco.MjrRect(0, 0, width, height)
         self._rgb = np.empty((height, width, 3), dtype=np.uint8)
         self._depth = np.empty((height, width), dtype=np.float32)
+        self._rgba = np.zeros((height, width, 4), dtype=np.uint8)  # the 4th byte stays 0
 
     def _render(self, data: mujoco.MjData, segment: bool) -> None:
         self.gl.make_current()  # another robot's camera may have been current
@@ -55,8 +56,10 @@ class HeadCamera:
         return (d / (z.astype(np.float64) + c)).astype(np.float32)
 
     def _geom_ids(self, rgb: np.ndarray) -> np.ndarray:
-        c = rgb.astype(np.int32)
-        segid = c[:, :, 0] | (c[:, :, 1] << 8) | (c[:, :, 2] << 16)
+        # The colour is the segment id, little-endian R, G, B: padded to 4 bytes, a pixel reads as
+        # one uint32 (a third of the work of shifting three int32 channels).
+        self._rgba[:, :, :3] = rgb
+        segid = self._rgba.view(np.uint32)[:, :, 0]
         lookup = np.full(self.scene.ngeom + 1, -1, dtype=np.int32)
         for g in self.scene.geoms[: self.scene.ngeom]:
             if g.segid != -1 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:

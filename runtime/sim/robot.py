@@ -61,6 +61,7 @@ class MujocoRobot:
         self.faults = dict(self.setup.faults)
         self.at, self.holding = self.setup.at, None
         self.unreachable: set[str] = set()  # what the last observation found out of reach
+        self.last_seen: dict[str, str | None] = {}  # scene name -> where the last observation saw it
         self.names: dict[str, str] = {}  # the planner's instance names -> the scene's (see observe)
         self.grasp_posture = ""  # how the held object was grasped, and where it sits in the hand
         self.grasp_offset = np.zeros(3)
@@ -152,6 +153,7 @@ class MujocoRobot:
                             for i in instances]
         self.last_timings = {"vision_s": t1 - t0, "feasibility_s": time.perf_counter() - t1}
         self.unreachable = {self.scene_name(n) for n, ok in feasibility if ok is False}
+        self.last_seen = {n: self.locate(d.position) for n, d in seen.items()}
         return tuple(sightings), tuple(dict.fromkeys(feasibility))
 
     def _name_instances(self, seen: dict[str, Detection]) -> None:

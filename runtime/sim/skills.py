@@ -89,6 +89,14 @@ def skill_pick(robot, obj: str) -> SkillResult:
     if robot.holding:
         return SkillResult(False, f"the hand already holds the {robot.holding}", "precondition")
     seen = robot.look()
+    where = robot.last_seen.get(obj)
+    if obj not in seen and where not in (None, robot.at):
+        # pick approaches what was seen elsewhere, as the symbolic skill does: a plan may leave out
+        # its go (or name another place) and still be the same plan (runtime/symbolic.py::_pick)
+        moved = skill_go(robot, where)
+        if not moved.ok:
+            return moved
+        seen = robot.look()
     if obj not in seen:
         return SkillResult(False, "the object is not in view", "not_found")
     reach = robot.can_pick(seen[obj])

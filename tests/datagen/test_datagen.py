@@ -102,7 +102,7 @@ def test_unseen_objects_and_phrasings_never_reach_train(dataset):
             if p not in seen_words:
                 assert not re.search(rf"\b{re.escape(p.lower())}\b", text), p
     # Phrasings: no train user line matches an unseen request or guidance pattern.
-    values = [*(f"the {p}" for o in t.objects.values() for p in o.phrases),
+    values = [*(f"{a} {p}" for o in t.objects.values() for p in o.phrases for a in ("the", "a", "an")),
               *(p for c in t.categories.values() for p in c.phrases),
               *(p for loc in t.locations.values() for p in loc.phrases), *t.directions,
               "left", "right", "middle"]
@@ -145,3 +145,26 @@ def test_cli_datagen(tmp_path, capsys):
     assert len(rows(tmp_path / "k" / "train.jsonl")) == 40
     assert main(["datagen", "--template", "nope", "--out", str(tmp_path / "n")]) == 2
     assert "unknown template" in capsys.readouterr().err
+
+
+def test_place_guidance_comes_with_its_minimal_pair():
+    """"It's in the cupboard" (open it) and "check the table" (go and search) after the same
+    request: the kind of place named decides the plan, so both kinds follow one request."""
+    import random
+
+    from datagen.families import Ctx, vision_failure
+
+    t = load_template("hsr")
+    seen = t.objects_where(True)
+    ctx = Ctx(t, random.Random(5), seen, "seen", seen)
+    kinds = set()
+    for _ in range(30):
+        rounds = vision_failure(ctx)
+        if len(rounds) == 3:
+            first, a, b = rounds
+            assert a.inputs.history[0].user == b.inputs.history[0].user == first.inputs.user
+            assert {a.family, b.family} == {"vision_in_container", "vision_at_location"}
+            opened = a if a.family == "vision_in_container" else b
+            assert "open" in [x.skill for x in opened.reply.actions]
+            kinds.add(a.family)
+    assert kinds == {"vision_in_container", "vision_at_location"}

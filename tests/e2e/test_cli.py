@@ -3,6 +3,7 @@
 import json
 
 from inteliplan.cli import main
+from runtime import contract as C
 
 
 def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
@@ -10,10 +11,13 @@ def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
     code = main(["plan", "bring me an orange", "--guidance", "it's in the cupboard", "--json", str(trace)])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "I cannot find the orange" in out and "final status: success" in out
+    assert "final status: success" in out
     assert "planner" in out and "vision" in out  # the Table V breakdown per round
     data = json.loads(trace.read_text())
     assert [r["reply_kind"] for r in data["rounds"]] == ["message", "plan"]
+    # scored as eval scores a message: by its failure category and the object it names
+    report = C.classify_message(C.parse_reply(data["rounds"][0]["raw_reply"]).text)
+    assert report == C.FailureReport("vision", ("orange",)), data["rounds"][0]["raw_reply"]
     assert data["rounds"][1]["results"][-1] == {"action": "place(orange, user)", "ok": True, "reason": ""}
 
 
