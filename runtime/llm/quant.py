@@ -22,6 +22,10 @@ from torch import nn
 from runtime.errors import ConfigError
 
 GROUP = 32
+# Chunks of at least this many rows (a prompt's prefill) take a dense fp32 copy of the same 4-bit
+# weights: the kernel is tuned for few rows, and above about 8 a dense matmul is faster
+# (bench/llm.py: planner query 0.55 -> 0.48 s, identical replies). Memory: 425 MB more for 135M.
+DENSE_ROWS = 8
 _INNER_K_TILES = 2  # the kernel's packing parameter; 2 suits K = 576 and 1536
 
 
@@ -32,11 +36,13 @@ class Int4Linear(nn.Module):
     """y = x W^T + b + scaling * B A x, with W packed as 4-bit codes in groups of GROUP inputs."""
 
     def __init__(self, packed: torch.Tensor, scales_zeros: torch.Tensor, in_features: int,
-                 out_features: int, bias: torch.Tensor | None = None, lora: Delta | None = None):
+                 out_features: int, bias: torch.Tensor | None = None, lora: Delta | None = None,
+                 dense: torch.Tensor | None = None):
         super().__init__()
         self.in_features, self.out_features = in_features, out_features
         self.register_buffer("packed", packed)
         self.register_buffer("scales_zeros", scales_zeros)
+        self.register_buffer("dense", dense)  # the same weights, dequantized, for long chunks
         self.register_buffer("bias", None if bias is None else bias.float())
         a, b, self.scaling = lora if lora is not None else (None, None, 0.0)
         self.register_buffer("lora_A", None if a is None else a.float().contiguous())
@@ -45,15 +51,19 @@ class Int4Linear(nn.Module):
     @classmethod
     @torch.no_grad()
     def from_weight(cls, weight: torch.Tensor, bias: torch.Tensor | None = None,
-                    lora: Delta | None = None) -> Int4Linear:
+                    lora: Delta | None = None, dense: bool = True) -> Int4Linear:
         codes, scales_zeros = quantize(weight.detach().float())
         packed = torch.ops.aten._convert_weight_to_int4pack_for_cpu(codes, _INNER_K_TILES)
-        return cls(packed, scales_zeros, weight.shape[1], weight.shape[0], bias, lora)
+        full = dequantize(codes, scales_zeros) if dense else None
+        return cls(packed, scales_zeros, weight.shape[1], weight.shape[0], bias, lora, full)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         flat = x.reshape(-1, self.in_features)
-        y = torch.ops.aten._weight_int4pack_mm_for_cpu(
-            flat.to(torch.bfloat16), self.packed, GROUP, self.scales_zeros).to(x.dtype)
+        if self.dense is not None and flat.shape[0] >= DENSE_ROWS:
+            y = torch.nn.functional.linear(flat.float(), self.dense).to(x.dtype)
+        else:
+            y = torch.ops.aten._weight_int4pack_mm_for_cpu(
+                flat.to(torch.bfloat16), self.packed, GROUP, self.scales_zeros).to(x.dtype)
         if self.bias is not None:
             y = y + self.bias.to(y.dtype)
         if self.lora_A is not None:
@@ -85,10 +95,11 @@ def dequantize(codes: torch.Tensor, scales_zeros: torch.Tensor, group: int = GRO
 
 
 @torch.no_grad()
-def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None) -> int:
+def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None, dense: bool = True) -> int:
     """Pack every decoder layer's projections 4-bit, in place, fusing q/k/v and gate/up into one
     matmul each (fewer, larger kernel calls); `lora` maps a module name to its delta. The LM head
-    stays dense: the constrained decoder reads only a few of its rows. Returns the layers packed."""
+    stays dense: the constrained decoder reads only a few of its rows. `dense` keeps a dequantized
+    copy for prefill chunks (DENSE_ROWS). Returns the layers packed."""
     if model.lm_head.weight.device.type != "cpu":
         raise ConfigError("int4 weights run on the CPU kernel only; use fp32 or bf16 weights on a GPU")
     lora = dict(lora or {})
@@ -98,19 +109,19 @@ def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None) -> int:
                                           (mlp, "gate_up", ("gate_proj", "up_proj"), "mlp")):
             names = [f"{prefix}.{path}.{p}" for p in parts]
             linears = [getattr(owner, p) for p in parts]
-            setattr(owner, fused, _fuse(linears, [lora.pop(n, None) for n in names]))
+            setattr(owner, fused, _fuse(linears, [lora.pop(n, None) for n in names], dense))
             for p in parts:
                 delattr(owner, p)
         for owner, path, name in ((attn, "self_attn", "o_proj"), (mlp, "mlp", "down_proj")):
             base = getattr(owner, name)
             delta = lora.pop(f"{prefix}.{path}.{name}", None)
-            setattr(owner, name, Int4Linear.from_weight(base.weight, base.bias, delta))
+            setattr(owner, name, Int4Linear.from_weight(base.weight, base.bias, delta, dense))
     if lora:
         raise ConfigError(f"int4 weights: the adapter adapts {sorted(lora)[0]}, which is not a decoder projection")
     return len(model.model.layers)
 
 
-def _fuse(linears: list[nn.Linear], deltas: list[Delta | None]) -> Int4Linear:
+def _fuse(linears: list[nn.Linear], deltas: list[Delta | None], dense: bool) -> Int4Linear:
     """One Int4Linear for projections that read the same input, stacked along the output.
     Their LoRA deltas stack too: A along the rank, B block-diagonally, scaling folded into B."""
     weight = torch.cat([m.weight for m in linears])
@@ -120,7 +131,7 @@ def _fuse(linears: list[nn.Linear], deltas: list[Delta | None]) -> Int4Linear:
         raise ConfigError("int4 weights: fused projections must all have a bias or none")
     present = [(k, d) for k, d in enumerate(deltas) if d is not None]
     if not present:
-        return Int4Linear.from_weight(weight, bias)
+        return Int4Linear.from_weight(weight, bias, dense=dense)
     rows = [0, *torch.tensor([m.out_features for m in linears]).cumsum(0).tolist()]
     a = torch.cat([d[0].float() for _, d in present])
     b = torch.zeros(rows[-1], a.shape[0])
@@ -128,4 +139,4 @@ def _fuse(linears: list[nn.Linear], deltas: list[Delta | None]) -> Int4Linear:
     for k, (da, db, scaling) in present:
         b[rows[k]:rows[k + 1], col:col + da.shape[0]] = db.float() * scaling
         col += da.shape[0]
-    return Int4Linear.from_weight(weight, bias, (a, b, 1.0))
+    return Int4Linear.from_weight(weight, bias, (a, b, 1.0), dense)

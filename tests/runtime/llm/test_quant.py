@@ -26,13 +26,14 @@ def test_quantize_recovers_weights_already_on_the_grid():
     assert ((dequantize(codes, sz) - off).abs() <= 0.52 * step).all()
 
 
-def test_int4_linear_with_delta_equals_dense_math():
+@pytest.mark.parametrize("dense", [True, False])  # the prefill copy, and the int4 kernel alone
+def test_int4_linear_with_delta_equals_dense_math(dense):
     torch.manual_seed(0)
     w, bias = q4_grid(torch.randn(48, 64)), torch.randn(48)
     a, b = torch.randn(4, 64), torch.randn(48, 4)
     x = torch.randn(2, 5, 64)
     expected = x @ (w + 0.5 * b @ a).t() + bias
-    got = Int4Linear.from_weight(w, bias, (a, b, 0.5))(x)
+    got = Int4Linear.from_weight(w, bias, (a, b, 0.5), dense)(x)
     assert got.shape == (2, 5, 48)
     assert (got - expected).abs().max() < 0.02 * expected.abs().max()  # bf16 activations
 
@@ -47,8 +48,8 @@ def _adapter(model: nn.Module, rank: int = 4) -> dict[str, torch.Tensor]:
     return out
 
 
-@pytest.mark.parametrize("arch", ["llama", "qwen2"])
-def test_packed_model_follows_the_dense_merged_model(tiny_ckpt, arch):
+@pytest.mark.parametrize("arch,dense", [("llama", True), ("llama", False), ("qwen2", False)])
+def test_packed_model_follows_the_dense_merged_model(tiny_ckpt, arch, dense):
     folder = tiny_ckpt(arch, intermediate_size=128)
     dense, packed = load_model(folder).model, load_model(folder).model
     with torch.no_grad():
@@ -64,7 +65,7 @@ def test_packed_model_follows_the_dense_merged_model(tiny_ckpt, arch):
             params[k].copy_(v)
     deltas = {k[len(PEFT_PREFIX):-len(".lora_A.weight")]: (v, adapter[k.replace("lora_A", "lora_B")], 0.5)
               for k, v in adapter.items() if k.endswith("lora_A.weight")}
-    assert pack_int4(packed, deltas) == 2
+    assert pack_int4(packed, deltas, dense) == 2
     assert packed.model.layers[0].self_attn.qkv is not None
     tokens = torch.randint(0, dense.cfg.vocab_size, (1, 30), generator=torch.Generator().manual_seed(1))
     with torch.no_grad():

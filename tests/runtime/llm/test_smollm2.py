@@ -77,7 +77,7 @@ def test_packed_int4_follows_the_dense_model(ours):
     from runtime.llm.quant import pack_int4
 
     packed = load_model()
-    pack_int4(packed.model)
+    pack_int4(packed.model, dense=False)  # the 4-bit kernel on every row
     ids = torch.tensor([ours.tokenizer.encode(TEXT)])
     with torch.no_grad():
         dense, got = ours.model(ids), packed.model(ids)
