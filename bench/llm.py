@@ -135,7 +135,7 @@ def main() -> int:
         print(f"ratio {name}/transformers fp32: prefill {ours[0] / ref[0]:.2f}x, decode {ours[1] / ref[1]:.2f}x")
         if cpp:
             print(f"ratio {name}/llama.cpp: prefill {ours[0] / cpp[0]:.2f}x, decode {ours[1] / cpp[1]:.2f}x")
-    else:
+    if not cpp:
         print("llama.cpp: llama-cpp-python is not installed; not measured")
     for mode, (median, worst) in planner_latency(template, args.data, args.prompts).items():
         print(f"planner query ({mode}, shipped adapter): median {median:.2f} s, max {worst:.2f} s")

@@ -7,6 +7,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from runtime.plan_cli import add_weights_flag
+
 SYSTEMS = ("ours", "ours-unconstrained", "prompt")
 
 
@@ -18,8 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
     p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
-    p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
-                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
+    add_weights_flag(p)
     p.add_argument("--limit", type=int, default=None, help="samples per split part")
     p.add_argument("--shots", type=int, default=3, help="few-shot samples for the prompt baseline")
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",

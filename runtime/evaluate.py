@@ -140,7 +140,7 @@ def _fmt(x: float | None) -> str:
 def report_markdown(template: str, summary: dict, results: dict[str, list[Scored]], info: dict) -> str:
     lines = [f"# InteLiPlan evaluation: template `{template}`", "",
              f"Command: `{info['command']}`", "",
-             f"Base: {info['base']}  ", f"Adapter: {info['adapter']}  ", f"Weights: {info.get('weights', 'fp32')}  ",
+             f"Base: {info['base']}  ", f"Adapter: {info['adapter']}  ", f"Weights: {info['weights']}  ",
              f"Dataset manifest sha256: {info['dataset_sha256']}  ", f"Seed: {info['seed']}  ",
              f"Wall time: {info['wall_s']:.0f} s on this machine", "",
              "## Table II: task planning success (%)", "",
@@ -368,7 +368,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     summary = {s: {"plan": rate_tasks(r, "plan_ok"), "execute": rate_tasks(r, "execute_ok"), "n": len(r)}
                for s, r in results.items()}
     lines = [f"# Task file evaluation: `{tasks_file}` on `{template_name}`", "", f"Command: `{command}`", "",
-             f"Wall time: {time.perf_counter() - started:.0f} s", "",
+             f"Weights: {weights}  ", f"Wall time: {time.perf_counter() - started:.0f} s", "",
              "## Table IV: plan and execute success (%)", "", "| system | plan | execute | tasks |",
              "|---|---:|---:|---:|"]
     lines += [f"| {s} | {v['plan']:.1f} | {v['execute']:.1f} | {v['n']} |" for s, v in summary.items()]
@@ -382,7 +382,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
         lines.append("")
     (out / "tasks_report.md").write_text("\n".join(lines))
     (out / "tasks_summary.json").write_text(json.dumps(
-        {"command": command, "summary": summary,
+        {"command": command, "weights": weights, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary
 

@@ -8,6 +8,12 @@ import sys
 from pathlib import Path
 
 
+def add_weights_flag(p: argparse.ArgumentParser) -> None:
+    """--weights for plan and eval (the choices are runtime.planner.WEIGHTS, which imports torch)."""
+    p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
+                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("request", help='what the person asks, e.g. "bring me an orange"')
     p.add_argument("--template", default="hsr")
@@ -18,8 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guidance", action="append", default=[], help="scripted replies of the person")
     p.add_argument("--rounds", type=int, default=3, help="round limit")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds")
-    p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
-                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
+    add_weights_flag(p)
     p.add_argument("--unconstrained", action="store_true", help="switch constrained decoding off")
     p.add_argument("--fault", action="append", default=[], metavar="SKILL=REASON",
                    help="inject an execution failure the first time SKILL runs")

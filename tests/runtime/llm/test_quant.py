@@ -75,8 +75,19 @@ def test_packed_model_follows_the_dense_merged_model(tiny_ckpt, arch, dense):
 
 
 def test_packing_errors_are_clear(tiny_ckpt):
-    with pytest.raises(ConfigError, match="112 .*groups of 32|groups of 32"):
+    with pytest.raises(ConfigError, match="64x112 projection does not split into groups of 32"):
         pack_int4(load_model(tiny_ckpt()).model)  # the tiny default's MLP is 112 wide
     model = load_model(tiny_ckpt(intermediate_size=128)).model
     with pytest.raises(ConfigError, match="lm_head"):
         pack_int4(model, {"lm_head": (torch.zeros(2, 64), torch.zeros(10, 2), 1.0)})
+
+
+def test_cli_weight_choices_are_the_planners():
+    import argparse
+
+    from runtime.plan_cli import add_weights_flag
+    from runtime.planner import WEIGHTS
+
+    p = argparse.ArgumentParser()
+    add_weights_flag(p)
+    assert tuple(p._option_string_actions["--weights"].choices) == WEIGHTS
