@@ -23,7 +23,7 @@ from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 4
+GENERATOR_VERSION = 5
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")

@@ -335,6 +335,19 @@ def plan_objects(inputs: PromptInputs) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
+def required_objects(inputs: PromptInputs) -> tuple[str, ...]:
+    """Objects a plan in this round must act on: each one the request names that vision reports
+    exactly once (or in the hand) and nothing marks out of reach. Every plan in the training data
+    does; constrained decoding ends a plan only once they all appear, because the 135M model
+    otherwise stopped after the first of several requested objects."""
+    blocked = {name for name, ok in inputs.feasibility if ok is False}
+    out = []
+    for s in inputs.vision:
+        if not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
+            out.append(s.instances[0].name)
+    return tuple(dict.fromkeys(out))
+
+
 # ---------------------------------------------------------------------------------------------
 # Validation against a scene
 # ---------------------------------------------------------------------------------------------

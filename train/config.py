@@ -7,8 +7,25 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
+import torch
+
 from runtime.errors import ConfigError
 from runtime.llm.lora import DEFAULT_TARGETS
+
+BASE_DTYPES = ("auto", "fp32", "bf16")
+
+
+def fast_bf16() -> bool:
+    """Does this machine run bf16 matmuls natively?"""
+    if torch.cuda.is_available():
+        return torch.cuda.is_bf16_supported()
+    return torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+
+
+def resolve_dtype(name: str) -> torch.dtype:
+    if name == "auto":
+        name = "bf16" if fast_bf16() else "fp32"
+    return {"fp32": torch.float32, "bf16": torch.bfloat16}[name]
 
 
 @dataclass
@@ -21,18 +38,22 @@ class TrainConfig:
     dropout: float = 0.0
     targets: list[str] = field(default_factory=lambda: list(DEFAULT_TARGETS))
     # LoRA in the top N layers only (None: all). The frozen bottom's output is computed once per
-    # sample and reused every epoch, which makes a step about N/n_layers as costly.
-    lora_layers: int | None = None
-    lr: float = 5e-4
+    # sample and reused every epoch, which makes a step about N/n_layers as costly. The defaults
+    # are the shipped adapter's recipe, sized to train in under 10 minutes on 2 cores.
+    lora_layers: int | None = 10
+    lr: float = 1e-3
     weight_decay: float = 0.0
     warmup_steps: int = 10
     min_lr_ratio: float = 0.1
-    epochs: int = 3
-    batch_size: int = 4
+    epochs: int = 2
+    batch_size: int = 8
     grad_accum: int = 1
     max_grad_norm: float = 1.0
     max_len: int = 512
-    bf16_base: bool = False
+    # The frozen base's dtype: "auto" takes bf16 where the CPU computes it natively (AMX or
+    # AVX512-BF16: 1.4x faster than fp32 there) and fp32 elsewhere (bf16 is 2.5x slower than fp32
+    # on an AVX-512 Skylake, measured). LoRA weights and AdamW stay fp32.
+    base_dtype: str = "auto"
     # Pack each micro-batch into one row that computes the shared system prompt once (same loss).
     packing: bool = True
     seed: int = 0
@@ -57,6 +78,7 @@ class TrainConfig:
             (0 <= self.min_lr_ratio <= 1, "min_lr_ratio must be in [0, 1]"),
             (bool(self.targets), "targets must name at least one module"),
             (self.lora_layers is None or self.lora_layers >= 1, "lora_layers must be >= 1"),
+            (self.base_dtype in BASE_DTYPES, f"base_dtype must be one of {', '.join(BASE_DTYPES)}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -79,7 +101,7 @@ RUN_CONTROLS = ("resume", "stop_after", "threads", "out")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """One flag per config field: `--batch-size 8`, `--bf16-base`, `--data A B`."""
+    """One flag per config field: `--batch-size 8`, `--base-dtype bf16`, `--data A B`."""
     hints = get_type_hints(TrainConfig)
     for f in dataclasses.fields(TrainConfig):
         flag = "--" + f.name.replace("_", "-")

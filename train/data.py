@@ -7,7 +7,6 @@ and its end token).
 
 from __future__ import annotations
 
-import itertools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ IGNORE = -100
 class Example:
     ids: tuple[int, ...]
     n_prompt: int  # tokens before the supervised reply
+    group: int = 0  # which dataset it came from: samples of one dataset share their system prompt
     # The frozen bottom layers' output for these tokens, computed once (see recipe.cache_bottom).
     bottom: torch.Tensor | None = field(default=None, compare=False, repr=False)
 
@@ -69,7 +69,7 @@ def _check_row(row, path: Path, n: int) -> dict:
     return row
 
 
-def encode(rows: list[dict], tok: TextTokenizer, max_len: int, source: str) -> list[Example]:
+def encode(rows: list[dict], tok: TextTokenizer, max_len: int, source: str, group: int = 0) -> list[Example]:
     out = []
     for n, row in enumerate(rows, 1):
         prompt, completion = split_training_text(row["messages"], tok.chat_template)
@@ -77,7 +77,7 @@ def encode(rows: list[dict], tok: TextTokenizer, max_len: int, source: str) -> l
         if len(p_ids) + len(c_ids) > max_len:
             raise DataError(source, n, f"a sample of at most max_len={max_len} tokens, "
                             f"got {len(p_ids) + len(c_ids)}; raise --max-len")
-        out.append(Example(tuple(p_ids + c_ids), len(p_ids)))
+        out.append(Example(tuple(p_ids + c_ids), len(p_ids), group))
     return out
 
 
@@ -86,26 +86,44 @@ class Batch:
     ids: torch.Tensor  # [B, T]
     labels: torch.Tensor  # [B, T], IGNORE outside the replies
     bottoms: torch.Tensor | None  # [B, T, dim]: the cached frozen bottom, if any
-    packing: tuple[torch.Tensor, torch.Tensor] | None = None  # (positions [T], mask [T, T])
+    start: int = 0  # position of ids[:, 0]: after a shared prefix, its length
     sample_tokens: int = 0  # the samples' own tokens: no padding, a shared prefix counted per sample
-    rows: tuple[torch.Tensor, ...] = ()  # packed: each sample's positions in the row, in order
+    members: tuple[Example, ...] = ()  # the samples of the rows, in order
 
 
-def collate(batch: list[Example], pad_id: int) -> Batch:
-    """Right-padded inputs, next-token labels (IGNORE outside the reply) and cached bottoms."""
-    width = max(len(e.ids) for e in batch)
+@dataclass(frozen=True)
+class Shared:
+    """Samples that start with the same tokens (a template's system prompt): the prefix once, then
+    the remainders right-padded, which attend to the prefix's keys and values and their own."""
+
+    prefix: Batch  # [1, P]: no supervised labels
+    rests: tuple[Batch, ...]  # [B_i, R_i] at positions P..P+R_i-1: samples of similar length
+
+    @property
+    def sample_tokens(self) -> int:
+        return sum(r.sample_tokens for r in self.rests)
+
+
+def _padded(batch: list[Example], pad_id: int, a: int) -> Batch:
+    """Tokens a.. of each sample, right-padded, with next-token labels inside the reply only."""
+    width = max(len(e.ids) for e in batch) - a
     ids = torch.full((len(batch), width), pad_id, dtype=torch.long)
     labels = torch.full((len(batch), width), IGNORE, dtype=torch.long)
     bottoms = None
     if batch[0].bottom is not None:
         bottoms = torch.zeros(len(batch), width, batch[0].bottom.shape[-1], dtype=batch[0].bottom.dtype)
     for i, e in enumerate(batch):
-        ids[i, : len(e.ids)] = torch.tensor(e.ids)
+        ids[i, : len(e.ids) - a] = torch.tensor(e.ids[a:])
         # position t predicts token t+1: supervise predictions of reply tokens only
-        labels[i, e.n_prompt - 1: len(e.ids) - 1] = torch.tensor(e.ids[e.n_prompt:])
+        labels[i, e.n_prompt - 1 - a: len(e.ids) - 1 - a] = torch.tensor(e.ids[e.n_prompt:])
         if bottoms is not None:
-            bottoms[i, : len(e.ids)] = e.bottom
-    return Batch(ids, labels, bottoms, None, sum(len(e.ids) for e in batch))
+            bottoms[i, : len(e.ids) - a] = e.bottom[a:]
+    return Batch(ids, labels, bottoms, a, sum(len(e.ids) for e in batch), tuple(batch))
+
+
+def collate(batch: list[Example], pad_id: int) -> Batch:
+    """Right-padded inputs, next-token labels (IGNORE outside the reply) and cached bottoms."""
+    return _padded(batch, pad_id, 0)
 
 
 def shared_prefix(batch: list[Example]) -> int:
@@ -140,42 +158,27 @@ def prefix_groups(batch: list[Example]) -> list[list[int]]:
     return [members for members, _ in groups]
 
 
-def pack(batch: list[Example], window: int | None = None) -> Batch:
-    """One row: each group's shared prefix once, then each sample's remainder, with a mask that lets
-    a remainder see its group's prefix and itself only. Same loss as `collate`, fewer tokens
-    computed: the system prompt is more than half of a planner sample."""
-    ids: list[int] = []
-    labels: list[int] = []
-    seg: list[int] = []
-    parent: list[int] = []
-    pos: list[int] = []
-    bottoms: list[torch.Tensor] = []
-    rows: list[list[int]] = [[] for _ in batch]  # where each sample's tokens sit in the row
-    segments = itertools.count()
-
-    def put(e: Example, a: int, b: int, supervised: bool, up: int | None = None) -> int:
-        me = next(segments)
-        if supervised:  # position t predicts token t+1, inside the reply only
-            labels.extend([IGNORE] * (e.n_prompt - 1 - a) + list(e.ids[e.n_prompt:b]) + [IGNORE])
+def by_length(batch: list[Example], slack: int = 16) -> list[list[Example]]:
+    """Runs of samples, shortest first, whose lengths are within `slack` tokens of the run's first:
+    padded to the run's longest, they waste little (padding all to the longest wasted 40%)."""
+    runs: list[list[Example]] = []
+    for e in sorted(batch, key=lambda e: len(e.ids)):
+        if runs and len(e.ids) - len(runs[-1][0].ids) <= slack:
+            runs[-1].append(e)
         else:
-            labels.extend([IGNORE] * (b - a))
-        ids.extend(e.ids[a:b])
-        seg.extend([me] * (b - a))
-        parent.extend([me if up is None else up] * (b - a))
-        pos.extend(range(a, b))
-        if e.bottom is not None:
-            bottoms.append(e.bottom[a:b])
-        return me
+            runs.append([e])
+    return runs
 
+
+def share(batch: list[Example], pad_id: int) -> list[Shared]:
+    """One `Shared` per prefix group. Same loss as `collate`, fewer tokens and a smaller attention:
+    the system prompt is more than half of a planner sample, and a remainder attends to it and to
+    itself only, not to a whole packed row."""
+    out = []
     for g in prefix_groups(batch):
-        p, start = shared_prefix([batch[i] for i in g]), len(ids)
-        root = put(batch[g[0]], 0, p, False)
-        for i in g:
-            rows[i] = [*range(start, start + p), *range(len(ids), len(ids) + len(batch[i].ids) - p)]
-            put(batch[i], p, len(batch[i].ids), True, root)
-    s, up, q = torch.tensor(seg), torch.tensor(parent), torch.tensor(pos)
-    mask = ((s[None, :] == s[:, None]) | (s[None, :] == up[:, None])) & (q[None, :] <= q[:, None])
-    if window is not None:
-        mask &= q[None, :] > q[:, None] - window
-    return Batch(torch.tensor([ids]), torch.tensor([labels]), torch.cat(bottoms)[None] if bottoms else None,
-                 (q, mask), sum(len(e.ids) for e in batch), tuple(torch.tensor(r) for r in rows))
+        members = [batch[i] for i in g]
+        p, e = shared_prefix(members), members[0]
+        bottom = None if e.bottom is None else e.bottom[None, :p]
+        prefix = Batch(torch.tensor([e.ids[:p]]), torch.full((1, p), IGNORE), bottom, 0, 0)
+        out.append(Shared(prefix, tuple(_padded(run, pad_id, p) for run in by_length(members))))
+    return out

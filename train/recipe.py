@@ -27,7 +27,7 @@ from runtime.errors import ConfigError
 from runtime.llm.loading import load_model
 from runtime.llm.lora import inject_lora, load_lora_state_dict, lora_state_dict, mark_only_lora_trainable
 from train import data as D
-from train.config import RUN_CONTROLS, TrainConfig
+from train.config import RUN_CONTROLS, TrainConfig, resolve_dtype
 from train.export import write_adapter
 
 CHECKPOINT = "checkpoint.pt"
@@ -65,6 +65,7 @@ class Run:
     pad_id: int
     total_steps: int
     first: int = 0  # first layer with LoRA; layers below it are frozen and cached
+    steps_per_epoch: int = 1
     step: int = 0
     metrics: list[dict] = field(default_factory=list)
 
@@ -72,8 +73,8 @@ class Run:
 # --- data ---------------------------------------------------------------------------------------
 def load_examples(cfg: TrainConfig, tok) -> tuple[list[D.Example], list[D.Example], list[dict]]:
     examples, datasets = [], []
-    for f in D.dataset_files(cfg.data):
-        examples += D.encode(D.read_jsonl(f), tok, cfg.max_len, str(f))
+    for k, f in enumerate(D.dataset_files(cfg.data)):
+        examples += D.encode(D.read_jsonl(f), tok, cfg.max_len, str(f), group=k)
         manifest = f.parent / "manifest.json"
         digest = hashlib.sha256((manifest if manifest.is_file() else f).read_bytes()).hexdigest()
         datasets.append({"path": str(f.parent if manifest.is_file() else f), "manifest_sha256": digest})
@@ -84,18 +85,28 @@ def load_examples(cfg: TrainConfig, tok) -> tuple[list[D.Example], list[D.Exampl
     return train, [examples[i] for i in sorted(held)], datasets
 
 
-def steps_per_epoch(cfg: TrainConfig, n: int, world: int) -> int:
-    return math.ceil(n / (cfg.batch_size * cfg.grad_accum * world))
+def epoch_batches(cfg: TrainConfig, examples: list[D.Example], world: int, epoch: int) -> list[list[int]]:
+    """The epoch's global batches: a seeded shuffle, cut within each dataset so that a batch shares
+    one system prompt (packing then computes it once, not once per template), in seeded order."""
+    gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+    perm = torch.randperm(len(examples), generator=gen).tolist()
+    per_step = cfg.batch_size * cfg.grad_accum * world
+    batches = []
+    for group in sorted({e.group for e in examples}):
+        rows = [i for i in perm if examples[i].group == group]
+        batches += [rows[k:k + per_step] for k in range(0, len(rows), per_step)]
+    return [batches[i] for i in torch.randperm(len(batches), generator=gen).tolist()]
+
+
+def steps_per_epoch(cfg: TrainConfig, examples: list[D.Example], world: int) -> int:
+    return len(epoch_batches(cfg, examples, world, 0))
 
 
 def step_batches(run: Run, step: int) -> list[list[D.Example]]:
-    """This rank's micro-batches for optimizer step `step`, from a per-epoch seeded shuffle."""
+    """This rank's micro-batches for optimizer step `step`."""
     cfg, w = run.cfg, run.world
-    spe = steps_per_epoch(cfg, len(run.train), w.size)
-    epoch, k = divmod(step, spe)
-    perm = torch.randperm(len(run.train), generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
-    per_step = cfg.batch_size * cfg.grad_accum * w.size
-    rows = perm[k * per_step:(k + 1) * per_step].tolist()
+    epoch, k = divmod(step, run.steps_per_epoch)
+    rows = epoch_batches(cfg, run.train, w.size, epoch)[k]
     micro = cfg.batch_size * w.size
     batches = [rows[i:i + micro][w.rank::w.size] for i in range(0, len(rows), micro)]
     return [[run.train[j] for j in b] for b in batches if b]
@@ -110,26 +121,47 @@ def lr_at(cfg: TrainConfig, step: int, total: int) -> float:
     return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * cosine)
 
 
-def loss_sum(model, b: D.Batch, first: int = 0) -> tuple[torch.Tensor, int]:
+def loss_sum(model, batch: D.Batch | list[D.Shared], first: int = 0) -> tuple[torch.Tensor, int]:
     """Summed cross-entropy over supervised positions; the LM head runs only there."""
-    x = model.model.embed_tokens(b.ids) if b.bottoms is None else b.bottoms
-    hidden = model.model.norm(model.run_layers(x, first if b.bottoms is not None else 0,
-                                               model.cfg.n_layers, packing=b.packing))
-    mask = b.labels != D.IGNORE
-    logits = model.lm_head(hidden[mask]).float()
-    return F.cross_entropy(logits, b.labels[mask], reduction="sum"), int(mask.sum())
+    if isinstance(batch, D.Batch):
+        hidden, labels = [model.run_layers(_inputs(model, batch), _start(batch, first), model.cfg.n_layers)], [batch]
+    else:
+        hidden, labels = [], []
+        for s in batch:
+            hidden += model.run_shared(_inputs(model, s.prefix), [_inputs(model, r) for r in s.rests],
+                                       _start(s.prefix, first), model.cfg.n_layers)[1]
+            labels += s.rests
+    h = torch.cat([x.flatten(0, 1) for x in hidden])
+    y = torch.cat([b.labels.flatten() for b in labels])
+    mask = y != D.IGNORE
+    logits = model.lm_head(model.model.norm(h[mask])).float()
+    return F.cross_entropy(logits, y[mask], reduction="sum"), int(mask.sum())
 
 
-def make_batch(run: Run, examples: list[D.Example]) -> D.Batch:
+def _inputs(model, b: D.Batch) -> torch.Tensor:
+    return model.model.embed_tokens(b.ids) if b.bottoms is None else b.bottoms
+
+
+def _start(b: D.Batch, first: int) -> int:
+    """The first layer to run: above the cached bottom, if the batch carries one."""
+    return first if b.bottoms is not None else 0
+
+
+def make_batch(run: Run, examples: list[D.Example]) -> D.Batch | list[D.Shared]:
     if run.cfg.packing:
-        return D.pack(examples, run.model.cfg.sliding_window)
+        return D.share(examples, run.pad_id)
     return D.collate(examples, run.pad_id)
+
+
+def supervised(batch: D.Batch | list[D.Shared]) -> int:
+    parts = [batch] if isinstance(batch, D.Batch) else [r for s in batch for r in s.rests]
+    return sum(int((b.labels != D.IGNORE).sum()) for b in parts)
 
 
 def train_step(run: Run) -> dict:
     t0 = time.perf_counter()
     batches = [make_batch(run, b) for b in step_batches(run, run.step)]
-    n_tokens = run.world.all_sum(torch.tensor(float(sum(int((b.labels != D.IGNORE).sum()) for b in batches))))
+    n_tokens = run.world.all_sum(torch.tensor(float(sum(supervised(b) for b in batches))))
     lr = lr_at(run.cfg, run.step, run.total_steps)
     for g in run.opt.param_groups:
         g["lr"] = lr
@@ -140,7 +172,7 @@ def train_step(run: Run) -> dict:
         loss, _ = loss_sum(run.model, b, run.first)
         (loss / n_tokens).backward()
         total += loss.detach()
-        seen += b.sample_tokens
+        seen += b.sample_tokens if isinstance(b, D.Batch) else sum(s.sample_tokens for s in b)
     for p in run.params:
         if p.grad is None:
             p.grad = torch.zeros_like(p)
@@ -202,7 +234,9 @@ def setup(cfg: TrainConfig):
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     world = World.init()
-    lm = load_model(cfg.base, dtype=torch.bfloat16 if cfg.bf16_base else torch.float32)
+    dtype = resolve_dtype(cfg.base_dtype)
+    cfg.base_dtype = {torch.float32: "fp32", torch.bfloat16: "bf16"}[dtype]  # the manifest records what ran
+    lm = load_model(cfg.base, dtype=dtype)
     train, held, datasets = load_examples(cfg, lm.tokenizer)
     n = lm.model.cfg.n_layers
     first = max(0, n - cfg.lora_layers) if cfg.lora_layers else 0
@@ -212,23 +246,29 @@ def setup(cfg: TrainConfig):
     inject_lora(lm.model, cfg.rank, cfg.alpha, cfg.dropout, tuple(cfg.targets), tuple(range(first, n)))
     params = mark_only_lora_trainable(lm.model)
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    total = cfg.epochs * steps_per_epoch(cfg, len(train), world.size)
-    total = min(total, cfg.max_steps) if cfg.max_steps else total
-    run = Run(cfg, world, lm.model.train(), params, opt, train, held, lm.tokenizer.eos_ids[0], total, first)
+    spe = steps_per_epoch(cfg, train, world.size)
+    total = min(cfg.epochs * spe, cfg.max_steps) if cfg.max_steps else cfg.epochs * spe
+    run = Run(cfg, world, lm.model.train(), params, opt, train, held, lm.tokenizer.eos_ids[0], total, first, spe)
     return run, lm, datasets
 
 
 @torch.no_grad()
-def cache_bottom(model, examples: list[D.Example], first: int, batch: int = 8) -> list[D.Example]:
-    """Run the frozen bottom layers once per sample; training then starts at layer `first`."""
+def cache_bottom(model, examples: list[D.Example], first: int, batch: int = 32) -> list[D.Example]:
+    """Run the frozen bottom layers once per sample; training then starts at layer `first`. A
+    batch's shared system prompt is computed once (see `data.share`)."""
     out: list[D.Example | None] = [None] * len(examples)
-    order = sorted(range(len(examples)), key=lambda i: len(examples[i].ids))
+    order = sorted(range(len(examples)), key=lambda i: (examples[i].group, len(examples[i].ids)))
     for k in tqdm(range(0, len(order), batch), desc=f"cache layers 0-{first - 1}", unit="batch"):
-        rows = [examples[i] for i in order[k:k + batch]]
-        b = D.pack(rows, model.cfg.sliding_window)  # the shared system prompt is computed once
-        x = model.run_layers(model.model.embed_tokens(b.ids), 0, first, packing=b.packing)[0]
-        for j, i in enumerate(order[k:k + batch]):
-            out[i] = D.Example(examples[i].ids, examples[i].n_prompt, x[b.rows[j]])  # indexing copies
+        chunk = order[k:k + batch]
+        rows = [examples[i] for i in chunk]
+        where = {id(e): i for e, i in zip(rows, chunk, strict=True)}
+        for s in D.share(rows, 0):
+            head, rests = model.run_shared(_inputs(model, s.prefix), [_inputs(model, r) for r in s.rests], 0, first)
+            p = s.prefix.ids.shape[1]
+            for run, x in zip(s.rests, rests, strict=True):
+                for r, e in enumerate(run.members):
+                    out[where[id(e)]] = D.Example(e.ids, e.n_prompt, e.group,
+                                                  torch.cat([head[0], x[r, : len(e.ids) - p]]))  # cat copies
     return out
 
 

@@ -6,7 +6,8 @@ arguments of the right kind that exist in this scene), or a message that starts 
 upper-case letter and runs to the end token without a newline. The allowed tokens in a state are
 found by walking the tokenizer's vocabulary trie and the automaton together. Stretches with a
 single legal continuation are returned by `forced()` and fed without sampling (jump-forward).
-The end token is allowed only where a reply is complete, and length budgets guarantee the reply
+The end token is allowed only where a reply is complete (a plan: once it acts on every object
+the round requires, `contract.required_objects`), and length budgets guarantee the reply
 finishes: with the constraint on, every output parses.
 """
 
@@ -89,8 +90,11 @@ def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:
 # at a body or action start); ("E",) after a complete action; ("S",) after a comma; ("M",) in a
 # message.
 class ReplyConstraint:
-    def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int):
+    def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
+                 required: tuple[str, ...] = ()):
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
+        self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
+        self.action = ""  # the action being written
         self.root = Node()
         actions = action_strings(vocab)
         for s in actions:
@@ -164,7 +168,7 @@ class ReplyConstraint:
         if self.state[0] == "M" or at_start:
             return None
         ids = self.allowed_plan_tokens(start_actions=True)
-        if self.state[0] == "E":
+        if self.state[0] == "E" and not self.missing:  # a plan ends only once it is complete
             ids.append(self.eos)
         return torch.tensor(sorted(set(ids)))
 
@@ -186,7 +190,7 @@ class ReplyConstraint:
                 allowed |= self.table.message_start
             if self.state == ("P", len(REPLY_PREFIX) - 1):
                 allowed |= self.table.spaced_start
-            if self.state[0] == "E":
+            if self.state[0] == "E" and not self.missing:
                 allowed[self.eos] = True
         return logits.masked_fill(~allowed, float("-inf"))
 
@@ -195,8 +199,12 @@ class ReplyConstraint:
             nxt = self.step(self.state, ch)
             if nxt is None:
                 raise ValueError(f"token {token} ({self.table.strings[token]!r}) breaks the grammar")
+            if nxt[0] in ("A", "E"):
+                self.action += ch
             if nxt[0] == "E":
                 self.actions += 1
+                self.missing -= set(self.action[self.action.index("(") + 1:-1].split(", "))
+                self.action = ""
             if nxt[0] == "M":
                 self.message_chars += 1
             self.state = nxt

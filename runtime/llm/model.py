@@ -111,6 +111,24 @@ class KVCache(nn.Module):
         return self.k[:, :, :end], self.v[:, :, :end]
 
 
+class PrefixKV:
+    """A KVCache stand-in for training on samples that share a prefix, without in-place writes (so
+    autograd runs through it): the first call at a layer (the prefix, [1, P]) keeps its keys and
+    values; later calls (the remainders, [B, R] at positions P..) attend to them and to their own."""
+
+    def __init__(self):
+        self.k: torch.Tensor | None = None
+        self.v: torch.Tensor | None = None
+
+    def update(self, start: int, k: torch.Tensor, v: torch.Tensor):
+        if self.k is None:
+            self.k, self.v = k, v
+            return k, v
+        b = k.shape[0]
+        return (torch.cat([self.k.expand(b, -1, -1, -1), k], 2),
+                torch.cat([self.v.expand(b, -1, -1, -1), v], 2))
+
+
 class Attention(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
@@ -128,7 +146,7 @@ class Attention(nn.Module):
         kv_dim = self.cfg.n_kv_heads * self.cfg.head_dim
         return self.qkv(x).split([self.cfg.n_heads * self.cfg.head_dim, kv_dim, kv_dim], -1)
 
-    def forward(self, x, cos, sin, start: int, cache: KVCache | None, mask=None) -> torch.Tensor:
+    def forward(self, x, cos, sin, start: int, cache: KVCache | PrefixKV | None) -> torch.Tensor:
         b, t, _ = x.shape
         c = self.cfg
         q, k, v = self.project(x)
@@ -138,8 +156,7 @@ class Attention(nn.Module):
         q, k = apply_rope(q, cos, sin), apply_rope(k, cos, sin)
         if cache is not None:
             k, v = cache.update(start, k, v)
-        if mask is None:  # a packed batch brings its own mask (train.data.pack)
-            mask = attention_mask(t, k.shape[2], c.sliding_window, x.device)
+        mask = attention_mask(t, k.shape[2], c.sliding_window, x.device)
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, is_causal=mask is None and t > 1,
             enable_gqa=c.n_kv_heads != c.n_heads,
@@ -186,8 +203,8 @@ class Block(nn.Module):
         self.post_attention_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
         self.mlp = MLP(cfg)
 
-    def forward(self, x, cos, sin, start: int, cache: KVCache | None, mask=None) -> torch.Tensor:
-        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache, mask)
+    def forward(self, x, cos, sin, start: int, cache: KVCache | PrefixKV | None) -> torch.Tensor:
+        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache)
         return x + self.mlp(self.post_attention_layernorm(x))
 
 
@@ -230,19 +247,27 @@ class Transformer(nn.Module):
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
 
     def run_layers(self, x: torch.Tensor, first: int, last: int, start: int = 0,
-                   use_cache: bool = False, packing: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                   use_cache: bool = False, caches: list[PrefixKV] | None = None) -> torch.Tensor:
         """Residual stream through layers first..last-1 (the trainer caches a frozen bottom).
 
-        `packing` is (positions [T], mask [T, T]) for several sequences packed into one row.
-        """
+        `caches`, one `PrefixKV` per layer, lets samples that share a prefix attend to it."""
         t = x.shape[1]
-        where = slice(start, start + t) if packing is None else packing[0]
-        cos, sin = self.rope_cos[where].to(x.dtype), self.rope_sin[where].to(x.dtype)
-        mask = None if packing is None else packing[1]
-        caches = self.caches if use_cache else None
+        cos, sin = self.rope_cos[start:start + t].to(x.dtype), self.rope_sin[start:start + t].to(x.dtype)
+        if caches is None and use_cache:
+            caches = self.caches
         for i in range(first, last):
-            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None, mask)
+            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None)
         return x
+
+    def run_shared(self, prefix: torch.Tensor, rests: list[torch.Tensor], first: int,
+                   last: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """Layers first..last-1 for a shared prefix [1, P, dim] and batches of remainders after it
+        ([B_i, R_i, dim] each), which attend to the prefix's keys and values."""
+        if prefix.shape[1] == 0:
+            return prefix, [self.run_layers(r, first, last) for r in rests]
+        caches = [PrefixKV() for _ in self.model.layers]
+        head = self.run_layers(prefix, first, last, 0, caches=caches)
+        return head, [self.run_layers(r, first, last, prefix.shape[1], caches=caches) for r in rests]
 
     def forward(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False,
                 last_only: bool = False) -> torch.Tensor:

@@ -154,3 +154,17 @@ def test_training_prompt_is_byte_identical_to_runtime_prompt(dataset, chatml):
         assert C.render_prompt(template, inputs, chatml) == prompt
         assert completion == rec["meta"]["expected"] + "<|im_end|>\n"
         assert prompt.endswith("<|im_start|>assistant\n")
+
+
+@pytest.mark.parametrize("template", ["hsr", "kitchen"])
+def test_every_training_plan_uses_its_required_objects(template, tmp_path):
+    """The decoding rule in `required_objects` holds for every plan datagen writes."""
+    from datagen.generate import DatagenConfig, generate
+
+    out = generate(DatagenConfig(template, tmp_path / template, size=400, eval_size=2))
+    for line in (out / "train.jsonl").read_text().splitlines():
+        meta = json.loads(line)["meta"]
+        reply = C.parse_reply(meta["expected"])
+        if isinstance(reply, C.Plan):
+            used = {arg for a in reply.actions for arg in a.args}
+            assert set(C.required_objects(C.PromptInputs.from_dict(meta["inputs"]))) <= used, meta["expected"]

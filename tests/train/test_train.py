@@ -206,7 +206,7 @@ def test_export_gguf_and_merged(tiny_base, small_data, tmp_path):
 
 
 @pytest.mark.parametrize("cached_bottom", [False, True])
-def test_packed_batch_has_the_padded_batch_loss(tiny_base, small_data, tmp_path, cached_bottom):
+def test_shared_prefix_batch_has_the_padded_batch_loss(tiny_base, small_data, tmp_path, cached_bottom):
     from datagen.generate import DatagenConfig, generate
     from train import data as D
     from train.recipe import cache_bottom, loss_sum
@@ -225,8 +225,21 @@ def test_packed_batch_has_the_padded_batch_loss(tiny_base, small_data, tmp_path,
         if isinstance(m, LoRALinear):
             torch.nn.init.normal_(m.lora_B.weight)  # a non-zero adapter, so the LoRA path matters
     padded = D.collate(examples, lm.tokenizer.eos_ids[0])
-    packed = D.pack(examples)
-    assert packed.ids.shape[1] < 0.6 * sum(len(e.ids) for e in examples)  # each system prompt once
+    shared = D.share(examples, lm.tokenizer.eos_ids[0])
+    assert len(shared) == 2 and all(s.prefix.ids.shape[1] > 20 for s in shared)  # each system prompt once
     a, n = loss_sum(lm.model, padded, first)
-    b, m = loss_sum(lm.model, packed, first)
+    b, m = loss_sum(lm.model, shared, first)
     assert n == m and torch.allclose(a, b, rtol=1e-5)
+
+
+def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
+    from train import data as D
+    from train.recipe import cache_bottom
+
+    lm = load_model(tiny_base)
+    examples = D.encode(D.read_jsonl(small_data / "train.jsonl")[:5], lm.tokenizer, 2048, "x")
+    cached = cache_bottom(lm.model, examples, 1, batch=3)
+    with torch.no_grad():
+        for e, c in zip(examples, cached, strict=True):
+            plain = lm.model.run_layers(lm.model.model.embed_tokens(torch.tensor([e.ids])), 0, 1)[0]
+            assert c.bottom.shape == plain.shape and torch.allclose(c.bottom, plain, atol=1e-5)

@@ -78,3 +78,20 @@ def test_real_tokenizer_masks(tmp_path):
         reply = C.parse_reply(g.text)
         if isinstance(reply, C.Plan):
             C.validate_plan(reply, vocab)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_a_plan_ends_only_once_it_uses_every_required_object(tiny, seed):
+    """A random model stops where it likes; with required objects, a plan ends only after all of
+    them appear as arguments (or when the budget forces the end)."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    required = tuple(rng.sample(vocab.objects, min(2, len(vocab.objects))))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 120, required)
+    g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(1.0, max_new_tokens=120, seed=seed), cons)
+    reply = C.parse_reply(g.text)
+    if isinstance(reply, C.Plan):
+        used = {arg for a in reply.actions for arg in a.args}
+        forced_end = cons.budget - cons.used < cons.longest + 4  # no room left for another action
+        assert set(required) <= used or forced_end, g.text
