@@ -84,7 +84,7 @@ def main() -> int:
     p.add_argument("--lora-layers", type=int, default=12)
     args = p.parse_args()
     cfg = TrainConfig(data=[args.data], out="/tmp/bench_train", lora_layers=args.lora_layers or None,
-                      max_steps=args.steps, eval_fraction=0.05)
+                      max_steps=args.steps, eval_fraction=0.05, base_dtype="fp32")  # as the peer
     rate_ours, loss_ours, run = ours(cfg, args.steps)
     # peft has no frozen-bottom cache; compare on equal footing with the same LoRA layers
     rate_ref, loss_ref = reference(cfg, run, args.steps)

@@ -39,14 +39,15 @@ class TrainConfig:
     targets: list[str] = field(default_factory=lambda: list(DEFAULT_TARGETS))
     # LoRA in the top N layers only (None: all). The frozen bottom's output is computed once per
     # sample and reused every epoch, which makes a step about N/n_layers as costly. The defaults
-    # are the shipped adapter's recipe, sized to train in under 10 minutes on 2 cores.
-    lora_layers: int | None = 10
-    lr: float = 1e-3
+    # are the shipped adapter's recipe, sized for quality first (see the README's training
+    # section for the time on 2 cores and what smaller recipes cost in loss).
+    lora_layers: int | None = 12
+    lr: float = 5e-4
     weight_decay: float = 0.0
     warmup_steps: int = 10
     min_lr_ratio: float = 0.1
     epochs: int = 2
-    batch_size: int = 8
+    batch_size: int = 4
     grad_accum: int = 1
     max_grad_norm: float = 1.0
     max_len: int = 512

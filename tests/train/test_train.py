@@ -243,3 +243,4 @@ def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
         for e, c in zip(examples, cached, strict=True):
             plain = lm.model.run_layers(lm.model.model.embed_tokens(torch.tensor([e.ids])), 0, 1)[0]
             assert c.bottom.shape == plain.shape and torch.allclose(c.bottom, plain, atol=1e-5)
+
