@@ -140,6 +140,11 @@ class ReplyConstraint:
             return self.actions >= MAX_ACTIONS or left < self.longest + 3
         return self.state[0] == "M" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
 
+    def _may_end_plan(self) -> bool:
+        """After a complete action: once the plan acts on every required object, or when the
+        budget leaves no room for another action."""
+        return self.state[0] == "E" and (not self.missing or not self._may_continue())
+
     # --- tokens ---------------------------------------------------------------------------
     def allowed_plan_tokens(self, start_actions: bool) -> list[int]:
         """Tokens the automaton accepts from here; without `start_actions`, only those that do
@@ -168,9 +173,9 @@ class ReplyConstraint:
         if self.state[0] == "M" or at_start:
             return None
         ids = self.allowed_plan_tokens(start_actions=True)
-        if self.state[0] == "E" and not self.missing:  # a plan ends only once it is complete
+        if self._may_end_plan():
             ids.append(self.eos)
-        return torch.tensor(sorted(set(ids)))
+        return torch.tensor(sorted(set(ids)), dtype=torch.long)
 
     def mask(self, logits: torch.Tensor) -> torch.Tensor:
         allowed = torch.zeros_like(logits, dtype=torch.bool)
@@ -190,7 +195,7 @@ class ReplyConstraint:
                 allowed |= self.table.message_start
             if self.state == ("P", len(REPLY_PREFIX) - 1):
                 allowed |= self.table.spaced_start
-            if self.state[0] == "E" and not self.missing:
+            if self._may_end_plan():
                 allowed[self.eos] = True
         return logits.masked_fill(~allowed, float("-inf"))
 

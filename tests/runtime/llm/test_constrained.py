@@ -29,13 +29,14 @@ def random_vocab(rng: random.Random) -> C.Vocabulary:
     return C.Vocabulary.for_scene(t, tuple(objs))
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1), budget=st.integers(12, 120))
 def test_constrained_output_always_parses_and_validates(tiny, seed, budget):
     """A random model, sampling hot, in random scenes: every reply parses and fits the scene."""
     rng = random.Random(seed)
     vocab = random_vocab(rng)
-    cons = ReplyConstraint(tiny.tokenizer, vocab, budget)
+    required = tuple(rng.sample(vocab.objects, rng.randint(0, min(3, len(vocab.objects)))))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, budget, required)
     cfg = SamplingConfig(temperature=rng.choice([0.0, 1.0, 2.0]), max_new_tokens=budget, seed=seed)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], cfg, cons)
     assert g.stopped == "end", g.text
