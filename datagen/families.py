@@ -175,12 +175,8 @@ def pick(ctx: Ctx) -> list[Round]:
     where = state.objects[o]
     steps = [] if state.robot_at == where else [a("go", where)]
     reply = plan([*steps, a("pick", o)])
-    fetch_text, fid = request(ctx, "fetch", x=obj_phrase(ctx, o))
-    # Its minimal pair: the same scene asked as a fetch, so that the verb decides ("grab the cup"
-    # vs "grab me the cup"); before, unseen pick verbs were planned as fetches half the time.
     return [make_round(ctx, "pick", None, 1, text, state, [(o, False)], reply,
-                       Goal(holding=o, touches=(o,)), ids=[pid]),
-            contrast(ctx, fetch_text, state, o, fid)]
+                       Goal(holding=o, touches=(o,)), ids=[pid])]
 
 
 def go(ctx: Ctx) -> list[Round]:
@@ -380,19 +376,15 @@ def _twins(ctx: Ctx, o: str, n: int) -> dict[str, str]:
     return {f"{o}_{i + 1}": spots[i] for i in range(n)}
 
 
-def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids, index: int) -> list[Round]:
-    """The person picks a side; the same turn with another side is written as its minimal pair,
-    so that the side word decides the instance (before, the 135M model picked about at random)."""
+def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids, index: int):
     t = ctx.template
     inst = [i for s in r_prev.inputs.vision if s.name == o for i in s.instances]
-    out = []
-    for chosen in ctx.rng.sample(inst, 2):
-        g, gid = guidance(ctx, "choose_side", s=chosen.side)
-        reply = plan(fetch_actions(state, chosen.name, t.user))
-        out.append(make_round(ctx, "reference_choose_side", "ambiguous_reference", index, g, state,
-                              r_prev.mentions, reply, fetch_goal(chosen.name, user=t.user), hist,
-                              ids=[*ids, gid]))
-    return out
+    chosen = ctx.rng.choice(inst)
+    g, gid = guidance(ctx, "choose_side", s=chosen.side)
+    reply = plan(fetch_actions(state, chosen.name, t.user))
+    return make_round(ctx, "reference_choose_side", "ambiguous_reference", index, g, state,
+                      r_prev.mentions, reply, fetch_goal(chosen.name, user=t.user), hist,
+                      ids=[*ids, gid])
 
 
 def ambiguous_reference(ctx: Ctx) -> list[Round]:
@@ -406,7 +398,7 @@ def ambiguous_reference(ctx: Ctx) -> list[Round]:
                     [(o, False)], msg, None, ids=[pid])
     r2 = _choose_side(ctx, state, o, r1, (Turn(text, msg.text),), [pid], 2)
     objects = {k: v for k, v in state.objects.items() if k not in twins} | {o: twins[f"{o}_1"]}
-    return [contrast(ctx, text, replace(state, objects=objects), o, pid), r1, *r2]
+    return [contrast(ctx, text, replace(state, objects=objects), o, pid), r1, r2]
 
 
 def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
@@ -441,7 +433,7 @@ def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
     r2 = make_round(ctx, "task_then_reference", "ambiguous_reference", 2, g, state, mentions,
                     msg2, None, hist, ids=[pid, gid])
     r3 = _choose_side(ctx, state, chosen, r2, (*hist, Turn(g, msg2.text)), [pid, gid], 3)
-    return [r1, r2, *r3]
+    return [r1, r2, r3]
 
 
 def two_round_choice(ctx: Ctx) -> list[Round]:

@@ -23,7 +23,7 @@ from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 5
+GENERATOR_VERSION = 4
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
@@ -32,15 +32,14 @@ RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
 # Each family's share of train.jsonl, in samples (a failure family's draw writes 2-3 samples: its
 # rounds and a minimal pair). The kitchen leans on the SayCan task families (Table III); the
 # apartment on fetch-me with failure recovery. Every family gets enough samples that its verbs
-# are learned: with random draws, the rarer ones ended with ten or fewer. A pick draw writes its
-# fetch pair too, so half of its share is fetches.
+# are learned: with random draws, the rarer ones ended with ten or fewer.
 WEIGHTS = {
-    "hsr": {"fetch": 6, "fetch_category": 24, "pick": 48, "go": 24, "put_away": 28, "dispose": 22,
+    "hsr": {"fetch": 14, "fetch_category": 24, "pick": 28, "go": 24, "put_away": 28, "dispose": 22,
             "put_in": 24, "fetch_from": 20, "fetch_held": 10, "give_held": 10, "put_held": 24,
             "multi_fetch": 22, "vision_failure": 32, "category_vision_failure": 8,
             "feasibility_failure": 42, "ambiguous_reference": 36, "ambiguous_task": 24,
             "two_round_choice": 30, "execution_failure": 12, "two_round_execution": 9},
-    "kitchen": {"fetch": 6, "fetch_category": 30, "pick": 52, "go": 24, "put_away": 32,
+    "kitchen": {"fetch": 14, "fetch_category": 30, "pick": 32, "go": 24, "put_away": 32,
                 "dispose": 26, "put_in": 28, "fetch_from": 16, "fetch_held": 10, "give_held": 8,
                 "put_held": 20, "multi_fetch": 26, "vision_failure": 24,
                 "category_vision_failure": 6, "feasibility_failure": 24,

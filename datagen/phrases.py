@@ -127,8 +127,7 @@ GUIDANCE: dict[str, dict[str, tuple[str, ...]]] = {
         "unseen": ("have a look at {l}", "last time I saw it on {l}", "it should be on {l}"),
     },
     "choose_side": {
-        "seen": ("the one on the {s}", "the {s} one", "I want the one on the {s}", "the {s} one please",
-                 "I mean the one on the {s}", "take the {s} one", "{s}", "bring the {s} one"),
+        "seen": ("the one on the {s}", "the {s} one", "I want the one on the {s}"),
         "unseen": ("give me the {s} one", "the one to the {s} please", "pick the {s} one"),
     },
     "choose_item": {

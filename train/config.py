@@ -46,7 +46,7 @@ class TrainConfig:
     weight_decay: float = 0.0
     warmup_steps: int = 10
     min_lr_ratio: float = 0.1
-    epochs: int = 2
+    epochs: int = 3
     batch_size: int = 4
     grad_accum: int = 1
     max_grad_norm: float = 1.0
