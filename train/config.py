@@ -55,7 +55,7 @@ class TrainConfig:
     # AVX512-BF16: 1.4x faster than fp32 there) and fp32 elsewhere (bf16 is 2.5x slower than fp32
     # on an AVX-512 Skylake, measured). LoRA weights and AdamW stay fp32.
     base_dtype: str = "auto"
-    # Pack each micro-batch into one row that computes the shared system prompt once (same loss).
+    # Compute each micro-batch's shared system prompt once (same loss as padding; data.share).
     packing: bool = True
     seed: int = 0
     eval_fraction: float = 0.05

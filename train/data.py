@@ -86,7 +86,6 @@ class Batch:
     ids: torch.Tensor  # [B, T]
     labels: torch.Tensor  # [B, T], IGNORE outside the replies
     bottoms: torch.Tensor | None  # [B, T, dim]: the cached frozen bottom, if any
-    start: int = 0  # position of ids[:, 0]: after a shared prefix, its length
     sample_tokens: int = 0  # the samples' own tokens: no padding, a shared prefix counted per sample
     members: tuple[Example, ...] = ()  # the samples of the rows, in order
 
@@ -118,7 +117,7 @@ def _padded(batch: list[Example], pad_id: int, a: int) -> Batch:
         labels[i, e.n_prompt - 1 - a: len(e.ids) - 1 - a] = torch.tensor(e.ids[e.n_prompt:])
         if bottoms is not None:
             bottoms[i, : len(e.ids) - a] = e.bottom[a:]
-    return Batch(ids, labels, bottoms, a, sum(len(e.ids) for e in batch), tuple(batch))
+    return Batch(ids, labels, bottoms, sum(len(e.ids) for e in batch), tuple(batch))
 
 
 def collate(batch: list[Example], pad_id: int) -> Batch:
@@ -170,6 +169,12 @@ def by_length(batch: list[Example], slack: int = 16) -> list[list[Example]]:
     return runs
 
 
+def _prefix(e: Example, p: int) -> Batch:
+    """The first p tokens of `e` as a [1, p] batch with no supervised labels."""
+    bottom = None if e.bottom is None else e.bottom[None, :p]
+    return Batch(torch.tensor([e.ids[:p]], dtype=torch.long), torch.full((1, p), IGNORE), bottom)
+
+
 def share(batch: list[Example], pad_id: int) -> list[Shared]:
     """One `Shared` per prefix group. Same loss as `collate`, fewer tokens and a smaller attention:
     the system prompt is more than half of a planner sample, and a remainder attends to it and to
@@ -177,8 +182,11 @@ def share(batch: list[Example], pad_id: int) -> list[Shared]:
     out = []
     for g in prefix_groups(batch):
         members = [batch[i] for i in g]
-        p, e = shared_prefix(members), members[0]
-        bottom = None if e.bottom is None else e.bottom[None, :p]
-        prefix = Batch(torch.tensor([e.ids[:p]]), torch.full((1, p), IGNORE), bottom, 0, 0)
-        out.append(Shared(prefix, tuple(_padded(run, pad_id, p) for run in by_length(members))))
+        p = shared_prefix(members)
+        out.append(Shared(_prefix(members[0], p), tuple(_padded(run, pad_id, p) for run in by_length(members))))
     return out
+
+
+def unshared(batch: list[Example], pad_id: int) -> list[Shared]:
+    """The whole batch right-padded behind an empty prefix (`--no-packing`)."""
+    return [Shared(_prefix(batch[0], 0), (collate(batch, pad_id),))]

@@ -121,18 +121,15 @@ def lr_at(cfg: TrainConfig, step: int, total: int) -> float:
     return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * cosine)
 
 
-def loss_sum(model, batch: D.Batch | list[D.Shared], first: int = 0) -> tuple[torch.Tensor, int]:
+def loss_sum(model, batch: list[D.Shared], first: int = 0) -> tuple[torch.Tensor, int]:
     """Summed cross-entropy over supervised positions; the LM head runs only there."""
-    if isinstance(batch, D.Batch):
-        hidden, labels = [model.run_layers(_inputs(model, batch), _start(batch, first), model.cfg.n_layers)], [batch]
-    else:
-        hidden, labels = [], []
-        for s in batch:
-            hidden += model.run_shared(_inputs(model, s.prefix), [_inputs(model, r) for r in s.rests],
-                                       _start(s.prefix, first), model.cfg.n_layers)[1]
-            labels += s.rests
+    hidden, labels = [], []
+    for s in batch:
+        hidden += model.run_shared(_inputs(model, s.prefix), [_inputs(model, r) for r in s.rests],
+                                   _start(s.prefix, first), model.cfg.n_layers)[1]
+        labels += [r.labels for r in s.rests]
     h = torch.cat([x.flatten(0, 1) for x in hidden])
-    y = torch.cat([b.labels.flatten() for b in labels])
+    y = torch.cat([y.flatten() for y in labels])
     mask = y != D.IGNORE
     logits = model.lm_head(model.model.norm(h[mask])).float()
     return F.cross_entropy(logits, y[mask], reduction="sum"), int(mask.sum())
@@ -147,15 +144,12 @@ def _start(b: D.Batch, first: int) -> int:
     return first if b.bottoms is not None else 0
 
 
-def make_batch(run: Run, examples: list[D.Example]) -> D.Batch | list[D.Shared]:
-    if run.cfg.packing:
-        return D.share(examples, run.pad_id)
-    return D.collate(examples, run.pad_id)
+def make_batch(run: Run, examples: list[D.Example]) -> list[D.Shared]:
+    return (D.share if run.cfg.packing else D.unshared)(examples, run.pad_id)
 
 
-def supervised(batch: D.Batch | list[D.Shared]) -> int:
-    parts = [batch] if isinstance(batch, D.Batch) else [r for s in batch for r in s.rests]
-    return sum(int((b.labels != D.IGNORE).sum()) for b in parts)
+def supervised(batch: list[D.Shared]) -> int:
+    return sum(int((r.labels != D.IGNORE).sum()) for s in batch for r in s.rests)
 
 
 def train_step(run: Run) -> dict:
@@ -172,7 +166,7 @@ def train_step(run: Run) -> dict:
         loss, _ = loss_sum(run.model, b, run.first)
         (loss / n_tokens).backward()
         total += loss.detach()
-        seen += b.sample_tokens if isinstance(b, D.Batch) else sum(s.sample_tokens for s in b)
+        seen += sum(s.sample_tokens for s in b)
     for p in run.params:
         if p.grad is None:
             p.grad = torch.zeros_like(p)

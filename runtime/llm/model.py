@@ -247,7 +247,7 @@ class Transformer(nn.Module):
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
 
     def run_layers(self, x: torch.Tensor, first: int, last: int, start: int = 0,
-                   use_cache: bool = False, caches: list[PrefixKV] | None = None) -> torch.Tensor:
+                   use_cache: bool = False, caches: list[KVCache] | list[PrefixKV] | None = None) -> torch.Tensor:
         """Residual stream through layers first..last-1 (the trainer caches a frozen bottom).
 
         `caches`, one `PrefixKV` per layer, lets samples that share a prefix attend to it."""

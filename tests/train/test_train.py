@@ -224,7 +224,7 @@ def test_shared_prefix_batch_has_the_padded_batch_loss(tiny_base, small_data, tm
     for m in lm.model.modules():
         if isinstance(m, LoRALinear):
             torch.nn.init.normal_(m.lora_B.weight)  # a non-zero adapter, so the LoRA path matters
-    padded = D.collate(examples, lm.tokenizer.eos_ids[0])
+    padded = D.unshared(examples, lm.tokenizer.eos_ids[0])
     shared = D.share(examples, lm.tokenizer.eos_ids[0])
     assert len(shared) == 2 and all(s.prefix.ids.shape[1] > 20 for s in shared)  # each system prompt once
     a, n = loss_sum(lm.model, padded, first)
