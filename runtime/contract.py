@@ -476,3 +476,21 @@ def classify_message(text: str) -> FailureReport:
             # "I found the remote and the phone" names the same objects as "I found remote and phone"
             return FailureReport(category, tuple(n for n in names if n not in _LIST_WORDS))
     return FailureReport(None, ())
+
+
+def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
+    """Every message the robot may send in this round: each form above, filled with what this
+    round's inputs make true (an object vision did not see, one marked out of reach, the
+    instances or candidates it lists). Constrained decoding writes only these, so a message is
+    always one the classifier reads and never names what the inputs contradict."""
+    out = [msg_unreachable(name) for name, ok in inputs.feasibility if ok is False]
+    for s in inputs.vision:
+        if s.is_category and not s.instances:
+            out.append(msg_nothing_in_category(s.name))
+        elif s.is_category and len(s.instances) > 1:
+            out.append(msg_candidates(tuple(i.name for i in s.instances)))
+        elif not s.is_category and not s.instances:
+            out.append(msg_not_seen(s.name))
+        elif not s.is_category and len(s.instances) > 1:
+            out.append(msg_several(s.name, s.instances))
+    return tuple(dict.fromkeys(out))

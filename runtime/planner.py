@@ -106,7 +106,8 @@ class Planner:
         vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
-        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, C.required_objects(inputs))
+        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens,
+                                C.required_objects(inputs), C.reply_messages(inputs))
                 if constrained else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
         g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix())

@@ -2,13 +2,19 @@
 
 The contract's grammar becomes a character automaton: the forced prefix `<robot>: `, then either
 a plan, whose every action is one of this scene's legal calls (skill names from the template,
-arguments of the right kind that exist in this scene), or a message that starts with an
-upper-case letter and runs to the end token without a newline. The allowed tokens in a state are
-found by walking the tokenizer's vocabulary trie and the automaton together. Stretches with a
-single legal continuation are returned by `forced()` and fed without sampling (jump-forward).
-The end token is allowed only where a reply is complete (a plan: once it acts on every object
-the round requires, `contract.required_objects`), and length budgets guarantee the reply
-finishes: with the constraint on, every output parses.
+arguments of the right kind that exist in this scene), or one of the round's messages
+(`contract.reply_messages`: the contract's message forms filled with what the inputs make true).
+Without a message list, a message is free text that starts with an upper-case letter and runs to
+the end token without a newline. The allowed tokens in a state are found by walking the
+tokenizer's vocabulary trie and the automaton together. Stretches with a single legal
+continuation are returned by `forced()` and fed without sampling (jump-forward): a message is
+mostly forced. The end token is allowed only where a reply is complete (a plan: once it acts on
+every object the round requires, `contract.required_objects`), and length budgets guarantee the
+reply finishes: with the constraint on, every output parses.
+
+Two plan rules come from the datagen plans, where a test checks that every plan keeps them: an
+object this plan has placed is not picked again (the 135M model otherwise re-fetched the first
+object of a multi-object request until the budget ran out), and required objects come first.
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ from runtime.errors import ConfigError
 from runtime.llm.tokenizer import TextTokenizer
 
 PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
+# The contract's message forms add capitals and sentence punctuation.
+REPLY_ALPHABET = PLAN_ALPHABET | frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ.?")
 MAX_ACTIONS = 16
 MAX_MESSAGE_CHARS = 240
 
@@ -50,7 +58,7 @@ class TokenTable:
     """Per-tokenizer data, built once: token strings, the plan-alphabet trie, message masks."""
 
     strings: list[str]
-    trie: Node
+    trie: Node  # tokens made only of REPLY_ALPHABET characters
     message: torch.Tensor  # bool [V]: tokens allowed inside a message (no newline, not special)
     message_start: torch.Tensor  # bool [V]: tokens that may start a message (upper-case first)
     spaced_start: torch.Tensor  # bool [V]: " X..." tokens that end the prefix and start a message
@@ -68,7 +76,7 @@ def token_table(tokenizer: TextTokenizer) -> TokenTable:
     for i, s in enumerate(strings):
         if i in special or not s:
             continue
-        if set(s) <= PLAN_ALPHABET:
+        if set(s) <= REPLY_ALPHABET:
             trie.insert(s).ids.append(i)
         if "\n" not in s and "\r" not in s and "<" not in s and ">" not in s:
             message[i] = True
@@ -86,20 +94,29 @@ def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:
     return [s for s in out if len(s) <= max_len]
 
 
+def _trie(strings: list[str]) -> Node:
+    root = Node()
+    for s in strings:
+        root.insert(s).terminal = True
+    return root
+
+
 # Automaton states: ("P", i) inside the forced prefix; ("A", node) inside an action (the root
-# at a body or action start); ("E",) after a complete action; ("S",) after a comma; ("M",) in a
-# message.
+# at a body or action start); ("E",) after a complete action; ("S",) after a comma; ("M", node)
+# inside one of the round's messages; ("T",) in a free-text message.
 class ReplyConstraint:
     def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
-                 required: tuple[str, ...] = ()):
+                 required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None):
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
-        self.root = Node()
-        actions = action_strings(vocab)
-        for s in actions:
-            self.root.insert(s).terminal = True
-        self.longest = max(len(s) for s in actions)
+        self.actions_all = action_strings(vocab)
+        self.placed: set[str] = set()  # objects this plan has placed: not to be picked again
+        self.root = _trie(self.actions_all)
+        self.longest = max(len(s) for s in self.actions_all)
+        self.free = messages is None  # no list: any one-line message
+        self.mroot = _trie(list(messages or ()))
+        self.longest_message = max((len(m) for m in messages or ()), default=0)
         self.state: tuple = ("P", 0)
         self.actions = 0
         self.message_chars = 0
@@ -108,6 +125,20 @@ class ReplyConstraint:
         self.budget = budget
         self.used = 0
         self.eos = tokenizer.eos_ids[0]
+
+    # --- what may start the body (a budget in characters: a token holds at least one) ------
+    def _plan_fits(self) -> bool:
+        return self.budget - self.used >= self.longest + 3
+
+    def _message_fits(self) -> bool:
+        return bool(self.mroot.children) and self.budget - self.used >= self.longest_message + 2
+
+    def _free_ok(self) -> bool:
+        """Free text: without a message list, or as the way out when nothing listed fits."""
+        return self.free or not self._plan_fits() and not self._message_fits()
+
+    def _at_start(self) -> bool:
+        return self.state[0] == "P" or self.state == ("A", self.root) and self.actions == 0
 
     # --- the character automaton -----------------------------------------------------------
     def step(self, state: tuple, ch: str) -> tuple | None:
@@ -118,17 +149,30 @@ class ReplyConstraint:
             nxt = state[1] + 1
             return ("A", self.root) if nxt == len(REPLY_PREFIX) else ("P", nxt)
         if kind == "A":
-            if state[1] is self.root and ch.isupper() and self.actions == 0:
-                return ("M",)
-            child = state[1].children.get(ch)
-            if child is None:
-                return None
-            return ("E",) if child.terminal else ("A", child)
+            if state[1] is self.root and self.actions == 0:
+                return self._step_start(ch)
+            return self._step_action(state[1], ch)
         if kind == "E":
             return ("S",) if ch == "," else None
         if kind == "S":
             return ("A", self.root) if ch == " " else None
-        return None if ch in "\n\r<>" else ("M",)
+        if kind == "M":
+            child = state[1].children.get(ch)
+            return None if child is None else ("M", child)
+        return None if ch in "\n\r<>" else ("T",)
+
+    def _step_start(self, ch: str) -> tuple | None:
+        if ch in self.mroot.children and self._message_fits():
+            return ("M", self.mroot.children[ch])
+        if ch.isupper():
+            return ("T",) if self._free_ok() else None
+        return self._step_action(self.root, ch) if self._plan_fits() else None
+
+    def _step_action(self, node: Node, ch: str) -> tuple | None:
+        child = node.children.get(ch)
+        if child is None:
+            return None
+        return ("E",) if child.terminal else ("A", child)
 
     def _may_continue(self) -> bool:
         """Is there room for ", " + the longest action + the end token after one more token?"""
@@ -138,24 +182,27 @@ class ReplyConstraint:
         left = self.budget - self.used
         if self.state[0] == "E":
             return self.actions >= MAX_ACTIONS or left < self.longest + 3
-        return self.state[0] == "M" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
+        if self.state[0] == "M":
+            return self.state[1].terminal and not self.state[1].children
+        return self.state[0] == "T" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
 
-    def _may_end_plan(self) -> bool:
-        """After a complete action: once the plan acts on every required object, or when the
-        budget leaves no room for another action."""
+    def _may_end(self) -> bool:
+        """A plan: once it acts on every required object, or when the budget leaves no room for
+        another action. A listed message: once it is complete."""
+        if self.state[0] == "M":
+            return self.state[1].terminal
         return self.state[0] == "E" and (not self.missing or not self._may_continue())
 
     # --- tokens ---------------------------------------------------------------------------
-    def allowed_plan_tokens(self, start_actions: bool) -> list[int]:
-        """Tokens the automaton accepts from here; without `start_actions`, only those that do
-        not enter an action (the prefix's last space)."""
+    def allowed_tokens(self) -> list[int]:
+        """Tokens the automaton accepts from here (walking the token trie with it)."""
         found: list[int] = []
         stack = [(self.table.trie, self.state)]
         while stack:
             tnode, g = stack.pop()
             for ch, child in tnode.children.items():
                 g2 = self.step(g, ch)
-                if g2 is None or not start_actions and g2[0] != "P" and g2 != ("A", self.root):
+                if g2 is None:
                     continue
                 if g2 == ("S",) and not self._may_continue():
                     continue  # a token that crosses an action's end must respect the budget
@@ -165,15 +212,14 @@ class ReplyConstraint:
         return found
 
     def candidates(self) -> torch.Tensor | None:
-        """The allowed ids when they are a short list (inside a plan), so that the LM head runs
-        on those rows only; None where free text is possible and the full mask is needed."""
+        """The allowed ids when they are a short list, so that the LM head runs on those rows
+        only; None where free text is possible and the full mask is needed."""
         if self._must_end():
             return torch.tensor([self.eos])
-        at_start = self.state[0] == "P" or self.state == ("A", self.root) and self.actions == 0
-        if self.state[0] == "M" or at_start:
+        if self.state[0] == "T" or self._at_start() and self._free_ok():
             return None
-        ids = self.allowed_plan_tokens(start_actions=True)
-        if self._may_end_plan():
+        ids = self.allowed_tokens()
+        if self._may_end():
             ids.append(self.eos)
         return torch.tensor(sorted(set(ids)), dtype=torch.long)
 
@@ -181,21 +227,19 @@ class ReplyConstraint:
         allowed = torch.zeros_like(logits, dtype=torch.bool)
         if self._must_end():
             allowed[self.eos] = True
-        elif self.state[0] == "M":
+        elif self.state[0] == "T":
             allowed |= self.table.message
             allowed[self.eos] = True
         else:
-            # A first action is only started when the budget is sure to finish it.
-            at_start = self.state[0] == "P" or self.state == ("A", self.root) and self.actions == 0
-            fits = not at_start or self.budget - self.used >= self.longest + 3
-            ids = self.allowed_plan_tokens(start_actions=fits)
+            ids = self.allowed_tokens()
             if ids:
                 allowed[torch.tensor(ids)] = True
-            if self.state == ("A", self.root) and self.actions == 0:
-                allowed |= self.table.message_start
-            if self.state == ("P", len(REPLY_PREFIX) - 1):
-                allowed |= self.table.spaced_start
-            if self._may_end_plan():
+            if self._at_start() and self._free_ok():
+                if self.state == ("A", self.root):
+                    allowed |= self.table.message_start
+                if self.state == ("P", len(REPLY_PREFIX) - 1):
+                    allowed |= self.table.spaced_start
+            if self._may_end():
                 allowed[self.eos] = True
         return logits.masked_fill(~allowed, float("-inf"))
 
@@ -204,16 +248,26 @@ class ReplyConstraint:
             nxt = self.step(self.state, ch)
             if nxt is None:
                 raise ValueError(f"token {token} ({self.table.strings[token]!r}) breaks the grammar")
-            if nxt[0] in ("A", "E"):
+            if nxt[0] == "E" or nxt[0] == "A" and nxt[1] is not self.root:
                 self.action += ch
             if nxt[0] == "E":
-                self.actions += 1
-                self.missing -= set(self.action[self.action.index("(") + 1:-1].split(", "))
-                self.action = ""
-            if nxt[0] == "M":
+                self._finish_action()
+            if nxt[0] == "T":
                 self.message_chars += 1
             self.state = nxt
         self.used += 1
+
+    def _finish_action(self) -> None:
+        skill, rest = self.action.split("(", 1)
+        args = rest[:-1].split(", ")
+        self.actions += 1
+        self.missing -= set(args)
+        self.action = ""
+        if skill == "place" and args[0] not in self.placed:
+            # Rebuilt between actions, where no state points into the old trie.
+            self.placed.add(args[0])
+            banned = {f"pick({o})" for o in self.placed}
+            self.root = _trie([s for s in self.actions_all if s not in banned])
 
     def forced(self) -> list[int]:
         """Tokens for the single legal continuation, up to a safe token boundary."""
@@ -237,7 +291,8 @@ class ReplyConstraint:
                 ch = REPLY_PREFIX[state[1]]
             elif state[0] == "S":
                 ch = " "
-            elif state[0] == "A" and state[1] is not self.root and len(state[1].children) == 1:
+            elif state[0] in "AM" and state[1] is not self.root and len(state[1].children) == 1 \
+                    and not state[1].terminal:
                 ch = next(iter(state[1].children))
             else:
                 return "".join(out)

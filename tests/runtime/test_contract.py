@@ -168,3 +168,38 @@ def test_every_training_plan_uses_its_required_objects(template, tmp_path):
         if isinstance(reply, C.Plan):
             used = {arg for a in reply.actions for arg in a.args}
             assert set(C.required_objects(C.PromptInputs.from_dict(meta["inputs"]))) <= used, meta["expected"]
+
+
+@pytest.mark.parametrize("template", ["hsr", "kitchen"])
+def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
+    """Constrained decoding writes only `reply_messages` and never picks an object the plan has
+    placed: every reply datagen writes, in train and eval files, must be one it can write."""
+    from datagen.generate import DatagenConfig, generate
+
+    out = generate(DatagenConfig(template, tmp_path / template, size=400, eval_size=8))
+    files = [out / "train.jsonl", *sorted((out / "eval").glob("*/*.jsonl"))]
+    messages = 0
+    for path in files:
+        for line in path.read_text().splitlines():
+            meta = json.loads(line)["meta"]
+            reply = C.parse_reply(meta["expected"])
+            if isinstance(reply, C.Message):
+                messages += 1
+                assert reply.text in C.reply_messages(C.PromptInputs.from_dict(meta["inputs"])), reply.text
+                continue
+            placed: set[str] = set()
+            for action in reply.actions:
+                assert not (action.skill == "pick" and action.args[0] in placed), meta["expected"]
+                placed.update(action.args[:1] if action.skill == "place" else ())
+    assert messages > 50
+
+
+def test_reply_messages_say_only_what_the_inputs_make_true():
+    seen = C.Sighting("apple", (C.Instance("apple", "shelf"),))
+    twins = C.Sighting("cup", (C.Instance("cup_1", "shelf", "left"), C.Instance("cup_2", "shelf", "right")))
+    fruit = C.Sighting("fruit", (C.Instance("apple", "shelf"), C.Instance("pear", "shelf")), True)
+    inputs = C.PromptInputs("x", (seen, twins, fruit, C.Sighting("mug")), (("apple", False),),
+                            C.RobotState("home"))
+    assert C.reply_messages(inputs) == (
+        C.msg_unreachable("apple"), C.msg_several("cup", twins.instances),
+        C.msg_candidates(("apple", "pear")), C.msg_not_seen("mug"))

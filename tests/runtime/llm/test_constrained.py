@@ -36,7 +36,8 @@ def test_constrained_output_always_parses_and_validates(tiny, seed, budget):
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     required = tuple(rng.sample(vocab.objects, rng.randint(0, min(3, len(vocab.objects)))))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, budget, required)
+    messages = random_messages(rng, vocab) if rng.random() < 0.7 else None
+    cons = ReplyConstraint(tiny.tokenizer, vocab, budget, required, messages)
     cfg = SamplingConfig(temperature=rng.choice([0.0, 1.0, 2.0]), max_new_tokens=budget, seed=seed)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], cfg, cons)
     assert g.stopped == "end", g.text
@@ -45,6 +46,54 @@ def test_constrained_output_always_parses_and_validates(tiny, seed, budget):
         C.validate_plan(reply, vocab)
     else:
         assert "\n" not in reply.text
+        # Free text only as the way out of a budget too small for any listed reply.
+        assert messages is None or reply.text in messages or budget < cons.longest + 12, reply.text
+
+
+def random_messages(rng: random.Random, vocab: C.Vocabulary) -> tuple[str, ...]:
+    objs = list(vocab.objects)
+    forms = [C.msg_not_seen(rng.choice(objs)), C.msg_unreachable(rng.choice(objs)),
+             C.msg_candidates(tuple(rng.sample(objs, min(2, len(objs))))),
+             C.msg_several(objs[0], (C.Instance(f"{objs[0]}_1", "x", "left"),
+                                     C.Instance(f"{objs[0]}_2", "x", "right")))]
+    return tuple(rng.sample(forms, rng.randint(0, len(forms))))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
+    """With a message list, a random model sampling hot writes a plan or one listed message, and
+    the constraint feeds most of a message's tokens without sampling."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    messages = random_messages(rng, vocab)[:1] or (C.msg_not_seen(vocab.objects[0]),)
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 160, (), messages)
+    g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(2.0, max_new_tokens=160, seed=seed), cons)
+    reply = C.parse_reply(g.text)
+    if isinstance(reply, C.Message):
+        assert reply.text in messages
+        assert g.sampled <= 3 < g.forced, (g.sampled, g.forced)
+
+
+def accepts(cons: ReplyConstraint, text: str) -> bool:
+    state = cons.state
+    for ch in text:
+        state = cons.step(state, ch)
+        if state is None:
+            return False
+    return True
+
+
+def test_a_plan_never_picks_what_it_has_placed(tiny):
+    t = TEMPLATES["hsr"]
+    vocab = C.Vocabulary.for_scene(t, ("apple", "pear"))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 160)
+    for token in tiny.tokenizer.encode("<robot>: pick(apple), go(shelf), place(apple, shelf), "):
+        cons.advance(token)
+    assert cons.state == ("A", cons.root)
+    assert not accepts(cons, "pick(apple)")
+    assert accepts(cons, "pick(pear)") and accepts(cons, "place(apple, user)")
+    assert not any(cons.table.strings[i].startswith("pick(apple") for i in cons.allowed_tokens())
 
 
 def test_unconstrained_random_model_does_not_parse(tiny):
