@@ -118,11 +118,14 @@ def main() -> int:
     hf = transformers.AutoModelForCausalLM.from_pretrained(hf_dir, dtype=torch.float32).eval()
     print(f"threads {torch.get_num_threads()}, {len(prompts)} prompts of median "
           f"{statistics.median(len(x) for x in prompts)} tokens, {args.new_tokens} new tokens, fp32")
-    rows = {"ours fp32": time_ours(lm, prompts, args.new_tokens),
-            "transformers fp32": time_hf(hf, prompts, args.new_tokens)}
     packed = load_model()
     pack_int4(packed.model)  # the GGUF's Q4_1 projections, packed for torch's int4 CPU kernel
-    rows["ours int4"] = time_ours(packed, prompts, args.new_tokens)
+    # One untimed pass each first: the first calls pay for lazy set-up (allocator, kernels),
+    # which would otherwise land on whichever system is measured first.
+    time_ours(lm, prompts[:1], 4), time_hf(hf, prompts[:1], 4), time_ours(packed, prompts[:1], 4)
+    rows = {"ours fp32": time_ours(lm, prompts, args.new_tokens),
+            "transformers fp32": time_hf(hf, prompts, args.new_tokens),
+            "ours int4": time_ours(packed, prompts, args.new_tokens)}
     cpp = time_llama_cpp(default_base_path(), prompts, args.new_tokens)
     if cpp:
         rows["llama.cpp (Q4_1)"] = cpp

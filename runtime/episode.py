@@ -70,6 +70,7 @@ class RoundTrace:
     actions: list[str]
     results: list[dict]
     timings: dict
+    alternatives: list = field(default_factory=list)  # [reply, log-probability] of each kind
 
 
 @dataclass
@@ -168,7 +169,8 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
                                      "vision": C.render_vision(vision),
                                      "feasibility": C.render_feasibility(feasibility),
                                      "state": C.render_state(inputs.state)},
-                       result.text, "none", [], [], timings)
+                       result.text, "none", [], [], timings,
+                       [[text, round(score, 4)] for text, score in result.alternatives])
     episode.rounds.append(trace)
     if result.reply is None:
         say(f"robot: planner failure ({result.error})")

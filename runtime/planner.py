@@ -51,6 +51,8 @@ class PlanResult:
     constrained: bool
     timings: dict = field(default_factory=dict)
     tokens: dict = field(default_factory=dict)
+    # The finished reply of each kind with its log-probability, where both were possible.
+    alternatives: list[tuple[str, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -122,5 +124,5 @@ class Planner:
             error = "the reply did not end within the token budget"
         timings = {"planner_s": time.perf_counter() - t0, "prefill_s": g.prefill_s, "decode_s": g.decode_s}
         tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced}
-        return PlanResult(g.text, reply, error, constrained, timings, tokens)
+        return PlanResult(g.text, reply, error, constrained, timings, tokens, g.alternatives)
 

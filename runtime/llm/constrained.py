@@ -19,6 +19,7 @@ object of a multi-object request until the budget ran out), and required objects
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from functools import lru_cache
 from itertools import product
@@ -268,6 +269,27 @@ class ReplyConstraint:
             self.placed.add(args[0])
             banned = {f"pick({o})" for o in self.placed}
             self.root = _trie([s for s in self.actions_all if s not in banned])
+
+    def fork(self) -> ReplyConstraint:
+        """An independent copy (the tries and token table are shared: they are never mutated)."""
+        twin = copy.copy(self)
+        twin.missing, twin.placed = set(self.missing), set(self.placed)
+        return twin
+
+    def start_kinds(self) -> dict[str, list[int]]:
+        """Before the body's first character: the allowed tokens grouped by the kind of reply
+        they begin ("plan" or "message"); empty elsewhere, and where free text is allowed."""
+        if not self._at_start() or self._free_ok():
+            return {}
+        groups: dict[str, list[int]] = {}
+        for token in self.allowed_tokens():
+            state = self.state
+            for ch in self.table.strings[token]:
+                state = self.step(state, ch)
+            kind = "message" if state[0] in "MT" else None if state[0] == "P" or state == ("A", self.root) else "plan"
+            if kind:
+                groups.setdefault(kind, []).append(token)
+        return groups
 
     def forced(self) -> list[int]:
         """Tokens for the single legal continuation, up to a safe token boundary."""

@@ -7,9 +7,10 @@ as one chunk without sampling (jump-forward).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import torch
@@ -25,6 +26,9 @@ class SamplingConfig:
     top_p: float = 1.0
     max_new_tokens: int = 96
     seed: int | None = None
+    # Greedy only: finish the best plan and the best message and keep the likelier (see
+    # _kind_starts); False settles the kind on the first token, like plain greedy decoding.
+    compare_kinds: bool = True
 
     def __post_init__(self):
         if self.temperature < 0:
@@ -37,6 +41,8 @@ class SamplingConfig:
 
 class Constraint(Protocol):
     def forced(self) -> list[int]: ...
+    def fork(self) -> Constraint: ...
+    def start_kinds(self) -> dict[str, list[int]]: ...
     def candidates(self) -> torch.Tensor | None: ...
     def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
     def advance(self, token: int) -> None: ...
@@ -51,7 +57,10 @@ class Generation:
     forced: int = 0
     prefill_s: float = 0.0
     decode_s: float = 0.0
-    stopped: str = "end"  # end | length
+    stopped: str = "end"  # end | length (| pruned, for an alternative only)
+    score: float = 0.0  # summed log-probability of the sampled tokens (under the constraint)
+    # With compare_kinds: each finished reply kind as (text, score); the likelier one is kept.
+    alternatives: list[tuple[str, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -97,17 +106,21 @@ def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Te
 
 @torch.inference_mode()
 def next_token(model: Transformer, hidden: torch.Tensor, cfg: SamplingConfig, gen,
-               constraint: Constraint | None) -> int:
-    """Sample the next token. Inside a constrained plan only the allowed rows of the LM head are
-    computed (a few hundred of ~49k), which is exact: the masked rows would be -inf anyway."""
+               constraint: Constraint | None) -> tuple[int, float]:
+    """Sample the next token; also its log-probability under the constraint (renormalised over
+    the allowed tokens, so a forced token would score 0). Inside a constrained plan only the
+    allowed rows of the LM head are computed (a few hundred of ~49k), which is exact: the masked
+    rows would be -inf anyway."""
     ids = constraint.candidates() if constraint else None
     if ids is not None:
         logits = (model.lm_head.weight[ids] @ hidden).float()
-        return int(ids[sample(logits, cfg, gen)])
+        k = sample(logits, cfg, gen)
+        return int(ids[k]), float(torch.log_softmax(logits, -1)[k])
     logits = model.lm_head(hidden).float()
     if constraint:
         logits = constraint.mask(logits)
-    return sample(logits, cfg, gen)
+    token = sample(logits, cfg, gen)
+    return token, float(torch.log_softmax(logits, -1)[token])
 
 
 def sample(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator | None) -> int:
@@ -121,6 +134,18 @@ def sample(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator | Non
     return int(torch.multinomial(probs, 1, generator=gen))
 
 
+@dataclass
+class Branch:
+    """One continuation from a decode position: its tokens and summed log-probability."""
+
+    tokens: list[int] = field(default_factory=list)
+    score: float = 0.0
+    sampled: int = 0
+    forced: int = 0
+    stopped: str = "length"
+    alternatives: list[tuple[list[int], float]] = field(default_factory=list)
+
+
 def generate(
     model: Transformer, tokenizer: TextTokenizer, prompt: list[int], cfg: SamplingConfig,
     constraint: Constraint | None = None, on_text: Callable[[str], None] | None = None,
@@ -131,34 +156,95 @@ def generate(
     total = len(prompt) + len(forced) + cfg.max_new_tokens + 1
     model.setup_caches(1, min(total, model.cfg.max_seq_len))
     stream = tokenizer.stream()
-    out: list[int] = list(forced)
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
-    pos = len(prompt) + len(forced)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0)
     _emit(stream, tokenizer, forced, on_text)
     t1 = time.perf_counter()
-    result.stopped = "length"
-    while len(out) < cfg.max_new_tokens:
-        token = next_token(model, hidden, cfg, gen, constraint)
-        if token in tokenizer.eos_ids:
-            result.stopped = "end"
-            break
-        chunk = [token]
-        if constraint:
-            constraint.advance(token)
-            chunk += constraint.forced()
-        out += chunk
-        result.sampled += 1
-        result.forced += len(chunk) - 1
-        _emit(stream, tokenizer, chunk, on_text)
-        hidden = forward_hidden(model, chunk, pos)
-        pos += len(chunk)
+    pos, budget = len(prompt) + len(forced), cfg.max_new_tokens - len(forced)
+    best = decode(model, tokenizer, hidden, pos, budget, cfg, gen, constraint, stream, on_text)
     result.decode_s = time.perf_counter() - t1
-    result.tokens, result.text = out, tokenizer.decode(out)
+    result.sampled, result.forced, result.stopped = best.sampled, result.forced + best.forced, best.stopped
+    result.score = best.score
+    result.alternatives = [(tokenizer.decode(forced + toks), score) for toks, score in best.alternatives]
+    result.tokens = forced + best.tokens
+    result.text = tokenizer.decode(result.tokens)
     model.caches = None
     return result
+
+
+@torch.inference_mode()
+def _kind_starts(model: Transformer, hidden: torch.Tensor,
+                 constraint: Constraint) -> list[tuple[int, float, Constraint]]:
+    """Where the reply may still become either a plan or a message: the best first token of each
+    kind, its log-probability among all allowed tokens, and a constraint advanced past it.
+    Greedy decoding would settle the kind on this one token; comparing the two finished
+    replies by their whole probability lets the doubts later in a plan count too."""
+    groups = constraint.start_kinds()
+    if len(groups) < 2:
+        return []
+    ids = torch.tensor(sorted(t for members in groups.values() for t in members), dtype=torch.long)
+    logp = torch.log_softmax((model.lm_head.weight[ids] @ hidden).float(), -1)
+    score = dict(zip(ids.tolist(), logp.tolist(), strict=True))
+    out = []
+    for _, members in sorted(groups.items(), key=lambda kv: kv[0] != "message"):
+        tok = max(members, key=score.__getitem__)
+        branch = constraint.fork()
+        branch.advance(tok)
+        out.append((tok, score[tok], branch))
+    return out
+
+
+@torch.inference_mode()
+def decode(model: Transformer, tokenizer: TextTokenizer, hidden: torch.Tensor, pos: int, budget: int,
+           cfg: SamplingConfig, gen, constraint: Constraint | None, stream=None, on_text=None,
+           first: tuple[int, float] | None = None, bound: float = -math.inf) -> Branch:
+    """The decode loop from one position: sample (or take `first`), feed, repeat until the end
+    token or the budget. Where the reply may still become a plan or a message (greedy with
+    compare_kinds), each kind is finished from here and the likelier is kept. A branch stops
+    ("pruned") once its score falls below `bound`, another branch's finished score: log-
+    probabilities only add up downwards, so it could not win any more."""
+    out = Branch()
+    compare = constraint is not None and cfg.temperature == 0 and cfg.compare_kinds
+    while len(out.tokens) < budget:
+        starts = _kind_starts(model, hidden, constraint) if compare and first is None else []
+        if len(starts) > 1:
+            # Each branch writes the cache from `pos` on and reads only what lies before, so
+            # they run one after the other on the same cache.
+            left, branches = budget - len(out.tokens), []
+            for tok, lp, c in starts:  # a message first: it is mostly forced, so cheap
+                bound = max((br.score for br in branches), default=-math.inf)
+                branches.append(decode(model, tokenizer, hidden, pos, left, cfg, gen, c,
+                                       first=(tok, lp), bound=bound))
+            best = max(branches, key=lambda br: br.score)
+            if stream is not None:
+                _emit(stream, tokenizer, best.tokens, on_text)
+            return Branch(out.tokens + best.tokens, out.score + best.score, out.sampled + best.sampled,
+                          out.forced + best.forced, best.stopped,
+                          [(out.tokens + br.tokens, out.score + br.score) for br in branches])
+        if first is not None:
+            (token, logp), first = first, None
+        else:
+            token, logp = next_token(model, hidden, cfg, gen, constraint)
+            if constraint and token not in tokenizer.eos_ids:
+                constraint.advance(token)
+        out.score += logp
+        if out.score < bound:
+            out.stopped = "pruned"
+            break
+        if token in tokenizer.eos_ids:
+            out.stopped = "end"
+            break
+        chunk = [token, *(constraint.forced() if constraint else [])]
+        out.tokens += chunk
+        out.sampled += 1
+        out.forced += len(chunk) - 1
+        if stream is not None:
+            _emit(stream, tokenizer, chunk, on_text)
+        hidden = forward_hidden(model, chunk, pos)
+        pos += len(chunk)
+    return out
 
 
 def _emit(stream, tokenizer: TextTokenizer, tokens: list[int], on_text) -> None:

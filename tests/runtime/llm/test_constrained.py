@@ -145,3 +145,27 @@ def test_a_plan_ends_only_once_it_uses_every_required_object(tiny, seed):
         used = {arg for a in reply.actions for arg in a.args}
         forced_end = cons.budget - cons.used < cons.longest + 4  # no room left for another action
         assert set(required) <= used or forced_end, g.text
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_greedy_keeps_the_likelier_reply_kind(tiny, seed):
+    """Where a round may get a plan or a message, greedy decoding finishes the best of each (the
+    second only while it can still win) and keeps the likelier."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    messages = random_messages(rng, vocab)[:2] or (C.msg_not_seen(vocab.objects[0]),)
+    prompt = [rng.randrange(5, 200) for _ in range(6)]
+
+    def run(compare: bool):
+        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, (), messages)
+        return generate(tiny.model, tiny.tokenizer, prompt, SamplingConfig(0.0, max_new_tokens=160,
+                        compare_kinds=compare), cons)
+
+    g, plain = run(True), run(False)
+    assert len(g.alternatives) == 2
+    (kept, best), (other, score) = sorted(g.alternatives, key=lambda a: -a[1])
+    assert g.text == kept and score < best
+    # Plain greedy is one of the two, the loser possibly cut short once it could not win.
+    assert plain.text == kept or plain.text.startswith(other)
+    assert isinstance(C.parse_reply(g.alternatives[0][0]), C.Message)  # the cheap kind goes first
