@@ -286,9 +286,9 @@ class ReplyConstraint:
             state = self.state
             for ch in self.table.strings[token]:
                 state = self.step(state, ch)
-            kind = "message" if state[0] in "MT" else None if state[0] == "P" or state == ("A", self.root) else "plan"
-            if kind:
-                groups.setdefault(kind, []).append(token)
+            if state[0] == "P" or state == ("A", self.root):
+                continue  # the prefix's last space alone: the kind is still open
+            groups.setdefault("message" if state[0] in "MT" else "plan", []).append(token)
         return groups
 
     def forced(self) -> list[int]:

@@ -214,9 +214,9 @@ def decode(model: Transformer, tokenizer: TextTokenizer, hidden: torch.Tensor, p
             # they run one after the other on the same cache.
             left, branches = budget - len(out.tokens), []
             for tok, lp, c in starts:  # a message first: it is mostly forced, so cheap
-                bound = max((br.score for br in branches), default=-math.inf)
+                floor = max([bound - out.score, *(br.score for br in branches)])
                 branches.append(decode(model, tokenizer, hidden, pos, left, cfg, gen, c,
-                                       first=(tok, lp), bound=bound))
+                                       first=(tok, lp), bound=floor))
             best = max(branches, key=lambda br: br.score)
             if stream is not None:
                 _emit(stream, tokenizer, best.tokens, on_text)
