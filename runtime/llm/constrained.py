@@ -12,9 +12,9 @@ mostly forced. The end token is allowed only where a reply is complete (a plan: 
 every object the round requires, `contract.required_objects`), and length budgets guarantee the
 reply finishes: with the constraint on, every output parses.
 
-Two plan rules come from the datagen plans, where a test checks that every plan keeps them: an
-object this plan has placed is not picked again (the 135M model otherwise re-fetched the first
-object of a multi-object request until the budget ran out), and required objects come first.
+Both plan rules hold for every datagen plan (tests check it): a plan ends only once it acts on
+every required object, and an object this plan has placed is not picked again (the 135M model
+otherwise re-fetched the first object of a multi-object request until the budget ran out).
 """
 
 from __future__ import annotations
@@ -162,6 +162,14 @@ class ReplyConstraint:
             return None if child is None else ("M", child)
         return None if ch in "\n\r<>" else ("T",)
 
+    def walk(self, state: tuple, text: str) -> tuple | None:
+        """The state after `text` from `state`, or None where the grammar refuses it."""
+        for ch in text:
+            state = self.step(state, ch)
+            if state is None:
+                return None
+        return state
+
     def _step_start(self, ch: str) -> tuple | None:
         if ch in self.mroot.children and self._message_fits():
             return ("M", self.mroot.children[ch])
@@ -283,9 +291,7 @@ class ReplyConstraint:
             return {}
         groups: dict[str, list[int]] = {}
         for token in self.allowed_tokens():
-            state = self.state
-            for ch in self.table.strings[token]:
-                state = self.step(state, ch)
+            state = self.walk(self.state, self.table.strings[token])
             if state[0] == "P" or state == ("A", self.root):
                 continue  # the prefix's last space alone: the kind is still open
             groups.setdefault("message" if state[0] in "MT" else "plan", []).append(token)

@@ -76,12 +76,7 @@ def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
 
 
 def accepts(cons: ReplyConstraint, text: str) -> bool:
-    state = cons.state
-    for ch in text:
-        state = cons.step(state, ch)
-        if state is None:
-            return False
-    return True
+    return cons.walk(cons.state, text) is not None
 
 
 def test_a_plan_never_picks_what_it_has_placed(tiny):
