@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -98,6 +99,43 @@ def forward_hidden(model: Transformer, tokens: list[int], start: int) -> torch.T
     return model.hidden(x, start=start, use_cache=True)[0, -1]
 
 
+# Cache lengths are rounded up to a multiple of this, so that a few captured step graphs (one
+# per length) serve every query.
+CACHE_STEP = 256
+
+
+def cache_length(model: Transformer, tokens: int) -> int:
+    return min(-(-tokens // CACHE_STEP) * CACHE_STEP, model.cfg.max_seq_len)
+
+
+@torch.inference_mode()
+def feed(model: Transformer, tokens: list[int], start: int, graph: bool = True) -> torch.Tensor:
+    """forward_hidden; a single token goes through the captured step graph (`graph`)."""
+    if len(tokens) > 1 or not graph:
+        return forward_hidden(model, tokens, start)
+    device = model.rope_cos.device
+    kv = [t for c in model.caches for t in (c.k, c.v)]
+    args = (torch.tensor([tokens], device=device), torch.tensor([start], device=device), *kv)
+    return step_graph(model, args)(*args)
+
+
+def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
+    """`model.step` captured as a TorchScript trace, once per cache shape, and kept on the
+    model. The trace replays the ops without the Python between them, which halves a decode
+    step of SmolLM2-135M on 2 CPU cores (bench/llm.py). It shares the model's parameters, so it
+    follows in-place changes to them; quant.pack_int4, which replaces modules, drops it.
+    torch.compile would fuse more, but it takes minutes to compile on such a CPU."""
+    graphs = model.__dict__.setdefault("_step_graphs", {})
+    key = (tuple(args[2].shape), args[2].dtype, args[2].device)
+    if key not in graphs:
+        with warnings.catch_warnings():
+            # torch.jit.trace is deprecated in favour of torch.compile and torch.export; with
+            # torch pinned (constraints.txt) it is the one that is fast here (see above).
+            warnings.simplefilter("ignore")
+            graphs[key] = torch.jit.trace_module(model, {"step": args}, check_trace=False).step
+    return graphs[key]
+
+
 def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
     """Like forward_hidden, but the last position's full logits."""
     with torch.inference_mode():
@@ -154,7 +192,7 @@ def generate(
     gen = torch.Generator().manual_seed(cfg.seed) if cfg.seed is not None else None
     forced = constraint.forced() if constraint else []
     total = len(prompt) + len(forced) + cfg.max_new_tokens + 1
-    model.setup_caches(1, min(total, model.cfg.max_seq_len))
+    model.setup_caches(1, cache_length(model, total))
     stream = tokenizer.stream()
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
@@ -188,12 +226,14 @@ def _kind_starts(model: Transformer, hidden: torch.Tensor,
     logp = torch.log_softmax((model.lm_head.weight[ids] @ hidden).float(), -1)
     score = dict(zip(ids.tolist(), logp.tolist(), strict=True))
     out = []
-    for _, members in sorted(groups.items(), key=lambda kv: kv[0] != "message"):
+    for members in groups.values():
         tok = max(members, key=score.__getitem__)
         branch = constraint.fork()
         branch.advance(tok)
         out.append((tok, score[tok], branch))
-    return out
+    # The likelier start first: its finished score is the bound for the other, which is then
+    # usually cut off at its first token, before any forward pass.
+    return sorted(out, key=lambda s: -s[1])
 
 
 @torch.inference_mode()
@@ -213,7 +253,7 @@ def decode(model: Transformer, tokenizer: TextTokenizer, hidden: torch.Tensor, p
             # Each branch writes the cache from `pos` on and reads only what lies before, so
             # they run one after the other on the same cache.
             left, branches = budget - len(out.tokens), []
-            for tok, lp, c in starts:  # a message first: it is mostly forced, so cheap
+            for tok, lp, c in starts:
                 floor = max([bound - out.score, *(br.score for br in branches)])
                 branches.append(decode(model, tokenizer, hidden, pos, left, cfg, gen, c,
                                        first=(tok, lp), bound=floor))
@@ -242,7 +282,7 @@ def decode(model: Transformer, tokenizer: TextTokenizer, hidden: torch.Tensor, p
         out.forced += len(chunk) - 1
         if stream is not None:
             _emit(stream, tokenizer, chunk, on_text)
-        hidden = forward_hidden(model, chunk, pos)
+        hidden = feed(model, chunk, pos)
         pos += len(chunk)
     return out
 

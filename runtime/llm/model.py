@@ -58,8 +58,11 @@ class RMSNorm(nn.Module):
         self.weight = nn.Parameter(torch.ones(dim))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        # Normalise in fp32 like the reference implementations, then cast back.
-        h = F.rms_norm(x.float(), self.weight.shape, eps=self.eps)
+        # Normalise in fp32 like the reference implementations, then cast back. Written out: on
+        # the CPU F.rms_norm is a composite of about ten small ops, and a decode step of a
+        # 30-layer model calls it 61 times.
+        h = x.float()
+        h = h * torch.rsqrt(h.pow(2).mean(-1, keepdim=True) + self.eps)
         return self.weight * h.to(x.dtype)
 
 
@@ -95,16 +98,25 @@ def apply_rope(x: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.T
     return (x * cos + rotated * sin).to(x.dtype)
 
 
-class KVCache(nn.Module):
+class KVCache:
     """Preallocated keys and values for one layer: [B, n_kv_heads, max_len, head_dim]."""
 
-    def __init__(self, batch: int, n_kv_heads: int, max_len: int, head_dim: int, dtype: torch.dtype):
-        super().__init__()
-        shape = (batch, n_kv_heads, max_len, head_dim)
-        self.register_buffer("k", torch.zeros(shape, dtype=dtype), persistent=False)
-        self.register_buffer("v", torch.zeros(shape, dtype=dtype), persistent=False)
+    def __init__(self, k: torch.Tensor, v: torch.Tensor):
+        self.k, self.v = k, v
 
-    def update(self, start: int, k: torch.Tensor, v: torch.Tensor):
+    @classmethod
+    def empty(cls, batch: int, n_kv_heads: int, max_len: int, head_dim: int, dtype: torch.dtype,
+              device: torch.device) -> KVCache:
+        shape = (batch, n_kv_heads, max_len, head_dim)
+        return cls(torch.zeros(shape, dtype=dtype, device=device), torch.zeros(shape, dtype=dtype, device=device))
+
+    def update(self, start: int | torch.Tensor, k: torch.Tensor, v: torch.Tensor):
+        if isinstance(start, torch.Tensor):
+            # One token at a tensor position (Transformer.step): written in place, and attention
+            # reads the whole cache, masked, so that no shape changes from one step to the next.
+            self.k.index_copy_(2, start, k)
+            self.v.index_copy_(2, start, v)
+            return self.k, self.v
         end = start + k.shape[2]
         self.k[:, :, start:end] = k
         self.v[:, :, start:end] = v
@@ -140,23 +152,24 @@ class Attention(nn.Module):
         self.o_proj = nn.Linear(q_dim, cfg.dim, bias=False)
         self.qkv: nn.Module | None = None  # q, k and v in one matmul, set by inference packing (quant.py)
 
-    def project(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        if self.qkv is None:
-            return self.q_proj(x), self.k_proj(x), self.v_proj(x)
+    def project(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Queries and keys side by side (RoPE rotates both, in one go), and the values."""
         kv_dim = self.cfg.n_kv_heads * self.cfg.head_dim
-        return self.qkv(x).split([self.cfg.n_heads * self.cfg.head_dim, kv_dim, kv_dim], -1)
+        if self.qkv is None:
+            return torch.cat([self.q_proj(x), self.k_proj(x)], -1), self.v_proj(x)
+        return self.qkv(x).split([self.cfg.n_heads * self.cfg.head_dim + kv_dim, kv_dim], -1)
 
-    def forward(self, x, cos, sin, start: int, cache: KVCache | PrefixKV | None) -> torch.Tensor:
+    def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | PrefixKV | None) -> torch.Tensor:
         b, t, _ = x.shape
         c = self.cfg
-        q, k, v = self.project(x)
-        q = q.view(b, t, c.n_heads, c.head_dim).transpose(1, 2)
-        k = k.view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
+        qk, v = self.project(x)
+        qk = apply_rope(qk.view(b, t, c.n_heads + c.n_kv_heads, c.head_dim).transpose(1, 2), cos, sin)
+        q, k = qk.split([c.n_heads, c.n_kv_heads], 1)
         v = v.view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
-        q, k = apply_rope(q, cos, sin), apply_rope(k, cos, sin)
         if cache is not None:
             k, v = cache.update(start, k, v)
-        mask = attention_mask(t, k.shape[2], c.sliding_window, x.device)
+        at = start if isinstance(start, torch.Tensor) else None
+        mask = attention_mask(t, k.shape[2], c.sliding_window, x.device, at)
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, is_causal=mask is None and t > 1,
             enable_gqa=c.n_kv_heads != c.n_heads,
@@ -164,15 +177,20 @@ class Attention(nn.Module):
         return self.o_proj(y.transpose(1, 2).reshape(b, t, -1))
 
 
-def attention_mask(t: int, total: int, window: int | None, device) -> torch.Tensor | None:
+def attention_mask(t: int, total: int, window: int | None, device,
+                   at: torch.Tensor | None = None) -> torch.Tensor | None:
     """None when plain causal attention (or a single new token) is right; else a bool mask.
 
-    Queries are the last `t` of `total` positions. A mask is needed when a chunk is appended to
-    a cache (the causal diagonal is offset) or when a sliding window limits the look-back.
+    Queries are the last `t` of `total` positions, or the one query at position `at` (a tensor)
+    over a whole preallocated cache. A mask is needed then, when a chunk is appended to a cache
+    (the causal diagonal is offset) or when a sliding window limits the look-back.
     """
-    if (t == total or t == 1) and (window is None or total <= window):
+    if at is not None:
+        q_pos = at[:, None]
+    elif (t == total or t == 1) and (window is None or total <= window):
         return None
-    q_pos = torch.arange(total - t, total, device=device)[:, None]
+    else:
+        q_pos = torch.arange(total - t, total, device=device)[:, None]
     k_pos = torch.arange(total, device=device)[None, :]
     mask = k_pos <= q_pos
     if window is not None:
@@ -203,7 +221,7 @@ class Block(nn.Module):
         self.post_attention_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
         self.mlp = MLP(cfg)
 
-    def forward(self, x, cos, sin, start: int, cache: KVCache | PrefixKV | None) -> torch.Tensor:
+    def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | PrefixKV | None) -> torch.Tensor:
         x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache)
         return x + self.mlp(self.post_attention_layernorm(x))
 
@@ -238,21 +256,32 @@ class Transformer(nn.Module):
             raise ConfigError(f"{max_len} tokens exceed the model's context of {self.cfg.max_seq_len}")
         dtype = dtype or self.model.embed_tokens.weight.dtype
         c = self.cfg
-        self.caches = [KVCache(batch, c.n_kv_heads, max_len, c.head_dim, dtype).to(self.rope_cos.device)
+        self.caches = [KVCache.empty(batch, c.n_kv_heads, max_len, c.head_dim, dtype, self.rope_cos.device)
                        for _ in range(c.n_layers)]
+
+    def step(self, token: torch.Tensor, pos: torch.Tensor, *kv: torch.Tensor) -> torch.Tensor:
+        """The final hidden state [dim] after one token ([1, 1]) at position `pos` ([1]), given
+        each layer's cached keys and values (k0, v0, k1, v1, ...), which it updates in place.
+        No shape depends on the position, so generate.py captures this once per cache size as a
+        graph and replays it: a decode step is a few hundred small ops, and on a CPU running
+        them one by one from Python costs as much as the ops themselves."""
+        caches = [KVCache(k, v) for k, v in zip(kv[::2], kv[1::2], strict=True)]
+        x = self.model.embed_tokens(token)
+        return self.model.norm(self.run_layers(x, 0, len(self.model.layers), pos, caches=caches))[0, -1]
 
     def hidden(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False) -> torch.Tensor:
         """Final-norm hidden states [B, T, dim] for tokens at positions start..start+T-1."""
         x = self.model.embed_tokens(tokens)
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
 
-    def run_layers(self, x: torch.Tensor, first: int, last: int, start: int = 0,
+    def run_layers(self, x: torch.Tensor, first: int, last: int, start: int | torch.Tensor = 0,
                    use_cache: bool = False, caches: list[KVCache] | list[PrefixKV] | None = None) -> torch.Tensor:
         """Residual stream through layers first..last-1 (the trainer caches a frozen bottom).
 
         `caches`, one `PrefixKV` per layer, lets samples that share a prefix attend to it."""
         t = x.shape[1]
-        cos, sin = self.rope_cos[start:start + t].to(x.dtype), self.rope_sin[start:start + t].to(x.dtype)
+        at = start if isinstance(start, torch.Tensor) else slice(start, start + t)
+        cos, sin = self.rope_cos[at].to(x.dtype), self.rope_sin[at].to(x.dtype)
         if caches is None and use_cache:
             caches = self.caches
         for i in range(first, last):

@@ -23,9 +23,11 @@ from runtime.errors import ConfigError
 
 GROUP = 32
 # Chunks of at least this many rows (a prompt's prefill) take a dense fp32 copy of the same 4-bit
-# weights: the kernel is tuned for few rows, and above about 8 a dense matmul is faster
-# (bench/llm.py: planner query 0.55 -> 0.48 s, identical replies). Memory: 425 MB more for 135M.
-DENSE_ROWS = 8
+# weights: the kernel is tuned for few rows. Where the crossover lies depends on the CPU. With
+# AMX (a Sapphire Rapids host) dense was faster from about 8 rows (bench/llm.py: planner query
+# 0.55 -> 0.48 s); on an AVX-512 Skylake without AMX the kernel stays faster up to about 40 to 60 rows
+# (a 20-row chunk: 125 ms against 218 ms through all 30 layers). Memory: 425 MB more for 135M.
+DENSE_ROWS = 8 if torch.cpu._is_amx_tile_supported() else 40
 _INNER_K_TILES = 2  # the kernel's packing parameter; 2 suits K = 576 and 1536
 
 
@@ -44,9 +46,10 @@ class Int4Linear(nn.Module):
         self.register_buffer("scales_zeros", scales_zeros)
         self.register_buffer("dense", dense)  # the same weights, dequantized, for long chunks
         self.register_buffer("bias", None if bias is None else bias.float())
-        a, b, self.scaling = lora if lora is not None else (None, None, 0.0)
-        self.register_buffer("lora_A", None if a is None else a.float().contiguous())
-        self.register_buffer("lora_B", None if b is None else b.float().contiguous())
+        a, b, scaling = lora if lora is not None else (None, None, 0.0)
+        # Kept transposed, with the scaling folded in: two plain matmuls a call, no copies.
+        self.register_buffer("lora_At", None if a is None else a.float().t().contiguous())
+        self.register_buffer("lora_Bt", None if b is None else (b.float() * scaling).t().contiguous())
 
     @classmethod
     @torch.no_grad()
@@ -66,8 +69,8 @@ class Int4Linear(nn.Module):
                 flat.to(torch.bfloat16), self.packed, GROUP, self.scales_zeros).to(x.dtype)
         if self.bias is not None:
             y = y + self.bias.to(y.dtype)
-        if self.lora_A is not None:
-            y = torch.addmm(y, flat.float() @ self.lora_A.t(), self.lora_B.t(), alpha=self.scaling)
+        if self.lora_At is not None:
+            y = torch.addmm(y, flat.float() @ self.lora_At, self.lora_Bt)
         return y.view(*x.shape[:-1], self.out_features)
 
 
@@ -103,6 +106,7 @@ def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None, dense: boo
     if model.lm_head.weight.device.type != "cpu":
         raise ConfigError("int4 weights run on the CPU kernel only; use fp32 or bf16 weights on a GPU")
     lora = dict(lora or {})
+    model.__dict__.pop("_step_graphs", None)  # captured with the modules replaced here (generate.py)
     for i, layer in enumerate(model.model.layers):
         attn, mlp, prefix = layer.self_attn, layer.mlp, f"model.layers.{i}"
         for owner, fused, parts, path in ((attn, "qkv", ("q_proj", "k_proj", "v_proj"), "self_attn"),

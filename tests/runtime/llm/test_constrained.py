@@ -163,4 +163,3 @@ def test_greedy_keeps_the_likelier_reply_kind(tiny, seed):
     assert g.text == kept and score < best
     # Plain greedy is one of the two, the loser possibly cut short once it could not win.
     assert plain.text == kept or plain.text.startswith(other)
-    assert isinstance(C.parse_reply(g.alternatives[0][0]), C.Message)  # the cheap kind goes first

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from runtime.errors import ModelLoadError
-from runtime.llm.generate import SamplingConfig, forward_chunk, generate
+from runtime.llm.generate import SamplingConfig, feed, forward_chunk, generate
 from runtime.llm.loading import load_model, permute_qk, unpermute_qk
 from runtime.llm.model import ModelConfig
 
@@ -50,6 +50,23 @@ def test_cached_decoding_equals_full_forward(tiny_ckpt, arch, overrides):
     for i in range(14, 30):
         step = forward_chunk(model, [tokens[i]], i)
         assert torch.allclose(step, full[i], atol=1e-5), i
+
+
+@pytest.mark.parametrize("arch,overrides", [("qwen2", {}), ("mistral", {"sliding_window": 8})])
+def test_the_captured_step_follows_the_full_forward(tiny_ckpt, arch, overrides):
+    """Single tokens go through the traced Transformer.step, over the whole cache, masked (and
+    windowed); one graph per cache shape serves every position."""
+    model = load_model(tiny_ckpt(arch, **overrides)).model
+    tokens = list(range(5, 35))
+    with torch.no_grad():
+        full = model(torch.tensor([tokens]))[0]
+    model.setup_caches(1, 48)
+    forward_chunk(model, tokens[:10], 0)
+    for i in range(10, 30):
+        with torch.inference_mode():
+            step = model.lm_head(feed(model, [tokens[i]], i))
+        assert torch.allclose(step, full[i], atol=1e-5), i
+    assert len(model._step_graphs) == 1
 
 
 def test_sampling_is_reproducible_with_a_seed(tiny_ckpt):
