@@ -34,6 +34,8 @@ class PlannerConfig:
     # int4: the decoder's projections packed 4-bit (the default GGUF base is 4-bit already; see
     # runtime/llm/quant.py); fp32: dense weights, the adapter merged in.
     weights: str = "int4"
+    # Check the adapter's draft continuations along (greedy only): the same replies, fewer forwards.
+    drafts: bool = True
 
     def __post_init__(self):
         if self.weights not in WEIGHTS:
@@ -112,7 +114,8 @@ class Planner:
                                 C.required_objects(inputs), C.reply_messages(inputs))
                 if constrained else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
-        g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix())
+        drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
+        g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix(), drafts)
         reply, error = None, None
         try:
             reply = C.parse_reply(g.text)
@@ -123,6 +126,6 @@ class Planner:
         if g.stopped == "length" and error is None and reply is None:
             error = "the reply did not end within the token budget"
         timings = {"planner_s": time.perf_counter() - t0, "prefill_s": g.prefill_s, "decode_s": g.decode_s}
-        tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced}
+        tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced, "forwards": g.forwards}
         return PlanResult(g.text, reply, error, constrained, timings, tokens, g.alternatives)
 

@@ -7,7 +7,8 @@ import json
 import os
 from pathlib import Path
 
-from runtime.llm.adapter import ADAPTER_CONFIG, ADAPTER_WEIGHTS, MANIFEST, read_adapter, tokenizer_identity
+from runtime.llm.adapter import ADAPTER_CONFIG, ADAPTER_WEIGHTS, DRAFTS, MANIFEST, read_adapter, tokenizer_identity
+from runtime.llm.drafts import build_drafts, drafts_json
 from runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
 from runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
 
@@ -31,6 +32,7 @@ def write_adapter(run, lm: LoadedModel, datasets: list[dict], wall_s: float) -> 
     out.mkdir(parents=True, exist_ok=True)
     weights = {k: v.contiguous() for k, v in lora_state_dict(run.model).items()}
     _atomic_write(out / ADAPTER_WEIGHTS, save(weights))
+    _atomic_write(out / DRAFTS, drafts_json(train_drafts(run.train)))
     _atomic_write(out / ADAPTER_CONFIG, _json({
         "peft_type": "LORA", "task_type": "CAUSAL_LM", "r": cfg.rank, "lora_alpha": cfg.alpha,
         "lora_dropout": cfg.dropout, "target_modules": list(cfg.targets), "bias": "none",
@@ -52,10 +54,16 @@ def write_adapter(run, lm: LoadedModel, datasets: list[dict], wall_s: float) -> 
         "metrics": {"steps": run.step, "final_train_loss": last.get("loss"),
                     "final_eval_loss": evals[-1] if evals else None, "wall_s": round(wall_s, 1),
                     "train_samples": len(run.train), "eval_samples": len(run.eval)},
-        "files": {ADAPTER_WEIGHTS: hashlib.sha256((out / ADAPTER_WEIGHTS).read_bytes()).hexdigest()},
+        "files": {name: hashlib.sha256((out / name).read_bytes()).hexdigest() for name in (ADAPTER_WEIGHTS, DRAFTS)},
     }
     _atomic_write(out / MANIFEST, _json(manifest))
     return out
+
+
+def train_drafts(examples, context: int = 4, horizon: int = 4):
+    """The draft table of the training replies, each with the last `context` prompt tokens
+    in front (the reply prefix, where the runtime starts looking drafts up)."""
+    return build_drafts([e.ids[max(0, e.n_prompt - context):] for e in examples], context, horizon)
 
 
 def plot_losses(metrics: list[dict], path: Path) -> None:

@@ -13,6 +13,7 @@ from pathlib import Path
 import torch
 
 from runtime.errors import ModelLoadError
+from runtime.llm.drafts import DraftTable, read_drafts
 from runtime.llm.loading import LoadedModel
 from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
 from runtime.llm.tokenizer import TextTokenizer
@@ -20,6 +21,7 @@ from runtime.llm.tokenizer import TextTokenizer
 MANIFEST = "manifest.json"
 ADAPTER_WEIGHTS = "adapter_model.safetensors"
 ADAPTER_CONFIG = "adapter_config.json"
+DRAFTS = "drafts.json"
 
 
 class AdapterMismatchError(ModelLoadError):
@@ -33,6 +35,7 @@ class Adapter:
     weights: dict[str, torch.Tensor]
     alpha: float
     rank: int
+    drafts: DraftTable | None = None  # for speculative decoding (drafts.py); older folders lack it
 
     @property
     def scaling(self) -> float:
@@ -77,10 +80,20 @@ def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
         raise AdapterMismatchError(f"{folder}: trained with a different tokenizer or chat template")
     cfg = json.loads((folder / ADAPTER_CONFIG).read_text())
     weights = load_file(str(folder / ADAPTER_WEIGHTS))
-    digest = hashlib.sha256((folder / ADAPTER_WEIGHTS).read_bytes()).hexdigest()
-    if manifest.get("files", {}).get(ADAPTER_WEIGHTS) != digest:
-        raise ModelLoadError(f"{folder / ADAPTER_WEIGHTS}: sha256 differs from the manifest's")
-    return Adapter(folder, manifest, weights, float(cfg["lora_alpha"]), int(cfg["r"]))
+    _check_file(folder, manifest, ADAPTER_WEIGHTS)
+    drafts = None
+    if DRAFTS in manifest.get("files", {}):
+        _check_file(folder, manifest, DRAFTS)
+        drafts = read_drafts(folder / DRAFTS, lm.tokenizer.vocab_size)
+    return Adapter(folder, manifest, weights, float(cfg["lora_alpha"]), int(cfg["r"]), drafts)
+
+
+def _check_file(folder: Path, manifest: dict, name: str) -> None:
+    path = folder / name
+    if not path.is_file():
+        raise ModelLoadError(f"{path}: listed in the manifest, but missing")
+    if manifest.get("files", {}).get(name) != hashlib.sha256(path.read_bytes()).hexdigest():
+        raise ModelLoadError(f"{path}: sha256 differs from the manifest's")
 
 
 def adapter_deltas(lm: LoadedModel, adapter: Adapter) -> dict[str, tuple[torch.Tensor, torch.Tensor, float]]:

@@ -11,12 +11,13 @@ import math
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import torch
 
 from runtime.errors import ConfigError
+from runtime.llm.drafts import DraftTable
 from runtime.llm.model import Transformer
 from runtime.llm.tokenizer import TextTokenizer
 
@@ -60,6 +61,7 @@ class Generation:
     decode_s: float = 0.0
     stopped: str = "end"  # end | length (| pruned, for an alternative only)
     score: float = 0.0  # summed log-probability of the sampled tokens (under the constraint)
+    forwards: int = 0  # decode forwards, alternatives included
     # With compare_kinds: each finished reply kind as (text, score); the likelier one is kept.
     alternatives: list[tuple[str, float]] = field(default_factory=list)
 
@@ -108,15 +110,27 @@ def cache_length(model: Transformer, tokens: int) -> int:
     return min(-(-tokens // CACHE_STEP) * CACHE_STEP, model.cfg.max_seq_len)
 
 
+# Chunks of up to this many tokens (the next token and a draft, see drafts.py) run through one
+# captured step graph, padded: a forward of 4 tokens costs about 1.4 times a forward of one.
+GRAPH_ROWS = 4
+
+
 @torch.inference_mode()
 def feed(model: Transformer, tokens: list[int], start: int, graph: bool = True) -> torch.Tensor:
-    """forward_hidden; a single token goes through the captured step graph (`graph`)."""
-    if len(tokens) > 1 or not graph:
-        return forward_hidden(model, tokens, start)
+    """The hidden state [T, dim] at each of the tokens fed at positions start..; a chunk of up to
+    GRAPH_ROWS tokens goes through a captured step graph (`graph`), longer ones run eagerly."""
+    if len(tokens) > GRAPH_ROWS or not graph:
+        x = torch.tensor([tokens], dtype=torch.long, device=model.rope_cos.device)
+        return model.hidden(x, start=start, use_cache=True)[0]
+    rows = 1 if len(tokens) == 1 else GRAPH_ROWS
+    # Padding rows write keys and values past the chunk, where the next chunk overwrites them
+    # before any query can see them (the mask hides what lies after a query's position).
+    padded = tokens + [tokens[-1]] * (rows - len(tokens))
     device = model.rope_cos.device
+    pos = torch.arange(start, start + rows, device=device).clamp_max(model.caches[0].k.shape[2] - 1)
     kv = [t for c in model.caches for t in (c.k, c.v)]
-    args = (torch.tensor([tokens], device=device), torch.tensor([start], device=device), *kv)
-    return step_graph(model, args)(*args)
+    args = (torch.tensor([padded], device=device), pos, *kv)
+    return step_graph(model, args)(*args)[:len(tokens)]
 
 
 def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
@@ -126,7 +140,7 @@ def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
     follows in-place changes to them; quant.pack_int4, which replaces modules, drops it.
     torch.compile would fuse more, but it takes minutes to compile on such a CPU."""
     graphs = model.__dict__.setdefault("_step_graphs", {})
-    key = (tuple(args[2].shape), args[2].dtype, args[2].device)
+    key = (tuple(args[0].shape), tuple(args[2].shape), args[2].dtype, args[2].device)
     if key not in graphs:
         with warnings.catch_warnings():
             # torch.jit.trace is deprecated in favour of torch.compile and torch.export; with
@@ -182,29 +196,45 @@ class Branch:
     forced: int = 0
     stopped: str = "length"
     alternatives: list[tuple[list[int], float]] = field(default_factory=list)
+    forwards: int = 0  # decode forwards run (a draft rides along with the token before it)
+
+
+@dataclass
+class Decoding:
+    """What stays the same through one generate call."""
+
+    model: Transformer
+    tokenizer: TextTokenizer
+    cfg: SamplingConfig
+    gen: torch.Generator | None = None
+    drafts: DraftTable | None = None
+    stream: object = None  # the tokenizer's DecodeStream, where text is streamed
+    on_text: Callable[[str], None] | None = None
 
 
 def generate(
     model: Transformer, tokenizer: TextTokenizer, prompt: list[int], cfg: SamplingConfig,
     constraint: Constraint | None = None, on_text: Callable[[str], None] | None = None,
-    prefix: PrefixCache | None = None,
+    prefix: PrefixCache | None = None, drafts: DraftTable | None = None,
 ) -> Generation:
+    """`drafts` (greedy only) lets the decoder check guessed continuations; the reply is the
+    same as without them (see drafts.py)."""
     gen = torch.Generator().manual_seed(cfg.seed) if cfg.seed is not None else None
     forced = constraint.forced() if constraint else []
-    total = len(prompt) + len(forced) + cfg.max_new_tokens + 1
+    total = len(prompt) + len(forced) + cfg.max_new_tokens + GRAPH_ROWS
     model.setup_caches(1, cache_length(model, total))
-    stream = tokenizer.stream()
+    d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text)
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0)
-    _emit(stream, tokenizer, forced, on_text)
+    _emit(d, forced)
     t1 = time.perf_counter()
     pos, budget = len(prompt) + len(forced), cfg.max_new_tokens - len(forced)
-    best = decode(model, tokenizer, hidden, pos, budget, cfg, gen, constraint, stream, on_text)
+    best = decode(d, hidden, pos, budget, constraint, before=(prompt + forced)[-8:])
     result.decode_s = time.perf_counter() - t1
     result.sampled, result.forced, result.stopped = best.sampled, result.forced + best.forced, best.stopped
-    result.score = best.score
+    result.score, result.forwards = best.score, best.forwards
     result.alternatives = [(tokenizer.decode(forced + toks), score) for toks, score in best.alternatives]
     result.tokens = forced + best.tokens
     result.text = tokenizer.decode(result.tokens)
@@ -237,60 +267,95 @@ def _kind_starts(model: Transformer, hidden: torch.Tensor,
 
 
 @torch.inference_mode()
-def decode(model: Transformer, tokenizer: TextTokenizer, hidden: torch.Tensor, pos: int, budget: int,
-           cfg: SamplingConfig, gen, constraint: Constraint | None, stream=None, on_text=None,
-           first: tuple[int, float] | None = None, bound: float = -math.inf) -> Branch:
-    """The decode loop from one position: sample (or take `first`), feed, repeat until the end
-    token or the budget. Where the reply may still become a plan or a message (greedy with
-    compare_kinds), each kind is finished from here and the likelier is kept. A branch stops
-    ("pruned") once its score falls below `bound`, another branch's finished score: log-
-    probabilities only add up downwards, so it could not win any more."""
-    out = Branch()
-    compare = constraint is not None and cfg.temperature == 0 and cfg.compare_kinds
-    while len(out.tokens) < budget:
-        starts = _kind_starts(model, hidden, constraint) if compare and first is None else []
-        if len(starts) > 1:
-            # Each branch writes the cache from `pos` on and reads only what lies before, so
-            # they run one after the other on the same cache.
-            left, branches = budget - len(out.tokens), []
-            for tok, lp, c in starts:
-                floor = max([bound - out.score, *(br.score for br in branches)])
-                branches.append(decode(model, tokenizer, hidden, pos, left, cfg, gen, c,
-                                       first=(tok, lp), bound=floor))
-            best = max(branches, key=lambda br: br.score)
-            if stream is not None:
-                _emit(stream, tokenizer, best.tokens, on_text)
-            return Branch(out.tokens + best.tokens, out.score + best.score, out.sampled + best.sampled,
-                          out.forced + best.forced, best.stopped,
-                          [(out.tokens + br.tokens, out.score + br.score) for br in branches])
-        if first is not None:
-            (token, logp), first = first, None
-        else:
-            token, logp = next_token(model, hidden, cfg, gen, constraint)
-            if constraint and token not in tokenizer.eos_ids:
-                constraint.advance(token)
-        out.score += logp
-        if out.score < bound:
-            out.stopped = "pruned"
-            break
-        if token in tokenizer.eos_ids:
-            out.stopped = "end"
-            break
-        chunk = [token, *(constraint.forced() if constraint else [])]
-        out.tokens += chunk
-        out.sampled += 1
-        out.forced += len(chunk) - 1
-        if stream is not None:
-            _emit(stream, tokenizer, chunk, on_text)
-        hidden = feed(model, chunk, pos)
-        pos += len(chunk)
+def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint: Constraint | None,
+           first: tuple[int, float] | None = None, bound: float = -math.inf,
+           before: list[int] | None = None) -> Branch:
+    """The decode loop from one position: pick a token (or take `first`), feed it with the tokens
+    the constraint then forces, repeat until the end token or the budget.
+    - Where the reply may still become a plan or a message (greedy with compare_kinds), each
+      kind is finished from here and the likelier is kept. A branch stops ("pruned") once its
+      score falls below `bound`, another branch's finished score: log-probabilities only add up
+      downwards, so it could not win any more.
+    - With drafts (greedy), a guessed continuation is fed along and checked token by token
+      against what this loop would have picked; the first miss is the next token anyway.
+    `before`: the tokens before `pos`, where drafts are looked up."""
+    out, pending = Branch(), None
+    compare = constraint is not None and d.cfg.temperature == 0 and d.cfg.compare_kinds
+    speculate = d.drafts is not None and d.cfg.temperature == 0
+    before = list(before or [])
+    while len(out.tokens) < budget and out.stopped == "length":
+        if pending is None:
+            starts = _kind_starts(d.model, hidden, constraint) if compare and first is None else []
+            if len(starts) > 1:
+                return _best_branch(d, out, hidden, pos, budget, starts, bound, before)
+            token, logp = first if first is not None else _pick(d, hidden, constraint)
+            first, pending = None, _take(d, out, token, logp, constraint, bound)
+            if pending is None:
+                break
+        room = min(GRAPH_ROWS - len(pending), budget - len(out.tokens))
+        draft = d.drafts.propose(before + out.tokens, room) if speculate and room > 0 else []
+        rows = feed(d.model, pending + draft, pos)
+        out.forwards += 1
+        pos += len(pending)
+        hidden, pending = rows[len(pending) - 1], None
+        for k, guess in enumerate(draft):
+            if len(out.tokens) >= budget or compare and len(constraint.start_kinds()) > 1:
+                break  # the top of the loop takes it from `hidden`
+            token, logp = _pick(d, hidden, constraint)
+            pending = _take(d, out, token, logp, constraint, bound)
+            if pending is None or token != guess or len(pending) > 1:
+                break  # stopped; or a miss, or forced tokens: these are fed next
+            hidden, pending, pos = rows[len(rows) - len(draft) + k], None, pos + 1
     return out
 
 
-def _emit(stream, tokenizer: TextTokenizer, tokens: list[int], on_text) -> None:
-    if on_text is None:
+def _pick(d: Decoding, hidden: torch.Tensor, constraint: Constraint | None) -> tuple[int, float]:
+    """The next token from a hidden state, the constraint advanced past it."""
+    token, logp = next_token(d.model, hidden, d.cfg, d.gen, constraint)
+    if constraint and token not in d.tokenizer.eos_ids:
+        constraint.advance(token)
+    return token, logp
+
+
+def _take(d: Decoding, out: Branch, token: int, logp: float, constraint: Constraint | None,
+          bound: float) -> list[int] | None:
+    """Count a picked token into the branch; returns it with the tokens the constraint then
+    forces (to be fed), or None where the branch ends here (out.stopped says why)."""
+    out.score += logp
+    if out.score < bound:
+        out.stopped = "pruned"
+        return None
+    if token in d.tokenizer.eos_ids:
+        out.stopped = "end"
+        return None
+    chunk = [token, *(constraint.forced() if constraint else [])]
+    out.tokens += chunk
+    out.sampled += 1
+    out.forced += len(chunk) - 1
+    _emit(d, chunk)
+    return chunk
+
+
+def _best_branch(d: Decoding, out: Branch, hidden: torch.Tensor, pos: int, budget: int,
+                 starts: list[tuple[int, float, Constraint]], bound: float, before: list[int]) -> Branch:
+    """Finish each start from here (each writes the cache from `pos` on and reads only what lies
+    before, so they run one after the other on the same cache) and keep the likeliest."""
+    quiet, left, branches = replace(d, stream=None), budget - len(out.tokens), []
+    for tok, lp, c in starts:
+        floor = max([bound - out.score, *(br.score for br in branches)])
+        branches.append(decode(quiet, hidden, pos, left, c, (tok, lp), floor, before + out.tokens))
+    best = max(branches, key=lambda br: br.score)
+    _emit(d, best.tokens)
+    return Branch(out.tokens + best.tokens, out.score + best.score, out.sampled + best.sampled,
+                  out.forced + best.forced, best.stopped,
+                  [(out.tokens + br.tokens, out.score + br.score) for br in branches],
+                  out.forwards + sum(br.forwards for br in branches))
+
+
+def _emit(d: Decoding, tokens: list[int]) -> None:
+    if d.on_text is None or d.stream is None:
         return
     for t in tokens:
-        piece = stream.step(tokenizer.tk, t)
+        piece = d.stream.step(d.tokenizer.tk, t)
         if piece:
-            on_text(piece)
+            d.on_text(piece)

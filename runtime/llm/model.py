@@ -112,8 +112,8 @@ class KVCache:
 
     def update(self, start: int | torch.Tensor, k: torch.Tensor, v: torch.Tensor):
         if isinstance(start, torch.Tensor):
-            # One token at a tensor position (Transformer.step): written in place, and attention
-            # reads the whole cache, masked, so that no shape changes from one step to the next.
+            # Tokens at tensor positions (Transformer.step): written in place, and attention reads
+            # the whole cache, masked, so that no shape changes from one step to the next.
             self.k.index_copy_(2, start, k)
             self.v.index_copy_(2, start, v)
             return self.k, self.v
@@ -181,8 +181,8 @@ def attention_mask(t: int, total: int, window: int | None, device,
                    at: torch.Tensor | None = None) -> torch.Tensor | None:
     """None when plain causal attention (or a single new token) is right; else a bool mask.
 
-    Queries are the last `t` of `total` positions, or the one query at position `at` (a tensor)
-    over a whole preallocated cache. A mask is needed then, when a chunk is appended to a cache
+    Queries are the last `t` of `total` positions, or those at positions `at` (a tensor) over a
+    whole preallocated cache. A mask is needed then, when a chunk is appended to a cache
     (the causal diagonal is offset) or when a sliding window limits the look-back.
     """
     if at is not None:
@@ -259,15 +259,15 @@ class Transformer(nn.Module):
         self.caches = [KVCache.empty(batch, c.n_kv_heads, max_len, c.head_dim, dtype, self.rope_cos.device)
                        for _ in range(c.n_layers)]
 
-    def step(self, token: torch.Tensor, pos: torch.Tensor, *kv: torch.Tensor) -> torch.Tensor:
-        """The final hidden state [dim] after one token ([1, 1]) at position `pos` ([1]), given
-        each layer's cached keys and values (k0, v0, k1, v1, ...), which it updates in place.
-        No shape depends on the position, so generate.py captures this once per cache size as a
+    def step(self, tokens: torch.Tensor, pos: torch.Tensor, *kv: torch.Tensor) -> torch.Tensor:
+        """The final hidden states [T, dim] of tokens [1, T] at positions `pos` ([T], a tensor),
+        given each layer's cached keys and values (k0, v0, k1, v1, ...), updated in place.
+        No shape depends on the position, so generate.py captures this once per shape as a
         graph and replays it: a decode step is a few hundred small ops, and on a CPU running
         them one by one from Python costs as much as the ops themselves."""
         caches = [KVCache(k, v) for k, v in zip(kv[::2], kv[1::2], strict=True)]
-        x = self.model.embed_tokens(token)
-        return self.model.norm(self.run_layers(x, 0, len(self.model.layers), pos, caches=caches))[0, -1]
+        x = self.model.embed_tokens(tokens)
+        return self.model.norm(self.run_layers(x, 0, len(self.model.layers), pos, caches=caches))[0]
 
     def hidden(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False) -> torch.Tensor:
         """Final-norm hidden states [B, T, dim] for tokens at positions start..start+T-1."""

@@ -113,11 +113,24 @@ def test_overlong_request_is_refused(planner):
     assert e.status == "refused" and not e.rounds
 
 
-def test_shipped_adapter_matches_a_fresh_datagen_run(tmp_path):
-    """The adapter is only valid for the prompt format and data it was trained on."""
+def test_shipped_adapter_matches_a_fresh_datagen_run(planner, tmp_path):
+    """The adapter is only valid for the prompt format and data it was trained on; its draft
+    table is the recipe's table of those training replies."""
+    import dataclasses
+
     from datagen.generate import DatagenConfig, generate, manifest_hash
-    from runtime.llm.adapter import default_adapter_dir, read_manifest
+    from runtime.llm.adapter import DRAFTS, default_adapter_dir, read_manifest
+    from runtime.llm.drafts import drafts_json
+    from train.config import TrainConfig
+    from train.export import train_drafts
+    from train.recipe import load_examples
 
     manifest = read_manifest(default_adapter_dir())
     fresh = {manifest_hash(generate(DatagenConfig(t, tmp_path / t))) for t in ("hsr", "kitchen")}
     assert {d["manifest_sha256"] for d in manifest["datasets"]} == fresh
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    cfg = TrainConfig(**{k: v for k, v in manifest["train_config"].items() if k in names})
+    cfg = dataclasses.replace(cfg, data=[str(tmp_path / d.rsplit("/", 1)[-1]) for d in cfg.data])
+    examples, _, _ = load_examples(cfg, planner.lm.tokenizer)
+    assert drafts_json(train_drafts(examples)) == (default_adapter_dir() / DRAFTS).read_bytes()
+    assert planner.adapter.drafts is not None

@@ -8,7 +8,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from runtime.errors import ConfigError, DataError
+from runtime.errors import ConfigError, DataError, ModelLoadError
 from runtime.llm.adapter import AdapterMismatchError, apply_adapter, read_adapter
 from runtime.llm.loading import load_model
 from runtime.llm.lora import (
@@ -94,6 +94,7 @@ def test_merged_equals_unmerged_and_round_trip(tiny_base, small_data, tmp_path):
     # the pure merge leaves its input untouched
     base = {k: v.clone() for k, v in load_model(tiny_base).model.state_dict().items()}
     adapter = read_adapter(out, load_model(tiny_base))
+    assert adapter.drafts is not None and adapter.drafts.table  # the training replies' drafts
     merged = merge_state_dict(base, adapter.weights, adapter.scaling)
     assert not torch.equal(merged["model.layers.0.self_attn.q_proj.weight"],
                            base["model.layers.0.self_attn.q_proj.weight"])
@@ -117,6 +118,9 @@ def test_wrong_base_is_refused(tiny_base, small_data, tmp_path):
     write_tiny_checkpoint(other, num_hidden_layers=1)
     with pytest.raises(AdapterMismatchError, match="trained on base"):
         apply_adapter(load_model(other), out)
+    (out / "drafts.json").write_text((out / "drafts.json").read_text().replace("[", "[ ", 1))
+    with pytest.raises(ModelLoadError, match="drafts.json: sha256 differs"):
+        read_adapter(out, load_model(tiny_base))
 
 
 def test_malformed_jsonl_names_the_line(tiny_base, tmp_path):

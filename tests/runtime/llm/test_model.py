@@ -64,7 +64,7 @@ def test_the_captured_step_follows_the_full_forward(tiny_ckpt, arch, overrides):
     forward_chunk(model, tokens[:10], 0)
     for i in range(10, 30):
         with torch.inference_mode():
-            step = model.lm_head(feed(model, [tokens[i]], i))
+            step = model.lm_head(feed(model, [tokens[i]], i))[-1]
         assert torch.allclose(step, full[i], atol=1e-5), i
     assert len(model._step_graphs) == 1
 
