@@ -16,7 +16,7 @@ from runtime import contract as C
 from runtime.errors import ConfigError, PlanValidationError, ReplyParseError
 from runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
 from runtime.llm.constrained import ReplyConstraint, token_table
-from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, generate
+from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
 from runtime.llm.loading import LoadedModel, load_model
 from runtime.llm.quant import pack_int4
 from runtime.template import Template
@@ -82,8 +82,11 @@ class Planner:
             applied = read_adapter(folder, lm) if folder is not None else None
             pack_int4(lm.model, adapter_deltas(lm, applied) if applied else None)
         planner = cls(lm, template, cfg, applied)
-        planner.prefix()  # one-time work at start-up, not inside the first query's timing
+        # One-time work at start-up, not inside the first query's timing: the system prompt's
+        # cache, the token table, and the step graphs that decoding captures (generate.py).
+        planner.prefix()
         token_table(lm.tokenizer)
+        capture_steps(lm.model, len(planner.prefix().tokens) + 96 + cfg.max_new_tokens)
         return planner
 
     def messages(self, inputs: C.PromptInputs) -> list[dict[str, str]]:

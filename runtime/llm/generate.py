@@ -133,6 +133,15 @@ def feed(model: Transformer, tokens: list[int], start: int, graph: bool = True) 
     return step_graph(model, args)(*args)[:len(tokens)]
 
 
+@torch.inference_mode()
+def capture_steps(model: Transformer, tokens: int) -> None:
+    """Capture the step graphs for a cache of `tokens` (rounded up) ahead of the first query."""
+    model.setup_caches(1, cache_length(model, tokens))
+    for rows in (1, GRAPH_ROWS):
+        feed(model, [0] * rows, 0)
+    model.caches = None
+
+
 def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
     """`model.step` captured as a TorchScript trace, once per cache shape, and kept on the
     model. The trace replays the ops without the Python between them, which halves a decode
