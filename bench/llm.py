@@ -3,14 +3,16 @@
     .venv/bin/python bench/llm.py [--data out/data/hsr] [--prompts 20] [--new-tokens 32]
 
 Prints prefill and decode tokens/s for ours (fp32, and int4: the GGUF's 4-bit projections packed
-for torch's CPU kernel) and for transformers (fp32), the ratios, and the latency of real planner queries
-(prompts from the datagen evaluation splits) with the shipped adapter, constrained and not.
+for torch's CPU kernel; int4 also with the step graphs off) and for transformers (fp32), the
+ratios, and the latency of real planner queries (prompts from the datagen evaluation splits) with
+the shipped adapter: constrained and not, and constrained without the adapter's drafts.
 llama-cpp-python is measured too when it is installed.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -22,6 +24,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from runtime import contract as C  # noqa: E402
+from runtime.llm import generate as G  # noqa: E402
 from runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
 from runtime.llm.loading import _cache_dir, default_base_path, file_sha256, load_model  # noqa: E402
 from runtime.llm.quant import pack_int4  # noqa: E402
@@ -91,14 +94,34 @@ def time_llama_cpp(path: Path, prompts: list[list[int]], new: int) -> tuple[floa
 
 
 def planner_latency(template, data: Path, n: int) -> dict:
-    out = {}
+    """Median and max planner query per configuration; int4 constrained (the default) also
+    without the adapter's drafts, on the same loaded planner, and the replies compared."""
+    out, inputs = {}, real_inputs(data, n)
     for weights in WEIGHTS:
         planner = Planner.load(template, cfg=PlannerConfig(weights=weights))
-        for constrained in (True, False):
-            times = [planner.query(i, constrained=constrained).timings["planner_s"] for i in real_inputs(data, n)]
-            out[f"{weights}, {'constrained' if constrained else 'unconstrained'}"] = (
-                statistics.median(times), max(times))
+        modes = [("constrained", True, True), ("unconstrained", False, True)]
+        modes += [("constrained, no drafts", True, False)] if weights == "int4" else []
+        replies = {}
+        for name, constrained, drafts in modes:
+            planner.cfg = dataclasses.replace(planner.cfg, drafts=drafts)
+            results = [planner.query(i, constrained=constrained) for i in inputs]
+            times = [r.timings["planner_s"] for r in results]
+            replies[name] = [r.text for r in results]
+            out[f"{weights}, {name}"] = (statistics.median(times), max(times),
+                                         sum(r.tokens["forwards"] for r in results))
+        if weights == "int4":
+            same = sum(a == b for a, b in zip(replies["constrained"], replies["constrained, no drafts"], strict=True))
+            print(f"int4 constrained replies with and without drafts: {same} of {len(inputs)} identical")
     return out
+
+
+def eager(fn, *args):
+    """Run with the step graphs off (generate.GRAPH_ROWS = 0: every chunk runs eagerly)."""
+    saved, G.GRAPH_ROWS = G.GRAPH_ROWS, 0
+    try:
+        return fn(*args)
+    finally:
+        G.GRAPH_ROWS = saved
 
 
 def main() -> int:
@@ -123,9 +146,11 @@ def main() -> int:
     # One untimed pass each first: the first calls pay for lazy set-up (allocator, kernels),
     # which would otherwise land on whichever system is measured first.
     time_ours(lm, prompts[:1], 4), time_hf(hf, prompts[:1], 4), time_ours(packed, prompts[:1], 4)
+    eager(time_ours, packed, prompts[:1], 4)
     rows = {"ours fp32": time_ours(lm, prompts, args.new_tokens),
             "transformers fp32": time_hf(hf, prompts, args.new_tokens),
-            "ours int4": time_ours(packed, prompts, args.new_tokens)}
+            "ours int4": time_ours(packed, prompts, args.new_tokens),
+            "ours int4 eager": eager(time_ours, packed, prompts, args.new_tokens)}
     cpp = time_llama_cpp(default_base_path(), prompts, args.new_tokens)
     if cpp:
         rows["llama.cpp (Q4_1)"] = cpp
@@ -133,6 +158,8 @@ def main() -> int:
     for name, (pre, dec) in rows.items():
         print(f"{name:18s} {pre:14.1f} {dec:13.1f}")
     ref = rows["transformers fp32"]
+    graph, plain = rows["ours int4"], rows["ours int4 eager"]
+    print(f"ratio ours int4 step graphs/eager: decode {graph[1] / plain[1]:.2f}x")
     for name in ("ours fp32", "ours int4"):
         ours = rows[name]
         print(f"ratio {name}/transformers fp32: prefill {ours[0] / ref[0]:.2f}x, decode {ours[1] / ref[1]:.2f}x")
@@ -140,8 +167,13 @@ def main() -> int:
             print(f"ratio {name}/llama.cpp: prefill {ours[0] / cpp[0]:.2f}x, decode {ours[1] / cpp[1]:.2f}x")
     if not cpp:
         print("llama.cpp: llama-cpp-python is not installed; not measured")
-    for mode, (median, worst) in planner_latency(template, args.data, args.prompts).items():
-        print(f"planner query ({mode}, shipped adapter): median {median:.2f} s, max {worst:.2f} s")
+    latency = planner_latency(template, args.data, args.prompts)
+    for mode, (median, worst, forwards) in latency.items():
+        print(f"planner query ({mode}, shipped adapter): median {median:.2f} s, max {worst:.2f} s, "
+              f"{forwards} decode forwards")
+    drafts, plain = latency["int4, constrained"], latency["int4, constrained, no drafts"]
+    print(f"ratio drafts/no drafts (int4 constrained): median latency {plain[0] / drafts[0]:.2f}x faster, "
+          f"forwards {drafts[2] / plain[2]:.2f}x")
     return 0
 
 

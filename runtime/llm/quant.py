@@ -25,9 +25,10 @@ GROUP = 32
 # Chunks of at least this many rows (a prompt's prefill) take a dense fp32 copy of the same 4-bit
 # weights: the kernel is tuned for few rows. Where the crossover lies depends on the CPU. With
 # AMX (a Sapphire Rapids host) dense was faster from about 8 rows (bench/llm.py: planner query
-# 0.55 -> 0.48 s); on an AVX-512 Skylake without AMX the kernel stays faster up to about 40 to 60 rows
-# (a 20-row chunk: 125 ms against 218 ms through all 30 layers). Memory: 425 MB more for 135M.
-DENSE_ROWS = 8 if torch.cpu._is_amx_tile_supported() else 40
+# 0.55 -> 0.48 s). On an AVX-512 Skylake without AMX the kernel stays faster up to about 16 rows
+# (all 30 layers: 4 rows 75 against 103 ms, 20 rows 179 against 165, 57 rows 391 against
+# 274). Memory: 425 MB more for 135M.
+DENSE_ROWS = 8 if torch.cpu._is_amx_tile_supported() else 16
 _INNER_K_TILES = 2  # the kernel's packing parameter; 2 suits K = 576 and 1536
 
 
@@ -44,7 +45,10 @@ class Int4Linear(nn.Module):
         self.in_features, self.out_features = in_features, out_features
         self.register_buffer("packed", packed)
         self.register_buffer("scales_zeros", scales_zeros)
-        self.register_buffer("dense", dense)  # the same weights, dequantized, for long chunks
+        # The same weights, dequantized and stored [in, out], for chunks of many rows. Why
+        # transposed: at 4 to 40 rows a plain x @ W_t runs 2 to 4 times faster than
+        # F.linear(x, W) on this CPU (the BLAS picks another path for a transposed operand).
+        self.register_buffer("dense_t", dense)
         self.register_buffer("bias", None if bias is None else bias.float())
         a, b, scaling = lora if lora is not None else (None, None, 0.0)
         # Kept transposed, with the scaling folded in: two plain matmuls a call, no copies.
@@ -57,13 +61,13 @@ class Int4Linear(nn.Module):
                     lora: Delta | None = None, dense: bool = True) -> Int4Linear:
         codes, scales_zeros = quantize(weight.detach().float())
         packed = torch.ops.aten._convert_weight_to_int4pack_for_cpu(codes, _INNER_K_TILES)
-        full = dequantize(codes, scales_zeros) if dense else None
+        full = dequantize(codes, scales_zeros).t().contiguous() if dense else None
         return cls(packed, scales_zeros, weight.shape[1], weight.shape[0], bias, lora, full)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         flat = x.reshape(-1, self.in_features)
-        if self.dense is not None and flat.shape[0] >= DENSE_ROWS:
-            y = torch.nn.functional.linear(flat.float(), self.dense).to(x.dtype)
+        if self.dense_t is not None and flat.shape[0] >= DENSE_ROWS:
+            y = (flat.float() @ self.dense_t).to(x.dtype)
         else:
             y = torch.ops.aten._weight_int4pack_mm_for_cpu(
                 flat.to(torch.bfloat16), self.packed, GROUP, self.scales_zeros).to(x.dtype)
