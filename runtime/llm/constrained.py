@@ -195,6 +195,11 @@ class ReplyConstraint:
             return self.state[1].terminal and not self.state[1].children
         return self.state[0] == "T" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
 
+    def done(self) -> bool:
+        """Only the end token may follow: its log-probability under the constraint is 0, so the
+        decoder can stop here without another forward."""
+        return self._must_end()
+
     def _may_end(self) -> bool:
         """A plan: once it acts on every required object, or when the budget leaves no room for
         another action. A listed message: once it is complete."""
@@ -303,8 +308,11 @@ class ReplyConstraint:
         if not text:
             return []
         chunks = self.tokenizer.tk.pre_tokenizer.pre_tokenize_str(text)
-        # The last pre-token chunk could merge with what the model writes next, so leave it.
-        safe = text[: chunks[-1][1][0]] if len(chunks) > 1 else ""
+        # The last pre-token chunk could merge with what the model writes next, so leave it;
+        # unless the text ends the reply (only the end token can follow, and it merges with nothing).
+        end = self.walk(self.state, text)
+        ends = end is not None and end[0] == "M" and not end[1].children
+        safe = text if ends else text[: chunks[-1][1][0]] if len(chunks) > 1 else ""
         if not safe:
             return []
         ids = self.tokenizer.encode(safe)

@@ -48,6 +48,7 @@ class Constraint(Protocol):
     def candidates(self) -> torch.Tensor | None: ...
     def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
     def advance(self, token: int) -> None: ...
+    def done(self) -> bool: ...
 
 
 @dataclass
@@ -342,6 +343,9 @@ def _take(d: Decoding, out: Branch, token: int, logp: float, constraint: Constra
     out.sampled += 1
     out.forced += len(chunk) - 1
     _emit(d, chunk)
+    if constraint is not None and constraint.done():
+        out.stopped = "end"  # the end token is forced: no forward needed to score it
+        return None
     return chunk
 
 

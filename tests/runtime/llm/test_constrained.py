@@ -63,7 +63,8 @@ def random_messages(rng: random.Random, vocab: C.Vocabulary) -> tuple[str, ...]:
 @given(seed=st.integers(0, 2**31 - 1))
 def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
     """With a message list, a random model sampling hot writes a plan or one listed message, and
-    the constraint feeds most of a message's tokens without sampling."""
+    the constraint feeds most of a message's tokens without sampling. With one message listed,
+    the choice of its last free token settles the rest, end included: no forward runs after it."""
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     messages = random_messages(rng, vocab)[:1] or (C.msg_not_seen(vocab.objects[0]),)
@@ -73,6 +74,7 @@ def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
     if isinstance(reply, C.Message):
         assert reply.text in messages
         assert g.sampled <= 3 < g.forced, (g.sampled, g.forced)
+        assert g.forwards == g.sampled - 1, (g.sampled, g.forwards)  # none after the last choice
 
 
 def accepts(cons: ReplyConstraint, text: str) -> bool:
