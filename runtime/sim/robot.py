@@ -30,8 +30,10 @@ from runtime.symbolic import HAND, SIDES, WorldState, base_name
 from runtime.template import Template, templates_root
 from runtime.world import SkillResult
 
-# (pan, tilt): two rows across the room, then one steep look at what is right in front.
-SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (-0.9, -0.6), (0.0, -0.6), (0.9, -0.6), (0.0, -1.0))
+# (pan, tilt): two rows across the room, the second back the way the first came (the head does not
+# swing back across the room between them: 0.6 s less head motion to simulate), then one steep
+# look at what is right in front.
+SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (0.9, -0.6), (0.0, -0.6), (-0.9, -0.6), (0.0, -1.0))
 
 
 @dataclass(frozen=True)

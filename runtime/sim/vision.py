@@ -77,7 +77,9 @@ class SegmentationDetector:
         out = []
         h, _ = frame.depth.shape
         f = (h / 2) / math.tan(math.radians(frame.fovy_deg) / 2)
-        for gid in np.intersect1d(np.unique(frame.segmentation), list(self.geoms)):
+        # The geom ids in view: a count over the ids is linear, np.unique sorts the whole image.
+        counts = np.bincount(frame.segmentation.ravel() + 1)
+        for gid in sorted(g for g in self.geoms if 0 <= g + 1 < len(counts) and counts[g + 1]):
             instance, label, radius = self.geoms[int(gid)]
             mask = (frame.segmentation == gid).astype(np.uint8)
             n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
