@@ -99,13 +99,14 @@ class Planner:
         return self.lm.tokenizer.encode(text)
 
     def prefix(self) -> PrefixCache:
-        """The system message (and shots) are the same for every query: compute them once."""
+        """The system message (and shots) are the same for every query, and so is the start of a
+        first round's user turn (`<history>: none` up to `<user>:`): compute them once. A query
+        reuses as much of it as its own tokens match (generate._restore_prefix)."""
         if self._prefix is None:
-            probe = self.prompt_ids(C.PromptInputs("x", (), (), C.RobotState(self.template.home)))
-            system = C.render_chat(self.messages(C.PromptInputs("x", (), (), C.RobotState("x")))[:-1],
-                                   self.lm.tokenizer.chat_template, False)
-            n = len(self.lm.tokenizer.encode(system))
-            self._prefix = build_prefix_cache(self.lm.model, probe[:n])
+            a, b = (self.prompt_ids(C.PromptInputs(r, (), (), C.RobotState(self.template.home)))
+                    for r in ("bring me x", "put y away"))
+            n = next(i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y)
+            self._prefix = build_prefix_cache(self.lm.model, a[:n])
         return self._prefix
 
     def query(self, inputs: C.PromptInputs, constrained: bool | None = None, on_text=None) -> PlanResult:
@@ -129,6 +130,7 @@ class Planner:
         if g.stopped == "length" and error is None and reply is None:
             error = "the reply did not end within the token budget"
         timings = {"planner_s": time.perf_counter() - t0, "prefill_s": g.prefill_s, "decode_s": g.decode_s}
-        tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced, "forwards": g.forwards}
+        tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced, "forwards": g.forwards,
+                  "cached": g.cached}
         return PlanResult(g.text, reply, error, constrained, timings, tokens, g.alternatives)
 

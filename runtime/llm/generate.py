@@ -63,6 +63,7 @@ class Generation:
     stopped: str = "end"  # end | length (| pruned, for an alternative only)
     score: float = 0.0  # summed log-probability of the sampled tokens (under the constraint)
     forwards: int = 0  # decode forwards, alternatives included
+    cached: int = 0  # prompt tokens whose keys and values came from the prefix cache
     # With compare_kinds: each finished reply kind as (text, score); the likelier one is kept.
     alternatives: list[tuple[str, float]] = field(default_factory=list)
 
@@ -85,13 +86,15 @@ def build_prefix_cache(model: Transformer, tokens: list[int]) -> PrefixCache:
 
 
 def _restore_prefix(model: Transformer, prompt: list[int], prefix: PrefixCache | None) -> int:
-    """Copy a matching prefix into the fresh cache; returns how many prompt tokens it covers."""
-    n = len(prefix.tokens) if prefix else 0
-    if not n or prompt[:n] != prefix.tokens or n >= len(prompt):
-        return 0
-    for cache, (k, v) in zip(model.caches, prefix.kv, strict=True):
-        cache.k[:, :, :n] = k
-        cache.v[:, :, :n] = v
+    """Copy the cached keys and values of the tokens the prompt shares with the prefix, from the
+    start on, into the fresh cache (a causal model's keys at a position depend only on the tokens
+    up to it); returns how many prompt tokens that covers, leaving at least one to feed."""
+    n, limit = 0, min(len(prefix.tokens), len(prompt) - 1) if prefix else 0
+    while n < limit and prompt[n] == prefix.tokens[n]:
+        n += 1
+    for cache, (k, v) in zip(model.caches, prefix.kv if n else [], strict=False):
+        cache.k[:, :, :n] = k[:, :, :n]
+        cache.v[:, :, :n] = v[:, :, :n]
     return n
 
 
@@ -237,7 +240,7 @@ def generate(
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
-    result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0)
+    result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0, cached=done)
     _emit(d, forced)
     t1 = time.perf_counter()
     pos, budget = len(prompt) + len(forced), cfg.max_new_tokens - len(forced)

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from runtime.errors import ModelLoadError
-from runtime.llm.generate import SamplingConfig, feed, forward_chunk, generate
+from runtime.llm.generate import SamplingConfig, build_prefix_cache, feed, forward_chunk, generate
 from runtime.llm.loading import load_model, permute_qk, unpermute_qk
 from runtime.llm.model import ModelConfig
 
@@ -67,6 +67,19 @@ def test_the_captured_step_follows_the_full_forward(tiny_ckpt, arch, overrides):
             step = model.lm_head(feed(model, [tokens[i]], i))[-1]
         assert torch.allclose(step, full[i], atol=1e-5), i
     assert len(model._step_graphs) == 1
+
+
+def test_a_partly_matching_prefix_is_reused_exactly(tiny_ckpt):
+    """A prompt reuses the cached prefix as far as its tokens match it, and no further."""
+    lm = load_model(tiny_ckpt())
+    prefix = build_prefix_cache(lm.model, [5, 6, 7, 8, 9, 10])
+    cases = {(5, 6, 7, 40, 41): 3, (5, 6, 7, 8, 9, 10, 11): 6, (5, 6, 7, 8, 9, 10): 5, (50, 51): 0}
+    for prompt, reused in cases.items():
+        cfg = SamplingConfig(max_new_tokens=6)
+        plain = generate(lm.model, lm.tokenizer, list(prompt), cfg)
+        cached = generate(lm.model, lm.tokenizer, list(prompt), cfg, prefix=prefix)
+        assert cached.tokens == plain.tokens and abs(cached.score - plain.score) < 1e-4, prompt
+        assert (plain.cached, cached.cached) == (0, reused)
 
 
 def test_sampling_is_reproducible_with_a_seed(tiny_ckpt):
