@@ -83,10 +83,10 @@ class Planner:
             pack_int4(lm.model, adapter_deltas(lm, applied) if applied else None)
         planner = cls(lm, template, cfg, applied)
         # One-time work at start-up, not inside the first query's timing: the system prompt's
-        # cache, the token table, and the step graphs that decoding captures (generate.py).
+        # cache, the token table, and the step graph that decoding replays (generate.py).
         planner.prefix()
         token_table(lm.tokenizer)
-        capture_steps(lm.model, len(planner.prefix().tokens) + 96 + cfg.max_new_tokens)
+        capture_steps(lm.model)
         return planner
 
     def messages(self, inputs: C.PromptInputs) -> list[dict[str, str]]:

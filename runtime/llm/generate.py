@@ -105,55 +105,50 @@ def forward_hidden(model: Transformer, tokens: list[int], start: int) -> torch.T
     return model.hidden(x, start=start, use_cache=True)[0, -1]
 
 
-# Cache lengths are rounded up to a multiple of this, so that a few captured step graphs (one
-# per length) serve every query.
-CACHE_STEP = 256
-
-
-def cache_length(model: Transformer, tokens: int) -> int:
-    return min(-(-tokens // CACHE_STEP) * CACHE_STEP, model.cfg.max_seq_len)
-
-
-# Chunks of up to this many tokens (the next token and a draft, see drafts.py) run through one
-# captured step graph, padded: a forward of 4 tokens costs about 1.4 times a forward of one.
+# Chunks of up to this many tokens (the next token and a draft, see drafts.py) run through the
+# captured step graph: a forward of 4 tokens costs about 1.4 times a forward of one. It must stay
+# below quant.DENSE_ROWS, so that every such chunk takes the int4 branch the graph was traced in.
 GRAPH_ROWS = 4
 
 
 @torch.inference_mode()
 def feed(model: Transformer, tokens: list[int], start: int, graph: bool = True) -> torch.Tensor:
     """The hidden state [T, dim] at each of the tokens fed at positions start..; a chunk of up to
-    GRAPH_ROWS tokens goes through a captured step graph (`graph`), longer ones run eagerly."""
+    GRAPH_ROWS tokens goes through the captured step graph (`graph`), longer ones run eagerly."""
     if len(tokens) > GRAPH_ROWS or not graph:
         x = torch.tensor([tokens], dtype=torch.long, device=model.rope_cos.device)
         return model.hidden(x, start=start, use_cache=True)[0]
-    rows = 1 if len(tokens) == 1 else GRAPH_ROWS
-    # Padding rows write keys and values past the chunk, where the next chunk overwrites them
-    # before any query can see them (the mask hides what lies after a query's position).
-    padded = tokens + [tokens[-1]] * (rows - len(tokens))
     device = model.rope_cos.device
-    pos = torch.arange(start, start + rows, device=device).clamp_max(model.caches[0].k.shape[2] - 1)
     kv = [t for c in model.caches for t in (c.k, c.v)]
-    args = (torch.tensor([padded], device=device), pos, *kv)
-    return step_graph(model, args)(*args)[:len(tokens)]
+    pos = torch.arange(start, start + len(tokens), device=device)
+    args = (torch.tensor([tokens], dtype=torch.long, device=device), pos, *kv)
+    return step_graph(model, args)(*args)
 
 
 @torch.inference_mode()
-def capture_steps(model: Transformer, tokens: int) -> None:
-    """Capture the step graphs for a cache of `tokens` (rounded up) ahead of the first query."""
-    model.setup_caches(1, cache_length(model, tokens))
-    for rows in (1, GRAPH_ROWS):
-        feed(model, [0] * rows, 0)
+def capture_steps(model: Transformer) -> None:
+    """Capture the step graph ahead of the first query (tracing takes about a second)."""
+    model.setup_caches(1, GRAPH_ROWS)
+    feed(model, [0], 0)
     model.caches = None
 
 
 def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
-    """`model.step` captured as a TorchScript trace, once per cache shape, and kept on the
-    model. The trace replays the ops without the Python between them, which halves a decode
-    step of SmolLM2-135M on 2 CPU cores (bench/llm.py). It shares the model's parameters, so it
-    follows in-place changes to them; quant.pack_int4, which replaces modules, drops it.
-    torch.compile would fuse more, but it takes minutes to compile on such a CPU."""
+    """`model.step` captured as a TorchScript trace, once per dtype and device, and kept on the
+    model. The trace replays the ops without the Python between them, which makes a decode step
+    of SmolLM2-135M 1.7x faster on 2 CPU cores (bench/llm.py).
+    - Nothing in `step` branches on the number of tokens or the cache's length, so the one trace
+      serves every chunk of up to GRAPH_ROWS tokens and every cache (tested against the eager
+      forward); only Int4Linear's dense branch depends on the rows (see GRAPH_ROWS).
+    - It shares the model's parameters, so it follows in-place changes to them;
+      quant.pack_int4, which replaces modules, drops it.
+    - torch.compile would fuse more, but it took 160 s to compile here for about the same step."""
+    from runtime.llm.quant import DENSE_ROWS
+
+    if GRAPH_ROWS >= DENSE_ROWS:
+        raise ConfigError(f"GRAPH_ROWS ({GRAPH_ROWS}) must be below quant.DENSE_ROWS ({DENSE_ROWS})")
     graphs = model.__dict__.setdefault("_step_graphs", {})
-    key = (tuple(args[0].shape), tuple(args[2].shape), args[2].dtype, args[2].device)
+    key = (args[2].dtype, args[2].device)
     if key not in graphs:
         with warnings.catch_warnings():
             # torch.jit.trace is deprecated in favour of torch.compile and torch.export; with
@@ -235,7 +230,7 @@ def generate(
     gen = torch.Generator().manual_seed(cfg.seed) if cfg.seed is not None else None
     forced = constraint.forced() if constraint else []
     total = len(prompt) + len(forced) + cfg.max_new_tokens + GRAPH_ROWS
-    model.setup_caches(1, cache_length(model, total))
+    model.setup_caches(1, min(total, model.cfg.max_seq_len))
     d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text)
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)

@@ -54,18 +54,21 @@ def test_cached_decoding_equals_full_forward(tiny_ckpt, arch, overrides):
 
 @pytest.mark.parametrize("arch,overrides", [("qwen2", {}), ("mistral", {"sliding_window": 8})])
 def test_the_captured_step_follows_the_full_forward(tiny_ckpt, arch, overrides):
-    """Single tokens go through the traced Transformer.step, over the whole cache, masked (and
-    windowed); one graph per cache shape serves every position."""
+    """Chunks of 1 to 4 tokens go through the traced Transformer.step, over the whole cache,
+    masked (and windowed). One trace serves every chunk size and every cache length."""
     model = load_model(tiny_ckpt(arch, **overrides)).model
-    tokens = list(range(5, 35))
+    tokens = list(range(5, 45))
     with torch.no_grad():
         full = model(torch.tensor([tokens]))[0]
-    model.setup_caches(1, 48)
-    forward_chunk(model, tokens[:10], 0)
-    for i in range(10, 30):
-        with torch.inference_mode():
-            step = model.lm_head(feed(model, [tokens[i]], i))[-1]
-        assert torch.allclose(step, full[i], atol=1e-5), i
+    for length in (48, 70):
+        model.setup_caches(1, length)
+        forward_chunk(model, tokens[:10], 0)
+        i = 10
+        for size in (1, 2, 3, 4, 1, 4, 3, 2, 1, 4, 1, 1, 2, 1):
+            with torch.inference_mode():
+                rows = model.lm_head(feed(model, tokens[i:i + size], i))
+            assert torch.allclose(rows, full[i:i + size], atol=1e-5), (length, i, size)
+            i += size
     assert len(model._step_graphs) == 1
 
 
