@@ -127,9 +127,11 @@ def feed(model: Transformer, tokens: list[int], start: int, graph: bool = True) 
 
 @torch.inference_mode()
 def capture_steps(model: Transformer) -> None:
-    """Capture the step graph ahead of the first query (tracing takes about a second)."""
-    model.setup_caches(1, GRAPH_ROWS)
-    feed(model, [0], 0)
+    """Capture the step graph ahead of the first query, and run it a few times: TorchScript
+    profiles a graph's first runs and optimizes it after them, which takes about a second."""
+    model.setup_caches(1, 2 * GRAPH_ROWS)
+    for rows in (1, GRAPH_ROWS) * 3:
+        feed(model, [0] * rows, 0)
     model.caches = None
 
 
