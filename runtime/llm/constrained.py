@@ -192,7 +192,7 @@ class ReplyConstraint:
         if self.state[0] == "E":
             return self.actions >= MAX_ACTIONS or left < self.longest + 3
         if self.state[0] == "M":
-            return self.state[1].terminal and not self.state[1].children
+            return _message_ends(self.state)
         return self.state[0] == "T" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
 
     def done(self) -> bool:
@@ -304,15 +304,13 @@ class ReplyConstraint:
 
     def forced(self) -> list[int]:
         """Tokens for the single legal continuation, up to a safe token boundary."""
-        text = self._forced_text()
+        text, end = self._forced_text()
         if not text:
             return []
         chunks = self.tokenizer.tk.pre_tokenizer.pre_tokenize_str(text)
         # The last pre-token chunk could merge with what the model writes next, so leave it;
         # unless the text ends the reply (only the end token can follow, and it merges with nothing).
-        end = self.walk(self.state, text)
-        ends = end is not None and end[0] == "M" and not end[1].children
-        safe = text if ends else text[: chunks[-1][1][0]] if len(chunks) > 1 else ""
+        safe = text if _message_ends(end) else text[: chunks[-1][1][0]] if len(chunks) > 1 else ""
         if not safe:
             return []
         ids = self.tokenizer.encode(safe)
@@ -320,7 +318,8 @@ class ReplyConstraint:
             self.advance(t)
         return ids
 
-    def _forced_text(self) -> str:
+    def _forced_text(self) -> tuple[str, tuple]:
+        """The single legal continuation from here, and the state after it."""
         out, state = [], self.state
         while True:
             if state[0] == "P":
@@ -331,8 +330,13 @@ class ReplyConstraint:
                     and not state[1].terminal:
                 ch = next(iter(state[1].children))
             else:
-                return "".join(out)
+                return "".join(out), state
             out.append(ch)
             state = self.step(state, ch)
             if state[0] == "E":
-                return "".join(out)
+                return "".join(out), state
+
+
+def _message_ends(state: tuple) -> bool:
+    """A listed message is complete here, and no longer one continues it."""
+    return state[0] == "M" and state[1].terminal and not state[1].children

@@ -92,17 +92,16 @@ def _restore_prefix(model: Transformer, prompt: list[int], prefix: PrefixCache |
     n, limit = 0, min(len(prefix.tokens), len(prompt) - 1) if prefix else 0
     while n < limit and prompt[n] == prefix.tokens[n]:
         n += 1
-    for cache, (k, v) in zip(model.caches, prefix.kv if n else [], strict=False):
-        cache.k[:, :, :n] = k[:, :, :n]
-        cache.v[:, :, :n] = v[:, :, :n]
+    if n:
+        for cache, (k, v) in zip(model.caches, prefix.kv, strict=True):
+            cache.k[:, :, :n] = k[:, :, :n]
+            cache.v[:, :, :n] = v[:, :, :n]
     return n
 
 
-@torch.inference_mode()
 def forward_hidden(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
-    """Feed tokens at positions start.. into the cache; return the last position's hidden state."""
-    x = torch.tensor([tokens], dtype=torch.long, device=model.rope_cos.device)
-    return model.hidden(x, start=start, use_cache=True)[0, -1]
+    """Feed tokens at positions start.. into the cache (eagerly); the last position's hidden state."""
+    return feed(model, tokens, start, graph=False)[-1]
 
 
 # Chunks of up to this many tokens (the next token and a draft, see drafts.py) run through the
@@ -145,13 +144,13 @@ def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
     - It shares the model's parameters, so it follows in-place changes to them;
       quant.pack_int4, which replaces modules, drops it.
     - torch.compile would fuse more, but it took 160 s to compile here for about the same step."""
-    from runtime.llm.quant import DENSE_ROWS
-
-    if GRAPH_ROWS >= DENSE_ROWS:
-        raise ConfigError(f"GRAPH_ROWS ({GRAPH_ROWS}) must be below quant.DENSE_ROWS ({DENSE_ROWS})")
-    graphs = model.__dict__.setdefault("_step_graphs", {})
     key = (args[2].dtype, args[2].device)
+    graphs = model.step_graphs
     if key not in graphs:
+        from runtime.llm.quant import DENSE_ROWS
+
+        if GRAPH_ROWS >= DENSE_ROWS:
+            raise ConfigError(f"GRAPH_ROWS ({GRAPH_ROWS}) must be below quant.DENSE_ROWS ({DENSE_ROWS})")
         with warnings.catch_warnings():
             # torch.jit.trace is deprecated in favour of torch.compile and torch.export; with
             # torch pinned (constraints.txt) it is the one that is fast here (see above).

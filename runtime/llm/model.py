@@ -247,6 +247,8 @@ class Transformer(nn.Module):
         if cfg.tie_embeddings:
             self.lm_head.weight = self.model.embed_tokens.weight
         self.caches: list[KVCache] | None = None
+        # Traces of `step` (generate.step_graph), dropped when modules are replaced (quant.pack_int4).
+        self.step_graphs: dict = {}
         cos, sin = rope_cache(cfg, cfg.max_seq_len)
         self.register_buffer("rope_cos", cos, persistent=False)
         self.register_buffer("rope_sin", sin, persistent=False)

@@ -110,7 +110,7 @@ def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None, dense: boo
     if model.lm_head.weight.device.type != "cpu":
         raise ConfigError("int4 weights run on the CPU kernel only; use fp32 or bf16 weights on a GPU")
     lora = dict(lora or {})
-    model.__dict__.pop("_step_graphs", None)  # captured with the modules replaced here (generate.py)
+    model.step_graphs.clear()  # traced with the modules replaced here (generate.step_graph)
     for i, layer in enumerate(model.model.layers):
         attn, mlp, prefix = layer.self_attn, layer.mlp, f"model.layers.{i}"
         for owner, fused, parts, path in ((attn, "qkv", ("q_proj", "k_proj", "v_proj"), "self_attn"),

@@ -56,3 +56,13 @@ def tiny_ckpt(tmp_path):
         write_tiny_checkpoint(folder, arch, **overrides)
         return folder
     return make
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A loaded tiny random model, shared by a module's tests."""
+    from runtime.llm.loading import load_model
+
+    folder = tmp_path_factory.mktemp("tiny") / "ckpt"
+    write_tiny_checkpoint(folder)
+    return load_model(folder)

@@ -14,14 +14,6 @@ from runtime.template import load_template
 TEMPLATES = {name: load_template(name) for name in ("hsr", "kitchen")}
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    from tests.runtime.llm.conftest import write_tiny_checkpoint
-    folder = tmp_path_factory.mktemp("tiny") / "ckpt"
-    write_tiny_checkpoint(folder)
-    return load_model(folder)
-
-
 def random_vocab(rng: random.Random) -> C.Vocabulary:
     t = TEMPLATES[rng.choice(sorted(TEMPLATES))]
     objs = rng.sample(sorted(t.objects), rng.randint(1, 5))

@@ -10,7 +10,7 @@ from runtime.errors import ModelLoadError
 from runtime.llm.constrained import ReplyConstraint
 from runtime.llm.drafts import DraftTable, build_drafts, drafts_json, read_drafts
 from runtime.llm.generate import SamplingConfig, generate
-from tests.runtime.llm.test_constrained import random_messages, random_vocab, tiny  # noqa: F401
+from tests.runtime.llm.test_constrained import random_messages, random_vocab
 
 
 def test_the_longest_known_context_wins_and_ties_are_stable():
@@ -42,7 +42,7 @@ def test_json_round_trip_and_errors(tmp_path):
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1))
-def test_drafts_change_the_forwards_not_the_reply(tiny, seed):  # noqa: F811
+def test_drafts_change_the_forwards_not_the_reply(tiny, seed):
     """Greedy decoding with drafts writes the reply it writes without them, whether the drafts
     are right (the reply itself), partly right, or noise; right drafts take fewer forwards."""
     rng = random.Random(seed)

@@ -69,7 +69,7 @@ def test_the_captured_step_follows_the_full_forward(tiny_ckpt, arch, overrides):
                 rows = model.lm_head(feed(model, tokens[i:i + size], i))
             assert torch.allclose(rows, full[i:i + size], atol=1e-5), (length, i, size)
             i += size
-    assert len(model._step_graphs) == 1
+    assert len(model.step_graphs) == 1
 
 
 def test_a_partly_matching_prefix_is_reused_exactly(tiny_ckpt):
