@@ -25,7 +25,16 @@ from runtime.sim.layout import load_layout
 from runtime.sim.motion import attach, drive
 from runtime.sim.scene import SceneSetup, find_spot, setup_scene
 from runtime.sim.sim import Sim
-from runtime.sim.vision import Detection, Detector, SegmentationDetector, capture, lateral, object_geoms
+from runtime.sim.vision import (
+    Detection,
+    Detector,
+    Frame,
+    SegmentationDetector,
+    capture,
+    lateral,
+    object_geoms,
+    start_capture,
+)
 from runtime.symbolic import HAND, SIDES, WorldState, base_name
 from runtime.template import Template, templates_root
 from runtime.world import SkillResult
@@ -67,13 +76,19 @@ class MujocoRobot:
         self.names: dict[str, str] = {}  # the planner's instance names -> the scene's (see observe)
         self.grasp_posture = ""  # how the held object was grasped, and where it sits in the hand
         self.grasp_offset = np.zeros(3)
-        self.sim.place_robot(self.setup.start, self.spec.postures["carry"])
+        # The robot waits for a request in the posture it looks from (`look`): an empty-handed
+        # robot takes it before every scan anyway, and `go` tucks the arm before it drives.
+        idle = "carry" if self.setup.holding else "look"
+        self.sim.place_robot(self.setup.start, self.spec.postures[idle])
         for c in self.setup.open:
             self.sim.set_qpos(self.part_joint(c), self.part(c).open)
         self.sim.hold_posture()
         if self.setup.holding:
             self._put_in_hand(self.setup.holding)
         self.sim.step(0.5)  # let the objects settle on their supports
+        # Open the head camera now: its GL context takes about 0.1 s to set up, start-up work
+        # that would otherwise land inside the first round's vision time.
+        self.sim.head_camera  # noqa: B018
 
     # --- scene facts -----------------------------------------------------------------------
     def part(self, container: str):
@@ -126,13 +141,22 @@ class MujocoRobot:
         best: dict[str, Detection] = {}
         if self.holding is None:  # torso up (it follows the arm lift) to see over a high shelf, arm down
             drive(self.sim, dict(self.spec.postures["look"]))
+        # Pipelined: a view's frame rasterises while the head moves on to the next one and the
+        # previous frame is searched (the same frames, searched in the same order).
+        pending, frame = None, None
         for pan, tilt in views:
             drive(self.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=3.0, settle=0.1)
-            for d in self.detector.detect(capture(self.sim)):
-                if d.instance != self.holding and (d.instance not in best or d.pixels > best[d.instance].pixels):
-                    best[d.instance] = d
+            frame = pending() if pending else None
+            pending = start_capture(self.sim)
+            self._keep_best(best, frame)
         drive(self.sim, {"head_pan_joint": 0.0, "head_tilt_joint": -0.4}, speed=3.0, settle=0.1)
+        self._keep_best(best, pending() if pending else None)
         return best
+
+    def _keep_best(self, best: dict[str, Detection], frame: Frame | None) -> None:
+        for d in self.detector.detect(frame) if frame else ():
+            if d.instance != self.holding and (d.instance not in best or d.pixels > best[d.instance].pixels):
+                best[d.instance] = d
 
     def observe(self, mentions):
         t0 = time.perf_counter()

@@ -11,7 +11,8 @@ an RGB-D `Frame` to the same `Detection`s; nothing else changes. What the camera
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import cv2
@@ -101,12 +102,24 @@ class SegmentationDetector:
 
 def capture(sim: Sim, rgb: bool = False) -> Frame:
     """One head-camera frame: depth and segmentation from one render pass, RGB when asked for."""
+    image = sim.head_camera.rgb(sim.data) if rgb else None
+    return replace(start_capture(sim)(), rgb=image)
+
+
+def start_capture(sim: Sim) -> Callable[[], Frame]:
+    """Render the depth-and-segmentation frame of the camera's pose now; the returned call
+    waits for the pixels. Stepping the physics in between overlaps it with the rasterising."""
     cam = sim.head_camera
-    image = cam.rgb(sim.data) if rgb else None
-    depth, seg = cam.depth_and_segmentation(sim.data)
+    cam.start_segmentation(sim.data)
     c = cam.cam.fixedcamid
-    return Frame(image, depth, seg, sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
-                 float(sim.model.cam_fovy[c]), sim.base_pose())
+    pose = (sim.data.cam_xpos[c].copy(), sim.data.cam_xmat[c].reshape(3, 3).copy(),
+            float(sim.model.cam_fovy[c]), sim.base_pose())
+
+    def finish() -> Frame:
+        depth, seg = cam.read_segmentation()
+        return Frame(None, depth, seg, *pose)
+
+    return finish
 
 
 def object_geoms(sim: Sim, base_name) -> dict[int, tuple[str, str, float]]:

@@ -94,3 +94,41 @@ def test_reachability_leaves_no_files_behind(scene_file, tmp_path, monkeypatch):
     r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
     assert r.can_pick(r.look()["apple"]).ok
     assert list((tmp_path / "tmp").iterdir()) == []  # placo's URDF copies were removed once parsed
+
+
+def test_the_pipelined_scan_sees_what_a_frame_by_frame_scan_sees(scene_file):
+    """look() renders a view while the head moves on; the same scan done one frame at a time,
+    each frame read before the head moves, must find the same objects at the same pixels."""
+    from runtime.sim.motion import drive
+    from runtime.sim.robot import SCAN
+    from runtime.sim.vision import capture
+
+    objects = [{"name": "apple", "at": "dining_table"}, {"name": "mug", "at": "kitchen_counter"},
+               {"name": "orange", "at": "living_table"}]
+    piped = hsr_robot(scene_file, objects).look()
+    r = hsr_robot(scene_file, objects)
+    drive(r.sim, dict(r.spec.postures["look"]))
+    plain: dict[str, Detection] = {}
+    for pan, tilt in SCAN:
+        drive(r.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=3.0, settle=0.1)
+        for d in r.detector.detect(capture(r.sim)):
+            if d.instance not in plain or d.pixels > plain[d.instance].pixels:
+                plain[d.instance] = d
+    assert piped and piped == plain
+
+
+def test_geom_ids_from_the_red_byte_match_the_whole_colour(scene_file):
+    import mujoco
+    import numpy as np
+
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
+    cam = r.sim.head_camera
+    cam.start_segmentation(r.sim.data)
+    _, ids = cam.read_segmentation()
+    rgb = np.flipud(cam._rgb)
+    cam._rgba[:, :, :3] = rgb
+    words = cam._rgba.view(np.uint32)[:, :, 0]
+    lookup = {g.segid + 1: g.objid for g in cam.scene.geoms[: cam.scene.ngeom]
+              if g.segid != -1 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM}
+    expected = np.vectorize(lambda w: lookup.get(int(w), -1))(words)
+    assert cam.scene.ngeom < 256 and (ids >= 0).any() and np.array_equal(ids, expected)
