@@ -5,6 +5,8 @@
 Peers measured in the same run:
 - render+detect: the same head-camera frame at MuJoCo's default visual quality (shadows and 4x
   multisampling on) against ours (off);
+- head scan: ours renders a view while the head moves on to the next, against reading each
+  frame before the head moves (the same frames: the detections are checked equal);
 - feasibility: the same placo solve started from a fixed neutral posture at the location's stand
   pose (no analytic seed, no quick geometric rejection) against ours, on the same queries (the
   objects seen from the dock, plus probes at the back and the middle of every surface); the issue's budget is a
@@ -50,6 +52,20 @@ def render_detect(robot: MujocoRobot, sim: Sim, n: int = 10) -> list[float]:
         robot.detector.detect(capture(sim, rgb=True))
         out.append(time.perf_counter() - t)
     return out
+
+
+def scans(robot: MujocoRobot, n: int = 3) -> tuple[list[float], list[float]]:
+    """The head scan: pipelined (ours) against reading each frame before the head moves on."""
+    ours, peer = [], []
+    for _ in range(n):
+        seen = {}
+        for pipelined, out in ((True, ours), (False, peer)):
+            t = time.perf_counter()
+            seen[pipelined] = robot.look(pipelined=pipelined)
+            out.append(time.perf_counter() - t)
+        if seen[True] != seen[False]:
+            raise AssertionError("the pipelined scan found something else than the frame-by-frame one")
+    return ours, peer
 
 
 def unseeded(robot: MujocoRobot):
@@ -118,6 +134,7 @@ def main() -> None:
     args = ap.parse_args()
     template = load_template(args.template)
     ours_r, peer_r, ours_f, peer_f = [], [], {True: [], False: []}, {True: [], False: []}
+    ours_s, peer_s = [], []
     wall = sim = 0.0
     count = 0
     tmp = Path(tempfile.mkdtemp())
@@ -130,6 +147,8 @@ def main() -> None:
         slow.hold_posture()
         ours_r += render_detect(robot, robot.sim)
         peer_r += render_detect(robot, slow)
+        ours, peer = scans(robot)
+        ours_s, peer_s = ours_s + ours, peer_s + peer
         ours, peer = feasibility(robot)
         for k in (True, False):
             ours_f[k] += ours[k]
@@ -138,6 +157,8 @@ def main() -> None:
         wall, sim, count = wall + w, sim + s, count + n
     print(f"render+detect 640x480  ours: {ms(ours_r)} | default quality: {ms(peer_r)} | "
           f"ratio {statistics.median(peer_r) / statistics.median(ours_r):.1f}x")
+    print(f"head scan (7 views)    ours: {ms(ours_s)} | frame by frame: {ms(peer_s)} | "
+          f"ratio {statistics.median(peer_s) / statistics.median(ours_s):.2f}x")
     for ok in (True, False):
         label = "reachable  " if ok else "unreachable"  # by our answer; the peer solved the same queries
         if ours_f[ok] and peer_f[ok]:

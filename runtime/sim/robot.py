@@ -136,8 +136,9 @@ class MujocoRobot:
     def robot_state(self) -> C.RobotState:
         return C.RobotState(self.at, self.shown(self.holding) if self.holding else None)
 
-    def look(self, views=SCAN) -> dict[str, Detection]:
-        """Scan with the head; keep each instance's best view."""
+    def look(self, views=SCAN, pipelined: bool = True) -> dict[str, Detection]:
+        """Scan with the head; keep each instance's best view. `pipelined=False` reads each
+        frame before the head moves on: the same frames, slower (the peer in bench/world.py)."""
         best: dict[str, Detection] = {}
         if self.holding is None:  # torso up (it follows the arm lift) to see over a high shelf, arm down
             drive(self.sim, dict(self.spec.postures["look"]))
@@ -148,6 +149,8 @@ class MujocoRobot:
             drive(self.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=3.0, settle=0.1)
             frame = pending() if pending else None
             pending = start_capture(self.sim)
+            if not pipelined:
+                frame, pending = pending(), None
             self._keep_best(best, frame)
         drive(self.sim, {"head_pan_joint": 0.0, "head_tilt_joint": -0.4}, speed=3.0, settle=0.1)
         self._keep_best(best, pending() if pending else None)

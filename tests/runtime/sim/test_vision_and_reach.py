@@ -97,24 +97,13 @@ def test_reachability_leaves_no_files_behind(scene_file, tmp_path, monkeypatch):
 
 
 def test_the_pipelined_scan_sees_what_a_frame_by_frame_scan_sees(scene_file):
-    """look() renders a view while the head moves on; the same scan done one frame at a time,
-    each frame read before the head moves, must find the same objects at the same pixels."""
-    from runtime.sim.motion import drive
-    from runtime.sim.robot import SCAN
-    from runtime.sim.vision import capture
-
+    """look() renders a view while the head moves on; the same scan reading each frame before
+    the head moves must find the same objects, at the same pixels and positions."""
     objects = [{"name": "apple", "at": "dining_table"}, {"name": "mug", "at": "kitchen_counter"},
                {"name": "orange", "at": "living_table"}]
     piped = hsr_robot(scene_file, objects).look()
-    r = hsr_robot(scene_file, objects)
-    drive(r.sim, dict(r.spec.postures["look"]))
-    plain: dict[str, Detection] = {}
-    for pan, tilt in SCAN:
-        drive(r.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=3.0, settle=0.1)
-        for d in r.detector.detect(capture(r.sim)):
-            if d.instance not in plain or d.pixels > plain[d.instance].pixels:
-                plain[d.instance] = d
-    assert piped and piped == plain
+    plain = hsr_robot(scene_file, objects).look(pipelined=False)
+    assert len(piped) >= 2 and piped == plain
 
 
 def test_geom_ids_from_the_red_byte_match_the_whole_colour(scene_file):
