@@ -6,7 +6,7 @@ Peers measured in the same run:
 - render+detect: the same head-camera frame at MuJoCo's default visual quality (shadows and 4x
   multisampling on) against ours (off);
 - head scan: ours renders a view while the head moves on to the next, against reading each
-  frame before the head moves (the same frames: the detections are checked equal);
+  frame before the head moves (the same objects must be found);
 - feasibility: the same placo solve started from a fixed neutral posture at the location's stand
   pose (no analytic seed, no quick geometric rejection) against ours, on the same queries (the
   objects seen from the dock, plus probes at the back and the middle of every surface); the issue's budget is a
@@ -63,8 +63,10 @@ def scans(robot: MujocoRobot, n: int = 3) -> tuple[list[float], list[float]]:
             t = time.perf_counter()
             seen[pipelined] = robot.look(pipelined=pipelined)
             out.append(time.perf_counter() - t)
-        if seen[True] != seen[False]:
-            raise AssertionError("the pipelined scan found something else than the frame-by-frame one")
+        # The physics runs on between the two scans, so poses differ in the last digits; from the
+        # same state the two give equal detections (tests/runtime/sim/test_vision_and_reach.py).
+        if set(seen[True]) != set(seen[False]):
+            raise AssertionError("the pipelined scan found other objects than the frame-by-frame one")
     return ours, peer
 
 
