@@ -150,7 +150,8 @@ def main() -> None:
         ours_r += render_detect(robot, robot.sim)
         peer_r += render_detect(robot, slow)
         ours, peer = scans(robot)
-        ours_s, peer_s = ours_s + ours, peer_s + peer
+        ours_s += ours
+        peer_s += peer
         ours, peer = feasibility(robot)
         for k in (True, False):
             ours_f[k] += ours[k]

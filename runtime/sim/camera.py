@@ -42,11 +42,6 @@ class HeadCamera:
         mujoco.mjr_readPixels(self._rgb, None, self.rect, self.ctx)
         return np.flipud(self._rgb).copy()  # OpenGL rows run bottom to top
 
-    def depth_and_segmentation(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """Metres along the camera axis, and geom ids (-1 where no geom is)."""
-        self.start_segmentation(data)
-        return self.read_segmentation()
-
     def start_segmentation(self, data: mujoco.MjData) -> None:
         """Send the depth-and-segmentation pass and return while it rasterises: the software
         renderer works in its own threads, so the caller can step the physics meanwhile. The
@@ -55,7 +50,8 @@ class HeadCamera:
         GL.glFlush()  # start rasterising now, not at the read
 
     def read_segmentation(self) -> tuple[np.ndarray, np.ndarray]:
-        """Wait for the pass `start_segmentation` sent; its depth (metres) and geom ids."""
+        """Wait for the pass `start_segmentation` sent: metres along the camera axis, and geom
+        ids (-1 where no geom is)."""
         self.gl.make_current()
         mujoco.mjr_readPixels(self._rgb, self._depth, self.rect, self.ctx)
         return np.flipud(self._metres(self._depth)), np.flipud(self._geom_ids(self._rgb))

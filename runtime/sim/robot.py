@@ -144,7 +144,7 @@ class MujocoRobot:
             drive(self.sim, dict(self.spec.postures["look"]))
         # Pipelined: a view's frame rasterises while the head moves on to the next one and the
         # previous frame is searched (the same frames, searched in the same order).
-        pending, frame = None, None
+        pending = None
         for pan, tilt in views:
             drive(self.sim, {"head_pan_joint": pan, "head_tilt_joint": tilt}, speed=3.0, settle=0.1)
             frame = pending() if pending else None
