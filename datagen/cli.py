@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import fields
 from pathlib import Path
 
 from datagen.generate import DatagenConfig, generate
+
+# The flags' defaults are the config's, so that the two cannot drift apart.
+DEFAULTS = {f.name: f.default for f in fields(DatagenConfig)}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--template", default="hsr", help="robot_templates/<name> or a folder")
     p.add_argument("--out", type=Path, required=True, help="output folder (replaced atomically)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--size", type=int, default=400, help="train.jsonl samples")
-    p.add_argument("--eval-size", type=int, default=40, help="samples per evaluation part")
+    p.add_argument("--seed", type=int, default=DEFAULTS["seed"])
+    p.add_argument("--size", type=int, default=DEFAULTS["size"], help="train.jsonl samples")
+    p.add_argument("--eval-size", type=int, default=DEFAULTS["eval_size"], help="samples per evaluation part")
 
 
 def run(args: argparse.Namespace) -> int:

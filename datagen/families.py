@@ -175,8 +175,12 @@ def pick(ctx: Ctx) -> list[Round]:
     where = state.objects[o]
     steps = [] if state.robot_at == where else [a("go", where)]
     reply = plan([*steps, a("pick", o)])
-    return [make_round(ctx, "pick", None, 1, text, state, [(o, False)], reply,
-                       Goal(holding=o, touches=(o,)), ids=[pid])]
+    r = make_round(ctx, "pick", None, 1, text, state, [(o, False)], reply,
+                   Goal(holding=o, touches=(o,)), ids=[pid])
+    # The minimal pair: the same scene asked as a fetch. Without it the model planned most picks
+    # as fetches (47-53% on the splits): fetch-shaped plans are half of the replies it sees.
+    ftext, fid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    return [r, contrast(ctx, ftext, state, o, fid)]
 
 
 def go(ctx: Ctx) -> list[Round]:
@@ -298,9 +302,9 @@ def vision_failure(ctx: Ctx) -> list[Round]:
     state, hidden, r2 = _vision_recovery(ctx, o, kind, text, pid, msg)
     r1 = make_round(ctx, "vision_failure", "vision", 1, text, state, [(o, False)], msg, None,
                     out_of_view=hidden, ids=[pid])
-    if kind not in ("in_container", "at_location"):
-        return [r1, r2]
-    other = "at_location" if kind == "in_container" else "in_container"
+    # Turning and searching pair up the same way (they were the rarest recoveries: 0-67%).
+    other = {"in_container": "at_location", "at_location": "in_container",
+             "turn": "search_self", "search_self": "turn"}[kind]
     return [r1, r2, _vision_recovery(ctx, o, other, text, pid, msg)[2]]
 
 
@@ -376,15 +380,24 @@ def _twins(ctx: Ctx, o: str, n: int) -> dict[str, str]:
     return {f"{o}_{i + 1}": spots[i] for i in range(n)}
 
 
-def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids, index: int):
+def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids,
+                 index: int) -> list[Round]:
+    """The person picks an instance by its side; one round per side, in one phrasing. Only the
+    side word differs between them, so it is what decides the object (with one random side per
+    draw the model chose between instances at chance, 31-53% on the splits)."""
     t = ctx.template
     inst = [i for s in r_prev.inputs.vision if s.name == o for i in s.instances]
-    chosen = ctx.rng.choice(inst)
-    g, gid = guidance(ctx, "choose_side", s=chosen.side)
-    reply = plan(fetch_actions(state, chosen.name, t.user))
-    return make_round(ctx, "reference_choose_side", "ambiguous_reference", index, g, state,
-                      r_prev.mentions, reply, fetch_goal(chosen.name, user=t.user), hist,
-                      ids=[*ids, gid])
+    ctx.rng.shuffle(inst)
+    options = phrases.GUIDANCE["choose_side"][ctx.phrasing]
+    k = ctx.rng.randrange(len(options))
+    gid = f"guide_choose_side/{ctx.phrasing}/{k}"
+    rounds = []
+    for chosen in inst:
+        reply = plan(fetch_actions(state, chosen.name, t.user))
+        rounds.append(make_round(ctx, "reference_choose_side", "ambiguous_reference", index,
+                                 options[k].format(s=chosen.side), state, r_prev.mentions, reply,
+                                 fetch_goal(chosen.name, user=t.user), hist, ids=[*ids, gid]))
+    return rounds
 
 
 def ambiguous_reference(ctx: Ctx) -> list[Round]:
@@ -396,9 +409,14 @@ def ambiguous_reference(ctx: Ctx) -> list[Round]:
     msg = C.Message(C.msg_several(o, vision[0].instances))
     r1 = make_round(ctx, "ambiguous_reference", "ambiguous_reference", 1, text, state,
                     [(o, False)], msg, None, ids=[pid])
-    r2 = _choose_side(ctx, state, o, r1, (Turn(text, msg.text),), [pid], 2)
+    # A second first round, asked another way: the side choices plan on the same vision line,
+    # and with one question per 2-3 of them the model planned for the first instance instead.
+    text2, pid2 = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    r1b = make_round(ctx, "ambiguous_reference", "ambiguous_reference", 1, text2, state,
+                     [(o, False)], msg, None, ids=[pid2])
+    r2s = _choose_side(ctx, state, o, r1, (Turn(text, msg.text),), [pid], 2)
     objects = {k: v for k, v in state.objects.items() if k not in twins} | {o: twins[f"{o}_1"]}
-    return [contrast(ctx, text, replace(state, objects=objects), o, pid), r1, r2]
+    return [contrast(ctx, text, replace(state, objects=objects), o, pid), r1, r1b, *r2s]
 
 
 def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
@@ -432,8 +450,11 @@ def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
     msg2 = C.Message(C.msg_several(chosen, v2[0].instances))
     r2 = make_round(ctx, "task_then_reference", "ambiguous_reference", 2, g, state, mentions,
                     msg2, None, hist, ids=[pid, gid])
-    r3 = _choose_side(ctx, state, chosen, r2, (*hist, Turn(g, msg2.text)), [pid, gid], 3)
-    return [r1, r2, r3]
+    g2, gid2 = guidance(ctx, "choose_item", x=obj_phrase(ctx, chosen))  # as in ambiguous_reference
+    r2b = make_round(ctx, "task_then_reference", "ambiguous_reference", 2, g2, state, mentions,
+                     msg2, None, hist, ids=[pid, gid2])
+    r3s = _choose_side(ctx, state, chosen, r2, (*hist, Turn(g, msg2.text)), [pid, gid], 3)
+    return [r1, r2, r2b, *r3s]
 
 
 def two_round_choice(ctx: Ctx) -> list[Round]:

@@ -23,7 +23,7 @@ from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 4
+GENERATOR_VERSION = 6
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
@@ -32,18 +32,21 @@ RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
 # Each family's share of train.jsonl, in samples (a failure family's draw writes 2-3 samples: its
 # rounds and a minimal pair). The kitchen leans on the SayCan task families (Table III); the
 # apartment on fetch-me with failure recovery. Every family gets enough samples that its verbs
-# are learned: with random draws, the rarer ones ended with ten or fewer.
+# are learned: with random draws, the rarer ones ended with ten or fewer. Since v6 a pick draw
+# also writes its fetch twin, a side choice writes one round per side and its question is asked
+# twice, hence their weight; fetch itself comes mostly from those twins and the failure
+# families' minimal pairs.
 WEIGHTS = {
-    "hsr": {"fetch": 14, "fetch_category": 24, "pick": 28, "go": 24, "put_away": 28, "dispose": 22,
-            "put_in": 24, "fetch_from": 20, "fetch_held": 10, "give_held": 10, "put_held": 24,
-            "multi_fetch": 22, "vision_failure": 32, "category_vision_failure": 8,
-            "feasibility_failure": 42, "ambiguous_reference": 36, "ambiguous_task": 24,
-            "two_round_choice": 30, "execution_failure": 12, "two_round_execution": 9},
-    "kitchen": {"fetch": 14, "fetch_category": 30, "pick": 32, "go": 24, "put_away": 32,
-                "dispose": 26, "put_in": 28, "fetch_from": 16, "fetch_held": 10, "give_held": 8,
-                "put_held": 20, "multi_fetch": 26, "vision_failure": 24,
+    "hsr": {"fetch": 4, "fetch_category": 20, "pick": 84, "go": 30, "put_away": 30, "dispose": 22,
+            "put_in": 32, "fetch_from": 16, "fetch_held": 8, "give_held": 8, "put_held": 24,
+            "multi_fetch": 18, "vision_failure": 36, "category_vision_failure": 8,
+            "feasibility_failure": 42, "ambiguous_reference": 64, "ambiguous_task": 24,
+            "two_round_choice": 50, "execution_failure": 10, "two_round_execution": 9},
+    "kitchen": {"fetch": 4, "fetch_category": 24, "pick": 90, "go": 26, "put_away": 32,
+                "dispose": 24, "put_in": 32, "fetch_from": 14, "fetch_held": 8, "give_held": 8,
+                "put_held": 20, "multi_fetch": 22, "vision_failure": 26,
                 "category_vision_failure": 6, "feasibility_failure": 24,
-                "ambiguous_reference": 24, "ambiguous_task": 14, "two_round_choice": 16,
+                "ambiguous_reference": 44, "ambiguous_task": 14, "two_round_choice": 30,
                 "execution_failure": 8, "two_round_execution": 6},
 }
 
@@ -53,7 +56,8 @@ class DatagenConfig:
     template: str
     out: Path
     seed: int = 0
-    size: int = 400  # 300 left the rarer families (pick, put away) with a dozen samples each
+    size: int = 480  # 300 left the rarer families (pick, put away) with a dozen samples each;
+    # v6's minimal pairs (pick/fetch, every side, a second question) take the extra 80
     eval_size: int = 40  # samples per split part
 
     def __post_init__(self):

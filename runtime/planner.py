@@ -115,7 +115,7 @@ class Planner:
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
         cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens,
-                                C.required_objects(inputs), C.reply_messages(inputs))
+                                C.required_objects(inputs), C.reply_messages(inputs), inputs.state.holding)
                 if constrained else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None

@@ -12,9 +12,12 @@ mostly forced. The end token is allowed only where a reply is complete (a plan: 
 every object the round requires, `contract.required_objects`), and length budgets guarantee the
 reply finishes: with the constraint on, every output parses.
 
-Both plan rules hold for every datagen plan (tests check it): a plan ends only once it acts on
-every required object, and an object this plan has placed is not picked again (the 135M model
-otherwise re-fetched the first object of a multi-object request until the budget ran out).
+The plan rules hold for every datagen plan (tests check it): a plan ends only once it acts on
+every required object; an object this plan has placed is not picked again (the 135M model
+otherwise re-fetched the first object of a multi-object request until the budget ran out); and
+the hand rule, the skills' own preconditions: `pick` only with an empty hand, `place` only of
+what the hand holds, starting from the prompt's `<state>` (the model picked what it already held
+in "put down what you hold", and placed the same object twice in multi-object plans).
 """
 
 from __future__ import annotations
@@ -95,7 +98,9 @@ def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:
     return [s for s in out if len(s) <= max_len]
 
 
-def _trie(strings: list[str]) -> Node:
+@lru_cache(maxsize=256)
+def _trie(strings: tuple[str, ...]) -> Node:
+    """Cached: the hand rule asks for the same few subsets of a scene's actions again and again."""
     root = Node()
     for s in strings:
         root.insert(s).terminal = True
@@ -107,16 +112,18 @@ def _trie(strings: list[str]) -> Node:
 # inside one of the round's messages; ("T",) in a free-text message.
 class ReplyConstraint:
     def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
-                 required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None):
+                 required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None,
+                 holding: str | None = None):
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
-        self.actions_all = action_strings(vocab)
+        self.actions_all = tuple(action_strings(vocab))
         self.placed: set[str] = set()  # objects this plan has placed: not to be picked again
-        self.root = _trie(self.actions_all)
+        self.holding = holding  # what the hand holds at this point of the plan
+        self.root = self._legal_trie()
         self.longest = max(len(s) for s in self.actions_all)
         self.free = messages is None  # no list: any one-line message
-        self.mroot = _trie(list(messages or ()))
+        self.mroot = _trie(tuple(messages or ()))
         self.longest_message = max((len(m) for m in messages or ()), default=0)
         self.state: tuple = ("P", 0)
         self.actions = 0
@@ -277,11 +284,21 @@ class ReplyConstraint:
         self.actions += 1
         self.missing -= set(args)
         self.action = ""
-        if skill == "place" and args[0] not in self.placed:
-            # Rebuilt between actions, where no state points into the old trie.
-            self.placed.add(args[0])
-            banned = {f"pick({o})" for o in self.placed}
-            self.root = _trie([s for s in self.actions_all if s not in banned])
+        if skill in ("pick", "place"):
+            self.holding = args[0] if skill == "pick" else None
+            self.placed |= {args[0]} if skill == "place" else set()
+            self.root = self._legal_trie()  # between actions: no state points into the old trie
+
+    def _legal_trie(self) -> Node:
+        return _trie(tuple(s for s in self.actions_all if self._legal(s)))
+
+    def _legal(self, action: str) -> bool:
+        """The hand rule and the no-repick rule for one action string."""
+        if action.startswith("pick("):
+            return self.holding is None and action[5:-1] not in self.placed
+        if action.startswith("place("):
+            return self.holding is not None and action.startswith(f"place({self.holding}, ")
+        return True
 
     def fork(self) -> ReplyConstraint:
         """An independent copy (the tries and token table are shared: they are never mutated)."""

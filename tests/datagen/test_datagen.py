@@ -27,7 +27,7 @@ def test_same_seed_gives_identical_bytes(tmp_path):
 
 
 def test_layout_and_sizes(dataset):
-    assert len(rows(dataset / "train.jsonl")) == 400
+    assert len(rows(dataset / "train.jsonl")) == 480
     for split in SPLITS:
         for part in PARTS:
             recs = rows(dataset / "eval" / split / f"{part}.jsonl")
@@ -149,7 +149,8 @@ def test_cli_datagen(tmp_path, capsys):
 
 def test_place_guidance_comes_with_its_minimal_pair():
     """"It's in the cupboard" (open it) and "check the table" (go and search) after the same
-    request: the kind of place named decides the plan, so both kinds follow one request."""
+    request: the kind of place named decides the plan, so both kinds follow one request. Turning
+    and searching by itself pair up the same way."""
     import random
 
     from datagen.families import Ctx, vision_failure
@@ -157,14 +158,55 @@ def test_place_guidance_comes_with_its_minimal_pair():
     t = load_template("hsr")
     seen = t.objects_where(True)
     ctx = Ctx(t, random.Random(5), seen, "seen", seen)
-    kinds = set()
+    pairs = set()
     for _ in range(30):
-        rounds = vision_failure(ctx)
-        if len(rounds) == 3:
-            first, a, b = rounds
-            assert a.inputs.history[0].user == b.inputs.history[0].user == first.inputs.user
-            assert {a.family, b.family} == {"vision_in_container", "vision_at_location"}
+        first, a, b = vision_failure(ctx)
+        assert a.inputs.history[0].user == b.inputs.history[0].user == first.inputs.user
+        pair = frozenset({a.family, b.family})
+        assert pair in ({"vision_in_container", "vision_at_location"},
+                        {"vision_turn", "vision_search_self"})
+        if "vision_in_container" in pair:
             opened = a if a.family == "vision_in_container" else b
             assert "open" in [x.skill for x in opened.reply.actions]
-            kinds.add(a.family)
-    assert kinds == {"vision_in_container", "vision_at_location"}
+        pairs.add(pair)
+    assert len(pairs) == 2
+
+
+def _ctx(seed: int):
+    import random
+
+    from datagen.families import Ctx
+
+    t = load_template("hsr")
+    seen = t.objects_where(True)
+    return Ctx(t, random.Random(seed), seen, "seen", seen)
+
+
+def test_pick_comes_with_its_fetch_twin():
+    """The same scene asked as a pick and as a fetch: only the request differs, and the plans
+    differ in what follows the pick."""
+    from datagen.families import pick
+
+    ctx = _ctx(3)
+    for _ in range(10):
+        p, f = pick(ctx)
+        assert (p.family, f.family) == ("pick", "fetch")
+        assert p.start == f.start and p.inputs.vision == f.inputs.vision
+        assert p.reply.actions[-1].skill == "pick"
+        assert p.reply.actions == f.reply.actions[: len(p.reply.actions)]
+        assert f.reply.actions[-1].args[-1] == ctx.template.user
+
+
+def test_side_choices_cover_every_side_in_one_phrasing():
+    from datagen.families import ambiguous_reference
+
+    ctx = _ctx(4)
+    for _ in range(10):
+        rounds = ambiguous_reference(ctx)
+        questions = [r for r in rounds if r.family == "ambiguous_reference"]
+        sides = [r for r in rounds if r.family == "reference_choose_side"]
+        assert len(questions) == 2 and all(r.reply.render().endswith("?") for r in questions)
+        picked = {r.reply.actions[-1].args[0] for r in sides}
+        n = len(next(s for s in sides[0].inputs.vision if s.instances).instances)
+        assert len(sides) == len(picked) == n  # one plan per instance
+        assert len({r.phrase_ids for r in sides}) == 1  # the same phrasing, another side word

@@ -77,11 +77,6 @@ def test_ambiguous_task_answered_with_a_choice(planner, robot):
     assert e.status == "success" and where(r, "bottle") == "user" and where(r, "can") == "kitchen_counter"
 
 
-KNOWN = ("a known failure of the shipped 135M adapter: with two instances in view it often plans for "
-         "the first instead of asking, or confuses left and right (see the eval report's ambiguous_reference "
-         "and reference_choose_side rows)")
-
-
 def test_ambiguous_reference_resolved_by_side(planner, robot):
     # From the dock the kitchen counter is ahead-left and the dining table to the right.
     r = robot([{"name": "apple_1", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
@@ -90,7 +85,6 @@ def test_ambiguous_reference_resolved_by_side(planner, robot):
     assert e.status == "success" and where(r, "apple_2") == "user" and where(r, "apple_1") == "dining_table"
 
 
-@pytest.mark.xfail(reason=KNOWN, strict=False)
 def test_two_round_case(planner, robot):
     r = robot([{"name": "orange_1", "at": "dining_table"}, {"name": "orange_2", "at": "kitchen_counter"},
                {"name": "banana", "at": "living_table"}])

@@ -53,10 +53,6 @@ def test_feasibility_failure_then_the_person_moves_it(planner):
     assert e.status == "success" and r.world.objects["can"] == "user"
 
 
-KNOWN = ("a known failure of the shipped 135M adapter: with two instances in view it often plans for "
-         "the first instead of asking (see the eval report's ambiguous_reference rows)")
-
-
 def test_ambiguous_reference_resolved_by_side(planner):
     r = robot({"apple_1": "dining_table", "apple_2": "dining_table"})
     e = episode(planner, r, "bring me the apple", ["the one on the left"])
@@ -93,7 +89,6 @@ def test_injected_execution_failure_recovered(planner):
     assert e.status == "success" and r.world.objects["lemon"] == "user"
 
 
-@pytest.mark.xfail(reason=KNOWN, strict=False)
 def test_two_round_case(planner):
     r = robot({"orange_1": "dining_table", "orange_2": "dining_table", "banana": "living_table"})
     e = episode(planner, r, "bring me some fruit", ["the orange please", "the one on the right"])

@@ -172,8 +172,9 @@ def test_every_training_plan_uses_its_required_objects(template, tmp_path):
 
 @pytest.mark.parametrize("template", ["hsr", "kitchen"])
 def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
-    """Constrained decoding writes only `reply_messages` and never picks an object the plan has
-    placed: every reply datagen writes, in train and eval files, must be one it can write."""
+    """Constrained decoding writes only `reply_messages`, never picks an object the plan has
+    placed, and keeps the hand rule (pick with an empty hand, place what is held): every reply
+    datagen writes, in train and eval files, must be one it can write."""
     from datagen.generate import DatagenConfig, generate
 
     out = generate(DatagenConfig(template, tmp_path / template, size=400, eval_size=8))
@@ -188,9 +189,13 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
                 assert reply.text in C.reply_messages(C.PromptInputs.from_dict(meta["inputs"])), reply.text
                 continue
             placed: set[str] = set()
+            holding = C.PromptInputs.from_dict(meta["inputs"]).state.holding
             for action in reply.actions:
                 assert not (action.skill == "pick" and action.args[0] in placed), meta["expected"]
+                assert action.skill != "pick" or holding is None, meta["expected"]
+                assert action.skill != "place" or action.args[0] == holding, meta["expected"]
                 placed.update(action.args[:1] if action.skill == "place" else ())
+                holding = {"pick": action.args[0], "place": None}.get(action.skill, holding)
     assert messages > 50
 
 

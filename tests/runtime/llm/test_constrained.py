@@ -81,8 +81,26 @@ def test_a_plan_never_picks_what_it_has_placed(tiny):
         cons.advance(token)
     assert cons.state == ("A", cons.root)
     assert not accepts(cons, "pick(apple)")
-    assert accepts(cons, "pick(pear)") and accepts(cons, "place(apple, user)")
+    assert accepts(cons, "pick(pear)") and accepts(cons, "go(user)")
     assert not any(cons.table.strings[i].startswith("pick(apple") for i in cons.allowed_tokens())
+
+
+def test_the_hand_rule_follows_the_plan_from_the_state(tiny):
+    """`pick` needs an empty hand and `place` the held object, from what `<state>` says is held."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
+    held = ReplyConstraint(tiny.tokenizer, vocab, 160, holding="apple")
+    for token in tiny.tokenizer.encode("<robot>: "):
+        held.advance(token)
+    assert not accepts(held, "pick(pear)") and not accepts(held, "pick(apple)")
+    assert accepts(held, "place(apple, shelf)") and not accepts(held, "place(pear, shelf)")
+    empty = ReplyConstraint(tiny.tokenizer, vocab, 160)
+    for token in tiny.tokenizer.encode("<robot>: go(shelf), pick(pear), "):
+        empty.advance(token)
+    assert not accepts(empty, "pick(apple)") and not accepts(empty, "place(apple, user)")
+    assert accepts(empty, "place(pear, user)")
+    for token in tiny.tokenizer.encode("place(pear, user), "):
+        empty.advance(token)
+    assert accepts(empty, "pick(apple)") and not accepts(empty, "place(pear, shelf)")
 
 
 def test_unconstrained_random_model_does_not_parse(tiny):
