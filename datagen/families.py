@@ -76,10 +76,16 @@ def loc_phrase(ctx: Ctx, loc: str) -> str:
     return ctx.rng.choice(ctx.template.locations[loc].phrases)
 
 
-def say(ctx: Ctx, table: dict[str, tuple[str, ...]], family: str, **slots: str) -> tuple[str, str]:
+def phrasing(ctx: Ctx, table: dict[str, tuple[str, ...]], family: str) -> tuple[str, str]:
+    """One pattern of this context's phrasing (seen or unseen), unfilled, and its phrase id."""
     options = table[ctx.phrasing]
     i = ctx.rng.randrange(len(options))
-    return options[i].format(**slots), f"{family}/{ctx.phrasing}/{i}"
+    return options[i], f"{family}/{ctx.phrasing}/{i}"
+
+
+def say(ctx: Ctx, table: dict[str, tuple[str, ...]], family: str, **slots: str) -> tuple[str, str]:
+    pattern, pid = phrasing(ctx, table, family)
+    return pattern.format(**slots), pid
 
 
 def request(ctx: Ctx, family: str, **slots: str) -> tuple[str, str]:
@@ -388,14 +394,12 @@ def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids,
     t = ctx.template
     inst = [i for s in r_prev.inputs.vision if s.name == o for i in s.instances]
     ctx.rng.shuffle(inst)
-    options = phrases.GUIDANCE["choose_side"][ctx.phrasing]
-    k = ctx.rng.randrange(len(options))
-    gid = f"guide_choose_side/{ctx.phrasing}/{k}"
+    pattern, gid = phrasing(ctx, phrases.GUIDANCE["choose_side"], "guide_choose_side")
     rounds = []
     for chosen in inst:
         reply = plan(fetch_actions(state, chosen.name, t.user))
         rounds.append(make_round(ctx, "reference_choose_side", "ambiguous_reference", index,
-                                 options[k].format(s=chosen.side), state, r_prev.mentions, reply,
+                                 pattern.format(s=chosen.side), state, r_prev.mentions, reply,
                                  fetch_goal(chosen.name, user=t.user), hist, ids=[*ids, gid]))
     return rounds
 

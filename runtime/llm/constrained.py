@@ -284,9 +284,12 @@ class ReplyConstraint:
         self.actions += 1
         self.missing -= set(args)
         self.action = ""
+        if skill == "pick":
+            self.holding = args[0]
+        elif skill == "place":
+            self.holding = None
+            self.placed.add(args[0])
         if skill in ("pick", "place"):
-            self.holding = args[0] if skill == "pick" else None
-            self.placed |= {args[0]} if skill == "place" else set()
             self.root = self._legal_trie()  # between actions: no state points into the old trie
 
     def _legal_trie(self) -> Node:

@@ -147,17 +147,23 @@ def test_cli_datagen(tmp_path, capsys):
     assert "unknown template" in capsys.readouterr().err
 
 
+def _ctx(seed: int):
+    import random
+
+    from datagen.families import Ctx
+
+    t = load_template("hsr")
+    seen = t.objects_where(True)
+    return Ctx(t, random.Random(seed), seen, "seen", seen)
+
+
 def test_place_guidance_comes_with_its_minimal_pair():
     """"It's in the cupboard" (open it) and "check the table" (go and search) after the same
     request: the kind of place named decides the plan, so both kinds follow one request. Turning
     and searching by itself pair up the same way."""
-    import random
+    from datagen.families import vision_failure
 
-    from datagen.families import Ctx, vision_failure
-
-    t = load_template("hsr")
-    seen = t.objects_where(True)
-    ctx = Ctx(t, random.Random(5), seen, "seen", seen)
+    ctx = _ctx(5)
     pairs = set()
     for _ in range(30):
         first, a, b = vision_failure(ctx)
@@ -170,16 +176,6 @@ def test_place_guidance_comes_with_its_minimal_pair():
             assert "open" in [x.skill for x in opened.reply.actions]
         pairs.add(pair)
     assert len(pairs) == 2
-
-
-def _ctx(seed: int):
-    import random
-
-    from datagen.families import Ctx
-
-    t = load_template("hsr")
-    seen = t.objects_where(True)
-    return Ctx(t, random.Random(seed), seen, "seen", seen)
 
 
 def test_pick_comes_with_its_fetch_twin():
