@@ -482,7 +482,10 @@ def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
     """Every message the robot may send in this round: each form above, filled with what this
     round's inputs make true (an object vision did not see, one marked out of reach, the
     instances or candidates it lists). Constrained decoding writes only these, so a message is
-    always one the classifier reads and never names what the inputs contradict."""
+    always one the classifier reads and never names what the inputs contradict. The question
+    the robot asked in the last round is left out: the person has just answered it, and asking
+    again word for word tells them nothing (the 135M model repeated "Which one would you like?"
+    after "I'll take the plum"; no datagen reply repeats a message)."""
     out = [msg_unreachable(name) for name, ok in inputs.feasibility if ok is False]
     for s in inputs.vision:
         if s.is_category and not s.instances:
@@ -493,4 +496,5 @@ def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
             out.append(msg_not_seen(s.name))
         elif not s.is_category and len(s.instances) > 1:
             out.append(msg_several(s.name, s.instances))
-    return tuple(dict.fromkeys(out))
+    asked = inputs.history[-1].robot if inputs.history else None
+    return tuple(m for m in dict.fromkeys(out) if m != asked)

@@ -114,8 +114,9 @@ class Planner:
         vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
-        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens,
-                                C.required_objects(inputs), C.reply_messages(inputs), inputs.state.holding)
+        unreachable = tuple(name for name, ok in inputs.feasibility if ok is False)
+        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, C.required_objects(inputs),
+                                C.reply_messages(inputs), inputs.state.holding, unreachable)
                 if constrained else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None

@@ -13,17 +13,14 @@ every object the round requires, `contract.required_objects`), and length budget
 reply finishes: with the constraint on, every output parses.
 
 The plan rules hold for every datagen plan (tests check it): a plan ends only once it acts on
-every required object; an object this plan has placed is not picked again (the 135M model
-otherwise re-fetched the first object of a multi-object request until the budget ran out); and
-the hand rule, the skills' own preconditions: `pick` only with an empty hand, `place` only of
-what the hand holds, starting from the prompt's `<state>` (the model picked what it already held
-in "put down what you hold", and placed the same object twice in multi-object plans).
+every required object; and every action keeps the skills' preconditions as far as the prompt
+tells them (`Preconditions`), followed through the plan from the prompt's `<state>`.
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from itertools import product
 
@@ -107,19 +104,66 @@ def _trie(strings: tuple[str, ...]) -> Node:
     return root
 
 
+@dataclass(frozen=True)
+class Preconditions:
+    """The skills' preconditions that the prompt lets the decoder know, and where the plan has
+    got to with them. Each rule is one the 135M model broke in evaluation:
+    - `pick` only with an empty hand, `place` only of what the hand holds (it picked what it
+      already held in "put down what you hold", and placed one object twice);
+    - an object this plan has placed is not picked again (it re-fetched the first object of a
+      multi-object request until the budget ran out);
+    - no `pick` of an object `<feasibility>` marks out of reach (it planned through the line,
+      where the round called for the message or for the substitute the person offered);
+    - a container starts closed (the prompt never says one is open, and the symbolic executor
+      starts so): `place` into it only once this plan has opened it, `open` only when it is
+      closed, `close` only when open, and both with an empty hand (the gripper works the handle).
+    """
+
+    holding: str | None = None
+    containers: frozenset[str] = frozenset()
+    unreachable: frozenset[str] = frozenset()
+    placed: frozenset[str] = frozenset()
+    opened: frozenset[str] = frozenset()
+
+    def allows(self, skill: str, args: list[str]) -> bool:
+        if skill == "pick":
+            return self.holding is None and args[0] not in self.placed | self.unreachable
+        if skill == "place":
+            return args[0] == self.holding and (args[1] not in self.containers or args[1] in self.opened)
+        if skill in ("open", "close"):
+            return self.holding is None and (args[0] in self.opened) == (skill == "close")
+        return True
+
+    def after(self, skill: str, args: list[str]) -> Preconditions:
+        if skill == "pick":
+            return replace(self, holding=args[0])
+        if skill == "place":
+            return replace(self, holding=None, placed=self.placed | {args[0]})
+        if skill == "open":
+            return replace(self, opened=self.opened | {args[0]})
+        if skill == "close":
+            return replace(self, opened=self.opened - {args[0]})
+        return self
+
+
+def split_action(action: str) -> tuple[str, list[str]]:
+    """`place(apple, shelf)` -> ("place", ["apple", "shelf"]), for strings this module wrote."""
+    skill, rest = action.split("(", 1)
+    return skill, rest[:-1].split(", ")
+
+
 # Automaton states: ("P", i) inside the forced prefix; ("A", node) inside an action (the root
 # at a body or action start); ("E",) after a complete action; ("S",) after a comma; ("M", node)
 # inside one of the round's messages; ("T",) in a free-text message.
 class ReplyConstraint:
     def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
                  required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None,
-                 holding: str | None = None):
+                 holding: str | None = None, unreachable: tuple[str, ...] = ()):
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
         self.actions_all = tuple(action_strings(vocab))
-        self.placed: set[str] = set()  # objects this plan has placed: not to be picked again
-        self.holding = holding  # what the hand holds at this point of the plan
+        self.pre = Preconditions(holding, frozenset(vocab.containers), frozenset(unreachable))
         self.root = self._legal_trie()
         self.longest = max(len(s) for s in self.actions_all)
         self.free = messages is None  # no list: any one-line message
@@ -279,34 +323,22 @@ class ReplyConstraint:
         self.used += 1
 
     def _finish_action(self) -> None:
-        skill, rest = self.action.split("(", 1)
-        args = rest[:-1].split(", ")
+        skill, args = split_action(self.action)
         self.actions += 1
         self.missing -= set(args)
         self.action = ""
-        if skill == "pick":
-            self.holding = args[0]
-        elif skill == "place":
-            self.holding = None
-            self.placed.add(args[0])
-        if skill in ("pick", "place"):
+        pre = self.pre.after(skill, args)
+        if pre != self.pre:
+            self.pre = pre
             self.root = self._legal_trie()  # between actions: no state points into the old trie
 
     def _legal_trie(self) -> Node:
-        return _trie(tuple(s for s in self.actions_all if self._legal(s)))
-
-    def _legal(self, action: str) -> bool:
-        """The hand rule and the no-repick rule for one action string."""
-        if action.startswith("pick("):
-            return self.holding is None and action[5:-1] not in self.placed
-        if action.startswith("place("):
-            return self.holding is not None and action.startswith(f"place({self.holding}, ")
-        return True
+        return _trie(tuple(s for s in self.actions_all if self.pre.allows(*split_action(s))))
 
     def fork(self) -> ReplyConstraint:
         """An independent copy (the tries and token table are shared: they are never mutated)."""
         twin = copy.copy(self)
-        twin.missing, twin.placed = set(self.missing), set(self.placed)
+        twin.missing = set(self.missing)  # `pre` is immutable: shared
         return twin
 
     def start_kinds(self) -> dict[str, list[int]]:

@@ -1,4 +1,6 @@
 import json
+from collections import Counter
+from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings
@@ -6,6 +8,7 @@ from hypothesis import strategies as st
 
 from runtime import contract as C
 from runtime.errors import PlanValidationError, ReplyParseError, UserInputError
+from runtime.llm.constrained import Preconditions
 from runtime.template import load_template
 
 HSR = load_template("hsr")
@@ -173,13 +176,13 @@ def test_every_training_plan_uses_its_required_objects(template, tmp_path):
 @pytest.mark.parametrize("template", ["hsr", "kitchen"])
 def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
     """Constrained decoding writes only `reply_messages`, never picks an object the plan has
-    placed, and keeps the hand rule (pick with an empty hand, place what is held): every reply
+    placed, and keeps the skills' preconditions it knows (`constrained.Preconditions`): every reply
     datagen writes, in train and eval files, must be one it can write."""
     from datagen.generate import DatagenConfig, generate
 
     out = generate(DatagenConfig(template, tmp_path / template, size=400, eval_size=8))
     files = [out / "train.jsonl", *sorted((out / "eval").glob("*/*.jsonl"))]
-    messages = 0
+    messages, rules = 0, Counter()
     for path in files:
         for line in path.read_text().splitlines():
             meta = json.loads(line)["meta"]
@@ -188,15 +191,14 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
                 messages += 1
                 assert reply.text in C.reply_messages(C.PromptInputs.from_dict(meta["inputs"])), reply.text
                 continue
-            placed: set[str] = set()
-            holding = C.PromptInputs.from_dict(meta["inputs"]).state.holding
+            inputs = C.PromptInputs.from_dict(meta["inputs"])
+            pre = Preconditions(inputs.state.holding, frozenset(load_template(template).containers),
+                                frozenset(name for name, ok in inputs.feasibility if ok is False))
             for action in reply.actions:
-                assert not (action.skill == "pick" and action.args[0] in placed), meta["expected"]
-                assert action.skill != "pick" or holding is None, meta["expected"]
-                assert action.skill != "place" or action.args[0] == holding, meta["expected"]
-                placed.update(action.args[:1] if action.skill == "place" else ())
-                holding = {"pick": action.args[0], "place": None}.get(action.skill, holding)
-    assert messages > 50
+                assert pre.allows(action.skill, list(action.args)), meta["expected"]
+                pre = pre.after(action.skill, list(action.args))
+                rules[action.skill] += 1
+    assert messages > 50 and rules["pick"] > 100 and rules["place"] > 100
 
 
 def test_reply_messages_say_only_what_the_inputs_make_true():
@@ -208,3 +210,6 @@ def test_reply_messages_say_only_what_the_inputs_make_true():
     assert C.reply_messages(inputs) == (
         C.msg_unreachable("apple"), C.msg_several("cup", twins.instances),
         C.msg_candidates(("apple", "pear")), C.msg_not_seen("mug"))
+    answered = replace(inputs, history=(C.Turn("bring me a fruit", C.msg_candidates(("apple", "pear"))),))
+    assert C.reply_messages(answered) == (
+        C.msg_unreachable("apple"), C.msg_several("cup", twins.instances), C.msg_not_seen("mug"))

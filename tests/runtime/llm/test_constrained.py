@@ -103,6 +103,28 @@ def test_the_hand_rule_follows_the_plan_from_the_state(tiny):
     assert accepts(empty, "pick(apple)") and not accepts(empty, "place(pear, shelf)")
 
 
+def test_unreachable_objects_and_closed_containers(tiny):
+    """No `pick` of what `<feasibility>` marks out of reach; a container starts closed: `place`
+    into it only after this plan opens it, and `open`/`close` need an empty hand."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, unreachable=("apple",))
+    for token in tiny.tokenizer.encode("<robot>: "):
+        cons.advance(token)
+    assert not accepts(cons, "pick(apple)") and accepts(cons, "pick(pear)")
+    assert not accepts(cons, "close(drawer)") and accepts(cons, "open(drawer)")
+    for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
+        cons.advance(token)
+    assert not accepts(cons, "place(pear, drawer)") and accepts(cons, "place(pear, shelf)")
+    assert not accepts(cons, "open(drawer)")  # the hand holds the pear
+    opened = ReplyConstraint(tiny.tokenizer, vocab, 200)
+    for token in tiny.tokenizer.encode("<robot>: go(drawer), open(drawer), go(shelf), pick(pear), "):
+        opened.advance(token)
+    assert accepts(opened, "place(pear, drawer)") and not accepts(opened, "place(pear, cupboard)")
+    for token in tiny.tokenizer.encode("place(pear, drawer), "):
+        opened.advance(token)
+    assert accepts(opened, "close(drawer)") and not accepts(opened, "open(drawer)")
+
+
 def test_unconstrained_random_model_does_not_parse(tiny):
     """The property above is the constraint's doing: without it the same model writes junk."""
     cfg = SamplingConfig(temperature=1.0, max_new_tokens=30, seed=3)
