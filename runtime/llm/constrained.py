@@ -288,6 +288,25 @@ class ReplyConstraint:
             ids.append(self.eos)
         return torch.tensor(sorted(set(ids)), dtype=torch.long)
 
+    def scope(self, ids: torch.Tensor) -> torch.Tensor:
+        """`ids` and the tokens that only the preconditions rule out here. A plan's score is
+        normalised over these, so that what the rules cut still counts against it: a plan that
+        survives only because the rules steered it (the unreachable apple's fetch turned into
+        `go(kitchen_counter), open(cupboard), ...`) scores what the model gave it, and loses to
+        the message the round called for."""
+        if self._must_end() or self.state[0] not in "AES":
+            return ids
+        cut = set(self._unruled().allowed_tokens()) - set(ids.tolist())
+        return torch.cat([ids, torch.tensor(sorted(cut), dtype=torch.long)]) if cut else ids
+
+    def _unruled(self) -> ReplyConstraint:
+        """This point of the reply under the grammar alone, the preconditions off."""
+        twin = copy.copy(self)
+        twin.root = _trie(self.actions_all)
+        if self.state[0] == "A":
+            twin.state = ("A", _node_at(twin.root, self.action))
+        return twin
+
     def mask(self, logits: torch.Tensor) -> torch.Tensor:
         allowed = torch.zeros_like(logits, dtype=torch.bool)
         if self._must_end():
@@ -371,22 +390,37 @@ class ReplyConstraint:
         return ids
 
     def _forced_text(self) -> tuple[str, tuple]:
-        """The single legal continuation from here, and the state after it."""
+        """The single legal continuation from here, and the state after it. Inside an action,
+        only where the grammar alone leaves one way on: where the preconditions narrowed it to
+        one, the token is sampled, so that its score counts what they cut (see `scope`)."""
         out, state = [], self.state
+        full = _node_at(_trie(self.actions_all), self.action) if state[0] == "A" else None
         while True:
             if state[0] == "P":
                 ch = REPLY_PREFIX[state[1]]
             elif state[0] == "S":
                 ch = " "
-            elif state[0] in "AM" and state[1] is not self.root and len(state[1].children) == 1 \
-                    and not state[1].terminal:
+            elif state[0] in "AM" and state[1] is not self.root and _single(state[1]) \
+                    and (state[0] == "M" or _single(full)):
                 ch = next(iter(state[1].children))
             else:
                 return "".join(out), state
             out.append(ch)
+            full = full.children[ch] if full is not None and state[0] == "A" else full
             state = self.step(state, ch)
             if state[0] == "E":
                 return "".join(out), state
+
+
+def _node_at(root: Node, text: str) -> Node:
+    for ch in text:
+        root = root.children[ch]
+    return root
+
+
+def _single(node: Node) -> bool:
+    """One way on, and not the end of an action."""
+    return len(node.children) == 1 and not node.terminal
 
 
 def _message_ends(state: tuple) -> bool:

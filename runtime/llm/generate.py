@@ -46,6 +46,7 @@ class Constraint(Protocol):
     def fork(self) -> Constraint: ...
     def start_kinds(self) -> dict[str, list[int]]: ...
     def candidates(self) -> torch.Tensor | None: ...
+    def scope(self, ids: torch.Tensor) -> torch.Tensor: ...
     def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
     def advance(self, token: int) -> None: ...
     def done(self) -> bool: ...
@@ -169,14 +170,16 @@ def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Te
 def next_token(model: Transformer, hidden: torch.Tensor, cfg: SamplingConfig, gen,
                constraint: Constraint | None) -> tuple[int, float]:
     """Sample the next token; also its log-probability under the constraint (renormalised over
-    the allowed tokens, so a forced token would score 0). Inside a constrained plan only the
+    the allowed tokens and those only a plan's preconditions cut, so a token the grammar forces
+    would score 0). Inside a constrained plan only the
     allowed rows of the LM head are computed (a few hundred of ~49k), which is exact: the masked
     rows would be -inf anyway."""
     ids = constraint.candidates() if constraint else None
     if ids is not None:
-        logits = (model.lm_head.weight[ids] @ hidden).float()
-        k = sample(logits, cfg, gen)
-        return int(ids[k]), float(torch.log_softmax(logits, -1)[k])
+        scope = constraint.scope(ids)  # ids first, then what only the plan's preconditions cut
+        logits = (model.lm_head.weight[scope] @ hidden).float()
+        k = sample(logits[: len(ids)], cfg, gen)
+        return int(ids[k]), float(logits[k] - torch.logsumexp(logits, -1))
     logits = model.lm_head(hidden).float()
     if constraint:
         logits = constraint.mask(logits)
@@ -262,7 +265,8 @@ def _kind_starts(model: Transformer, hidden: torch.Tensor,
     if len(groups) < 2:
         return []
     ids = torch.tensor(sorted(t for members in groups.values() for t in members), dtype=torch.long)
-    logp = torch.log_softmax((model.lm_head.weight[ids] @ hidden).float(), -1)
+    logits = (model.lm_head.weight[constraint.scope(ids)] @ hidden).float()
+    logp = logits[: len(ids)] - torch.logsumexp(logits, -1)
     score = dict(zip(ids.tolist(), logp.tolist(), strict=True))
     out = []
     for members in groups.values():

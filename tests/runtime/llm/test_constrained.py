@@ -125,6 +125,25 @@ def test_unreachable_objects_and_closed_containers(tiny):
     assert accepts(opened, "close(drawer)") and not accepts(opened, "open(drawer)")
 
 
+def test_what_the_rules_cut_stays_in_the_score(tiny):
+    """The tokens only the preconditions rule out are in `scope` (a plan's score is normalised
+    over them) and are never forced over: a pick narrowed to one object is sampled."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, unreachable=("apple",))
+    for token in tiny.tokenizer.encode("<robot>: go(shelf), pick("):
+        cons.advance(token)
+    ids = cons.candidates()
+    scope = cons.scope(ids)
+    assert scope[: len(ids)].tolist() == ids.tolist() and len(scope) > len(ids)
+    cut = [cons.table.strings[i] for i in scope[len(ids):].tolist()]
+    assert cut and all("apple".startswith(s) or s.startswith("apple") for s in cut)
+    assert cons.forced() == []  # the grammar alone would allow the apple here
+    free = ReplyConstraint(tiny.tokenizer, vocab, 200)
+    for token in tiny.tokenizer.encode("<robot>: go(shelf), pick("):
+        free.advance(token)
+    assert free.scope(free.candidates()).tolist() == free.candidates().tolist()
+
+
 def test_unconstrained_random_model_does_not_parse(tiny):
     """The property above is the constraint's doing: without it the same model writes junk."""
     cfg = SamplingConfig(temperature=1.0, max_new_tokens=30, seed=3)
