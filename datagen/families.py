@@ -189,40 +189,27 @@ def pick(ctx: Ctx) -> list[Round]:
     return [r, contrast(ctx, ftext, state, o, fid)]
 
 
-def place_pair(ctx: Ctx, family: str, places: list[str], **slots: str) -> tuple[list[tuple[str, str]], str]:
-    """Two destinations asked in one pattern: a minimal pair on the place phrase, so that the
-    place's name is what decides the plan (the 135M model sent "the high table" and "the kitchen
-    table" to the living-room table, and v6 had one "high table" in all of hsr's training set).
-    Returns [(destination, request), ...] and the pattern's phrase id."""
-    pattern, pid = phrasing(ctx, phrases.REQUESTS[family], family)
-    chosen = ctx.rng.sample(sorted(places), 2)
-    return [(d, pattern.format(l=loc_phrase(ctx, d), **slots)) for d in chosen], pid
-
-
 def go(ctx: Ctx) -> list[Round]:
     t = ctx.template
-    pairs, pid = place_pair(ctx, "go", list(t.locations))
-    starts = [n for n in (t.home, *t.surfaces) if n not in {d for d, _ in pairs}]
-    state = world(ctx, {}, robot_at=ctx.rng.choice(starts))
+    dest = ctx.rng.choice([n for n in t.locations if n != t.user] + [t.user])
+    state = world(ctx, {}, robot_at=ctx.rng.choice([n for n in (t.home, *t.surfaces) if n != dest]))
+    text, pid = request(ctx, "go", l=loc_phrase(ctx, dest))
     return [make_round(ctx, "go", None, 1, text, state, [], plan([a("go", dest)]),
-                       Goal(robot_at=dest), ids=[pid]) for dest, text in pairs]
+                       Goal(robot_at=dest), ids=[pid])]
 
 
 def _move_to(ctx: Ctx, family: str, dest_kind: str) -> list[Round]:
     t, (o,) = ctx.template, pick_objects(ctx, 1)
     dests = [n for n, loc in t.locations.items() if loc.kind == dest_kind]
     src = ctx.rng.choice(t.surfaces)
+    dest = ctx.rng.choice([d for d in dests if d != src])
     state = world(ctx, {o: src})
+    slots = {"x": obj_phrase(ctx, o), "l": loc_phrase(ctx, dest)}
+    text, pid = request(ctx, family, **slots)
     pre = [] if state.robot_at == src else [a("go", src)]
-    if len([d for d in dests if d != src]) >= 2:
-        pairs, pid = place_pair(ctx, family, [d for d in dests if d != src], x=obj_phrase(ctx, o))
-    else:
-        dest = ctx.rng.choice([d for d in dests if d != src])
-        text, pid = request(ctx, family, x=obj_phrase(ctx, o), l=loc_phrase(ctx, dest))
-        pairs = [(dest, text)]
-    return [make_round(ctx, family, None, 1, text, state, [(o, False)],
-                       plan([*pre, a("pick", o), a("go", dest), a("place", o, dest)]),
-                       Goal(at=((o, dest),), touches=(o,)), ids=[pid]) for dest, text in pairs]
+    reply = plan([*pre, a("pick", o), a("go", dest), a("place", o, dest)])
+    return [make_round(ctx, family, None, 1, text, state, [(o, False)], reply,
+                       Goal(at=((o, dest),), touches=(o,)), ids=[pid])]
 
 
 def put_away(ctx: Ctx) -> list[Round]:
@@ -277,10 +264,12 @@ def give_held(ctx: Ctx) -> list[Round]:
 
 def put_held(ctx: Ctx) -> list[Round]:
     t, (o,) = ctx.template, pick_objects(ctx, 1)
+    dest = ctx.rng.choice(t.surfaces)
     state = world(ctx, {}, holding=o, robot_at=ctx.rng.choice([t.home, t.user]))
-    pairs, pid = place_pair(ctx, "put_held", list(t.surfaces))
-    return [make_round(ctx, "put_held", None, 1, text, state, [], plan([a("go", dest), a("place", o, dest)]),
-                       Goal(at=((o, dest),), touches=(o,)), ids=[pid]) for dest, text in pairs]
+    text, pid = request(ctx, "put_held", l=loc_phrase(ctx, dest))
+    reply = plan([a("go", dest), a("place", o, dest)])
+    return [make_round(ctx, "put_held", None, 1, text, state, [], reply,
+                       Goal(at=((o, dest),), touches=(o,)), ids=[pid])]
 
 
 def multi_fetch(ctx: Ctx) -> list[Round]:

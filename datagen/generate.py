@@ -23,7 +23,7 @@ from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 7
+GENERATOR_VERSION = 6
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
@@ -35,17 +35,16 @@ RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
 # are learned: with random draws, the rarer ones ended with ten or fewer. Since v6 a pick draw
 # also writes its fetch twin, a side choice writes one round per side and its question is asked
 # twice, hence their weight; fetch itself comes mostly from those twins and the failure
-# families' minimal pairs. Since v7 go, put_away and put_held write a pair of destinations in
-# one pattern (`families.place_pair`), and have a larger share.
+# families' minimal pairs.
 WEIGHTS = {
-    "hsr": {"fetch": 4, "fetch_category": 20, "pick": 84, "go": 36, "put_away": 40, "dispose": 22,
-            "put_in": 32, "fetch_from": 16, "fetch_held": 8, "give_held": 8, "put_held": 32,
+    "hsr": {"fetch": 4, "fetch_category": 20, "pick": 84, "go": 30, "put_away": 30, "dispose": 22,
+            "put_in": 32, "fetch_from": 16, "fetch_held": 8, "give_held": 8, "put_held": 24,
             "multi_fetch": 18, "vision_failure": 36, "category_vision_failure": 8,
             "feasibility_failure": 42, "ambiguous_reference": 64, "ambiguous_task": 24,
             "two_round_choice": 50, "execution_failure": 10, "two_round_execution": 9},
-    "kitchen": {"fetch": 4, "fetch_category": 24, "pick": 90, "go": 32, "put_away": 40,
+    "kitchen": {"fetch": 4, "fetch_category": 24, "pick": 90, "go": 26, "put_away": 32,
                 "dispose": 24, "put_in": 32, "fetch_from": 14, "fetch_held": 8, "give_held": 8,
-                "put_held": 28, "multi_fetch": 22, "vision_failure": 26,
+                "put_held": 20, "multi_fetch": 22, "vision_failure": 26,
                 "category_vision_failure": 6, "feasibility_failure": 24,
                 "ambiguous_reference": 44, "ambiguous_task": 14, "two_round_choice": 30,
                 "execution_failure": 8, "two_round_execution": 6},
