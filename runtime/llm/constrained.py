@@ -116,18 +116,23 @@ class Preconditions:
       where the round called for the message or for the substitute the person offered);
     - a container starts closed (the prompt never says one is open, and the symbolic executor
       starts so): `place` into it only once this plan has opened it, `open` only when it is
-      closed, `close` only when open, and both with an empty hand (the gripper works the handle).
+      closed, `close` only when open, and both with an empty hand (the gripper works the handle);
+    - where the round requires objects (`contract.required_objects`), `pick` only those: the
+      robot fetches nothing the person did not ask for (after "I'll take the juice" it fetched
+      the sprite first, then the juice).
     """
 
     holding: str | None = None
     containers: frozenset[str] = frozenset()
     unreachable: frozenset[str] = frozenset()
+    requested: frozenset[str] = frozenset()  # empty: the round names nothing it requires
     placed: frozenset[str] = frozenset()
     opened: frozenset[str] = frozenset()
 
     def allows(self, skill: str, args: list[str]) -> bool:
         if skill == "pick":
-            return self.holding is None and args[0] not in self.placed | self.unreachable
+            return (self.holding is None and args[0] not in self.placed | self.unreachable
+                    and (not self.requested or args[0] in self.requested))
         if skill == "place":
             return args[0] == self.holding and (args[1] not in self.containers or args[1] in self.opened)
         if skill in ("open", "close"):
@@ -163,7 +168,7 @@ class ReplyConstraint:
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
         self.actions_all = tuple(action_strings(vocab))
-        self.pre = Preconditions(holding, frozenset(vocab.containers), frozenset(unreachable))
+        self.pre = Preconditions(holding, frozenset(vocab.containers), frozenset(unreachable), frozenset(required))
         self.root = self._legal_trie()
         self.longest = max(len(s) for s in self.actions_all)
         self.free = messages is None  # no list: any one-line message

@@ -125,6 +125,18 @@ def test_unreachable_objects_and_closed_containers(tiny):
     assert accepts(opened, "close(drawer)") and not accepts(opened, "open(drawer)")
 
 
+def test_a_plan_picks_only_what_the_round_requires(tiny):
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, required=("pear",))
+    for token in tiny.tokenizer.encode("<robot>: "):
+        cons.advance(token)
+    assert accepts(cons, "pick(pear)") and not accepts(cons, "pick(apple)")
+    free = ReplyConstraint(tiny.tokenizer, vocab, 200)
+    for token in tiny.tokenizer.encode("<robot>: "):
+        free.advance(token)
+    assert accepts(free, "pick(apple)") and accepts(free, "pick(pear)")
+
+
 def test_what_the_rules_cut_stays_in_the_score(tiny):
     """The tokens only the preconditions rule out are in `scope` (a plan's score is normalised
     over them) and are never forced over: a pick narrowed to one object is sampled."""
