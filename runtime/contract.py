@@ -335,12 +335,17 @@ def plan_objects(inputs: PromptInputs) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
+def unreachable_objects(inputs: PromptInputs) -> tuple[str, ...]:
+    """What `<feasibility>` marks out of reach (unknown is not out of reach)."""
+    return tuple(name for name, ok in inputs.feasibility if ok is False)
+
+
 def required_objects(inputs: PromptInputs) -> tuple[str, ...]:
     """Objects a plan in this round must act on: each one the request names that vision reports
     exactly once (or in the hand) and nothing marks out of reach. Every plan in the training data
     does; constrained decoding ends a plan only once they all appear, because the 135M model
     otherwise stopped after the first of several requested objects."""
-    blocked = {name for name, ok in inputs.feasibility if ok is False}
+    blocked = set(unreachable_objects(inputs))
     out = []
     for s in inputs.vision:
         if not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
@@ -486,7 +491,7 @@ def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
     the robot asked in the last round is left out: the person has just answered it, and asking
     again word for word tells them nothing (the 135M model repeated "Which one would you like?"
     after "I'll take the plum"; no datagen reply repeats a message)."""
-    out = [msg_unreachable(name) for name, ok in inputs.feasibility if ok is False]
+    out = [msg_unreachable(name) for name in unreachable_objects(inputs)]
     for s in inputs.vision:
         if s.is_category and not s.instances:
             out.append(msg_nothing_in_category(s.name))

@@ -114,9 +114,8 @@ class Planner:
         vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
-        unreachable = tuple(name for name, ok in inputs.feasibility if ok is False)
         cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, C.required_objects(inputs),
-                                C.reply_messages(inputs), inputs.state.holding, unreachable)
+                                C.reply_messages(inputs), inputs.state.holding, C.unreachable_objects(inputs))
                 if constrained else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None

@@ -20,6 +20,7 @@ tells them (`Preconditions`), followed through the plan from the prompt's `<stat
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from itertools import product
@@ -86,13 +87,21 @@ def token_table(tokenizer: TextTokenizer) -> TokenTable:
     return TokenTable(strings, trie, message, start, spaced)
 
 
-def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:
-    """Every legal action call in this scene, e.g. `place(apple, drawer)`."""
-    out = []
+def action_calls(vocab: Vocabulary, max_len: int = 64) -> dict[str, tuple[str, tuple[str, ...]]]:
+    """Every legal action call in this scene by its text: `place(apple, drawer)` ->
+    ("place", ("apple", "drawer")), so the rules never parse what this module wrote."""
+    out = {}
     for skill, kinds in vocab.skills.items():
         for args in product(*(vocab.names(k) for k in kinds)):
-            out.append(f"{skill}({', '.join(args)})")
-    return [s for s in out if len(s) <= max_len]
+            text = f"{skill}({', '.join(args)})"
+            if len(text) <= max_len:
+                out[text] = (skill, args)
+    return out
+
+
+def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:
+    """Every legal action call in this scene, e.g. `place(apple, drawer)`."""
+    return list(action_calls(vocab, max_len))
 
 
 @lru_cache(maxsize=256)
@@ -129,7 +138,7 @@ class Preconditions:
     placed: frozenset[str] = frozenset()
     opened: frozenset[str] = frozenset()
 
-    def allows(self, skill: str, args: list[str]) -> bool:
+    def allows(self, skill: str, args: Sequence[str]) -> bool:
         if skill == "pick":
             return (self.holding is None and args[0] not in self.placed | self.unreachable
                     and (not self.requested or args[0] in self.requested))
@@ -139,7 +148,7 @@ class Preconditions:
             return self.holding is None and (args[0] in self.opened) == (skill == "close")
         return True
 
-    def after(self, skill: str, args: list[str]) -> Preconditions:
+    def after(self, skill: str, args: Sequence[str]) -> Preconditions:
         if skill == "pick":
             return replace(self, holding=args[0])
         if skill == "place":
@@ -149,12 +158,6 @@ class Preconditions:
         if skill == "close":
             return replace(self, opened=self.opened - {args[0]})
         return self
-
-
-def split_action(action: str) -> tuple[str, list[str]]:
-    """`place(apple, shelf)` -> ("place", ["apple", "shelf"]), for strings this module wrote."""
-    skill, rest = action.split("(", 1)
-    return skill, rest[:-1].split(", ")
 
 
 # Automaton states: ("P", i) inside the forced prefix; ("A", node) inside an action (the root
@@ -167,10 +170,11 @@ class ReplyConstraint:
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
-        self.actions_all = tuple(action_strings(vocab))
+        self.calls = action_calls(vocab)
+        self.full = _trie(tuple(self.calls))  # the grammar alone, without the rules
         self.pre = Preconditions(holding, frozenset(vocab.containers), frozenset(unreachable), frozenset(required))
         self.root = self._legal_trie()
-        self.longest = max(len(s) for s in self.actions_all)
+        self.longest = max(map(len, self.calls))
         self.free = messages is None  # no list: any one-line message
         self.mroot = _trie(tuple(messages or ()))
         self.longest_message = max((len(m) for m in messages or ()), default=0)
@@ -299,17 +303,17 @@ class ReplyConstraint:
         survives only because the rules steered it (the unreachable apple's fetch turned into
         `go(kitchen_counter), open(cupboard), ...`) scores what the model gave it, and loses to
         the message the round called for."""
-        if self._must_end() or self.state[0] not in "AES":
-            return ids
+        if self._must_end() or self.state[0] not in "AES" or self.root is self.full:
+            return ids  # nothing the rules cut here (no rule narrows the trie: the same node)
         cut = set(self._unruled().allowed_tokens()) - set(ids.tolist())
         return torch.cat([ids, torch.tensor(sorted(cut), dtype=torch.long)]) if cut else ids
 
     def _unruled(self) -> ReplyConstraint:
         """This point of the reply under the grammar alone, the preconditions off."""
         twin = copy.copy(self)
-        twin.root = _trie(self.actions_all)
+        twin.root = self.full
         if self.state[0] == "A":
-            twin.state = ("A", _node_at(twin.root, self.action))
+            twin.state = ("A", _node_at(self.full, self.action))
         return twin
 
     def mask(self, logits: torch.Tensor) -> torch.Tensor:
@@ -347,7 +351,7 @@ class ReplyConstraint:
         self.used += 1
 
     def _finish_action(self) -> None:
-        skill, args = split_action(self.action)
+        skill, args = self.calls[self.action]
         self.actions += 1
         self.missing -= set(args)
         self.action = ""
@@ -357,7 +361,7 @@ class ReplyConstraint:
             self.root = self._legal_trie()  # between actions: no state points into the old trie
 
     def _legal_trie(self) -> Node:
-        return _trie(tuple(s for s in self.actions_all if self.pre.allows(*split_action(s))))
+        return _trie(tuple(s for s, call in self.calls.items() if self.pre.allows(*call)))
 
     def fork(self) -> ReplyConstraint:
         """An independent copy (the tries and token table are shared: they are never mutated)."""
@@ -399,7 +403,7 @@ class ReplyConstraint:
         only where the grammar alone leaves one way on: where the preconditions narrowed it to
         one, the token is sampled, so that its score counts what they cut (see `scope`)."""
         out, state = [], self.state
-        full = _node_at(_trie(self.actions_all), self.action) if state[0] == "A" else None
+        full = _node_at(self.full, self.action) if state[0] == "A" else None
         while True:
             if state[0] == "P":
                 ch = REPLY_PREFIX[state[1]]

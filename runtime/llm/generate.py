@@ -171,9 +171,8 @@ def next_token(model: Transformer, hidden: torch.Tensor, cfg: SamplingConfig, ge
                constraint: Constraint | None) -> tuple[int, float]:
     """Sample the next token; also its log-probability under the constraint (renormalised over
     the allowed tokens and those only a plan's preconditions cut, so a token the grammar forces
-    would score 0). Inside a constrained plan only the
-    allowed rows of the LM head are computed (a few hundred of ~49k), which is exact: the masked
-    rows would be -inf anyway."""
+    would score 0). Inside a constrained plan only those rows of the LM head are computed (a few
+    hundred of ~49k), which is exact: the masked rows would be -inf anyway."""
     ids = constraint.candidates() if constraint else None
     if ids is not None:
         scope = constraint.scope(ids)  # ids first, then what only the plan's preconditions cut

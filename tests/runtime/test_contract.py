@@ -193,7 +193,7 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
                 continue
             inputs = C.PromptInputs.from_dict(meta["inputs"])
             pre = Preconditions(inputs.state.holding, frozenset(load_template(template).containers),
-                                frozenset(name for name, ok in inputs.feasibility if ok is False),
+                                frozenset(C.unreachable_objects(inputs)),
                                 frozenset(C.required_objects(inputs)))
             for action in reply.actions:
                 assert pre.allows(action.skill, list(action.args)), meta["expected"]
