@@ -342,15 +342,92 @@ def unreachable_objects(inputs: PromptInputs) -> tuple[str, ...]:
 
 def required_objects(inputs: PromptInputs) -> tuple[str, ...]:
     """Objects a plan in this round must act on: each one the request names that vision reports
-    exactly once (or in the hand) and nothing marks out of reach. Every plan in the training data
-    does; constrained decoding ends a plan only once they all appear, because the 135M model
-    otherwise stopped after the first of several requested objects."""
+    exactly once (or in the hand), or the instance the person chose by its side, and nothing
+    marks out of reach. Every plan in the training data does; constrained decoding ends a plan
+    only once they all appear, because the 135M model otherwise stopped after the first of
+    several requested objects."""
     blocked = set(unreachable_objects(inputs))
+    chosen = chosen_instances(inputs)
     out = []
     for s in inputs.vision:
         if not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
             out.append(s.instances[0].name)
+        elif s.name in chosen and chosen[s.name] not in blocked:
+            out.append(chosen[s.name])
     return tuple(dict.fromkeys(out))
+
+
+# "the one on the left", "the left one", "to the right": a side as the person names an instance.
+# Bare "right" is not one ("I could use the cup right now").
+_SIDE_RE = re.compile(r"\b(?:the|on the|to the)\s+(left|middle|right)\b|\b(left|middle|right)[- ](?:one|side)\b")
+
+
+def named_side(text: str) -> str | None:
+    """The one side `text` names, or None where it names none or several."""
+    sides = {a or b for a, b in _SIDE_RE.findall(text.lower())}
+    return sides.pop() if len(sides) == 1 else None
+
+
+def chosen_instances(inputs: PromptInputs) -> dict[str, str]:
+    """For each object vision sees several of: the instance on the side the person named last
+    (this turn first, then the history, newest first). No entry where no side picks one out."""
+    side = next((s for s in map(named_side, [inputs.user, *(t.user for t in reversed(inputs.history))])
+                 if s), None)
+    out = {}
+    for s in inputs.vision:
+        match = [i.name for i in s.instances if i.side == side]
+        if not s.is_category and len(s.instances) > 1 and side and len(match) == 1:
+            out[s.name] = match[0]
+    return out
+
+
+def unchosen_instances(inputs: PromptInputs) -> tuple[str, ...]:
+    """Instances a plan may not pick: where vision sees several of one object, all but the one
+    the person chose by side (all of them while nobody has chosen). Every datagen reply keeps
+    this: it plans for the named side or asks which one (the 135M model took `_1` for "the one
+    on the right", and planned for `cup_1` where the round called for the question)."""
+    chosen = chosen_instances(inputs)
+    return tuple(i.name for s in inputs.vision if not s.is_category and len(s.instances) > 1
+                 for i in s.instances if chosen.get(s.name) != i.name)
+
+
+def mentioned_locations(text: str, template: Template) -> tuple[str, ...]:
+    """Locations `text` names through the template's phrases, with or without the article, or
+    by their own name ("the far counter", "far counter", "far_counter"); longest first, so "the
+    kitchen counter" is not also "the counter". Naming too many only loosens a rule."""
+    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    phrases = []
+    for name, loc in template.locations.items():
+        for p in (*loc.phrases, name, name.replace("_", " ")):
+            p = p.lower()
+            phrases += [(p, name), (p.removeprefix("the "), name)]
+    found: list[str] = []
+    for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
+        pattern = rf"(?<=[ ]){re.escape(phrase)}(?=[ ])"
+        if re.search(pattern, lowered):
+            found.append(name)
+            lowered = re.sub(pattern, "#", lowered)
+    return tuple(dict.fromkeys(found))
+
+
+@dataclass(frozen=True)
+class RoundPlaces:
+    """Where a plan in this round has reason to take the robot, from what the inputs say.
+    Every datagen plan keeps to them; constrained decoding does too, because the 135M model
+    put objects on a surface next to the one the person named, and drove to the wrong one."""
+
+    destinations: frozenset[str]  # place(x, L): the person, a bin, or a location they named
+    stops: frozenset[str]  # go(L): those, and where vision saw an object of the request
+    openable: frozenset[str]  # open / close(C): a container named or one vision saw into
+
+
+def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
+    named = {loc for text in (inputs.user, *(t.user for t in inputs.history))
+             for loc in mentioned_locations(text, template)}
+    always = {n for n, loc in template.locations.items() if loc.kind in ("user", "disposal")}
+    seen = {i.location for s in inputs.vision for i in s.instances}
+    return RoundPlaces(frozenset(named | always), frozenset(named | always | seen),
+                       frozenset((named | seen) & set(template.containers)))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import torch
 from runtime import contract as C
 from runtime.errors import ConfigError, PlanValidationError, ReplyParseError
 from runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
-from runtime.llm.constrained import ReplyConstraint, token_table
+from runtime.llm.constrained import Preconditions, ReplyConstraint, token_table
 from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
 from runtime.llm.loading import LoadedModel, load_model
 from runtime.llm.quant import pack_int4
@@ -115,7 +115,7 @@ class Planner:
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
         cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, C.required_objects(inputs),
-                                C.reply_messages(inputs), inputs.state.holding, C.unreachable_objects(inputs))
+                                C.reply_messages(inputs), Preconditions.for_round(inputs, self.template))
                 if constrained else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None

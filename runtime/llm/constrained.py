@@ -27,9 +27,11 @@ from itertools import product
 
 import torch
 
-from runtime.contract import REPLY_PREFIX, Vocabulary
+from runtime import contract as C
+from runtime.contract import REPLY_PREFIX, RoundPlaces, Vocabulary
 from runtime.errors import ConfigError
 from runtime.llm.tokenizer import TextTokenizer
+from runtime.template import Template
 
 PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
 # The contract's message forms add capitals and sentence punctuation.
@@ -128,25 +130,44 @@ class Preconditions:
       closed, `close` only when open, and both with an empty hand (the gripper works the handle);
     - where the round requires objects (`contract.required_objects`), `pick` only those: the
       robot fetches nothing the person did not ask for (after "I'll take the juice" it fetched
-      the sprite first, then the juice).
+      the sprite first, then the juice);
+    - of several instances, `pick` only the one the person chose by side
+      (`contract.unchosen_instances`);
+    - `place`, `go`, `open` and `close` only where the round gives a reason
+      (`contract.round_places`).
     """
 
     holding: str | None = None
     containers: frozenset[str] = frozenset()
-    unreachable: frozenset[str] = frozenset()
+    barred: frozenset[str] = frozenset()  # never picked: out of reach, or an instance not chosen
     requested: frozenset[str] = frozenset()  # empty: the round names nothing it requires
+    places: RoundPlaces | None = None  # None: anywhere the grammar allows
     placed: frozenset[str] = frozenset()
     opened: frozenset[str] = frozenset()
 
+    @staticmethod
+    def for_round(inputs: C.PromptInputs, template: Template) -> Preconditions:
+        """The rules as this round's inputs set them."""
+        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs)}
+        return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
+                             frozenset(C.required_objects(inputs)), C.round_places(inputs, template))
+
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if skill == "pick":
-            return (self.holding is None and args[0] not in self.placed | self.unreachable
+            return (self.holding is None and args[0] not in self.placed | self.barred
                     and (not self.requested or args[0] in self.requested))
         if skill == "place":
-            return args[0] == self.holding and (args[1] not in self.containers or args[1] in self.opened)
+            return (args[0] == self.holding and (args[1] not in self.containers or args[1] in self.opened)
+                    and self._may("destinations", args[1]))
         if skill in ("open", "close"):
-            return self.holding is None and (args[0] in self.opened) == (skill == "close")
+            return (self.holding is None and (args[0] in self.opened) == (skill == "close")
+                    and self._may("openable", args[0]))
+        if skill == "go":
+            return self._may("stops", args[0])
         return True
+
+    def _may(self, kind: str, where: str) -> bool:
+        return self.places is None or where in getattr(self.places, kind)
 
     def after(self, skill: str, args: Sequence[str]) -> Preconditions:
         if skill == "pick":
@@ -166,13 +187,14 @@ class Preconditions:
 class ReplyConstraint:
     def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
                  required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None,
-                 holding: str | None = None, unreachable: tuple[str, ...] = ()):
+                 rules: Preconditions | None = None):
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
         self.calls = action_calls(vocab)
         self.full = _trie(tuple(self.calls))  # the grammar alone, without the rules
-        self.pre = Preconditions(holding, frozenset(vocab.containers), frozenset(unreachable), frozenset(required))
+        # Without a round's rules: the hand and container rules, picks only of `required`.
+        self.pre = rules or Preconditions(containers=frozenset(vocab.containers), requested=frozenset(required))
         self.root = self._legal_trie()
         self.longest = max(map(len, self.calls))
         self.free = messages is None  # no list: any one-line message

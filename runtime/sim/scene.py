@@ -52,6 +52,7 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
     start = layout.furniture[at].stand_pose() if at != template.home else layout.start
     placed: list[Placement] = []
     screens: dict[str, Furniture] = {}
+    hidden: set[str] = set()
     for i, o in enumerate(raw.get("objects", [])):
         name, where = str(o.get("name")), o.get("at")
         if base_name(name) not in template.objects:
@@ -60,7 +61,7 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
         if where not in layout.furniture or layout.furniture[where].region is None:
             raise DataError(path, line_of(path, where), f"objects[{i}].at to be a {template.name} location with a "
                             f"surface, not {where!r}{closest(where, template.locations)}")
-        p, screen = _checked_spot(template, layout, where, name, placed, rng, o, start)
+        p, screen = _checked_spot(template, layout, where, name, placed, rng, o, start, hidden)
         if p is None:
             raise DataError(path, line_of(path, name), f"objects[{i}] to fit on {where}, "
                             + ("out of reach" if o.get("unreachable") else "within reach")
@@ -68,6 +69,7 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
         placed.append(p)
         if screen is not None:
             screens[screen.name] = screen
+            hidden.add(name)
     holding = robot.get("holding")
     if holding and base_name(holding) not in template.objects:
         raise DataError(path, line_of(path, holding), f"robot.holding to be a {template.name} object, "
@@ -83,15 +85,20 @@ def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: 
     return SceneSetup(placed, layout, start, at, holding, opened, dict(raw.get("faults", {})))
 
 
-def _checked_spot(template, layout, where, name, placed, rng, flags, start):
+def _checked_spot(template, layout, where, name, placed, rng, flags, start, hidden):
     """A spot whose reachability is what the scene says, checked with placo, and for a hidden
-    object a screen that stands on the surface and leaves the approach free."""
+    object a screen that stands on the surface and leaves the approach free. An object the
+    scene does not hide neither stands behind another one nor hides one, as the head camera
+    sees them from the start pose (an apple straight behind a can was "not seen")."""
     piece = layout.furniture[where]
     want = not flags.get("unreachable")
     for attempt in range(30):
         p = find_spot(template, piece, name, placed, rng, back=not want)
         if p is None:
             return None, None
+        # The last tries take any spot: a crowded surface may have no clear one.
+        if not flags.get("hidden") and attempt < 25 and _in_line(p, [q for q in placed if q.name not in hidden], start):
+            continue
         # The screen stands on the line of sight from the start pose; further from the object it
         # still hides it (the camera is far) and leaves the arm's approach from the front free.
         screen = _screen(f"screen_{name}", p, start, 0.1 + 0.1 * (attempt % 3)) if flags.get("hidden") else None
@@ -100,6 +107,22 @@ def _checked_spot(template, layout, where, name, placed, rng, flags, start):
         if piece.parts or _reachable(layout, piece, p, screen) == want:
             return p, screen  # inside a container reach depends on its opening: not checked here
     return None, None
+
+
+def _in_line(p: Placement, others: list[Placement], start) -> bool:
+    """Does `p` stand behind one of `others`, or in front of one, on the floor plan seen from
+    the start pose? Heights are ignored: the camera looks down, so this errs toward a spot
+    clear of them all."""
+    return any(_covers(a, b, start) for q in others for a, b in ((q, p), (p, q)))
+
+
+def _covers(front: Placement, back: Placement, start) -> bool:
+    bx, by = back.pos[0] - start[0], back.pos[1] - start[1]
+    fx, fy = front.pos[0] - start[0], front.pos[1] - start[1]
+    dist = math.hypot(bx, by) or 1.0
+    along = (fx * bx + fy * by) / dist
+    across = abs(fx * by - fy * bx) / dist
+    return 0 < along < dist and across < object_radius(front) + object_radius(back)
 
 
 def _on_surface(piece: Furniture, screen: Furniture) -> bool:

@@ -192,14 +192,13 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
                 assert reply.text in C.reply_messages(C.PromptInputs.from_dict(meta["inputs"])), reply.text
                 continue
             inputs = C.PromptInputs.from_dict(meta["inputs"])
-            pre = Preconditions(inputs.state.holding, frozenset(load_template(template).containers),
-                                frozenset(C.unreachable_objects(inputs)),
-                                frozenset(C.required_objects(inputs)))
+            pre = Preconditions.for_round(inputs, load_template(template))
             for action in reply.actions:
                 assert pre.allows(action.skill, list(action.args)), meta["expected"]
                 pre = pre.after(action.skill, list(action.args))
                 rules[action.skill] += 1
-    assert messages > 50 and rules["pick"] > 100 and rules["place"] > 100
+    assert messages > 50 and rules["pick"] > 100 and rules["place"] > 100 and rules["go"] > 200
+    assert rules["open"] > 10
 
 
 def test_reply_messages_say_only_what_the_inputs_make_true():

@@ -1,4 +1,5 @@
 import random
+from dataclasses import replace
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -6,7 +7,7 @@ from hypothesis import strategies as st
 
 from runtime import contract as C
 from runtime.errors import ReplyParseError
-from runtime.llm.constrained import ReplyConstraint, action_strings
+from runtime.llm.constrained import Preconditions, ReplyConstraint, action_strings
 from runtime.llm.generate import SamplingConfig, generate
 from runtime.llm.loading import load_model
 from runtime.template import load_template
@@ -69,6 +70,10 @@ def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
         assert g.forwards == g.sampled - 1, (g.sampled, g.forwards)  # none after the last choice
 
 
+def rules(vocab: C.Vocabulary, **kw) -> Preconditions:
+    return Preconditions(containers=frozenset(vocab.containers), **kw)
+
+
 def accepts(cons: ReplyConstraint, text: str) -> bool:
     return cons.walk(cons.state, text) is not None
 
@@ -88,7 +93,7 @@ def test_a_plan_never_picks_what_it_has_placed(tiny):
 def test_the_hand_rule_follows_the_plan_from_the_state(tiny):
     """`pick` needs an empty hand and `place` the held object, from what `<state>` says is held."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    held = ReplyConstraint(tiny.tokenizer, vocab, 160, holding="apple")
+    held = ReplyConstraint(tiny.tokenizer, vocab, 160, rules=rules(vocab, holding="apple"))
     for token in tiny.tokenizer.encode("<robot>: "):
         held.advance(token)
     assert not accepts(held, "pick(pear)") and not accepts(held, "pick(apple)")
@@ -107,7 +112,7 @@ def test_unreachable_objects_and_closed_containers(tiny):
     """No `pick` of what `<feasibility>` marks out of reach; a container starts closed: `place`
     into it only after this plan opens it, and `open`/`close` need an empty hand."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, unreachable=("apple",))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, barred=frozenset({"apple"})))
     for token in tiny.tokenizer.encode("<robot>: "):
         cons.advance(token)
     assert not accepts(cons, "pick(apple)") and accepts(cons, "pick(pear)")
@@ -137,11 +142,54 @@ def test_a_plan_picks_only_what_the_round_requires(tiny):
     assert accepts(free, "pick(apple)") and accepts(free, "pick(pear)")
 
 
+def round_constraint(tiny, inputs: C.PromptInputs, prefix: str) -> ReplyConstraint:
+    template = TEMPLATES["hsr"]
+    vocab = C.Vocabulary.for_scene(template, C.plan_objects(inputs))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 240, C.required_objects(inputs),
+                           rules=Preconditions.for_round(inputs, template))
+    for token in tiny.tokenizer.encode(prefix):
+        cons.advance(token)
+    return cons
+
+
+def test_places_only_where_the_round_gives_a_reason(tiny):
+    """`place` on the person, a bin or a location the person named; `go` there or where vision
+    saw an object of the request; `open` a container named or seen into."""
+    inputs = C.PromptInputs("put the pear on the coffee table",
+                            (C.Sighting("pear", (C.Instance("pear", "shelf"),)),), (("pear", True),),
+                            C.RobotState("home"))
+    cons = round_constraint(tiny, inputs, "<robot>: ")
+    assert accepts(cons, "go(shelf)") and accepts(cons, "go(living_table)") and accepts(cons, "go(user)")
+    assert not accepts(cons, "go(dining_table)") and not accepts(cons, "open(drawer)")
+    for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
+        cons.advance(token)
+    assert accepts(cons, "place(pear, living_table)") and accepts(cons, "place(pear, trash_bin)")
+    assert not accepts(cons, "place(pear, dining_table)") and not accepts(cons, "place(pear, shelf)")
+    drawer = replace(inputs, user="put the pear in the drawer")
+    assert accepts(round_constraint(tiny, drawer, "<robot>: "), "open(drawer)")
+
+
+def test_of_several_instances_only_the_chosen_side(tiny):
+    """Two cups and no side named: no cup may be picked (the round calls for the question);
+    "the one on the right" leaves only the right cup, and requires it."""
+    cups = C.Sighting("cup", (C.Instance("cup_1", "shelf", "left"), C.Instance("cup_2", "shelf", "right")))
+    asked = C.PromptInputs("bring me the cup", (cups,), (("cup", True),), C.RobotState("home"))
+    cons = round_constraint(tiny, asked, "<robot>: ")
+    assert not accepts(cons, "pick(cup_1)") and not accepts(cons, "pick(cup_2)")
+    question = C.msg_several("cup", cups.instances)
+    answered = replace(asked, user="the one on the right", history=(C.Turn("bring me the cup", question),))
+    assert C.required_objects(answered) == ("cup_2",)
+    cons = round_constraint(tiny, answered, "<robot>: ")
+    assert accepts(cons, "pick(cup_2)") and not accepts(cons, "pick(cup_1)")
+    assert C.named_side("I could use the cup right now") is None
+    assert C.named_side("give me the left one") == "left"
+
+
 def test_what_the_rules_cut_stays_in_the_score(tiny):
     """The tokens only the preconditions rule out are in `scope` (a plan's score is normalised
     over them) and are never forced over: a pick narrowed to one object is sampled."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, unreachable=("apple",))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, barred=frozenset({"apple"})))
     for token in tiny.tokenizer.encode("<robot>: go(shelf), pick("):
         cons.advance(token)
     ids = cons.candidates()

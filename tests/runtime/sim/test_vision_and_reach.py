@@ -121,3 +121,17 @@ def test_geom_ids_from_the_red_byte_match_the_whole_colour(scene_file):
               if g.segid != -1 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM}
     expected = np.vectorize(lambda w: lookup.get(int(w), -1))(words)
     assert cam.scene.ngeom < 256 and (ids >= 0).any() and np.array_equal(ids, expected)
+
+
+def test_an_object_the_scene_does_not_hide_stands_in_sight(scene_file):
+    """The scene builder keeps each object off the line of sight to the others: in this kitchen
+    scene (the task file's) the apple once stood straight behind the 7up and vision missed it."""
+    from runtime.sim.robot import load_mujoco_scene
+    from tests.runtime.sim.conftest import KITCHEN
+
+    objects = [("coke", "far_counter"), ("apple", "table"), ("sponge", "close_counter"),
+               ("rice_chips", "close_counter"), ("seven_up", "table"), ("energy_bar", "far_counter"),
+               ("water_bottle", "bowl")]
+    scene = {"robot": {"at": "home", "holding": None}, "objects": [{"name": n, "at": a} for n, a in objects]}
+    seen = load_mujoco_scene(scene_file(scene), KITCHEN).look()
+    assert {"apple", "seven_up", "coke", "sponge", "rice_chips"} <= set(seen)
