@@ -381,6 +381,15 @@ def chosen_instances(inputs: PromptInputs) -> dict[str, str]:
     return out
 
 
+def undecided_candidates(inputs: PromptInputs) -> tuple[str, ...]:
+    """Where vision finds several things of a category the person asked for, the ones the round
+    does not require: the person has not said which, so a plan takes none of them (the 135M
+    model fetched all the fruit it saw, where every datagen reply asks which one)."""
+    required = set(required_objects(inputs))
+    return tuple(dict.fromkeys(i.name for s in inputs.vision if s.is_category and len(s.instances) > 1
+                               for i in s.instances if i.name not in required))
+
+
 def unchosen_instances(inputs: PromptInputs) -> tuple[str, ...]:
     """Instances a plan may not pick: where vision sees several of one object, all but the one
     the person chose by side (all of them while nobody has chosen). Every datagen reply keeps
@@ -391,10 +400,14 @@ def unchosen_instances(inputs: PromptInputs) -> tuple[str, ...]:
                  for i in s.instances if chosen.get(s.name) != i.name)
 
 
-def mentioned_locations(text: str, template: Template) -> tuple[str, ...]:
+_SOURCE_RE = re.compile(r"(?:from|out of|off|off of)\s+$")
+
+
+def mentioned_locations(text: str, template: Template, sources: bool = True) -> tuple[str, ...]:
     """Locations `text` names through the template's phrases, with or without the article, or
     by their own name ("the far counter", "far counter", "far_counter"); longest first, so "the
-    kitchen counter" is not also "the counter". Naming too many only loosens a rule."""
+    kitchen counter" is not also "the counter". Without `sources`, a location named as where
+    something comes from ("from the table", "out of the drawer") does not count."""
     lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
     phrases = []
     for name, loc in template.locations.items():
@@ -403,11 +416,21 @@ def mentioned_locations(text: str, template: Template) -> tuple[str, ...]:
             phrases += [(p, name), (p.removeprefix("the "), name)]
     found: list[str] = []
     for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
-        pattern = rf"(?<=[ ]){re.escape(phrase)}(?=[ ])"
-        if re.search(pattern, lowered):
-            found.append(name)
-            lowered = re.sub(pattern, "#", lowered)
+        pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
+        for m in list(re.finditer(pattern, lowered)):
+            if sources or not _SOURCE_RE.search(lowered[: m.start()]):
+                found.append(name)
+        lowered = re.sub(pattern, "#", lowered)
     return tuple(dict.fromkeys(found))
+
+
+def names_destination(inputs: PromptInputs, template: Template) -> bool:
+    """Does the task (the round's first request) say where something goes, other than to the
+    person? Then a plan does not end holding what it picked up: every datagen plan puts it
+    there, and the 135M model stopped after `pick(apple)` on "park an apple on the table"."""
+    first = inputs.history[0].user if inputs.history else inputs.user
+    return any(template.locations[loc].kind != "user"
+               for loc in mentioned_locations(first, template, sources=False))
 
 
 @dataclass(frozen=True)
@@ -564,10 +587,11 @@ def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
     """Every message the robot may send in this round: each form above, filled with what this
     round's inputs make true (an object vision did not see, one marked out of reach, the
     instances or candidates it lists). Constrained decoding writes only these, so a message is
-    always one the classifier reads and never names what the inputs contradict. The question
-    the robot asked in the last round is left out: the person has just answered it, and asking
-    again word for word tells them nothing (the 135M model repeated "Which one would you like?"
-    after "I'll take the plum"; no datagen reply repeats a message)."""
+    always one the classifier reads and never names what the inputs contradict. What the robot
+    said in earlier rounds is left out: the person has answered it, and asking again word for
+    word tells them nothing (the 135M model repeated "Which one would you like?" after "I'll
+    take the plum", and the first question after the second was answered; no datagen reply
+    repeats a message)."""
     out = [msg_unreachable(name) for name in unreachable_objects(inputs)]
     for s in inputs.vision:
         if s.is_category and not s.instances:
@@ -578,5 +602,5 @@ def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
             out.append(msg_not_seen(s.name))
         elif not s.is_category and len(s.instances) > 1:
             out.append(msg_several(s.name, s.instances))
-    asked = inputs.history[-1].robot if inputs.history else None
-    return tuple(m for m in dict.fromkeys(out) if m != asked)
+    asked = {t.robot for t in inputs.history}
+    return tuple(m for m in dict.fromkeys(out) if m not in asked)

@@ -36,13 +36,15 @@ class PlannerConfig:
     weights: str = "int4"
     # Check the adapter's draft continuations along (greedy only): the same replies, fewer forwards.
     drafts: bool = True
+    # Constrained greedy: revisit up to this many passed-over tokens (generate.search); 0: off.
+    detours: int = 6
 
     def __post_init__(self):
         if self.weights not in WEIGHTS:
             raise ConfigError(f"weights: expected one of {', '.join(WEIGHTS)}, got {self.weights!r}")
         if self.max_new_tokens < 16:
             raise ConfigError("max_new_tokens must be >= 16")
-        SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed)  # validates
+        SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours)  # validates
 
 
 @dataclass
@@ -117,7 +119,8 @@ class Planner:
         cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, C.required_objects(inputs),
                                 C.reply_messages(inputs), Preconditions.for_round(inputs, self.template))
                 if constrained else None)
-        sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed)
+        sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
+                                  detours=self.cfg.detours)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
         g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix(), drafts)
         reply, error = None, None

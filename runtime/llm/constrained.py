@@ -134,7 +134,11 @@ class Preconditions:
     - of several instances, `pick` only the one the person chose by side
       (`contract.unchosen_instances`);
     - `place`, `go`, `open` and `close` only where the round gives a reason
-      (`contract.round_places`).
+      (`contract.round_places`);
+    - of several candidates for a category, `pick` none the person has not chosen
+      (`contract.undecided_candidates`);
+    - where the task names a destination (`contract.names_destination`), the plan does not end
+      holding what it picked.
     """
 
     holding: str | None = None
@@ -142,15 +146,21 @@ class Preconditions:
     barred: frozenset[str] = frozenset()  # never picked: out of reach, or an instance not chosen
     requested: frozenset[str] = frozenset()  # empty: the round names nothing it requires
     places: RoundPlaces | None = None  # None: anywhere the grammar allows
+    release: bool = False  # the plan may not end holding what it picked
     placed: frozenset[str] = frozenset()
     opened: frozenset[str] = frozenset()
+    fresh: bool = False  # the hand holds what this plan picked
 
     @staticmethod
     def for_round(inputs: C.PromptInputs, template: Template) -> Preconditions:
         """The rules as this round's inputs set them."""
-        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs)}
+        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs), *C.undecided_candidates(inputs)}
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
-                             frozenset(C.required_objects(inputs)), C.round_places(inputs, template))
+                             frozenset(C.required_objects(inputs)), C.round_places(inputs, template),
+                             C.names_destination(inputs, template))
+
+    def may_end(self) -> bool:
+        return not (self.release and self.fresh)
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if skill == "pick":
@@ -171,9 +181,9 @@ class Preconditions:
 
     def after(self, skill: str, args: Sequence[str]) -> Preconditions:
         if skill == "pick":
-            return replace(self, holding=args[0])
+            return replace(self, holding=args[0], fresh=True)
         if skill == "place":
-            return replace(self, holding=None, placed=self.placed | {args[0]})
+            return replace(self, holding=None, placed=self.placed | {args[0]}, fresh=False)
         if skill == "open":
             return replace(self, opened=self.opened | {args[0]})
         if skill == "close":
@@ -283,11 +293,11 @@ class ReplyConstraint:
         return self._must_end()
 
     def _may_end(self) -> bool:
-        """A plan: once it acts on every required object, or when the budget leaves no room for
-        another action. A listed message: once it is complete."""
+        """A plan: once it acts on every required object and the rules let it end, or when the
+        budget leaves no room for another action. A listed message: once it is complete."""
         if self.state[0] == "M":
             return self.state[1].terminal
-        return self.state[0] == "E" and (not self.missing or not self._may_continue())
+        return self.state[0] == "E" and (not self.missing and self.pre.may_end() or not self._may_continue())
 
     # --- tokens ---------------------------------------------------------------------------
     def allowed_tokens(self) -> list[int]:

@@ -31,10 +31,15 @@ class SamplingConfig:
     # Greedy only: finish the best plan and the best message and keep the likelier (see
     # _kind_starts); False settles the kind on the first token, like plain greedy decoding.
     compare_kinds: bool = True
+    # Greedy with a constraint only: after the greedy reply, finish up to this many of the
+    # passed-over tokens whose score so far still beats it, best first (see `search`).
+    detours: int = 0
 
     def __post_init__(self):
         if self.temperature < 0:
             raise ConfigError("temperature must be >= 0")
+        if self.detours < 0:
+            raise ConfigError("detours must be >= 0")
         if not 0 < self.top_p <= 1:
             raise ConfigError("top_p must be in (0, 1]")
         if self.max_new_tokens < 1:
@@ -221,6 +226,22 @@ class Decoding:
     drafts: DraftTable | None = None
     stream: object = None  # the tokenizer's DecodeStream, where text is streamed
     on_text: Callable[[str], None] | None = None
+    detours: list[Detour] | None = None  # None: not searching
+    cached: list[int] = field(default_factory=list)  # reply tokens in the KV cache, from `start`
+    start: int = 0  # the cache position of the reply's first token
+
+
+@dataclass
+class Detour:
+    """A token greedy decoding passed over: where it stood and what it would score."""
+
+    score: float  # of the reply so far with this token
+    prefix: list[int]  # the reply's tokens before it
+    prefix_score: float
+    hidden: torch.Tensor  # the state it is read from
+    constraint: Constraint  # before it
+    token: int
+    logp: float
 
 
 def generate(
@@ -234,15 +255,22 @@ def generate(
     forced = constraint.forced() if constraint else []
     total = len(prompt) + len(forced) + cfg.max_new_tokens + GRAPH_ROWS
     model.setup_caches(1, min(total, model.cfg.max_seq_len))
-    d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text)
+    pos, budget = len(prompt) + len(forced), cfg.max_new_tokens - len(forced)
+    searching = constraint is not None and cfg.temperature == 0 and cfg.detours > 0
+    d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text,
+                 [] if searching else None, start=pos)
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0, cached=done)
     _emit(d, forced)
     t1 = time.perf_counter()
-    pos, budget = len(prompt) + len(forced), cfg.max_new_tokens - len(forced)
-    best = decode(d, hidden, pos, budget, constraint, before=(prompt + forced)[-8:])
+    before = (prompt + forced)[-8:]
+    if searching:
+        best = search(d, hidden, budget, constraint, before)
+        _emit(d, best.tokens)  # streamed once the search has settled
+    else:
+        best = decode(d, hidden, pos, budget, constraint, before=before)
     result.decode_s = time.perf_counter() - t1
     result.sampled, result.forced, result.stopped = best.sampled, result.forced + best.forced, best.stopped
     result.score, result.forwards = best.score, best.forwards
@@ -281,7 +309,7 @@ def _kind_starts(model: Transformer, hidden: torch.Tensor,
 @torch.inference_mode()
 def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint: Constraint | None,
            first: tuple[int, float] | None = None, bound: float = -math.inf,
-           before: list[int] | None = None) -> Branch:
+           before: list[int] | None = None, origin: Branch | None = None) -> Branch:
     """The decode loop from one position: pick a token (or take `first`), feed it with the tokens
     the constraint then forces, repeat until the end token or the budget.
     - Where the reply may still become a plan or a message (greedy with compare_kinds), each
@@ -290,8 +318,9 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
       downwards, so it could not win any more.
     - With drafts (greedy), a guessed continuation is fed along and checked token by token
       against what this loop would have picked; the first miss is the next token anyway.
-    `before`: the tokens before `pos`, where drafts are looked up."""
-    out, pending = Branch(), None
+    `before`: the tokens before `pos`, where drafts are looked up. `origin`: the reply's tokens
+    and score before `pos`, where passed-over tokens are noted (`Decoding.detours`)."""
+    out, pending, origin = Branch(), None, origin or Branch()
     compare = constraint is not None and d.cfg.temperature == 0 and d.cfg.compare_kinds
     speculate = d.drafts is not None and d.cfg.temperature == 0
     before = list(before or [])
@@ -299,7 +328,9 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
         if pending is None:
             starts = _kind_starts(d.model, hidden, constraint) if compare and first is None else []
             if len(starts) > 1:
-                return _best_branch(d, out, hidden, pos, budget, starts, bound, before)
+                return _best_branch(d, out, hidden, pos, budget, starts, bound, before, origin)
+            if first is None:
+                _note_detours(d, hidden, constraint, origin, out)
             token, logp = first if first is not None else _pick(d, hidden, constraint)
             first, pending = None, _take(d, out, token, logp, constraint, bound)
             if pending is None:
@@ -307,12 +338,14 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
         room = min(GRAPH_ROWS - len(pending), budget - len(out.tokens))
         draft = d.drafts.propose(before + out.tokens, room) if speculate and room > 0 else []
         rows = feed(d.model, pending + draft, pos)
+        d.cached[pos - d.start:] = pending + draft
         out.forwards += 1
         pos += len(pending)
         hidden, pending = rows[len(pending) - 1], None
         for k, guess in enumerate(draft):
             if len(out.tokens) >= budget or compare and len(constraint.start_kinds()) > 1:
                 break  # the top of the loop takes it from `hidden`
+            _note_detours(d, hidden, constraint, origin, out)
             token, logp = _pick(d, hidden, constraint)
             pending = _take(d, out, token, logp, constraint, bound)
             if pending is None or token != guess or len(pending) > 1:
@@ -352,19 +385,83 @@ def _take(d: Decoding, out: Branch, token: int, logp: float, constraint: Constra
 
 
 def _best_branch(d: Decoding, out: Branch, hidden: torch.Tensor, pos: int, budget: int,
-                 starts: list[tuple[int, float, Constraint]], bound: float, before: list[int]) -> Branch:
+                 starts: list[tuple[int, float, Constraint]], bound: float, before: list[int],
+                 origin: Branch) -> Branch:
     """Finish each start from here (each writes the cache from `pos` on and reads only what lies
     before, so they run one after the other on the same cache) and keep the likeliest."""
     quiet, left, branches = replace(d, stream=None), budget - len(out.tokens), []
+    here = Branch(origin.tokens + out.tokens, origin.score + out.score)
     for tok, lp, c in starts:
         floor = max([bound - out.score, *(br.score for br in branches)])
-        branches.append(decode(quiet, hidden, pos, left, c, (tok, lp), floor, before + out.tokens))
+        branches.append(decode(quiet, hidden, pos, left, c, (tok, lp), floor, before + out.tokens, here))
     best = max(branches, key=lambda br: br.score)
     _emit(d, best.tokens)
     return Branch(out.tokens + best.tokens, out.score + best.score, out.sampled + best.sampled,
                   out.forced + best.forced, best.stopped,
                   [(out.tokens + br.tokens, out.score + br.score) for br in branches],
                   out.forwards + sum(br.forwards for br in branches))
+
+
+# At most this many passed-over tokens are noted per step: the search revisits few anyway.
+DETOURS_PER_STEP = 2
+
+
+def _note_detours(d: Decoding, hidden: torch.Tensor, constraint: Constraint | None,
+                  origin: Branch, out: Branch) -> None:
+    """Note the runners-up of the token about to be picked here (inside a plan, where the
+    allowed tokens are a short list), scored like `next_token` scores the pick."""
+    if d.detours is None or constraint is None:
+        return
+    ids = constraint.candidates()
+    if ids is None or len(ids) < 2:
+        return
+    logits = (d.model.lm_head.weight[constraint.scope(ids)] @ hidden).float()
+    logp = logits[: len(ids)] - torch.logsumexp(logits, -1)
+    top = torch.topk(logp, min(len(ids), DETOURS_PER_STEP + 1))
+    prefix, base = origin.tokens + out.tokens, origin.score + out.score
+    fork = constraint.fork()
+    for lp, k in list(zip(top.values.tolist(), top.indices.tolist(), strict=True))[1:]:
+        d.detours.append(Detour(base + lp, prefix, base, hidden, fork, int(ids[k]), lp))
+
+
+def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constraint,
+           before: list[int]) -> Branch:
+    """Greedy decoding, then up to `cfg.detours` revisits: the passed-over token whose score so
+    far is highest, while it beats the best finished reply, is taken and the reply finished from
+    it greedily (pruned once it falls below the best). Log-probabilities only add up downwards,
+    so a detour below the best can never win. Why: the rules can cut the way a greedy plan was
+    heading (`place` into a drawer it did not open), and its score collapses; a plan that opened
+    the drawer first, passed over at the first action, scores far higher."""
+    d = replace(d, stream=None)  # the lists in it are shared
+    best = decode(d, hidden, d.start, budget, constraint, before=before)
+    tried: list[Branch] = []
+    while len(tried) < d.cfg.detours and d.detours:
+        det = max(d.detours, key=lambda x: x.score)
+        d.detours.remove(det)
+        if det.score <= best.score:
+            break
+        _restore_cache(d, det.prefix)
+        c = det.constraint.fork()
+        c.advance(det.token)
+        br = decode(d, det.hidden, d.start + len(det.prefix), budget - len(det.prefix), c,
+                    (det.token, det.logp), best.score - det.prefix_score, before + det.prefix,
+                    Branch(det.prefix, det.prefix_score))
+        tried.append(br)
+        if br.stopped == "end" and det.prefix_score + br.score > best.score:
+            best = Branch(det.prefix + br.tokens, det.prefix_score + br.score, best.sampled + br.sampled,
+                          best.forced + br.forced, "end", best.alternatives, best.forwards)
+        best.forwards += br.forwards
+    return best
+
+
+def _restore_cache(d: Decoding, prefix: list[int]) -> None:
+    """Put `prefix` back into the cache where a later branch wrote over it."""
+    same = 0
+    while same < min(len(prefix), len(d.cached)) and prefix[same] == d.cached[same]:
+        same += 1
+    if same < len(prefix):
+        feed(d.model, prefix[same:], d.start + same, graph=False)
+        d.cached[same:] = prefix[same:]
 
 
 def _emit(d: Decoding, tokens: list[int]) -> None:

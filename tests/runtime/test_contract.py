@@ -197,8 +197,10 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
                 assert pre.allows(action.skill, list(action.args)), meta["expected"]
                 pre = pre.after(action.skill, list(action.args))
                 rules[action.skill] += 1
+            assert pre.may_end(), meta["expected"]
+            rules["release"] += pre.release
     assert messages > 50 and rules["pick"] > 100 and rules["place"] > 100 and rules["go"] > 200
-    assert rules["open"] > 10
+    assert rules["open"] > 10 and rules["release"] > 50
 
 
 def test_reply_messages_say_only_what_the_inputs_make_true():
@@ -213,3 +215,5 @@ def test_reply_messages_say_only_what_the_inputs_make_true():
     answered = replace(inputs, history=(C.Turn("bring me a fruit", C.msg_candidates(("apple", "pear"))),))
     assert C.reply_messages(answered) == (
         C.msg_unreachable("apple"), C.msg_several("cup", twins.instances), C.msg_not_seen("mug"))
+    twice = replace(answered, history=(*answered.history, C.Turn("the cup", C.msg_several("cup", twins.instances))))
+    assert C.reply_messages(twice) == (C.msg_unreachable("apple"), C.msg_not_seen("mug"))

@@ -185,6 +185,24 @@ def test_of_several_instances_only_the_chosen_side(tiny):
     assert C.named_side("give me the left one") == "left"
 
 
+def test_a_plan_for_a_destination_does_not_end_holding_and_candidates_wait_for_a_choice(tiny):
+    """"Put the pear on the coffee table": the plan may not end right after `pick(pear)`; "grab
+    the pear from the shelf" names where it comes from, not where it goes, and may. Several
+    fruit seen for "a fruit": none may be picked until the person says which."""
+    pear = C.Sighting("pear", (C.Instance("pear", "shelf"),))
+    put = C.PromptInputs("put the pear on the coffee table", (pear,), (("pear", True),), C.RobotState("home"))
+    cons = round_constraint(tiny, put, "<robot>: go(shelf), pick(pear)")
+    assert cons.eos not in cons.candidates().tolist()
+    grab = replace(put, user="grab the pear from the shelf")
+    assert C.mentioned_locations(grab.user, TEMPLATES["hsr"], sources=False) == ()
+    cons = round_constraint(tiny, grab, "<robot>: go(shelf), pick(pear)")
+    assert cons.eos in cons.candidates().tolist()
+    fruit = C.Sighting("fruit", (C.Instance("pear", "shelf"), C.Instance("apple", "shelf")), True)
+    ask = C.PromptInputs("bring me a fruit", (fruit,), (("pear", True), ("apple", True)), C.RobotState("home"))
+    cons = round_constraint(tiny, ask, "<robot>: ")
+    assert not accepts(cons, "pick(pear)") and not accepts(cons, "pick(apple)")
+
+
 def test_what_the_rules_cut_stays_in_the_score(tiny):
     """The tokens only the preconditions rule out are in `scope` (a plan's score is normalised
     over them) and are never forced over: a pick narrowed to one object is sampled."""
@@ -276,3 +294,59 @@ def test_greedy_keeps_the_likelier_reply_kind(tiny, seed):
     assert g.text == kept and score < best
     # Plain greedy is one of the two, the loser possibly cut short once it could not win.
     assert plain.text == kept or plain.text.startswith(other)
+
+
+def rescored(tiny, prompt: list[int], cons: ReplyConstraint, tokens: list[int]) -> float:
+    """A reply's score from one fresh forward over prompt + reply, scored the way generation
+    scores a pick (over `scope`; forced tokens count 0): the check that a search which rewinds
+    and re-feeds the KV cache scores what it returns."""
+    import torch
+
+    from runtime.llm.generate import feed
+
+    m = tiny.model
+    m.setup_caches(1, len(prompt) + len(tokens) + 8)
+    with torch.inference_mode():
+        rows = feed(m, prompt + tokens, 0, graph=False)
+        weight = m.lm_head.weight.detach().clone()
+    rows = rows.clone()
+    total, i = 0.0, 0
+    while i < len(tokens) + 1:
+        forced = cons.forced()
+        assert forced == tokens[i:i + len(forced)]
+        i += len(forced)
+        if cons.done():
+            break
+        ids = cons.candidates()
+        nxt = tokens[i] if i < len(tokens) else cons.eos
+        logits = (weight[cons.scope(ids)] @ rows[len(prompt) + i - 1]).float()
+        total += float(logits[ids.tolist().index(nxt)] - torch.logsumexp(logits, -1))
+        if i == len(tokens):
+            break
+        cons.advance(nxt)
+        i += 1
+    m.caches = None
+    return total
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_search_scores_what_it_returns_and_never_below_greedy(tiny, seed):
+    """Revisiting passed-over tokens (SamplingConfig.detours) returns a reply at least as likely
+    as greedy's, and the score it reports is the reply's own, recomputed from scratch."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    required = tuple(rng.sample(vocab.objects, rng.randint(0, min(2, len(vocab.objects)))))
+    messages = random_messages(rng, vocab)
+    prompt = [rng.randrange(3, 200) for _ in range(6)]
+
+    def run(detours: int):
+        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+        return generate(tiny.model, tiny.tokenizer, prompt, SamplingConfig(0.0, max_new_tokens=160,
+                        detours=detours), cons)
+
+    greedy, searched = run(0), run(8)
+    assert searched.score >= greedy.score - 1e-4
+    C.parse_reply(searched.text)
+    fresh = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+    assert abs(rescored(tiny, prompt, fresh, searched.tokens) - searched.score) < 1e-3
