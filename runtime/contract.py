@@ -439,15 +439,20 @@ class RoundPlaces:
     Every datagen plan keeps to them; constrained decoding does too, because the 135M model
     put objects on a surface next to the one the person named, and drove to the wrong one."""
 
-    destinations: frozenset[str]  # place(x, L): the person, a bin, or a location they named
+    destinations: frozenset[str]  # place(x, L): the person, the bin, or a location they named
     stops: frozenset[str]  # go(L): those, and where vision saw an object of the request
     openable: frozenset[str]  # open / close(C): a container named or one vision saw into
 
 
 def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
+    """The bin counts only where the task names no other destination, or names the bin: "put
+    the can on the coffee table" gives no reason to go there (the 135M model binned the can)."""
     named = {loc for text in (inputs.user, *(t.user for t in inputs.history))
              for loc in mentioned_locations(text, template)}
-    always = {n for n, loc in template.locations.items() if loc.kind in ("user", "disposal")}
+    always = {n for n, loc in template.locations.items() if loc.kind == "user"}
+    bins = {n for n, loc in template.locations.items() if loc.kind == "disposal"}
+    if not names_destination(inputs, template) or named & bins:
+        always |= bins
     seen = {i.location for s in inputs.vision for i in s.instances}
     return RoundPlaces(frozenset(named | always), frozenset(named | always | seen),
                        frozenset((named | seen) & set(template.containers)))

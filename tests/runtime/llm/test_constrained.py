@@ -153,8 +153,9 @@ def round_constraint(tiny, inputs: C.PromptInputs, prefix: str) -> ReplyConstrai
 
 
 def test_places_only_where_the_round_gives_a_reason(tiny):
-    """`place` on the person, a bin or a location the person named; `go` there or where vision
-    saw an object of the request; `open` a container named or seen into."""
+    """`place` on the person, a location the person named, or the bin where the task names no
+    other destination; `go` there or where vision saw an object of the request; `open` a
+    container named or seen into."""
     inputs = C.PromptInputs("put the pear on the coffee table",
                             (C.Sighting("pear", (C.Instance("pear", "shelf"),)),), (("pear", True),),
                             C.RobotState("home"))
@@ -163,8 +164,12 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "open(drawer)")
     for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
         cons.advance(token)
-    assert accepts(cons, "place(pear, living_table)") and accepts(cons, "place(pear, trash_bin)")
+    assert accepts(cons, "place(pear, living_table)") and accepts(cons, "place(pear, user)")
     assert not accepts(cons, "place(pear, dining_table)") and not accepts(cons, "place(pear, shelf)")
+    assert not accepts(cons, "place(pear, trash_bin)")  # the task names where it goes
+    binned = round_constraint(tiny, replace(inputs, user="throw away the pear from the shelf"),
+                              "<robot>: go(shelf), pick(pear), ")
+    assert accepts(binned, "place(pear, trash_bin)") and not accepts(binned, "place(pear, living_table)")
     drawer = replace(inputs, user="put the pear in the drawer")
     assert accepts(round_constraint(tiny, drawer, "<robot>: "), "open(drawer)")
 
