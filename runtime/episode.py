@@ -33,10 +33,29 @@ def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
         for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
             lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
             found.append((m.start(), name, is_cat))
+    found += _loose_categories(lowered, template, {n for _, n, c in found if c})
     out = []
     for _, name, is_cat in sorted(found):
         if (name, is_cat) not in out:
             out.append((name, is_cat))
+    return out
+
+
+_FILLER = frozenset({"a", "an", "the", "some", "to", "with", "of", "for", "on", "in"})
+
+
+def _loose_categories(lowered: str, template: Template, matched: set[str]) -> list[tuple[int, str, bool]]:
+    """A category none of whose phrases appears word for word, but all of one phrase's content
+    words do, in what is left of the text: "something to clean the table with" asks for
+    "something to clean with" (a template's phrases cannot list every wording)."""
+    words = lowered.split()
+    out = []
+    for name, cat in template.categories.items():
+        for phrase in cat.phrases:
+            content = [w for w in phrase.lower().split() if w not in _FILLER]
+            if name not in matched and content and all(w in words for w in content):
+                out.append((lowered.index(f" {content[0]} "), name, True))
+                matched.add(name)
     return out
 
 

@@ -13,6 +13,9 @@ def test_extract_mentions_uses_synonyms_longest_first():
     assert extract_mentions("bring me the coke can and the green can", K) == [
         ("coke", False), ("lime_soda", False)]
     assert extract_mentions("the one on the left", T) == []
+    # All the content words of a category phrase, not word for word: the category.
+    assert extract_mentions("bring me something to clean the table with", K) == [("cleaning", True)]
+    assert extract_mentions("I want something cold to drink", T) == [("drink", True)]
 
 
 def test_hand_preconditions():
