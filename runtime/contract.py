@@ -417,9 +417,8 @@ def mentioned_locations(text: str, template: Template, sources: bool = True) -> 
     found: list[str] = []
     for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
         pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
-        for m in list(re.finditer(pattern, lowered)):
-            if sources or not _SOURCE_RE.search(lowered[: m.start()]):
-                found.append(name)
+        if any(sources or not _SOURCE_RE.search(lowered[: m.start()]) for m in re.finditer(pattern, lowered)):
+            found.append(name)
         lowered = re.sub(pattern, "#", lowered)
     return tuple(dict.fromkeys(found))
 

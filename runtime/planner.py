@@ -116,9 +116,10 @@ class Planner:
         vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
-        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, C.required_objects(inputs),
-                                C.reply_messages(inputs), Preconditions.for_round(inputs, self.template))
-                if constrained else None)
+        rules = Preconditions.for_round(inputs, self.template) if constrained else None
+        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, tuple(rules.requested),
+                                C.reply_messages(inputs), rules)
+                if rules is not None else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
                                   detours=self.cfg.detours)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None

@@ -171,19 +171,31 @@ def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Te
         return model.lm_head(forward_hidden(model, tokens, start)).float()
 
 
+Scored = tuple[torch.Tensor, torch.Tensor, torch.Tensor]  # allowed ids, their logits, the normaliser
+
+
+@torch.inference_mode()
+def scored_candidates(model: Transformer, hidden: torch.Tensor, constraint: Constraint | None) -> Scored | None:
+    """Inside a constrained plan: the allowed ids, their logits, and the log-normaliser over them
+    and the tokens only a plan's preconditions cut (so a token the grammar forces scores 0).
+    Only those rows of the LM head are computed (a few hundred of ~49k), which is exact: the
+    masked rows would be -inf anyway. None where the full vocabulary is needed."""
+    ids = constraint.candidates() if constraint else None
+    if ids is None:
+        return None
+    logits = (model.lm_head.weight[constraint.scope(ids)] @ hidden).float()  # ids first, then the cut
+    return ids, logits[: len(ids)], torch.logsumexp(logits, -1)
+
+
 @torch.inference_mode()
 def next_token(model: Transformer, hidden: torch.Tensor, cfg: SamplingConfig, gen,
-               constraint: Constraint | None) -> tuple[int, float]:
-    """Sample the next token; also its log-probability under the constraint (renormalised over
-    the allowed tokens and those only a plan's preconditions cut, so a token the grammar forces
-    would score 0). Inside a constrained plan only those rows of the LM head are computed (a few
-    hundred of ~49k), which is exact: the masked rows would be -inf anyway."""
-    ids = constraint.candidates() if constraint else None
-    if ids is not None:
-        scope = constraint.scope(ids)  # ids first, then what only the plan's preconditions cut
-        logits = (model.lm_head.weight[scope] @ hidden).float()
-        k = sample(logits[: len(ids)], cfg, gen)
-        return int(ids[k]), float(logits[k] - torch.logsumexp(logits, -1))
+               constraint: Constraint | None, scored: Scored | None) -> tuple[int, float]:
+    """Sample the next token; also its log-probability under the constraint. `scored`: what
+    `scored_candidates` gives for this state."""
+    if scored is not None:
+        ids, logits, norm = scored
+        k = sample(logits, cfg, gen)
+        return int(ids[k]), float(logits[k] - norm)
     logits = model.lm_head(hidden).float()
     if constraint:
         logits = constraint.mask(logits)
@@ -329,9 +341,7 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
             starts = _kind_starts(d.model, hidden, constraint) if compare and first is None else []
             if len(starts) > 1:
                 return _best_branch(d, out, hidden, pos, budget, starts, bound, before, origin)
-            if first is None:
-                _note_detours(d, hidden, constraint, origin, out)
-            token, logp = first if first is not None else _pick(d, hidden, constraint)
+            token, logp = first if first is not None else _pick(d, hidden, constraint, origin, out)
             first, pending = None, _take(d, out, token, logp, constraint, bound)
             if pending is None:
                 break
@@ -345,8 +355,7 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
         for k, guess in enumerate(draft):
             if len(out.tokens) >= budget or compare and len(constraint.start_kinds()) > 1:
                 break  # the top of the loop takes it from `hidden`
-            _note_detours(d, hidden, constraint, origin, out)
-            token, logp = _pick(d, hidden, constraint)
+            token, logp = _pick(d, hidden, constraint, origin, out)
             pending = _take(d, out, token, logp, constraint, bound)
             if pending is None or token != guess or len(pending) > 1:
                 break  # stopped; or a miss, or forced tokens: these are fed next
@@ -354,9 +363,13 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
     return out
 
 
-def _pick(d: Decoding, hidden: torch.Tensor, constraint: Constraint | None) -> tuple[int, float]:
-    """The next token from a hidden state, the constraint advanced past it."""
-    token, logp = next_token(d.model, hidden, d.cfg, d.gen, constraint)
+def _pick(d: Decoding, hidden: torch.Tensor, constraint: Constraint | None, origin: Branch,
+          out: Branch) -> tuple[int, float]:
+    """The next token from a hidden state, the constraint advanced past it; when searching, its
+    runners-up are noted from the same scores."""
+    scored = scored_candidates(d.model, hidden, constraint)
+    _note_detours(d, hidden, constraint, scored, origin, out)
+    token, logp = next_token(d.model, hidden, d.cfg, d.gen, constraint, scored)
     if constraint and token not in d.tokenizer.eos_ids:
         constraint.advance(token)
     return token, logp
@@ -407,16 +420,13 @@ DETOURS_PER_STEP = 2
 
 
 def _note_detours(d: Decoding, hidden: torch.Tensor, constraint: Constraint | None,
-                  origin: Branch, out: Branch) -> None:
+                  scored: Scored | None, origin: Branch, out: Branch) -> None:
     """Note the runners-up of the token about to be picked here (inside a plan, where the
-    allowed tokens are a short list), scored like `next_token` scores the pick."""
-    if d.detours is None or constraint is None:
+    allowed tokens are a short list), scored as the pick is."""
+    if d.detours is None or scored is None or len(scored[0]) < 2:
         return
-    ids = constraint.candidates()
-    if ids is None or len(ids) < 2:
-        return
-    logits = (d.model.lm_head.weight[constraint.scope(ids)] @ hidden).float()
-    logp = logits[: len(ids)] - torch.logsumexp(logits, -1)
+    ids, logits, norm = scored
+    logp = logits - norm
     top = torch.topk(logp, min(len(ids), DETOURS_PER_STEP + 1))
     prefix, base = origin.tokens + out.tokens, origin.score + out.score
     fork = constraint.fork()
@@ -434,8 +444,8 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
     the drawer first, passed over at the first action, scores far higher."""
     d = replace(d, stream=None)  # the lists in it are shared
     best = decode(d, hidden, d.start, budget, constraint, before=before)
-    tried: list[Branch] = []
-    while len(tried) < d.cfg.detours and d.detours:
+    revisits = 0
+    while revisits < d.cfg.detours and d.detours:
         det = max(d.detours, key=lambda x: x.score)
         d.detours.remove(det)
         if det.score <= best.score:
@@ -446,7 +456,7 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
         br = decode(d, det.hidden, d.start + len(det.prefix), budget - len(det.prefix), c,
                     (det.token, det.logp), best.score - det.prefix_score, before + det.prefix,
                     Branch(det.prefix, det.prefix_score))
-        tried.append(br)
+        revisits += 1
         if br.stopped == "end" and det.prefix_score + br.score > best.score:
             best = Branch(det.prefix + br.tokens, det.prefix_score + br.score, best.sampled + br.sampled,
                           best.forced + br.forced, "end", best.alternatives, best.forwards)
