@@ -432,13 +432,27 @@ def names_destination(inputs: PromptInputs, template: Template) -> bool:
                for loc in mentioned_locations(first, template, sources=False))
 
 
+# A word for the speaker, "here", or a verb of bringing: what makes the person a destination.
+_DELIVERY_RE = re.compile(r"\b(?:me|my|mine|i|we|us|our|here|bring\w*|brought|fetch\w*|"
+                          r"deliver\w*|give|giving|hand|pass|carry|retrieve|return|get)\b")
+
+
+def asks_delivery(inputs: PromptInputs) -> bool:
+    """Does anything the person said this round ask for something to come to them? Where not,
+    the person is no place to go or put things: the 135M model handed over what "snatch the
+    bottle" and "could you take the sponge" asked it to hold, and carried to the person what
+    "throw away the rice chips" asked it to bin. Permissive by design: a cue only allows."""
+    texts = (inputs.user, *(t.user for t in inputs.history))
+    return any(_DELIVERY_RE.search(text.lower()) for text in texts)
+
+
 @dataclass(frozen=True)
 class RoundPlaces:
     """Where a plan in this round has reason to take the robot, from what the inputs say.
     Every datagen plan keeps to them; constrained decoding does too, because the 135M model
     put objects on a surface next to the one the person named, and drove to the wrong one."""
 
-    destinations: frozenset[str]  # place(x, L): the person, the bin, or a location they named
+    destinations: frozenset[str]  # place(x, L): the person if asked, the bin, a location named
     stops: frozenset[str]  # go(L): those, and where vision saw an object of the request
     openable: frozenset[str]  # open / close(C): a container named or one vision saw into
 
@@ -448,7 +462,7 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     the can on the coffee table" gives no reason to go there (the 135M model binned the can)."""
     named = {loc for text in (inputs.user, *(t.user for t in inputs.history))
              for loc in mentioned_locations(text, template)}
-    always = {n for n, loc in template.locations.items() if loc.kind == "user"}
+    always = {n for n, loc in template.locations.items() if loc.kind == "user" and asks_delivery(inputs)}
     bins = {n for n, loc in template.locations.items() if loc.kind == "disposal"}
     if not names_destination(inputs, template) or named & bins:
         always |= bins

@@ -134,7 +134,8 @@ class Preconditions:
     - of several instances, `pick` only the one the person chose by side
       (`contract.unchosen_instances`);
     - `place`, `go`, `open` and `close` only where the round gives a reason
-      (`contract.round_places`);
+      (`contract.round_places`); the person is one only where they asked for something to come
+      to them (`contract.asks_delivery`);
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
     - where the task names a destination (`contract.names_destination`), the plan does not end

@@ -160,11 +160,11 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
                             (C.Sighting("pear", (C.Instance("pear", "shelf"),)),), (("pear", True),),
                             C.RobotState("home"))
     cons = round_constraint(tiny, inputs, "<robot>: ")
-    assert accepts(cons, "go(shelf)") and accepts(cons, "go(living_table)") and accepts(cons, "go(user)")
+    assert accepts(cons, "go(shelf)") and accepts(cons, "go(living_table)")
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "open(drawer)")
     for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
         cons.advance(token)
-    assert accepts(cons, "place(pear, living_table)") and accepts(cons, "place(pear, user)")
+    assert accepts(cons, "place(pear, living_table)") and not accepts(cons, "place(pear, user)")
     assert not accepts(cons, "place(pear, dining_table)") and not accepts(cons, "place(pear, shelf)")
     assert not accepts(cons, "place(pear, trash_bin)")  # the task names where it goes
     binned = round_constraint(tiny, replace(inputs, user="throw away the pear from the shelf"),
@@ -172,6 +172,28 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
     assert accepts(binned, "place(pear, trash_bin)") and not accepts(binned, "place(pear, living_table)")
     drawer = replace(inputs, user="put the pear in the drawer")
     assert accepts(round_constraint(tiny, drawer, "<robot>: "), "open(drawer)")
+
+
+def test_the_person_is_a_destination_only_when_asked(tiny):
+    """"Snatch the bottle": nothing asks for it to come to the person, so the plan neither goes
+    to them nor puts it in their hand; a word for the speaker or a verb of bringing, in this
+    request or an earlier one of the round, allows both."""
+    bottle = C.Sighting("bottle", (C.Instance("bottle", "shelf"),))
+    inputs = C.PromptInputs("snatch the bottle of water", (bottle,), (("bottle", True),),
+                            C.RobotState("home"))
+    assert not C.asks_delivery(inputs)
+    cons = round_constraint(tiny, inputs, "<robot>: go(shelf), pick(bottle), ")
+    assert not accepts(cons, "go(user)") and not accepts(cons, "place(bottle, user)")
+    held = round_constraint(tiny, inputs, "<robot>: go(shelf), pick(bottle)")
+    assert held.eos in held.candidates().tolist()
+    for text in ("snatch the bottle for me", "I need the bottle", "fetch the bottle",
+                 "bring the bottle here", "could you get the bottle"):
+        asked = replace(inputs, user=text)
+        assert C.asks_delivery(asked), text
+        assert accepts(round_constraint(tiny, asked, "<robot>: go(shelf), pick(bottle), "),
+                       "go(user), place(bottle, user)")
+    retry = replace(inputs, user="try again", history=(C.Turn("hand me the bottle", "go(shelf)"),))
+    assert C.asks_delivery(retry)
 
 
 def test_of_several_instances_only_the_chosen_side(tiny):
