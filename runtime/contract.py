@@ -427,14 +427,26 @@ def names_destination(inputs: PromptInputs, template: Template) -> bool:
     """Does the task (the round's first request) say where something goes, other than to the
     person? Then a plan does not end holding what it picked up: every datagen plan puts it
     there, and the 135M model stopped after `pick(apple)` on "park an apple on the table"."""
-    first = inputs.history[0].user if inputs.history else inputs.user
     return any(template.locations[loc].kind != "user"
-               for loc in mentioned_locations(first, template, sources=False))
+               for loc in mentioned_locations(first_request(inputs), template, sources=False))
 
 
 # A word for the speaker, "here", or a verb of bringing: what makes the person a destination.
 _DELIVERY_RE = re.compile(r"\b(?:me|my|mine|i|we|us|our|here|bring\w*|brought|fetch\w*|"
                           r"deliver\w*|give|giving|hand|pass|carry|retrieve|return|get)\b")
+
+
+# A word for throwing away: what makes the bin a destination where the bin is not named.
+_DISPOSAL_RE = re.compile(r"\b(?:throw\w*|threw|toss\w*|chuck\w*|discard\w*|dump\w*|dispos\w*|"
+                          r"bin|trash\w*|garbage|rubbish|waste|junk|rid|scrap)\b")
+
+
+def asks_disposal(text: str) -> bool:
+    """Does `text` ask for something to be thrown away? Where the task does not, the bin is no
+    destination (the 135M model binned the lemon of "please grab the lemon" once it could not
+    hand it over); where it does, the plan does not end holding (it stopped after
+    `pick(banana)` on "chuck the banana")."""
+    return _DISPOSAL_RE.search(text.lower()) is not None
 
 
 def asks_delivery(inputs: PromptInputs) -> bool:
@@ -457,15 +469,19 @@ class RoundPlaces:
     openable: frozenset[str]  # open / close(C): a container named or one vision saw into
 
 
+def first_request(inputs: PromptInputs) -> str:
+    """What the person asked for in the round's first turn: the task."""
+    return inputs.history[0].user if inputs.history else inputs.user
+
+
 def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
-    """The bin counts only where the task names no other destination, or names the bin: "put
-    the can on the coffee table" gives no reason to go there (the 135M model binned the can)."""
+    """The bin counts only where the task asks for something to be thrown away or names the bin:
+    "put the can on the coffee table" gives no reason to go there (the 135M model binned it)."""
     named = {loc for text in (inputs.user, *(t.user for t in inputs.history))
              for loc in mentioned_locations(text, template)}
     always = {n for n, loc in template.locations.items() if loc.kind == "user" and asks_delivery(inputs)}
-    bins = {n for n, loc in template.locations.items() if loc.kind == "disposal"}
-    if not names_destination(inputs, template) or named & bins:
-        always |= bins
+    if asks_disposal(first_request(inputs)):
+        always |= {n for n, loc in template.locations.items() if loc.kind == "disposal"}
     seen = {i.location for s in inputs.vision for i in s.instances}
     return RoundPlaces(frozenset(named | always), frozenset(named | always | seen),
                        frozenset((named | seen) & set(template.containers)))

@@ -138,8 +138,8 @@ class Preconditions:
       to them (`contract.asks_delivery`);
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
-    - where the task names a destination (`contract.names_destination`), the plan does not end
-      holding what it picked.
+    - where the task names a destination (`contract.names_destination`) or asks for something
+      to be thrown away (`contract.asks_disposal`), the plan does not end holding what it picked.
     """
 
     holding: str | None = None
@@ -158,7 +158,7 @@ class Preconditions:
         barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs), *C.undecided_candidates(inputs)}
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              frozenset(C.required_objects(inputs)), C.round_places(inputs, template),
-                             C.names_destination(inputs, template))
+                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs)))
 
     def may_end(self) -> bool:
         return not (self.release and self.fresh)

@@ -196,6 +196,20 @@ def test_the_person_is_a_destination_only_when_asked(tiny):
     assert C.asks_delivery(retry)
 
 
+def test_the_bin_only_for_a_disposal_which_ends_there(tiny):
+    """"Please grab the lemon" gives no reason for the bin; "chuck the lemon" does, and its plan
+    may not end holding the lemon."""
+    lemon = C.Sighting("lemon", (C.Instance("lemon", "shelf"),))
+    grab = C.PromptInputs("please grab the lemon", (lemon,), (("lemon", True),), C.RobotState("home"))
+    cons = round_constraint(tiny, grab, "<robot>: go(shelf), pick(lemon)")
+    assert cons.eos in cons.candidates().tolist() and not accepts(cons, ", go(trash_bin)")
+    chuck = replace(grab, user="chuck the lemon")
+    assert C.asks_disposal(chuck.user) and not C.asks_disposal(grab.user)
+    cons = round_constraint(tiny, chuck, "<robot>: go(shelf), pick(lemon)")
+    assert cons.eos not in cons.candidates().tolist()
+    assert accepts(cons, ", go(trash_bin), place(lemon, trash_bin)")
+
+
 def test_of_several_instances_only_the_chosen_side(tiny):
     """Two cups and no side named: no cup may be picked (the round calls for the question);
     "the one on the right" leaves only the right cup, and requires it."""
