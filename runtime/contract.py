@@ -464,7 +464,7 @@ class RoundPlaces:
     Every datagen plan keeps to them; constrained decoding does too, because the 135M model
     put objects on a surface next to the one the person named, and drove to the wrong one."""
 
-    destinations: frozenset[str]  # place(x, L): the person if asked, the bin, a location named
+    destinations: frozenset[str]  # place(x, L): the person if asked, the bin, a place the task names
     stops: frozenset[str]  # go(L): those, and where vision saw an object of the request
     openable: frozenset[str]  # open / close(C): a container named or one vision saw into
 
@@ -476,14 +476,17 @@ def first_request(inputs: PromptInputs) -> str:
 
 def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     """The bin counts only where the task asks for something to be thrown away or names the bin:
-    "put the can on the coffee table" gives no reason to go there (the 135M model binned it)."""
+    "put the can on the coffee table" gives no reason to go there (the 135M model binned it).
+    Guidance says where things are, the task where they go: after "I moved it to the close
+    counter" the model put the soda there instead of handing it over."""
     named = {loc for text in (inputs.user, *(t.user for t in inputs.history))
              for loc in mentioned_locations(text, template)}
+    task = set(mentioned_locations(first_request(inputs), template))
     always = {n for n, loc in template.locations.items() if loc.kind == "user" and asks_delivery(inputs)}
     if asks_disposal(first_request(inputs)):
         always |= {n for n, loc in template.locations.items() if loc.kind == "disposal"}
     seen = {i.location for s in inputs.vision for i in s.instances}
-    return RoundPlaces(frozenset(named | always), frozenset(named | always | seen),
+    return RoundPlaces(frozenset(task | always), frozenset(named | always | seen),
                        frozenset((named | seen) & set(template.containers)))
 
 

@@ -210,6 +210,24 @@ def test_the_bin_only_for_a_disposal_which_ends_there(tiny):
     assert accepts(cons, ", go(trash_bin), place(lemon, trash_bin)")
 
 
+def test_guidance_says_where_things_are_not_where_they_go(tiny):
+    """"I moved it to the kitchen counter": go there and pick, then hand it over; the counter is
+    no destination, since the task ("bring me the cup") named none."""
+    cup = C.Sighting("cup", (C.Instance("cup", "kitchen_counter"),))
+    moved = C.PromptInputs("I moved it to the kitchen counter, try again", (cup,), (("cup", True),),
+                           C.RobotState("home"),
+                           (C.Turn("bring me the cup", C.msg_unreachable("cup")),))
+    cons = round_constraint(tiny, moved, "<robot>: ")
+    assert accepts(cons, "go(kitchen_counter), pick(cup), ")
+    for token in tiny.tokenizer.encode("go(kitchen_counter), pick(cup), "):
+        cons.advance(token)
+    assert accepts(cons, "go(user), place(cup, user)")
+    assert not accepts(cons, "place(cup, kitchen_counter)")
+    task = replace(moved, user="put the cup on the kitchen counter", history=())
+    assert accepts(round_constraint(tiny, task, "<robot>: go(kitchen_counter), pick(cup), "),
+                   "place(cup, kitchen_counter)")
+
+
 def test_of_several_instances_only_the_chosen_side(tiny):
     """Two cups and no side named: no cup may be picked (the round calls for the question);
     "the one on the right" leaves only the right cup, and requires it."""
