@@ -139,7 +139,10 @@ class Preconditions:
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
     - where the task names a destination (`contract.names_destination`) or asks for something
-      to be thrown away (`contract.asks_disposal`), the plan does not end holding what it picked.
+      to be thrown away (`contract.asks_disposal`), the plan does not end holding what it picked;
+    - no `search` where the robot stands at a container this plan has not opened: the camera
+      cannot see into it (after "check the cupboard" it went there and searched instead of
+      opening). Where the robot stands is unknown after a `pick`, and then search is allowed.
     """
 
     holding: str | None = None
@@ -151,6 +154,7 @@ class Preconditions:
     placed: frozenset[str] = frozenset()
     opened: frozenset[str] = frozenset()
     fresh: bool = False  # the hand holds what this plan picked
+    at: str | None = None  # where the robot stands; None: not known (after a pick)
 
     @staticmethod
     def for_round(inputs: C.PromptInputs, template: Template) -> Preconditions:
@@ -158,7 +162,8 @@ class Preconditions:
         barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs), *C.undecided_candidates(inputs)}
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              frozenset(C.required_objects(inputs)), C.round_places(inputs, template),
-                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs)))
+                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs)),
+                             at=inputs.state.location)
 
     def may_end(self) -> bool:
         return not (self.release and self.fresh)
@@ -175,6 +180,8 @@ class Preconditions:
                     and self._may("openable", args[0]))
         if skill == "go":
             return self._may("stops", args[0])
+        if skill == "search":
+            return self.at not in self.containers - self.opened
         return True
 
     def _may(self, kind: str, where: str) -> bool:
@@ -182,13 +189,15 @@ class Preconditions:
 
     def after(self, skill: str, args: Sequence[str]) -> Preconditions:
         if skill == "pick":
-            return replace(self, holding=args[0], fresh=True)
+            return replace(self, holding=args[0], fresh=True, at=None)
         if skill == "place":
-            return replace(self, holding=None, placed=self.placed | {args[0]}, fresh=False)
+            return replace(self, holding=None, placed=self.placed | {args[0]}, fresh=False, at=args[1])
         if skill == "open":
-            return replace(self, opened=self.opened | {args[0]})
+            return replace(self, opened=self.opened | {args[0]}, at=args[0])
         if skill == "close":
-            return replace(self, opened=self.opened - {args[0]})
+            return replace(self, opened=self.opened - {args[0]}, at=args[0])
+        if skill == "go":
+            return replace(self, at=args[0])
         return self
 
 

@@ -409,3 +409,26 @@ def test_the_search_scores_what_it_returns_and_never_below_greedy(tiny, seed):
     C.parse_reply(searched.text)
     fresh = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
     assert abs(rescored(tiny, prompt, fresh, searched.tokens) - searched.score) < 1e-3
+
+
+def test_no_search_at_a_closed_container(tiny):
+    """The camera cannot see into a closed container: at one, the plan opens it before a search.
+    Where the robot stands follows the plan from `<state>`; after a pick it is not known."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "cup"))
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home"))
+    for token in tiny.tokenizer.encode("<robot>: "):
+        cons.advance(token)
+    assert accepts(cons, "search(cup)")
+    for token in tiny.tokenizer.encode("go(cupboard), "):
+        cons.advance(token)
+    assert not accepts(cons, "search(cup)") and accepts(cons, "open(cupboard)")
+    for token in tiny.tokenizer.encode("open(cupboard), "):
+        cons.advance(token)
+    assert accepts(cons, "search(cup)")
+    start = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="drawer"))
+    for token in tiny.tokenizer.encode("<robot>: "):
+        start.advance(token)
+    assert not accepts(start, "search(cup)")
+    for token in tiny.tokenizer.encode("go(drawer), open(drawer), pick(apple), place(apple, drawer), "):
+        start.advance(token)
+    assert accepts(start, "search(cup)")
