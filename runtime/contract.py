@@ -454,8 +454,7 @@ def asks_delivery(inputs: PromptInputs) -> bool:
     the person is no place to go or put things: the 135M model handed over what "snatch the
     bottle" and "could you take the sponge" asked it to hold, and carried to the person what
     "throw away the rice chips" asked it to bin. Permissive by design: a cue only allows."""
-    texts = (inputs.user, *(t.user for t in inputs.history))
-    return any(_DELIVERY_RE.search(text.lower()) for text in texts)
+    return any(_DELIVERY_RE.search(text.lower()) for text in round_texts(inputs))
 
 
 @dataclass(frozen=True)
@@ -469,9 +468,14 @@ class RoundPlaces:
     openable: frozenset[str]  # open / close(C): a container named or one vision saw into
 
 
+def round_texts(inputs: PromptInputs) -> tuple[str, ...]:
+    """What the person said this round, in order: the task first, the latest turn last."""
+    return (*(t.user for t in inputs.history), inputs.user)
+
+
 def first_request(inputs: PromptInputs) -> str:
     """What the person asked for in the round's first turn: the task."""
-    return inputs.history[0].user if inputs.history else inputs.user
+    return round_texts(inputs)[0]
 
 
 def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
@@ -479,12 +483,12 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     "put the can on the coffee table" gives no reason to go there (the 135M model binned it).
     Guidance says where things are, the task where they go: after "I moved it to the close
     counter" the model put the soda there instead of handing it over."""
-    named = {loc for text in (inputs.user, *(t.user for t in inputs.history))
-             for loc in mentioned_locations(text, template)}
-    task = set(mentioned_locations(first_request(inputs), template))
-    always = {n for n, loc in template.locations.items() if loc.kind == "user" and asks_delivery(inputs)}
-    if asks_disposal(first_request(inputs)):
-        always |= {n for n, loc in template.locations.items() if loc.kind == "disposal"}
+    texts = round_texts(inputs)
+    mentions = [set(mentioned_locations(text, template)) for text in texts]
+    task, named = mentions[0], set().union(*mentions)
+    kinds = {"user"} if asks_delivery(inputs) else set()
+    kinds |= {"disposal"} if asks_disposal(texts[0]) else set()
+    always = {n for n, loc in template.locations.items() if loc.kind in kinds}
     seen = {i.location for s in inputs.vision for i in s.instances}
     return RoundPlaces(frozenset(task | always), frozenset(named | always | seen),
                        frozenset((named | seen) & set(template.containers)))
