@@ -38,7 +38,13 @@ def run(args: argparse.Namespace) -> int:
         summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
                                  command, args.world, args.weights)
         for system, s in summary.items():
-            print(f"{system:20s} plan={s['plan']:.1f} execute={s['execute']:.1f} tasks={s['n']}")
+            for family, f in s["by_family"].items():
+                print(f"{system:10s} {family:20s} tasks={f['n']:3d}  without a person: plan={f['solo_plan_ok']:5.1f} "
+                      f"execute={f['solo_execute_ok']:5.1f}  with a person: plan={f['plan_ok']:5.1f} "
+                      f"execute={f['execute_ok']:5.1f}")
+            t = s["planner_query_s"]
+            print(f"{system:10s} planner query s: p50={t['p50']:.2f} p90={t['p90']:.2f} p99={t['p99']:.2f} "
+                  f"max={t['max']:.2f} ({t['n']} queries)")
         print(f"report: {args.out / 'tasks_report.md'}")
         return 0
     summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,

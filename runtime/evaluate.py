@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import statistics
 import sys
 import time
@@ -23,7 +24,7 @@ from tqdm import tqdm
 from runtime import contract as C
 from runtime.errors import DataError
 from runtime.planner import Planner, PlannerConfig, PlanResult
-from runtime.symbolic import Goal, WorldState, evaluate_plan, goal_problems
+from runtime.symbolic import Goal, WorldState, evaluate_plan, goal_problems, visited_places
 from runtime.template import load_template
 
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
@@ -245,16 +246,16 @@ def _adapter_info(planner: Planner | None) -> str:
 
 # --- task files (Table IV: plan and execute rates) ----------------------------------------------
 class _Snapshots(list):
-    """The symbolic state each round planned from (with the task's goal in that round's names),
-    and a way to read the final one."""
+    """The symbolic state each round planned from, the names the world gave the task's objects
+    in that round (MuJoCo's instances), and a way to read the final state."""
 
     def __init__(self, final):
         super().__init__()
         self.final = final
-        self.goals: list[Goal] = []
+        self.names: list[dict[str, str]] = []
 
     def goal(self, i: int, goal: Goal) -> Goal:
-        return self.goals[i] if i < len(self.goals) else goal
+        return _renamed(goal, self.names[i]) if i < len(self.names) else goal
 
 
 def _renamed(goal: Goal, names: dict[str, str]) -> Goal:
@@ -290,7 +291,7 @@ def _task_robot(template, task, world: str):
             shown = {n: self.shown(n) for n in self.sim.objects}
             snapshots.append(replace(state, unreachable=state.unreachable | {shown.get(n, n) for n in
                                                                              task.start.unreachable}))
-            snapshots.goals.append(_renamed(task.goal, shown))
+            snapshots.names.append(shown)
             return out
 
     layout = load_layout(templates_root() / template.name, tuple(template.locations))
@@ -302,22 +303,58 @@ def _task_robot(template, task, world: str):
 
 @dataclass
 class TaskScore:
+    """One task, scored two ways: `solo_*` without a person (the first round alone; a question
+    counts as no plan, as SayCan is scored), and `plan_ok`/`execute_ok` with the task's scripted
+    person answering (the last plan)."""
+
     id: str
+    family: str
     instruction: str
     plan_ok: bool
     execute_ok: bool
+    solo_plan_ok: bool
+    solo_execute_ok: bool
     status: str
     replies: list[str]
     why: str
+    solo_why: str
     planner_s: float
+    queries_s: list[float] = field(default_factory=list)  # each round's planner query
+
+
+def _best_outcome(template, state: WorldState, raw_reply: str, goals) -> tuple[bool, str]:
+    """Right when the plan meets any one of the goals; else the first goal's reason."""
+    plan = C.parse_reply(raw_reply)
+    outcomes = [evaluate_plan(template, state, plan, g) for g in goals]
+    return (True, "") if any(o.ok for o in outcomes) else (False, outcomes[0].reason)
+
+
+def _executed_places(template, snapshots: _Snapshots, rounds) -> frozenset[str]:
+    """Where the robot stood while executing: each round's executed actions, replayed."""
+    places: set[str] = set()
+    for i, r in enumerate(rounds):
+        if r.reply_kind == "plan" and i < len(snapshots):
+            done = sum(1 for x in r.results if x["ok"])
+            plan = C.Plan(C.parse_reply(r.raw_reply).actions[:done])
+            places |= visited_places(template, snapshots[i], plan)
+    return frozenset(places)
+
+
+def _execution(template, task, snapshots: _Snapshots, rounds, status: str) -> tuple[bool, str]:
+    visited = _executed_places(template, snapshots, rounds)
+    final = snapshots.final()
+    problems = [goal_problems(task.start, final, g, visited) for g in task.goals]
+    if status == "success" and any(not p for p in problems):
+        return True, ""
+    return False, "; ".join(problems[0]) or f"episode ended: {status}"
 
 
 def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
     """One task: the planner's loop with the scripted guidance, in MuJoCo or on the symbolic robot.
 
-    The last plan is scored by goal from the state it was planned in (read back from the physics
-    in MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
-    """
+    A plan is scored by goal from the state it was planned in (read back from the physics in
+    MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
+    Without a person the first round decides; with one, the last plan."""
     from runtime.episode import ScriptedPerson, run_episode
 
     robot, snapshots = _task_robot(planner.template, task, world)
@@ -325,26 +362,97 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
                           say=lambda s: None)
     if hasattr(robot, "close"):
         robot.close()
-    replies = [r.raw_reply for r in episode.rounds]
-    planner_s = sum(r.timings["planner_s"] for r in episode.rounds)
+    rounds = episode.rounds
+    replies = [r.raw_reply for r in rounds]
+    queries = [r.timings["planner_s"] for r in rounds]
+    family = task.family or "tasks"
     if task.expect not in (None, "plan"):
-        first = episode.rounds[0] if episode.rounds else None
+        first = rounds[0] if rounds else None
         got = C.classify_message(C.parse_reply(first.raw_reply).text).category if (
             first and first.reply_kind == "message") else None
         ok = got == task.expect
-        return TaskScore(task.id, task.instruction, ok, ok, episode.status, replies,
-                         "" if ok else f"expected a {task.expect} message, got {got}", planner_s)
-    plans = [(i, r) for i, r in enumerate(episode.rounds) if r.reply_kind == "plan"]
+        why = "" if ok else f"expected a {task.expect} message, got {got}"
+        return TaskScore(task.id, family, task.instruction, ok, ok, ok, ok, episode.status, replies, why, why,
+                         sum(queries), queries)
+    plans = [i for i, r in enumerate(rounds) if r.reply_kind == "plan"]
     plan_ok, why = False, "no plan"
     if plans:
-        i, r = plans[-1]
-        goal = snapshots.goal(i, task.goal)
-        outcome = evaluate_plan(planner.template, snapshots[i], C.parse_reply(r.raw_reply), goal)
-        plan_ok, why = outcome.ok, outcome.reason
-    problems = goal_problems(task.start, snapshots.final(), task.goal)
-    execute_ok = episode.status == "success" and not problems
-    return TaskScore(task.id, task.instruction, plan_ok, execute_ok, episode.status, replies,
-                     why or "; ".join(problems), planner_s)
+        i = plans[-1]
+        plan_ok, why = _best_outcome(planner.template, snapshots[i], rounds[i].raw_reply,
+                                     [snapshots.goal(i, g) for g in task.goals])
+    solo_ok, solo_why = (plan_ok, why) if plans and plans[0] == 0 and len(rounds) == 1 else (False, "no plan")
+    if plans and plans[0] == 0 and len(rounds) > 1:
+        solo_ok, solo_why = _best_outcome(planner.template, snapshots[0], rounds[0].raw_reply,
+                                          [snapshots.goal(0, g) for g in task.goals])
+    execute_ok, exec_why = _execution(planner.template, task, snapshots, rounds, episode.status)
+    # Without a person the episode ends after the first round: it executes only if that one did.
+    solo_execute = execute_ok and len(rounds) == 1
+    return TaskScore(task.id, family, task.instruction, plan_ok, execute_ok, solo_ok, solo_execute,
+                     episode.status, replies, why or exec_why, solo_why or ("" if solo_execute else exec_why),
+                     sum(queries), queries)
+
+
+ANCHORS = ("Anchors (SayCan's 101 instructions, without a person): InteLiPlan paper (Mistral 7B) plan 83 / "
+           "execute 82; SayCan (PaLM 540B) 84 / 74.")
+WAYS = (("without a person", "solo_plan_ok", "solo_execute_ok"), ("with a person", "plan_ok", "execute_ok"))
+
+
+def percentiles(values: list[float]) -> dict:
+    """p50 / p90 / p99 / max (nearest rank), the figures a latency report needs."""
+    v = sorted(values)
+
+    def rank(q):
+        return v[min(len(v) - 1, max(0, math.ceil(q * len(v)) - 1))]
+
+    return {"p50": rank(0.5), "p90": rank(0.9), "p99": rank(0.99), "max": v[-1], "n": len(v)} if v else {}
+
+
+def summarize_tasks(results: dict[str, list[TaskScore]]) -> dict:
+    summary = {}
+    for system, rows in results.items():
+        families = list(dict.fromkeys(r.family for r in rows))
+        groups = {f: [r for r in rows if r.family == f] for f in families} | {"all": rows}
+        summary[system] = {
+            "plan": rate_tasks(rows, "solo_plan_ok"), "execute": rate_tasks(rows, "solo_execute_ok"),
+            "plan_with_person": rate_tasks(rows, "plan_ok"), "execute_with_person": rate_tasks(rows, "execute_ok"),
+            "n": len(rows),
+            "by_family": {f: {key: rate_tasks(g, key) for _, p, e in WAYS for key in (p, e)} | {"n": len(g)}
+                          for f, g in groups.items()},
+            "planner_query_s": percentiles([q for r in rows for q in r.queries_s]),
+        }
+    return summary
+
+
+def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: str, weights: str,
+                   summary: dict, results: dict[str, list[TaskScore]], wall: dict[str, float]) -> str:
+    systems = list(summary)
+    lines = [f"# Task file evaluation: `{tasks_file}` on `{template_name}`", "", f"Command: `{command}`", "",
+             f"Weights: {weights}  ", "Execution world: " + (
+                 "mujoco (the simulated HSR: head-camera vision, placo reach, physics skills)" if world == "mujoco"
+                 else "symbolic (the skills' preconditions and effects)") + "  ",
+             "Wall time: " + ", ".join(f"{s} {t:.0f} s" for s, t in wall.items()), "",
+             "## Table IV: plan and execute success by family (%)", "",
+             "Without a person, a question counts as no plan (SayCan's scoring); with a person, the "
+             "task's scripted guidance answers and the last plan is scored.", "",
+             "| family | tasks | " + " | ".join(f"{s} {w} plan | {s} {w} execute" for s in systems
+                                               for w, _, _ in WAYS) + " |",
+             "|---|---:|" + "---:|" * (4 * len(systems))]
+    families = list(next(iter(summary.values()))["by_family"])
+    for f in families:
+        cells = [f"{summary[s]['by_family'][f][k]:.0f}" for s in systems for _, p, e in WAYS for k in (p, e)]
+        name = f"**{f}**" if f == "all" else f
+        lines.append(f"| {name} | {summary[systems[0]]['by_family'][f]['n']} | " + " | ".join(cells) + " |")
+    lines += ["", ANCHORS, "", "## Planner time per query (s)", "",
+              "| system | queries | p50 | p90 | p99 | max |", "|---|---:|---:|---:|---:|---:|"]
+    lines += [f"| {s} | {t['n']} | {t['p50']:.2f} | {t['p90']:.2f} | {t['p99']:.2f} | {t['max']:.2f} |"
+              for s, v in summary.items() if (t := v["planner_query_s"])]
+    for s, rows in results.items():
+        bad = [r for r in rows if not (r.solo_plan_ok and r.solo_execute_ok and r.plan_ok and r.execute_ok)]
+        lines += ["", f"## Failing tasks: {s} ({len(bad)} of {len(rows)} fail one way or the other)", ""]
+        lines += [f"- `{r.id}` ({r.family}) {r.instruction!r}: {r.status}; replies {r.replies}; "
+                  f"without a person: {'ok' if r.solo_plan_ok and r.solo_execute_ok else r.solo_why}; "
+                  f"with a person: {'ok' if r.plan_ok and r.execute_ok else r.why}" for r in bad]
+    return "\n".join(lines) + "\n"
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
@@ -353,36 +461,25 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
 
     template = load_template(template_name)
     tasks = load_tasks(tasks_file, template)
-    started = time.perf_counter()
     results: dict[str, list[TaskScore]] = {}
+    wall: dict[str, float] = {}
     for system in systems:
+        started = time.perf_counter()
         cfg = PlannerConfig(constrained=system == "ours", weights=weights)
         planner = Planner.load(template, base, None if system == "prompt" else (adapter or "default"), cfg)
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
         for task in bar:
             rows.append(score_task(planner, task, world))
-            bar.set_postfix(plan=f"{sum(r.plan_ok for r in rows) / len(rows):.0%}")
+            bar.set_postfix(plan=f"{rate_tasks(rows, 'solo_plan_ok'):.0f}%")
         results[system] = rows
+        wall[system] = time.perf_counter() - started
     out.mkdir(parents=True, exist_ok=True)
-    summary = {s: {"plan": rate_tasks(r, "plan_ok"), "execute": rate_tasks(r, "execute_ok"), "n": len(r)}
-               for s, r in results.items()}
-    lines = [f"# Task file evaluation: `{tasks_file}` on `{template_name}`", "", f"Command: `{command}`", "",
-             f"Weights: {weights}  ", f"Wall time: {time.perf_counter() - started:.0f} s", "",
-             "## Table IV: plan and execute success (%)", "", "| system | plan | execute | tasks |",
-             "|---|---:|---:|---:|"]
-    lines += [f"| {s} | {v['plan']:.1f} | {v['execute']:.1f} | {v['n']} |" for s, v in summary.items()]
-    lines += ["", f"Execution world: {world} ("
-              + ("the simulated HSR: head-camera vision, placo reach, physics skills" if world == "mujoco"
-                 else "the skills' symbolic preconditions and effects") + ").", ""]
-    for s, rows in results.items():
-        lines += [f"## Failing tasks: {s}", ""]
-        lines += [f"- `{r.id}` {r.instruction!r}: {r.status}; replies {r.replies}; {r.why}"
-                  for r in rows if not (r.plan_ok and r.execute_ok)]
-        lines.append("")
-    (out / "tasks_report.md").write_text("\n".join(lines))
+    summary = summarize_tasks(results)
+    (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
+                                                        summary, results, wall))
     (out / "tasks_summary.json").write_text(json.dumps(
-        {"command": command, "weights": weights, "summary": summary,
+        {"command": command, "weights": weights, "world": world, "wall_s": wall, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary
 

@@ -42,16 +42,21 @@ class Goal:
     closed: tuple[str, ...] = ()
     # Objects the request is about; anything else that moves is an unrequested side effect.
     touches: tuple[str, ...] = field(default=())
+    # Places the robot must stand at some time during the plan, in any order.
+    visits: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
-        return {"at": [list(p) for p in self.at], "holding": self.holding,
-                "robot_at": self.robot_at, "closed": list(self.closed),
-                "touches": list(self.touches)}
+        d = {"at": [list(p) for p in self.at], "holding": self.holding,
+             "robot_at": self.robot_at, "closed": list(self.closed),
+             "touches": list(self.touches)}
+        # Only where set: datagen's records (and so its dataset hash) stay as they were.
+        return {**d, "visits": list(self.visits)} if self.visits else d
 
     @staticmethod
     def from_dict(d: dict) -> Goal:
         return Goal(tuple((o, loc) for o, loc in d.get("at", [])), d.get("holding"),
-                    d.get("robot_at"), tuple(d.get("closed", [])), tuple(d.get("touches", [])))
+                    d.get("robot_at"), tuple(d.get("closed", [])), tuple(d.get("touches", [])),
+                    tuple(d.get("visits", [])))
 
 
 class StepError(Exception):
@@ -154,9 +159,26 @@ def run_plan(template: Template, start: WorldState, plan: Plan) -> tuple[WorldSt
     return state, None
 
 
-def goal_problems(start: WorldState, final: WorldState, goal: Goal) -> list[str]:
+def visited_places(template: Template, start: WorldState, plan: Plan) -> frozenset[str]:
+    """Where the robot stands along a plan, the start included, up to its first invalid step."""
+    state, places = start, {start.robot_at}
+    for action in plan.actions:
+        try:
+            state = step(template, state, action)
+        except (StepError, TypeError):
+            break
+        places.add(state.robot_at)
+    return frozenset(places)
+
+
+def goal_problems(start: WorldState, final: WorldState, goal: Goal,
+                  visited: frozenset[str] = frozenset()) -> list[str]:
+    """What keeps `final` from meeting `goal`; `visited`: where the robot stood on the way."""
     problems = [f"{o} is at {final.objects.get(o)}, not {loc}"
                 for o, loc in goal.at if final.objects.get(o) != loc]
+    missed = [p for p in goal.visits if p not in visited]
+    if missed:
+        problems.append(f"did not go to {', '.join(missed)}")
     if goal.holding is not None and final.holding != goal.holding:
         problems.append(f"holding {final.holding}, not {goal.holding}")
     if goal.holding is None and final.holding is not None and final.holding not in goal.touches:
@@ -175,7 +197,7 @@ def evaluate_plan(template: Template, start: WorldState, plan: Plan, goal: Goal)
     final, failure = run_plan(template, start, plan)
     if failure:
         return Outcome(False, failure, final)
-    problems = goal_problems(start, final, goal)
+    problems = goal_problems(start, final, goal, visited_places(template, start, plan))
     return Outcome(not problems, "; ".join(problems), final)
 
 

@@ -9,8 +9,11 @@ One JSON object per line:
      "goal": {"at": [["coke", "drawer"]], "holding": null, "robot_at": null, "closed": ["drawer"]},
      "guidance": ["it's on the far counter"], "expect": "plan"}
 
-`guidance` and `expect` (plan, or a failure category) are optional. Errors give the line and field;
-unknown names come with the closest template names, and nothing is silently dropped.
+`guidance` (a list of the person's replies), `family` (a label the report groups by) and
+`expect` (plan, or a failure category) are optional. The goal may also list `visits` (places the
+plan must go to, in any order) and `any_of` (a list of goals, any one of which passes; the
+goal's own keys hold in each). Two of a kind are `coke_1`, `coke_2`. Errors give the line and
+field; unknown names and keys come with the closest valid ones, and nothing is silently dropped.
 """
 
 from __future__ import annotations
@@ -25,7 +28,11 @@ from runtime.errors import DataError
 from runtime.symbolic import Goal, WorldState, base_name
 from runtime.template import Template
 
-TASK_KEYS = {"id", "instruction", "start", "goal", "guidance", "expect"}
+TASK_KEYS = {"id", "family", "instruction", "start", "goal", "guidance", "expect"}
+START_KEYS = {"robot", "objects", "open"}
+ROBOT_KEYS = {"at", "holding"}
+OBJECT_KEYS = {"name", "at", "hidden", "unreachable"}
+GOAL_KEYS = {"at", "holding", "robot_at", "closed", "visits", "any_of"}
 
 
 @dataclass(frozen=True)
@@ -34,9 +41,11 @@ class Task:
     instruction: str
     start: WorldState
     hidden: frozenset[str]
-    goal: Goal
+    # Any one of these passes ("bring me a soda" with two sodas about): a goal's `any_of`.
+    goals: tuple[Goal, ...]
     guidance: tuple[str, ...]
     expect: str | None
+    family: str | None = None
 
 
 def _closest(name: str, options) -> str:
@@ -54,63 +63,118 @@ def _name(path, line, where, value, options, kind) -> str:
     return value
 
 
+def _keys(raw: dict, allowed: set[str], path: Path, line: int, where: str) -> None:
+    """A misspelt key is an error, not a silently ignored one."""
+    for key in sorted(set(raw) - allowed):
+        raise _field(path, line, f"{where}{key}", f"one of the keys {sorted(allowed)}{_closest(key, allowed)}")
+
+
+def _object(raw, path: Path, line: int, where: str) -> dict:
+    if not isinstance(raw, dict):
+        raise _field(path, line, where, f"an object, not {type(raw).__name__}")
+    return raw
+
+
+def _list(raw, path: Path, line: int, where: str) -> list:
+    if not isinstance(raw, list):
+        raise _field(path, line, where, f"a list, not {type(raw).__name__}")
+    return raw
+
+
 def parse_task(raw: dict, template: Template, path: Path, line: int) -> Task:
-    unknown = sorted(set(raw) - TASK_KEYS)
-    if unknown:
-        raise _field(path, line, unknown[0], f"one of the task keys {sorted(TASK_KEYS)}")
+    _keys(raw, TASK_KEYS, path, line, "")
     for key in ("id", "instruction"):
         if not isinstance(raw.get(key), str) or not raw[key]:
             raise _field(path, line, key, "a non-empty string")
-    start, goal = raw.get("start"), raw.get("goal")
-    if not isinstance(start, dict) or not isinstance(goal, dict):
-        raise _field(path, line, "start" if not isinstance(start, dict) else "goal", "an object")
+    family = raw.get("family")
+    if family is not None and (not isinstance(family, str) or not family):
+        raise _field(path, line, "family", "a non-empty string")
+    start = _object(raw.get("start"), path, line, "start")
+    goal = _object(raw.get("goal"), path, line, "goal")
+    _keys(start, START_KEYS, path, line, "start.")
     locs = template.locations
     objects, hidden, unreachable = {}, set(), set()
-    for i, o in enumerate(start.get("objects", [])):
-        name = o.get("name") if isinstance(o, dict) else None
+    for i, o in enumerate(_list(start.get("objects", []), path, line, "start.objects")):
+        _keys(_object(o, path, line, f"start.objects[{i}]"), OBJECT_KEYS, path, line, f"start.objects[{i}].")
+        name = o.get("name")
         if not isinstance(name, str) or base_name(name) not in template.objects:
             raise _field(path, line, f"start.objects[{i}].name",
                          f"an object of this template, not {name!r}{_closest(name, template.objects)}")
+        if name in objects:
+            raise _field(path, line, f"start.objects[{i}].name",
+                         f"a name used once; {name!r} is listed twice (two of a kind: {name}_1, {name}_2)")
         objects[name] = _name(path, line, f"start.objects[{i}].at", o.get("at"), locs, "location")
         if o.get("hidden"):
             hidden.add(name)
         if o.get("unreachable"):
             unreachable.add(name)
-    robot = start.get("robot", {})
+    robot = _object(start.get("robot", {}), path, line, "start.robot")
+    _keys(robot, ROBOT_KEYS, path, line, "start.robot.")
     at = _name(path, line, "start.robot.at", robot.get("at", template.home), locs, "location")
     holding = robot.get("holding")
     if holding is not None:
-        if base_name(str(holding)) not in template.objects:
+        if not isinstance(holding, str) or base_name(holding) not in template.objects:
             raise _field(path, line, "start.robot.holding", f"an object, not {holding!r}")
+        if holding in objects:
+            raise _field(path, line, "start.robot.holding", f"an object not also in start.objects: {holding!r}")
         objects[holding] = "hand"
-    for c in start.get("open", []):
-        _name(path, line, "start.open", c, template.containers, "container")
-    closed = frozenset(c for c in template.containers if c not in start.get("open", []))
+    opened = _list(start.get("open", []), path, line, "start.open")
+    for i, c in enumerate(opened):
+        _name(path, line, f"start.open[{i}]", c, template.containers, "container")
+    closed = frozenset(c for c in template.containers if c not in opened)
+    guidance = _list(raw.get("guidance", []), path, line, "guidance")
+    for i, g in enumerate(guidance):
+        if not isinstance(g, str) or not g.strip():
+            raise _field(path, line, f"guidance[{i}]", "a non-empty string (one reply of the person)")
     return Task(raw["id"], raw["instruction"],
                 WorldState(at, holding, objects, closed, frozenset(unreachable)), frozenset(hidden),
-                _parse_goal(goal, objects, template, path, line),
-                tuple(raw.get("guidance", [])), _parse_expect(raw.get("expect"), path, line))
+                _parse_goals(goal, objects, template, path, line),
+                tuple(guidance), _parse_expect(raw.get("expect"), path, line), family)
 
 
-def _parse_goal(goal: dict, objects: dict, template: Template, path: Path, line: int) -> Goal:
+def _parse_goals(goal: dict, objects: dict, template: Template, path: Path, line: int) -> tuple[Goal, ...]:
+    """The goal's own conditions hold in every case; each `any_of` entry adds its own."""
+    _keys(goal, GOAL_KEYS, path, line, "goal.")
+    if "any_of" not in goal:
+        return (_parse_goal(goal, objects, template, path, line, "goal."),)
+    options = _list(goal["any_of"], path, line, "goal.any_of")
+    if not options:
+        raise _field(path, line, "goal.any_of", "a non-empty list of goals")
+    common = {k: v for k, v in goal.items() if k != "any_of"}
+    out = []
+    for i, option in enumerate(options):
+        where = f"goal.any_of[{i}]."
+        _keys(_object(option, path, line, where[:-1]), GOAL_KEYS - {"any_of"}, path, line, where)
+        merged = {**common, **option}
+        for key in ("at", "closed", "visits"):  # lists add up; the rest the option settles
+            if key in common and key in option:
+                merged[key] = [*_list(common[key], path, line, f"goal.{key}"),
+                               *_list(option[key], path, line, f"{where}{key}")]
+        out.append(_parse_goal(merged, objects, template, path, line, where))
+    return tuple(out)
+
+
+def _parse_goal(goal: dict, objects: dict, template: Template, path: Path, line: int, where: str) -> Goal:
     pairs = []
-    for i, pair in enumerate(goal.get("at", [])):
+    for i, pair in enumerate(_list(goal.get("at", []), path, line, f"{where}at")):
         if not isinstance(pair, list) or len(pair) != 2:
-            raise _field(path, line, f"goal.at[{i}]", "a pair [object, location]")
-        obj = _name(path, line, f"goal.at[{i}][0]", pair[0], objects, "start object")
-        pairs.append((obj, _name(path, line, f"goal.at[{i}][1]", pair[1], template.locations, "location")))
+            raise _field(path, line, f"{where}at[{i}]", "a pair [object, location]")
+        obj = _name(path, line, f"{where}at[{i}][0]", pair[0], objects, "start object")
+        pairs.append((obj, _name(path, line, f"{where}at[{i}][1]", pair[1], template.locations, "location")))
     holding = goal.get("holding")
     if holding is not None:
-        _name(path, line, "goal.holding", holding, objects, "start object")
+        _name(path, line, f"{where}holding", holding, objects, "start object")
     robot_at = goal.get("robot_at")
     if robot_at is not None:
-        _name(path, line, "goal.robot_at", robot_at, template.locations, "location")
-    closed = tuple(_name(path, line, "goal.closed", c, template.containers, "container")
-                   for c in goal.get("closed", []))
-    if not (pairs or holding or robot_at or closed):
-        raise _field(path, line, "goal", "at least one of at, holding, robot_at, closed")
+        _name(path, line, f"{where}robot_at", robot_at, template.locations, "location")
+    closed = tuple(_name(path, line, f"{where}closed[{i}]", c, template.containers, "container")
+                   for i, c in enumerate(_list(goal.get("closed", []), path, line, f"{where}closed")))
+    visits = tuple(_name(path, line, f"{where}visits[{i}]", v, template.locations, "location")
+                   for i, v in enumerate(_list(goal.get("visits", []), path, line, f"{where}visits")))
+    if not (pairs or holding or robot_at or closed or visits):
+        raise _field(path, line, where.rstrip("."), "at least one of at, holding, robot_at, closed, visits")
     touches = tuple(dict.fromkeys([o for o, _ in pairs] + ([holding] if holding else [])))
-    return Goal(tuple(pairs), holding, robot_at, closed, touches)
+    return Goal(tuple(pairs), holding, robot_at, closed, touches, visits)
 
 
 def _parse_expect(expect, path: Path, line: int) -> str | None:
@@ -121,7 +185,13 @@ def _parse_expect(expect, path: Path, line: int) -> str | None:
 
 def load_tasks(path: Path, template: Template) -> list[Task]:
     tasks, ids = [], set()
-    for n, text in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    if not path.is_file():
+        raise DataError(str(path), 0, "an existing task file (JSONL, one task per line)")
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as e:
+        raise DataError(str(path), 0, f"UTF-8 text ({e.reason} at byte {e.start})") from None
+    for n, text in enumerate(lines, 1):
         if not text.strip():
             continue
         try:

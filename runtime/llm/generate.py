@@ -450,13 +450,17 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
         d.detours.remove(det)
         if det.score <= best.score:
             break
+        revisits += 1
+        if det.token in d.tokenizer.eos_ids:  # ending here was allowed: a finished reply already
+            best = Branch(det.prefix, det.score, best.sampled, best.forced, "end", best.alternatives,
+                          best.forwards)
+            continue
         _restore_cache(d, det.prefix)
         c = det.constraint.fork()
         c.advance(det.token)
         br = decode(d, det.hidden, d.start + len(det.prefix), budget - len(det.prefix), c,
                     (det.token, det.logp), best.score - det.prefix_score, before + det.prefix,
                     Branch(det.prefix, det.prefix_score))
-        revisits += 1
         if br.stopped == "end" and det.prefix_score + br.score > best.score:
             best = Branch(det.prefix + br.tokens, det.prefix_score + br.score, best.sampled + br.sampled,
                           best.forced + br.forced, "end", best.alternatives, best.forwards)

@@ -1,0 +1,77 @@
+"""Task-file scoring, two ways, with a scripted planner in the symbolic world (no model)."""
+
+import json
+
+from runtime import contract as C
+from runtime.evaluate import percentiles, score_task, summarize_tasks, tasks_markdown
+from runtime.planner import PlanResult
+from runtime.tasks import load_tasks
+from runtime.template import load_template
+
+K = load_template("kitchen")
+SODA = {"id": "soda", "family": "noun_synonyms", "instruction": "bring me a soda",
+        "start": {"robot": {"at": "home"}, "objects": [{"name": "coke", "at": "far_counter"},
+                                                       {"name": "pepsi", "at": "table"}]},
+        "goal": {"any_of": [{"at": [["coke", "user"]]}, {"at": [["pepsi", "user"]]}]},
+        "guidance": ["any of them is fine"]}
+
+
+class Scripted:
+    """Stands in for the planner: replies in order, each a timed query."""
+
+    def __init__(self, *replies):
+        self.template, self.replies = K, list(replies)
+
+    def query(self, inputs, constrained=None, on_text=None):
+        text = "<robot>: " + self.replies.pop(0)
+        return PlanResult(text, C.parse_reply(text), None, True, {"planner_s": 0.25})
+
+
+def task(tmp_path, raw=SODA):
+    p = tmp_path / "t.jsonl"
+    p.write_text(json.dumps(raw) + "\n")
+    return load_tasks(p, K)[0]
+
+
+def test_a_question_is_no_plan_without_a_person_but_the_answer_counts_with_one(tmp_path):
+    s = score_task(Scripted("I found coke and pepsi. Which one would you like?",
+                            "go(table), pick(pepsi), go(user), place(pepsi, user)"), task(tmp_path), "symbolic")
+    assert (s.solo_plan_ok, s.solo_execute_ok) == (False, False)
+    assert (s.plan_ok, s.execute_ok) == (True, True)
+    assert s.queries_s == [0.25, 0.25] and s.family == "noun_synonyms"
+
+
+def test_a_first_plan_counts_both_ways(tmp_path):
+    s = score_task(Scripted("go(far_counter), pick(coke), go(user), place(coke, user)"), task(tmp_path), "symbolic")
+    assert (s.solo_plan_ok, s.solo_execute_ok, s.plan_ok, s.execute_ok) == (True, True, True, True)
+
+
+def test_a_plan_that_moves_nothing_asked_for_fails(tmp_path):
+    s = score_task(Scripted("go(user)"), task(tmp_path), "symbolic")
+    assert not (s.solo_plan_ok or s.plan_ok or s.execute_ok)
+
+
+def test_visits_are_scored_on_execution(tmp_path):
+    raw = {**SODA, "id": "v", "instruction": "go to the table and then the far counter",
+           "goal": {"visits": ["table", "far_counter"]}}
+    assert score_task(Scripted("go(table), go(far_counter)"), task(tmp_path, raw), "symbolic").execute_ok
+    s = score_task(Scripted("go(table)"), task(tmp_path, raw), "symbolic")
+    assert not s.execute_ok and "did not go to far_counter" in s.why
+
+
+def test_the_report_has_both_ways_per_family_and_the_latency_figures(tmp_path):
+    rows = [score_task(Scripted("I found coke and pepsi. Which one would you like?",
+                                "go(table), pick(pepsi), go(user), place(pepsi, user)"), task(tmp_path), "symbolic")]
+    summary = summarize_tasks({"ours": rows})
+    fam = summary["ours"]["by_family"]["noun_synonyms"]
+    assert (fam["solo_plan_ok"], fam["plan_ok"], fam["n"]) == (0.0, 100.0, 1)
+    text = tasks_markdown(tmp_path / "t.jsonl", "kitchen", "cmd", "symbolic", "int4", summary, {"ours": rows},
+                          {"ours": 1.0})
+    assert "| noun_synonyms | 1 | 0 | 0 | 100 | 100 |" in text
+    assert "p99" in text and "83" in text and "84 / 74" in text
+
+
+def test_percentiles_are_nearest_rank():
+    q = percentiles([float(i) for i in range(1, 101)])
+    assert (q["p50"], q["p90"], q["p99"], q["max"], q["n"]) == (50.0, 90.0, 99.0, 100.0, 100)
+    assert percentiles([]) == {}
