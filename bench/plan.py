@@ -26,8 +26,13 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from runtime.threads import quiet_openmp  # noqa: E402
+
+quiet_openmp()  # before torch loads, as `inteliplan` does
+
 from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
 from runtime.errors import DataError  # noqa: E402
+from runtime.evaluate import percentiles  # noqa: E402
 from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
 from runtime.sim.layout import load_layout  # noqa: E402
 from runtime.sim.scene import object_fits  # noqa: E402
@@ -194,6 +199,9 @@ def report(args, template, by_case, rounds, times) -> None:
         f"planning round (vision + feasibility + planner) median {med['round_s']:.2f} s (target 0.6 s); "
         f"feasibility median {med['feasibility_s'] * 1000:.1f} ms (target 20 ms)"
     )
+    q = percentiles(times["planner_s"])
+    print(f"planner per query: p50 {q['p50']:.2f} s, p90 {q['p90']:.2f} s, p99 {q['p99']:.2f} s, "
+          f"max {q['max']:.2f} s ({q['n']} queries)")
     print(f"ratio against the paper's onboard round (6.5 s): {6.5 / med['round_s']:.1f}x faster")
 
 

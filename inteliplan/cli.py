@@ -10,7 +10,11 @@ import argparse
 import importlib
 import sys
 
-from runtime.errors import InteLiPlanError
+from runtime.threads import quiet_openmp
+
+quiet_openmp()  # before any job imports torch: see runtime/threads.py
+
+from runtime.errors import InteLiPlanError  # noqa: E402
 
 # subcommand -> (module with `add_arguments(parser)` and `run(args)`, one-line help)
 JOBS = {

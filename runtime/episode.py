@@ -16,6 +16,7 @@ from typing import Protocol
 from runtime import contract as C
 from runtime.errors import UserInputError
 from runtime.planner import Planner, PlanResult
+from runtime.symbolic import base_name
 from runtime.template import Template
 from runtime.world import Robot
 
@@ -95,7 +96,9 @@ class RoundTrace:
 @dataclass
 class Episode:
     request: str
-    status: str = "running"  # success | stopped | needs_guidance | round_limit | timeout | planner_failure
+    # success | done (the plan ran, but moved nothing the request named) | stopped |
+    # needs_guidance | round_limit | timeout | planner_failure | refused
+    status: str = "running"
     rounds: list[RoundTrace] = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -154,7 +157,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             episode.status = "timeout"
             return episode
         outcome = _round(planner, robot, user, mentions, history, index, episode, say)
-        if outcome in ("success", "planner_failure"):
+        if outcome in ("success", "done", "planner_failure"):
             episode.status = outcome
             return episode
         guidance = person.guidance(history[-1].result or history[-1].robot)
@@ -200,7 +203,25 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
         history.append(C.Turn(user, result.reply.text))
         return "asked"
     unreachable = frozenset(n for n, f in feasibility if f is False)
-    return _execute(robot, result.reply, user, history, trace, say, unreachable)
+    outcome = _execute(robot, result.reply, user, history, trace, say, unreachable)
+    if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template):
+        # Every action ran, but none moved what the person asked about: not a success.
+        say("robot: I have done what I planned, but nothing you asked for was moved.")
+        return "done"
+    return outcome
+
+
+def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template) -> bool:
+    """The request names objects or categories and the plan picks or places none of them (a
+    request that names none, such as going somewhere, is not judged)."""
+    if not mentions:
+        return False
+    moved = {base_name(a.args[0]) for a in plan.actions if a.skill in ("pick", "place")}
+    for name, is_category in mentions:
+        if name in moved or is_category and any(
+                name in template.objects[m].categories for m in moved if m in template.objects):
+            return False
+    return True
 
 
 def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset()) -> str:

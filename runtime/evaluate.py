@@ -129,7 +129,7 @@ def summarize(results: dict[str, list[Scored]]) -> dict:
                                      if k[0] == "category" and k[1] == "recovery"},
             "by_family": {k[1]: rate(v) for k, v in sorted(by.items()) if k[0] == "family"},
             "planner_s": {"median": statistics.median(q), "p95": sorted(q)[int(0.95 * (len(q) - 1))],
-                          "n": len(q)} if q else None,
+                          **percentiles(q)} if q else None,
         }
     return summary
 
@@ -160,9 +160,9 @@ def report_markdown(template: str, summary: dict, results: dict[str, list[Scored
                   "|---|" + "---:|" * len(summary)]
         lines += [f"| {c} | " + " | ".join(_fmt(s[key].get(c)) for s in summary.values()) + " |"
                   for c in cats]
-    lines += ["", "## Table V: planner query time (s)", "", "| system | median | p95 | queries |",
-              "|---|---:|---:|---:|"]
-    lines += [f"| {n} | {t['median']:.2f} | {t['p95']:.2f} | {t['n']} |"
+    lines += ["", "## Table V: planner query time (s)", "", "| system | p50 | p90 | p99 | max | queries |",
+              "|---|---:|---:|---:|---:|---:|"]
+    lines += [f"| {n} | {t['p50']:.2f} | {t['p90']:.2f} | {t['p99']:.2f} | {t['max']:.2f} | {t['n']} |"
               for n, s in summary.items() if (t := s["planner_s"])]
     lines += ["", "Vision and feasibility come from the split's recorded inputs here, so only the "
               "planner is timed; execution success needs the MuJoCo world.", ""]
@@ -344,7 +344,8 @@ def _execution(template, task, snapshots: _Snapshots, rounds, status: str) -> tu
     visited = _executed_places(template, snapshots, rounds)
     final = snapshots.final()
     problems = [goal_problems(task.start, final, g, visited) for g in task.goals]
-    if status == "success" and any(not p for p in problems):
+    # "done": the plan ran but moved nothing the request named; a goal of places can still hold.
+    if status in ("success", "done") and any(not p for p in problems):
         return True, ""
     return False, "; ".join(problems[0]) or f"episode ended: {status}"
 

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if hasattr(robot, "finish"):
         for line in robot.finish():
             print(line)
-    return 0 if episode.status == "success" else 1
+    return 0 if episode.status == "success" else 1  # "done" too: nothing asked for was moved
 
 
 def _generated_scene(template, seed: int) -> Path:

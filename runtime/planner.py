@@ -20,6 +20,7 @@ from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache
 from runtime.llm.loading import LoadedModel, load_model
 from runtime.llm.quant import pack_int4
 from runtime.template import Template
+from runtime.threads import usable_cores
 
 WEIGHTS = ("int4", "fp32")
 
@@ -30,7 +31,7 @@ class PlannerConfig:
     max_new_tokens: int = 160
     temperature: float = 0.0
     seed: int | None = None
-    threads: int | None = None
+    threads: int | None = None  # None: the cores this process may run on (threads.usable_cores)
     # int4: the decoder's projections packed 4-bit (the default GGUF base is 4-bit already; see
     # runtime/llm/quant.py); fp32: dense weights, the adapter merged in.
     weights: str = "int4"
@@ -38,13 +39,20 @@ class PlannerConfig:
     drafts: bool = True
     # Constrained greedy: revisit up to this many passed-over tokens (generate.search); 0: off.
     detours: int = 6
+    # ... spending at most this many decode forwards on them per query (None: no limit).
+    search_forwards: int | None = 48
+    # The progress rules of constrained decoding (Preconditions): no wandering plans.
+    progress: bool = True
 
     def __post_init__(self):
         if self.weights not in WEIGHTS:
             raise ConfigError(f"weights: expected one of {', '.join(WEIGHTS)}, got {self.weights!r}")
         if self.max_new_tokens < 16:
             raise ConfigError("max_new_tokens must be >= 16")
-        SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours)  # validates
+        SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours,
+                       search_forwards=self.search_forwards)  # validates
+        if self.threads is not None and self.threads < 1:
+            raise ConfigError(f"threads: expected at least 1, got {self.threads}")
 
 
 @dataclass
@@ -73,8 +81,7 @@ class Planner:
              cfg: PlannerConfig | None = None, lm: LoadedModel | None = None) -> Planner:
         """`adapter`: "default" for the shipped adapter, a folder, or None for the bare base."""
         cfg = cfg or PlannerConfig()
-        if cfg.threads:
-            torch.set_num_threads(cfg.threads)
+        torch.set_num_threads(cfg.threads or usable_cores())
         lm = lm or load_model(base)
         folder = default_adapter_dir() if adapter == "default" else adapter
         applied = None
@@ -116,12 +123,12 @@ class Planner:
         vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
-        rules = Preconditions.for_round(inputs, self.template) if constrained else None
+        rules = Preconditions.for_round(inputs, self.template, self.cfg.progress) if constrained else None
         cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, tuple(rules.requested),
                                 C.reply_messages(inputs), rules)
                 if rules is not None else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
-                                  detours=self.cfg.detours)
+                                  detours=self.cfg.detours, search_forwards=self.cfg.search_forwards)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
         g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix(), drafts)
         reply, error = None, None

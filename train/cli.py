@@ -11,12 +11,17 @@ from train.config import from_args
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_train_arguments(p)
+    p.add_argument("--force", action="store_true", help="write into --out even if this toolkit did not write it")
 
 
 def run(args: argparse.Namespace) -> int:
-    from train.recipe import train
+    from runtime.outputs import prepare_output
+    from train.recipe import CHECKPOINT, train
 
-    out = train(from_args(args))
+    cfg = from_args(args)
+    # Before any work: a folder of the user's is never written into, and a read-only one fails now.
+    prepare_output(cfg.out, "inteliplan-adapter", args.force, own=(CHECKPOINT,))
+    out = train(cfg)
     if out is None:
         print("stopped early; a checkpoint was saved (continue with --resume)")
         return 1

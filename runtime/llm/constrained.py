@@ -143,6 +143,16 @@ class Preconditions:
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it (after "check the cupboard" it went there and searched instead of
       opening). Where the robot stands is unknown after a `pick`, and then search is allowed.
+
+    And the progress rules (`progress`), so that a plan cannot wander to the token budget:
+    - no `go` to where the robot already stands (but as the first action: a recovery may
+      re-approach the surface it looked at), and no two `go` in a row;
+    - a `turn` is followed by a `search` (a plan does not end on one either);
+    - no action twice from the same state (the hand, what is placed and opened, where the robot
+      stands and which way it turned): a repeat with nothing changed in between is a loop;
+    - at most `max_steps` actions (`step_bound`: what the round's objects and places can need).
+    Where they would leave no action at all and the plan may not end, only the other rules hold
+    (`ReplyConstraint._legal_trie`), so that they never strand a plan.
     """
 
     holding: str | None = None
@@ -155,20 +165,43 @@ class Preconditions:
     opened: frozenset[str] = frozenset()
     fresh: bool = False  # the hand holds what this plan picked
     at: str | None = None  # where the robot stands; None: not known (after a pick)
+    progress: bool = True  # the progress rules on
+    last: str | None = None  # the skill of the plan's last action
+    view: str | None = None  # the way the robot turned since it last moved
+    tried: frozenset[tuple] = frozenset()  # (action, state) pairs this plan has done
+    steps: int = 0
+    max_steps: int = MAX_ACTIONS
 
     @staticmethod
-    def for_round(inputs: C.PromptInputs, template: Template) -> Preconditions:
+    def for_round(inputs: C.PromptInputs, template: Template, progress: bool = True) -> Preconditions:
         """The rules as this round's inputs set them."""
         barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs), *C.undecided_candidates(inputs)}
+        requested, places = frozenset(C.required_objects(inputs)), C.round_places(inputs, template)
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
-                             frozenset(C.required_objects(inputs)), C.round_places(inputs, template),
+                             requested, places,
                              C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs)),
-                             at=inputs.state.location)
+                             at=inputs.state.location, progress=progress,
+                             max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
 
     def may_end(self) -> bool:
-        return not (self.release and self.fresh)
+        return not (self.release and self.fresh) and not (self.progress and self.last == "turn")
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
+        return self.keeps_preconditions(skill, args) and (not self.progress or self.makes_progress(skill, args))
+
+    def makes_progress(self, skill: str, args: Sequence[str]) -> bool:
+        if self.steps >= self.max_steps or (skill, tuple(args), self._state()) in self.tried:
+            return False
+        if self.last == "turn":
+            return skill == "search"
+        if skill == "go":  # a first go may re-approach where it stands: recoveries look again
+            return self.last != "go" and (args[0] != self.at or self.steps == 0)
+        return True
+
+    def _state(self) -> tuple:
+        return self.holding, self.placed, self.opened, self.at, self.view
+
+    def keeps_preconditions(self, skill: str, args: Sequence[str]) -> bool:
         if skill == "pick":
             return (self.holding is None and args[0] not in self.placed | self.barred
                     and (not self.requested or args[0] in self.requested))
@@ -188,6 +221,14 @@ class Preconditions:
         return self.places is None or where in getattr(self.places, kind)
 
     def after(self, skill: str, args: Sequence[str]) -> Preconditions:
+        moved = self._after(skill, args)
+        if not self.progress:
+            return moved
+        view = args[0] if skill == "turn" else self.view if skill == "search" else None
+        return replace(moved, last=skill, view=view, steps=self.steps + 1,
+                       tried=self.tried | {(skill, tuple(args), self._state())})
+
+    def _after(self, skill: str, args: Sequence[str]) -> Preconditions:
         if skill == "pick":
             return replace(self, holding=args[0], fresh=True, at=None)
         if skill == "place":
@@ -199,6 +240,16 @@ class Preconditions:
         if skill == "go":
             return replace(self, at=args[0])
         return self
+
+
+def step_bound(requested: frozenset[str], places: RoundPlaces, holding: str | None) -> int:
+    """The most actions a plan of this round can need: for each object it must move (the
+    required ones and the one in hand, or one where the round names none) a look (turn,
+    search), a drive, a pick, a drive and a place (6); for each place the round gives a reason
+    to go (`RoundPlaces.stops`), a drive there and an open or a close (2). Every datagen plan
+    fits, most with room to spare (tested)."""
+    objects = len(requested | ({holding} if holding else set())) or 1
+    return min(MAX_ACTIONS, 6 * objects + 2 * len(places.stops))
 
 
 # Automaton states: ("P", i) inside the forced prefix; ("A", node) inside an action (the root
@@ -231,7 +282,8 @@ class ReplyConstraint:
 
     # --- what may start the body (a budget in characters: a token holds at least one) ------
     def _plan_fits(self) -> bool:
-        return self.budget - self.used >= self.longest + 3
+        # ... and the rules leave a first action (with nothing to act on, none may be).
+        return self.budget - self.used >= self.longest + 3 and bool(self.root.children)
 
     def _message_fits(self) -> bool:
         return bool(self.mroot.children) and self.budget - self.used >= self.longest_message + 2
@@ -287,12 +339,16 @@ class ReplyConstraint:
 
     def _may_continue(self) -> bool:
         """Is there room for ", " + the longest action + the end token after one more token?"""
-        return self.actions + 1 < MAX_ACTIONS and self.budget - self.used - 1 >= self.longest + 3
+        return (self.actions < self._max_actions() and self.budget - self.used - 1 >= self.longest + 3
+                and bool(self.root.children))  # and some action may follow (the rules left one)
+
+    def _max_actions(self) -> int:
+        return min(MAX_ACTIONS - 1, self.pre.max_steps)
 
     def _must_end(self) -> bool:
         left = self.budget - self.used
         if self.state[0] == "E":
-            return self.actions >= MAX_ACTIONS or left < self.longest + 3
+            return self.actions >= self._max_actions() or left < self.longest + 3 or not self.root.children
         if self.state[0] == "M":
             return _message_ends(self.state)
         return self.state[0] == "T" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
@@ -313,19 +369,32 @@ class ReplyConstraint:
     def allowed_tokens(self) -> list[int]:
         """Tokens the automaton accepts from here (walking the token trie with it)."""
         found: list[int] = []
-        stack = [(self.table.trie, self.state)]
+        stack = [(self.table.trie, self.state, self.action)]
         while stack:
-            tnode, g = stack.pop()
+            tnode, g, act = stack.pop()
             for ch, child in tnode.children.items():
                 g2 = self.step(g, ch)
                 if g2 is None:
                     continue
-                if g2 == ("S",) and not self._may_continue():
-                    continue  # a token that crosses an action's end must respect the budget
+                if g2 == ("S",) and not self._continues_after(act):
+                    continue  # a token that crosses an action's end must leave room for the next
                 found += child.ids
                 if child.children:
-                    stack.append((child, g2))
+                    grown = act + ch if g2[0] == "E" or g2[0] == "A" and g2[1] is not self.root else act
+                    stack.append((child, g2, grown))
         return found
+
+    def _continues_after(self, act: str) -> bool:
+        """May a comma follow where the action `act` ends inside the token being walked ("" where
+        it ended before: the constraint's own state says)? The rules after it must leave an
+        action to write, or the plan would be stranded after the comma."""
+        if not act:
+            return self._may_continue()
+        skill, args = self.calls[act]
+        pre = self.pre.after(skill, args)
+        return (self.actions + 1 < min(MAX_ACTIONS - 1, pre.max_steps) + 1
+                and self.budget - self.used - 1 >= self.longest + 3
+                and bool(self._legal(pre, self.missing - set(args))))
 
     def candidates(self) -> torch.Tensor | None:
         """The allowed ids when they are a short list, so that the LM head runs on those rows
@@ -403,7 +472,20 @@ class ReplyConstraint:
             self.root = self._legal_trie()  # between actions: no state points into the old trie
 
     def _legal_trie(self) -> Node:
-        return _trie(tuple(s for s, call in self.calls.items() if self.pre.allows(*call)))
+        return _trie(self._legal(self.pre, self.missing))
+
+    def _legal(self, pre: Preconditions, missing: set[str]) -> tuple[str, ...]:
+        legal = tuple(s for s, call in self.calls.items() if pre.allows(*call)
+                      and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
+        if not legal and pre.progress and (missing or not pre.may_end()):
+            # The progress rules would strand the plan here: the other rules alone.
+            legal = tuple(s for s, call in self.calls.items() if pre.keeps_preconditions(*call))
+        return legal
+
+    def _search_follows(self, pre: Preconditions, turn: tuple) -> bool:
+        """A turn only where a search may follow it (there is something of the round to look for)."""
+        after = pre.after(*turn)
+        return any(call[0] == "search" and after.allows(*call) for call in self.calls.values())
 
     def fork(self) -> ReplyConstraint:
         """An independent copy (the tries and token table are shared: they are never mutated)."""

@@ -12,6 +12,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Protocol
 
 import torch
@@ -34,12 +35,17 @@ class SamplingConfig:
     # Greedy with a constraint only: after the greedy reply, finish up to this many of the
     # passed-over tokens whose score so far still beats it, best first (see `search`).
     detours: int = 0
+    # The most decode forwards the revisits may spend in all (None: no limit); once spent, the
+    # best reply so far stands. A hard bound on the search's time, whatever the request.
+    search_forwards: int | None = None
 
     def __post_init__(self):
         if self.temperature < 0:
             raise ConfigError("temperature must be >= 0")
         if self.detours < 0:
             raise ConfigError("detours must be >= 0")
+        if self.search_forwards is not None and self.search_forwards < 0:
+            raise ConfigError("search_forwards must be >= 0 (or None: no limit)")
         if not 0 < self.top_p <= 1:
             raise ConfigError("top_p must be in (0, 1]")
         if self.max_new_tokens < 1:
@@ -239,6 +245,7 @@ class Decoding:
     stream: object = None  # the tokenizer's DecodeStream, where text is streamed
     on_text: Callable[[str], None] | None = None
     detours: list[Detour] | None = None  # None: not searching
+    stops: frozenset[int] = frozenset()  # tokens that end the reply like the end token
     cached: list[int] = field(default_factory=list)  # reply tokens in the KV cache, from `start`
     start: int = 0  # the cache position of the reply's first token
 
@@ -269,8 +276,10 @@ def generate(
     model.setup_caches(1, min(total, model.cfg.max_seq_len))
     pos, budget = len(prompt) + len(forced), cfg.max_new_tokens - len(forced)
     searching = constraint is not None and cfg.temperature == 0 and cfg.detours > 0
+    # A reply is one line: unconstrained, a newline ends it (the grammar never allows one).
+    stops = line_breaks(tokenizer) if constraint is None else frozenset()
     d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text,
-                 [] if searching else None, start=pos)
+                 [] if searching else None, stops, start=pos)
     t0 = time.perf_counter()
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
@@ -291,6 +300,13 @@ def generate(
     result.text = tokenizer.decode(result.tokens)
     model.caches = None
     return result
+
+
+@lru_cache(maxsize=4)
+def line_breaks(tokenizer: TextTokenizer) -> frozenset[int]:
+    """The tokens whose text holds a line break."""
+    return frozenset(i for i in range(tokenizer.vocab_size)
+                     if "\n" in tokenizer.tk.decode([i], skip_special_tokens=False))
 
 
 @torch.inference_mode()
@@ -383,7 +399,7 @@ def _take(d: Decoding, out: Branch, token: int, logp: float, constraint: Constra
     if out.score < bound:
         out.stopped = "pruned"
         return None
-    if token in d.tokenizer.eos_ids:
+    if token in d.tokenizer.eos_ids or token in d.stops:
         out.stopped = "end"
         return None
     chunk = [token, *(constraint.forced() if constraint else [])]
@@ -444,8 +460,8 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
     the drawer first, passed over at the first action, scores far higher."""
     d = replace(d, stream=None)  # the lists in it are shared
     best = decode(d, hidden, d.start, budget, constraint, before=before)
-    revisits = 0
-    while revisits < d.cfg.detours and d.detours:
+    revisits, left = 0, d.cfg.search_forwards
+    while revisits < d.cfg.detours and d.detours and (left is None or left > 0):
         det = max(d.detours, key=lambda x: x.score)
         d.detours.remove(det)
         if det.score <= best.score:
@@ -458,13 +474,16 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
         _restore_cache(d, det.prefix)
         c = det.constraint.fork()
         c.advance(det.token)
-        br = decode(d, det.hidden, d.start + len(det.prefix), budget - len(det.prefix), c,
+        # A forward feeds at least one token: a branch of `left` tokens spends at most `left`.
+        room = budget - len(det.prefix) if left is None else min(left, budget - len(det.prefix))
+        br = decode(d, det.hidden, d.start + len(det.prefix), room, c,
                     (det.token, det.logp), best.score - det.prefix_score, before + det.prefix,
                     Branch(det.prefix, det.prefix_score))
         if br.stopped == "end" and det.prefix_score + br.score > best.score:
             best = Branch(det.prefix + br.tokens, det.prefix_score + br.score, best.sampled + br.sampled,
                           best.forced + br.forced, "end", best.alternatives, best.forwards)
         best.forwards += br.forwards
+        left = None if left is None else left - br.forwards
     return best
 
 

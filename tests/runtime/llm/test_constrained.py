@@ -432,3 +432,72 @@ def test_no_search_at_a_closed_container(tiny):
     for token in tiny.tokenizer.encode("go(drawer), open(drawer), pick(apple), place(apple, drawer), "):
         start.advance(token)
     assert accepts(start, "search(cup)")
+
+
+def fed(tiny, cons: ReplyConstraint, text: str) -> ReplyConstraint:
+    for token in tiny.tokenizer.encode(text):
+        cons.advance(token)
+    return cons
+
+
+def test_no_go_to_where_the_robot_stands_and_no_two_in_a_row(tiny):
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
+    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home")), "<robot>: ")
+    assert accepts(cons, "go(home)")  # a first go may re-approach where the robot stands
+    fed(tiny, cons, "go(shelf), ")
+    assert not accepts(cons, "go(shelf)") and not accepts(cons, "go(user)")
+    assert accepts(cons, "search(apple)")
+    fed(tiny, cons, "search(apple), ")
+    assert accepts(cons, "go(user)") and not accepts(cons, "go(shelf)")
+    off = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home", progress=False)),
+              "<robot>: go(shelf), ")
+    assert accepts(off, "go(user)")
+
+
+def test_a_turn_is_followed_by_a_search(tiny):
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
+    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200), "<robot>: turn(right), ")
+    assert not accepts(cons, "go(user)") and not accepts(cons, "turn(left)") and accepts(cons, "search(apple)")
+    ends = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200), "<robot>: turn(right)")
+    assert cons.eos not in ends.candidates().tolist() and not ends.pre.may_end()
+
+
+def test_no_action_twice_from_the_same_state(tiny):
+    """The wandering loop: back at the same spot with nothing changed, the same look is cut."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
+    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, at="home")),
+               "<robot>: go(user), turn(right), search(apple), go(shelf), search(apple), go(user), ")
+    assert not accepts(cons, "turn(right)") and accepts(cons, "turn(left)")
+    assert accepts(cons, "pick(apple)")
+    fed(tiny, cons, "pick(apple), ")
+    assert accepts(cons, "go(shelf)")  # the hand changed: going there again is new
+
+
+def test_the_plan_length_is_bounded_by_what_the_round_needs(tiny):
+    from runtime.contract import RoundPlaces
+    from runtime.llm.constrained import step_bound
+
+    places = RoundPlaces(frozenset({"user"}), frozenset({"user", "shelf"}), frozenset())
+    assert step_bound(frozenset({"apple"}), places, None) == 6 + 4
+    assert step_bound(frozenset(), places, "pear") == 6 + 4
+    assert step_bound(frozenset({"apple", "pear", "cup"}), places, None) == 16  # MAX_ACTIONS
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
+    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, max_steps=3)),
+               "<robot>: go(shelf), search(apple), pick(apple)")
+    assert cons.done()  # the third of three actions: only the end token may follow
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_progress_rules_never_strand_a_plan(tiny, seed):
+    """A random model sampling hot, with the progress rules on and a required object: the reply
+    always ends and parses, and a plan is no longer than its bound."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, (vocab.objects[0],), None,
+                           rules(vocab, requested=frozenset({vocab.objects[0]}), max_steps=rng.randint(2, 8),
+                                 at=rng.choice(vocab.locations)))
+    g = generate(tiny.model, tiny.tokenizer, [5, 6, 7], SamplingConfig(2.0, max_new_tokens=200, seed=seed), cons)
+    reply = C.parse_reply(g.text)
+    assert g.stopped == "end"
+    if isinstance(reply, C.Plan):
+        assert len(reply.actions) <= cons.pre.max_steps + 1

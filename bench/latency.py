@@ -1,0 +1,112 @@
+"""Planner latency on requests outside the templates: the bounded planner beside the unbounded one.
+
+    .venv/bin/python bench/latency.py [--tasks FILE ...] [--load N] [--omp-wait passive|active]
+
+Runs every task of the stress set (`bench/stress_tasks.jsonl`) and the real-request dev
+benchmark (`examples/saycan_families_dev.jsonl`) on the symbolic kitchen, twice in the same
+process: once as shipped (the progress rules and the search's forward budget on), once with
+both off (`PlannerConfig(progress=False, search_forwards=None)`, the planner as it was before
+them). Prints the planner time per query (p50 / p90 / p99 / max), the plan rate, and the ratio
+of the two. `--load N` starts N busy processes of its own beside it (each stops after at most
+`--load-s` seconds, and all are stopped at the end), to show what a shared onboard computer
+does to the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from runtime.threads import quiet_openmp  # noqa: E402
+
+DEFAULT_TASKS = [ROOT / "bench" / "stress_tasks.jsonl", ROOT / "examples" / "saycan_families_dev.jsonl"]
+
+
+def busy(seconds: float) -> None:
+    """A CPU-bound process standing in for perception or control: it spins until its time is up."""
+    end, x = time.monotonic() + seconds, 0
+    while time.monotonic() < end:
+        x = (x * 31 + 7) % 1_000_003
+
+
+def start_load(n: int, seconds: float) -> list[mp.Process]:
+    procs = [mp.get_context("spawn").Process(target=busy, args=(seconds,), daemon=True) for _ in range(n)]
+    for p in procs:
+        p.start()
+    return procs
+
+
+def run(planner, tasks) -> tuple[list[float], int, int]:
+    from tqdm import tqdm
+
+    from runtime.evaluate import score_task
+
+    queries, plans = [], 0
+    for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False):
+        s = score_task(planner, task, "symbolic")
+        queries += s.queries_s
+        plans += s.solo_plan_ok
+    return queries, plans, len(tasks)
+
+
+def row(name: str, q: dict, plans: int, n: int) -> str:
+    return (f"| {name} | {q['n']} | {q['p50']:.2f} | {q['p90']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | "
+            f"{100 * plans / n:.0f} |")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", type=Path, nargs="+", default=DEFAULT_TASKS)
+    p.add_argument("--load", type=int, default=0, help="busy processes to run beside the planner")
+    p.add_argument("--load-s", type=float, default=900.0, help="each busy process stops after this long")
+    p.add_argument("--omp-wait", choices=("passive", "active"), default="passive",
+                   help="OpenMP's wait policy (passive is what `inteliplan` sets)")
+    p.add_argument("--threads", type=int, default=None, help="planner threads (default: the usable cores)")
+    args = p.parse_args()
+    quiet_openmp(args.omp_wait)  # before torch loads
+
+    from runtime.evaluate import percentiles
+    from runtime.planner import Planner, PlannerConfig
+    from runtime.tasks import load_tasks
+    from runtime.template import load_template
+    from runtime.threads import usable_cores
+
+    template = load_template("kitchen")
+    tasks = [t for f in args.tasks for t in load_tasks(f, template)]
+    configs = {"bounded (shipped)": PlannerConfig(threads=args.threads),
+               "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None)}
+    planner = Planner.load(template, cfg=configs["bounded (shipped)"])
+    load = start_load(args.load, args.load_s)
+    try:
+        results = {}
+        for name, cfg in configs.items():
+            planner.cfg = cfg
+            results[name] = run(planner, tasks)
+    finally:
+        for proc in load:
+            proc.terminate()
+            proc.join()
+    import torch
+
+    print(f"{len(tasks)} tasks ({', '.join(str(f.relative_to(ROOT)) for f in args.tasks)}), symbolic kitchen; "
+          f"{args.load} busy processes beside; OpenMP wait {args.omp_wait}; torch threads {torch.get_num_threads()} "
+          f"of {usable_cores()} usable cores")
+    print("\n| planner | queries | p50 s | p90 s | p99 s | max s | plan % (without a person) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    figures = {}
+    for name, (queries, plans, n) in results.items():
+        figures[name] = percentiles(queries)
+        print(row(name, figures[name], plans, n))
+    a, b = figures["unbounded"], figures["bounded (shipped)"]
+    print("\nratio unbounded / bounded: " + ", ".join(f"{k} {a[k] / b[k]:.2f}x" for k in ("p50", "p90", "p99", "max")))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
