@@ -38,6 +38,11 @@ PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
 REPLY_ALPHABET = PLAN_ALPHABET | frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ.?")
 MAX_ACTIONS = 16
 MAX_MESSAGE_CHARS = 240
+# Added to the log-probability of a plan that ends before it is complete (a required object not
+# acted on, or the rules' end conditions unmet), where a dead end or a bound forces the end: as if
+# its completion were very unlikely, so that the search prefers any complete plan it finds. It is
+# about what a plan that wanders to the token budget used to lose.
+INCOMPLETE_END = -30.0
 
 
 class Node:
@@ -151,8 +156,10 @@ class Preconditions:
     - no action twice from the same state (the hand, what is placed and opened, where the robot
       stands and which way it turned): a repeat with nothing changed in between is a loop;
     - at most `max_steps` actions (`step_bound`: what the round's objects and places can need).
-    Where they would leave no action at all and the plan may not end, only the other rules hold
-    (`ReplyConstraint._legal_trie`), so that they never strand a plan.
+    Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
+    yet), or the bound is reached, the plan may end there; its end token then scores against the
+    continuations the rules cut (`ReplyConstraint.scope`), plus INCOMPLETE_END, so that such a
+    plan cannot outscore a complete one the search finds. It is incomplete, never wandering.
     """
 
     holding: str | None = None
@@ -348,7 +355,7 @@ class ReplyConstraint:
     def _must_end(self) -> bool:
         left = self.budget - self.used
         if self.state[0] == "E":
-            return self.actions >= self._max_actions() or left < self.longest + 3 or not self.root.children
+            return self.actions >= MAX_ACTIONS - 1 or left < self.longest + 3
         if self.state[0] == "M":
             return _message_ends(self.state)
         return self.state[0] == "T" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
@@ -357,6 +364,10 @@ class ReplyConstraint:
         """Only the end token may follow: its log-probability under the constraint is 0, so the
         decoder can stop here without another forward."""
         return self._must_end()
+
+    def end_penalty(self) -> float:
+        """What ending here costs beyond the end token's own log-probability (INCOMPLETE_END)."""
+        return INCOMPLETE_END if self.state[0] == "E" and (self.missing or not self.pre.may_end()) else 0.0
 
     def _may_end(self) -> bool:
         """A plan: once it acts on every required object and the rules let it end, or when the
@@ -423,6 +434,7 @@ class ReplyConstraint:
         """This point of the reply under the grammar alone, the preconditions off."""
         twin = copy.copy(self)
         twin.root = self.full
+        twin.pre = replace(self.pre, max_steps=MAX_ACTIONS)  # the length bound is a rule too
         if self.state[0] == "A":
             twin.state = ("A", _node_at(self.full, self.action))
         return twin
@@ -475,12 +487,8 @@ class ReplyConstraint:
         return _trie(self._legal(self.pre, self.missing))
 
     def _legal(self, pre: Preconditions, missing: set[str]) -> tuple[str, ...]:
-        legal = tuple(s for s, call in self.calls.items() if pre.allows(*call)
-                      and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
-        if not legal and pre.progress and (missing or not pre.may_end()):
-            # The progress rules would strand the plan here: the other rules alone.
-            legal = tuple(s for s, call in self.calls.items() if pre.keeps_preconditions(*call))
-        return legal
+        return tuple(s for s, call in self.calls.items() if pre.allows(*call)
+                     and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
 
     def _search_follows(self, pre: Preconditions, turn: tuple) -> bool:
         """A turn only where a search may follow it (there is something of the round to look for)."""

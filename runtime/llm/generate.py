@@ -61,6 +61,7 @@ class Constraint(Protocol):
     def mask(self, logits: torch.Tensor) -> torch.Tensor: ...
     def advance(self, token: int) -> None: ...
     def done(self) -> bool: ...
+    def end_penalty(self) -> float: ...
 
 
 @dataclass
@@ -386,7 +387,9 @@ def _pick(d: Decoding, hidden: torch.Tensor, constraint: Constraint | None, orig
     scored = scored_candidates(d.model, hidden, constraint)
     _note_detours(d, hidden, constraint, scored, origin, out)
     token, logp = next_token(d.model, hidden, d.cfg, d.gen, constraint, scored)
-    if constraint and token not in d.tokenizer.eos_ids:
+    if constraint and token in d.tokenizer.eos_ids:
+        logp += constraint.end_penalty()  # an incomplete plan's end (constrained.INCOMPLETE_END)
+    elif constraint:
         constraint.advance(token)
     return token, logp
 
@@ -409,6 +412,7 @@ def _take(d: Decoding, out: Branch, token: int, logp: float, constraint: Constra
     _emit(d, chunk)
     if constraint is not None and constraint.done():
         out.stopped = "end"  # the end token is forced: no forward needed to score it
+        out.score += constraint.end_penalty()
         return None
     return chunk
 
@@ -447,7 +451,9 @@ def _note_detours(d: Decoding, hidden: torch.Tensor, constraint: Constraint | No
     prefix, base = origin.tokens + out.tokens, origin.score + out.score
     fork = constraint.fork()
     for lp, k in list(zip(top.values.tolist(), top.indices.tolist(), strict=True))[1:]:
-        d.detours.append(Detour(base + lp, prefix, base, hidden, fork, int(ids[k]), lp))
+        token = int(ids[k])
+        lp += constraint.end_penalty() if token in d.tokenizer.eos_ids else 0.0
+        d.detours.append(Detour(base + lp, prefix, base, hidden, fork, token, lp))
 
 
 def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constraint,

@@ -375,11 +375,13 @@ def rescored(tiny, prompt: list[int], cons: ReplyConstraint, tokens: list[int]) 
         assert forced == tokens[i:i + len(forced)]
         i += len(forced)
         if cons.done():
+            total += cons.end_penalty()
             break
         ids = cons.candidates()
         nxt = tokens[i] if i < len(tokens) else cons.eos
         logits = (weight[cons.scope(ids)] @ rows[len(prompt) + i - 1]).float()
         total += float(logits[ids.tolist().index(nxt)] - torch.logsumexp(logits, -1))
+        total += cons.end_penalty() if nxt == cons.eos else 0.0
         if i == len(tokens):
             break
         cons.advance(nxt)
@@ -484,7 +486,9 @@ def test_the_plan_length_is_bounded_by_what_the_round_needs(tiny):
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
     cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, max_steps=3)),
                "<robot>: go(shelf), search(apple), pick(apple)")
-    assert cons.done()  # the third of three actions: only the end token may follow
+    # The third of three actions: only the end token may follow, scored against the comma the bound cut.
+    assert cons.candidates().tolist() == [cons.eos] and not cons.done()
+    assert len(cons.scope(cons.candidates())) > 1
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -493,11 +497,12 @@ def test_the_progress_rules_never_strand_a_plan(tiny, seed):
     always ends and parses, and a plan is no longer than its bound."""
     rng = random.Random(seed)
     vocab = random_vocab(rng)
+    bound = rng.randint(2, 8)
     cons = ReplyConstraint(tiny.tokenizer, vocab, 200, (vocab.objects[0],), None,
-                           rules(vocab, requested=frozenset({vocab.objects[0]}), max_steps=rng.randint(2, 8),
+                           rules(vocab, requested=frozenset({vocab.objects[0]}), max_steps=bound,
                                  at=rng.choice(vocab.locations)))
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7], SamplingConfig(2.0, max_new_tokens=200, seed=seed), cons)
     reply = C.parse_reply(g.text)
     assert g.stopped == "end"
     if isinstance(reply, C.Plan):
-        assert len(reply.actions) <= cons.pre.max_steps + 1
+        assert len(reply.actions) <= bound
