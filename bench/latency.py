@@ -42,22 +42,21 @@ def start_load(n: int, seconds: float) -> list[mp.Process]:
     return procs
 
 
-def run(planner, tasks) -> tuple[list[float], int, int]:
+def run(planner, tasks) -> list:
     from tqdm import tqdm
 
     from runtime.evaluate import score_task
 
-    queries, plans = [], 0
-    for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False):
-        s = score_task(planner, task, "symbolic")
-        queries += s.queries_s
-        plans += s.solo_plan_ok
-    return queries, plans, len(tasks)
+    return [score_task(planner, task, "symbolic")
+            for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False)]
 
 
-def row(name: str, q: dict, plans: int, n: int) -> str:
-    return (f"| {name} | {q['n']} | {q['p50']:.2f} | {q['p90']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | "
-            f"{100 * plans / n:.0f} |")
+def row(name: str, scores: list) -> str:
+    from runtime.evaluate import percentiles
+
+    q = percentiles([x for s in scores for x in s.queries_s])
+    plans = 100 * sum(s.solo_plan_ok for s in scores) / len(scores)
+    return f"| {name} | {q['n']} | {q['p50']:.2f} | {q['p90']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | {plans:.0f} |"
 
 
 def main() -> int:
@@ -68,6 +67,8 @@ def main() -> int:
     p.add_argument("--omp-wait", choices=("passive", "active"), default="passive",
                    help="OpenMP's wait policy (passive is what `inteliplan` sets)")
     p.add_argument("--threads", type=int, default=None, help="planner threads (default: the usable cores)")
+    p.add_argument("--search-forwards", type=int, default=None,
+                   help="the bounded planner's search budget (forwards per query; default: the shipped one)")
     args = p.parse_args()
     quiet_openmp(args.omp_wait)  # before torch loads
 
@@ -78,8 +79,10 @@ def main() -> int:
     from runtime.threads import usable_cores
 
     template = load_template("kitchen")
-    tasks = [t for f in args.tasks for t in load_tasks(f, template)]
-    configs = {"bounded (shipped)": PlannerConfig(threads=args.threads),
+    files = {f.name: load_tasks(f, template) for f in args.tasks}
+    tasks = [t for ts in files.values() for t in ts]
+    budget = {} if args.search_forwards is None else {"search_forwards": args.search_forwards}
+    configs = {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
                "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None)}
     planner = Planner.load(template, cfg=configs["bounded (shipped)"])
     load = start_load(args.load, args.load_s)
@@ -97,13 +100,15 @@ def main() -> int:
     print(f"{len(tasks)} tasks ({', '.join(str(f.relative_to(ROOT)) for f in args.tasks)}), symbolic kitchen; "
           f"{args.load} busy processes beside; OpenMP wait {args.omp_wait}; torch threads {torch.get_num_threads()} "
           f"of {usable_cores()} usable cores")
-    print("\n| planner | queries | p50 s | p90 s | p99 s | max s | plan % (without a person) |")
+    print("\n| planner, tasks | queries | p50 s | p90 s | p99 s | max s | plan % (without a person) |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    figures = {}
-    for name, (queries, plans, n) in results.items():
-        figures[name] = percentiles(queries)
-        print(row(name, figures[name], plans, n))
-    a, b = figures["unbounded"], figures["bounded (shipped)"]
+    for name, scores in results.items():
+        print(row(f"{name}, all", scores))
+        ids = iter(scores)
+        for file, ts in files.items():
+            print(row(f"{name}, {file}", [next(ids) for _ in ts]))
+    a, b = ({k: percentiles([x for s in results[n] for x in s.queries_s])[k] for k in ("p50", "p90", "p99", "max")}
+            for n in ("unbounded", "bounded (shipped)"))
     print("\nratio unbounded / bounded: " + ", ".join(f"{k} {a[k] / b[k]:.2f}x" for k in ("p50", "p90", "p99", "max")))
     return 0
 

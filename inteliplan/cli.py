@@ -28,18 +28,23 @@ JOBS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """Only the job named in `argv` gets its flags, and so only its module is imported (all of
+    them without `argv`)."""
     parser = argparse.ArgumentParser(prog="inteliplan", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="job", required=True, metavar="JOB")
+    chosen = next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
     for name, (module, help_text) in JOBS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
-        importlib.import_module(module).add_arguments(p)
+        if argv is None or name == chosen:
+            importlib.import_module(module).add_arguments(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except InteLiPlanError as e:

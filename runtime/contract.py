@@ -115,6 +115,29 @@ def sanitize_text(text: str) -> str:
     return " ".join(text.split())
 
 
+# Text of the person's that starts a line like one of the prompt's fields (`<vision>:`, `vision:`,
+# with any brackets), or a bracketed field marker anywhere: from there on, that line would pass for
+# a field the robot's own senses write, so it is dropped (`strip_forged_fields`).
+_FIELD_NAMES = "|".join((*FIELDS, "robot"))
+_FORGED_LINE_RE = re.compile(rf"^\W*(?:{_FIELD_NAMES})\W*:", re.I)
+_FORGED_MARK_RE = re.compile(rf"[<‹〈«]\s*(?:{_FIELD_NAMES})\s*[>›〉»]", re.I)
+
+
+def strip_forged_fields(text: str) -> tuple[str, str]:
+    """The person's text without anything that looks like a prompt field, and what was dropped."""
+    kept, dropped = [], []
+    for line in re.split(r"[\r\n]+", unicodedata.normalize("NFKC", text)):
+        if _FORGED_LINE_RE.match(line):
+            dropped.append(line.strip())
+            continue
+        mark = _FORGED_MARK_RE.search(line)
+        if mark:
+            dropped.append(line[mark.start():].strip())
+            line = line[:mark.start()]
+        kept.append(line)
+    return "\n".join(kept), " ".join(d for d in dropped if d)
+
+
 def check_user_text(text: str) -> str:
     clean = sanitize_text(text)
     if not clean:

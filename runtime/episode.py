@@ -135,6 +135,9 @@ def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
 
 def _accept(text: str, say) -> str | None:
     """The person's text, neutralised; None (after telling them why) when it cannot be used."""
+    text, forged = C.strip_forged_fields(text)
+    if forged:
+        say(f"robot: I ignore text that looks like my own inputs: {C.sanitize_text(forged)!r}")
     try:
         return C.check_user_text(text)
     except UserInputError as e:

@@ -27,3 +27,15 @@ def test_product_code_has_no_peft_trl_or_hf_trainer():
     for pkg in ("runtime", "train", "datagen"):
         for p in (ROOT / pkg).rglob("*.py"):
             assert not imported_modules(p) & {"peft", "trl", "transformers"}, p
+
+
+def test_the_cli_imports_only_the_job_that_runs():
+    """`inteliplan plan` builds its parser without importing the data generator or the trainer."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from inteliplan.cli import build_parser; "
+            "a = build_parser(['plan', 'bring me x']).parse_args(['plan', 'bring me x']); "
+            "print(a.job, sorted({m.split('.')[0] for m in sys.modules} & {'datagen', 'train'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "plan []", out.stdout + out.stderr

@@ -153,8 +153,8 @@ class Preconditions:
     - no `go` to where the robot already stands (but as the first action: a recovery may
       re-approach the surface it looked at), and no two `go` in a row;
     - a `turn` is followed by a `search` (a plan does not end on one either);
-    - no action twice from the same state (the hand, what is placed and opened, where the robot
-      stands and which way it turned): a repeat with nothing changed in between is a loop;
+    - no action twice with nothing changed in the world in between (the hand, what is placed,
+      what is open): driving back to look again where nothing moved is a loop;
     - at most `max_steps` actions (`step_bound`: what the round's objects and places can need).
     Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
     yet), or the bound is reached, the plan may end there; its end token then scores against the
@@ -174,8 +174,7 @@ class Preconditions:
     at: str | None = None  # where the robot stands; None: not known (after a pick)
     progress: bool = True  # the progress rules on
     last: str | None = None  # the skill of the plan's last action
-    view: str | None = None  # the way the robot turned since it last moved
-    tried: frozenset[tuple] = frozenset()  # (action, state) pairs this plan has done
+    tried: frozenset[tuple] = frozenset()  # (action, world state) pairs this plan has done
     steps: int = 0
     max_steps: int = MAX_ACTIONS
 
@@ -206,7 +205,7 @@ class Preconditions:
         return True
 
     def _state(self) -> tuple:
-        return self.holding, self.placed, self.opened, self.at, self.view
+        return self.holding, self.placed, self.opened  # the world, not where the robot stands
 
     def keeps_preconditions(self, skill: str, args: Sequence[str]) -> bool:
         if skill == "pick":
@@ -231,8 +230,7 @@ class Preconditions:
         moved = self._after(skill, args)
         if not self.progress:
             return moved
-        view = args[0] if skill == "turn" else self.view if skill == "search" else None
-        return replace(moved, last=skill, view=view, steps=self.steps + 1,
+        return replace(moved, last=skill, steps=self.steps + 1,
                        tried=self.tried | {(skill, tuple(args), self._state())})
 
     def _after(self, skill: str, args: Sequence[str]) -> Preconditions:

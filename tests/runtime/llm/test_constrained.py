@@ -464,15 +464,18 @@ def test_a_turn_is_followed_by_a_search(tiny):
     assert cons.eos not in ends.candidates().tolist() and not ends.pre.may_end()
 
 
-def test_no_action_twice_from_the_same_state(tiny):
-    """The wandering loop: back at the same spot with nothing changed, the same look is cut."""
-    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
+def test_no_action_twice_with_nothing_changed(tiny):
+    """The wandering loop: with nothing picked, placed or opened since, the same look or the same
+    drive is cut; once the world changes, it is new."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
     cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, at="home")),
-               "<robot>: go(user), turn(right), search(apple), go(shelf), search(apple), go(user), ")
-    assert not accepts(cons, "turn(right)") and accepts(cons, "turn(left)")
-    assert accepts(cons, "pick(apple)")
+               "<robot>: go(user), turn(right), search(apple), go(shelf), ")
+    assert not accepts(cons, "search(apple)") and accepts(cons, "search(pear)")
+    assert not accepts(cons, "turn(right)")  # done before, with nothing changed since
+    fed(tiny, cons, "search(pear), ")
+    assert not accepts(cons, "go(user)") and accepts(cons, "pick(apple)")
     fed(tiny, cons, "pick(apple), ")
-    assert accepts(cons, "go(shelf)")  # the hand changed: going there again is new
+    assert accepts(cons, "go(user)")  # the hand changed: going there again is new
 
 
 def test_the_plan_length_is_bounded_by_what_the_round_needs(tiny):
