@@ -51,6 +51,44 @@ def run(planner, tasks) -> list:
             for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False)]
 
 
+def watch(planner) -> list:
+    """Record each query's inputs and reply (the planner's `query`, wrapped)."""
+    seen, query = [], planner.query
+
+    def recorded(inputs, constrained=None, on_text=None):
+        result = query(inputs, constrained, on_text)
+        seen.append((inputs, result.reply))
+        return result
+
+    planner.query = recorded
+    return seen
+
+
+def progress_cuts(seen: list, template):
+    """For each plan, the first progress rule it breaks (`Preconditions.progress_problem`)."""
+    from collections import Counter
+
+    from runtime import contract as C
+    from runtime.llm.constrained import Preconditions
+
+    cuts, plans = Counter(), 0
+    for inputs, reply in seen:
+        if not isinstance(reply, C.Plan):
+            continue
+        plans += 1
+        pre = Preconditions.for_round(inputs, template)
+        for a in reply.actions:
+            problem = pre.progress_problem(a.skill, a.args)
+            if problem:
+                cuts[problem] += 1
+                break
+            pre = pre.after(a.skill, a.args)
+        else:
+            if pre.last == "turn":
+                cuts["ends on a turn"] += 1
+    return cuts, plans
+
+
 def row(name: str, scores: list) -> str:
     from runtime.evaluate import percentiles
 
@@ -90,7 +128,9 @@ def main() -> int:
         results = {}
         for name, cfg in configs.items():
             planner.cfg = cfg
+            seen = watch(planner) if name == "unbounded" else None
             results[name] = run(planner, tasks)
+        cuts, plans = progress_cuts(seen, template)
     finally:
         for proc in load:
             proc.terminate()
@@ -107,6 +147,9 @@ def main() -> int:
         ids = iter(scores)
         for file, ts in files.items():
             print(row(f"{name}, {file}", [next(ids) for _ in ts]))
+    print("\nWhat the progress rules cut, on the unbounded planner's plans (the first rule each breaks):")
+    for rule, n in cuts.most_common():
+        print(f"  {rule}: {n} of {plans} plans")
     a, b = ({k: percentiles([x for s in results[n] for x in s.queries_s])[k] for k in ("p50", "p90", "p99", "max")}
             for n in ("unbounded", "bounded (shipped)"))
     print("\nratio unbounded / bounded: " + ", ".join(f"{k} {a[k] / b[k]:.2f}x" for k in ("p50", "p90", "p99", "max")))

@@ -126,10 +126,12 @@ def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str]
 
 
 def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
-    result = planner.query(inputs)
-    if result.reply is None and not result.constrained:
-        # An unparseable unconstrained reply is a planner failure: retried once, constrained.
-        result = planner.query(inputs, constrained=True)
+    first = planner.query(inputs)
+    if first.reply is not None or first.constrained:
+        return first
+    # An unparseable unconstrained reply is a planner failure: retried once, constrained.
+    result = planner.query(inputs, constrained=True)
+    result.timings["planner_s"] += first.timings["planner_s"]  # the person waited for both
     return result
 
 

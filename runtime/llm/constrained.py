@@ -196,13 +196,21 @@ class Preconditions:
         return self.keeps_preconditions(skill, args) and (not self.progress or self.makes_progress(skill, args))
 
     def makes_progress(self, skill: str, args: Sequence[str]) -> bool:
-        if self.steps >= self.max_steps or (skill, tuple(args), self._state()) in self.tried:
-            return False
-        if self.last == "turn":
-            return skill == "search"
-        if skill == "go":  # a first go may re-approach where it stands: recoveries look again
-            return self.last != "go" and (args[0] != self.at or self.steps == 0)
-        return True
+        return self.progress_problem(skill, args) is None
+
+    def progress_problem(self, skill: str, args: Sequence[str]) -> str | None:
+        """Which progress rule the action would break, or None."""
+        if self.steps >= self.max_steps:
+            return "longer than the round needs"
+        if (skill, tuple(args), self._state()) in self.tried:
+            return "a repeat with nothing changed"
+        if self.last == "turn" and skill != "search":
+            return "a turn no search follows"
+        if skill == "go" and self.last == "go":
+            return "two go in a row"
+        if skill == "go" and args[0] == self.at and self.steps > 0:  # a first go may re-approach
+            return "a go to where it stands"
+        return None
 
     def _state(self) -> tuple:
         return self.holding, self.placed, self.opened  # the world, not where the robot stands
