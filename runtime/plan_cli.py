@@ -42,10 +42,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
+    from runtime.errors import ConfigError
     from runtime.planner import Planner, PlannerConfig
     from runtime.template import load_template, templates_root
     from runtime.world import load_robot
 
+    if args.json:  # before the episode, so that a bad path does not lose its trace
+        from runtime.outputs import check_writable
+
+        if args.json.is_dir():
+            raise ConfigError(f"--json {args.json}: is a folder; give a file name")
+        check_writable(args.json.parent.resolve())
     template = load_template(args.template)
     scene = args.scene or templates_root() / template.name / "scenes" / "default.json"
     if args.scene is None and args.seed is not None:

@@ -28,3 +28,36 @@ def test_hand_preconditions():
 def test_stop_words():
     assert STOP_WORDS.match("stop") and STOP_WORDS.match("never mind.")
     assert not STOP_WORDS.match("stop by the table")
+
+
+class Replies:
+    """Stands in for the planner: the given replies in order."""
+
+    def __init__(self, template, *replies):
+        self.template, self.replies = template, list(replies)
+
+    def query(self, inputs, constrained=None, on_text=None):
+        from runtime.planner import PlanResult
+
+        text = "<robot>: " + self.replies.pop(0)
+        return PlanResult(text, parse_reply(text), None, True, {"planner_s": 0.0})
+
+
+def _run(request, reply, objects):
+    from runtime.episode import ScriptedPerson, run_episode
+    from runtime.symbolic import WorldState
+    from runtime.world import SymbolicRobot
+
+    robot = SymbolicRobot(K, WorldState("home", None, objects, frozenset(K.containers)))
+    return run_episode(Replies(K, reply), robot, request, ScriptedPerson([]), say=lambda s: None)
+
+
+def test_a_wandering_plan_is_not_reported_as_success():
+    """Every action of `go(user), go(trash)` executes, but the coke never moved: `done`."""
+    e = _run("bring me the coke", "go(user), go(trash)", {"coke": "far_counter"})
+    assert e.status == "done" and len(e.rounds[0].results) == 2
+    assert _run("bring me the coke", "go(far_counter), pick(coke), go(user), place(coke, user)",
+                {"coke": "far_counter"}).status == "success"
+    # A category counts through its members; a request that names nothing is not judged.
+    assert _run("bring me a soda", "pick(coke), go(user), place(coke, user)", {"coke": "table"}).status == "success"
+    assert _run("go to the table", "go(table)", {"coke": "table"}).status == "success"
