@@ -509,3 +509,24 @@ def test_the_progress_rules_never_strand_a_plan(tiny, seed):
     assert g.stopped == "end"
     if isinstance(reply, C.Plan):
         assert len(reply.actions) <= bound
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1), forwards=st.sampled_from([None, 0, 4, 48]))
+def test_the_search_never_crashes_under_the_round_rules(tiny, seed, forwards):
+    """A random model and a random scene with a round's rules (progress and length bound on): the
+    search with any forward budget, end-token detours included, ends in a reply that parses and
+    keeps the bound."""
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    required = frozenset(rng.sample(vocab.objects, rng.randint(0, min(2, len(vocab.objects)))))
+    bound = rng.randint(1, 10)
+    pre = rules(vocab, requested=required, max_steps=bound, at=rng.choice(vocab.locations),
+                holding=rng.choice([None, vocab.objects[0]]), release=rng.random() < 0.5)
+    cons = ReplyConstraint(tiny.tokenizer, vocab, 160, tuple(required), random_messages(rng, vocab), pre)
+    cfg = SamplingConfig(0.0, max_new_tokens=160, detours=8, search_forwards=forwards)
+    g = generate(tiny.model, tiny.tokenizer, [rng.randrange(3, 200) for _ in range(5)], cfg, cons)
+    reply = C.parse_reply(g.text)
+    if isinstance(reply, C.Plan):
+        C.validate_plan(reply, vocab)
+        assert len(reply.actions) <= bound
