@@ -351,12 +351,13 @@ class ReplyConstraint:
         return ("E",) if child.terminal else ("A", child)
 
     def _may_continue(self) -> bool:
-        """Is there room for ", " + the longest action + the end token after one more token?"""
-        return (self.actions < self._max_actions() and self.budget - self.used - 1 >= self.longest + 3
-                and bool(self.root.children))  # and some action may follow (the rules left one)
+        """May a comma and another action follow? (The rules must leave one.)"""
+        return self._room_for_another(self.actions, self.pre) and bool(self.root.children)
 
-    def _max_actions(self) -> int:
-        return min(MAX_ACTIONS - 1, self.pre.max_steps)
+    def _room_for_another(self, actions: int, pre: Preconditions) -> bool:
+        """Within the length bound after `actions`, and room for ", " + the longest action + the
+        end token after one more token?"""
+        return actions < min(MAX_ACTIONS - 1, pre.max_steps) and self.budget - self.used - 1 >= self.longest + 3
 
     def _must_end(self) -> bool:
         left = self.budget - self.used
@@ -407,11 +408,8 @@ class ReplyConstraint:
         action to write, or the plan would be stranded after the comma."""
         if not act:
             return self._may_continue()
-        skill, args = self.calls[act]
-        pre = self.pre.after(skill, args)
-        return (self.actions + 1 < min(MAX_ACTIONS - 1, pre.max_steps) + 1
-                and self.budget - self.used - 1 >= self.longest + 3
-                and bool(self._legal(pre, self.missing - set(args))))
+        pre = self.pre.after(*self.calls[act])
+        return self._room_for_another(self.actions + 1, pre) and bool(self._legal(pre))
 
     def candidates(self) -> torch.Tensor | None:
         """The allowed ids when they are a short list, so that the LM head runs on those rows
@@ -490,9 +488,9 @@ class ReplyConstraint:
             self.root = self._legal_trie()  # between actions: no state points into the old trie
 
     def _legal_trie(self) -> Node:
-        return _trie(self._legal(self.pre, self.missing))
+        return _trie(self._legal(self.pre))
 
-    def _legal(self, pre: Preconditions, missing: set[str]) -> tuple[str, ...]:
+    def _legal(self, pre: Preconditions) -> tuple[str, ...]:
         return tuple(s for s, call in self.calls.items() if pre.allows(*call)
                      and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
 
