@@ -9,15 +9,14 @@ faults can be injected with a seed, so that the planner's failure handling can b
 
 from __future__ import annotations
 
-import json
 import random
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
 from runtime import contract as C
-from runtime.errors import DataError, closest, line_of
-from runtime.symbolic import HAND, WorldState, base_name, observe, step
+from runtime.scenes import read_scene
+from runtime.symbolic import HAND, WorldState, observe, step
 from runtime.template import Template
 
 
@@ -77,36 +76,17 @@ class SymbolicRobot:
 
 
 def load_scene(path: Path, template: Template) -> SymbolicRobot:
-    """A scene file: {"robot": {"at": L, "holding": O|null}, "objects": [{"name", "at",
-    "hidden": false, "unreachable": false}], "open": [containers], "faults": {skill: reason}}."""
-    try:
-        raw = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
-    objects, hidden, unreachable = {}, set(), set()
-    for i, o in enumerate(raw.get("objects", [])):
-        name, at = o.get("name"), o.get("at")
-        if base_name(str(name)) not in template.objects:
-            raise DataError(str(path), line_of(str(path), name), f"objects[{i}].name to be a {template.name} object, "
-                            f"not {name!r}{closest(name, template.objects)}")
-        if at not in template.locations:
-            raise DataError(str(path), line_of(str(path), at), f"objects[{i}].at to be a {template.name} location, "
-                            f"not {at!r}{closest(at, template.locations)}")
-        objects[name] = at
-        if o.get("hidden"):
-            hidden.add(name)
-        if o.get("unreachable"):
-            unreachable.add(name)
+    """A scene file (`runtime/scenes.py` checks it, as for MuJoCo) as the symbolic robot."""
+    raw = read_scene(path, template)
+    objects = {o["name"]: o["at"] for o in raw.get("objects", [])}
+    hidden = {o["name"] for o in raw.get("objects", []) if o.get("hidden")}
+    unreachable = frozenset(o["name"] for o in raw.get("objects", []) if o.get("unreachable"))
     robot = raw.get("robot", {})
-    at = robot.get("at", template.home)
-    if at not in template.locations:
-        raise DataError(str(path), line_of(str(path), at), f"robot.at to be a {template.name} location, "
-                        f"not {at!r}{closest(at, template.locations)}")
     holding = robot.get("holding")
     if holding:
         objects[holding] = "hand"
     closed = frozenset(c for c in template.containers if c not in raw.get("open", []))
-    world = WorldState(at, holding, objects, closed, frozenset(unreachable))
+    world = WorldState(robot.get("at", template.home), holding, objects, closed, unreachable)
     return SymbolicRobot(template, world, hidden, dict(raw.get("faults", {})))
 
 

@@ -8,7 +8,6 @@ real: what the camera does not see is not reported.
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import time
@@ -18,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from runtime import contract as C
-from runtime.errors import DataError, UserInputError
+from runtime.errors import UserInputError
+from runtime.scenes import check_scene, read_scene
 from runtime.sim.build import load_robot_spec
 from runtime.sim.feasibility import Reach, Reachability, grasp_target
 from runtime.sim.layout import load_layout
@@ -278,14 +278,12 @@ class MujocoRobot:
 
 
 def load_mujoco_scene(path: Path, template: Template, seed: int = 0) -> MujocoRobot:
-    try:
-        raw = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
-    return mujoco_robot(raw, template, seed, str(path))
+    return mujoco_robot(read_scene(path, template), template, seed, str(path))
 
 
 def mujoco_robot(raw: dict, template: Template, seed: int = 0, source: str = "<scene>") -> MujocoRobot:
-    """A robot from a scene dict (the scene-file format); `source` names it in errors."""
+    """A robot from a scene dict (the scene-file format, checked as the symbolic world checks
+    it); `source` names it in errors."""
+    check_scene(raw, template, source)
     layout = load_layout(templates_root() / template.name, tuple(template.locations))
     return MujocoRobot(template, setup_scene(raw, template, layout, source, seed), seed)

@@ -1,0 +1,102 @@
+"""The scene file, read and checked once for both worlds (the symbolic robot and MuJoCo).
+
+    {"robot": {"at": L, "holding": O|null},
+     "objects": [{"name": O, "at": L, "hidden": false, "unreachable": false}],
+     "open": [containers], "faults": {skill: reason}, "seed": N}
+
+Every error names the file, the line and the field, with the closest valid key or name; a
+misspelt key, a duplicate object or a container that is not one is an error, never ignored.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from runtime.errors import DataError, closest, line_of
+from runtime.symbolic import base_name
+from runtime.template import Template
+
+SCENE_KEYS = ("robot", "objects", "open", "faults", "seed")
+ROBOT_KEYS = ("at", "holding")
+OBJECT_KEYS = ("name", "at", "hidden", "unreachable")
+
+
+def read_scene(path: Path, template: Template) -> dict:
+    """The scene at `path`, checked (`check_scene`)."""
+    try:
+        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
+    except UnicodeDecodeError as e:
+        raise DataError(str(path), 0, f"UTF-8 text ({e.reason})") from None
+    except OSError as e:
+        raise DataError(str(path), 0, f"a readable scene file ({e.strerror or e})") from None
+    check_scene(raw, template, str(path))
+    return raw
+
+
+def check_scene(raw: object, template: Template, source: str) -> None:
+    def fail(value, expected: str):
+        raise DataError(source, line_of(source, value), expected)
+
+    if not isinstance(raw, dict):
+        fail(None, f"a JSON object (a scene), not {type(raw).__name__}")
+    _keys(raw, SCENE_KEYS, "", fail)
+    robot = raw.get("robot", {})
+    if not isinstance(robot, dict):
+        fail(robot, f"robot to be an object, not {type(robot).__name__}")
+    _keys(robot, ROBOT_KEYS, "robot.", fail)
+    at = robot.get("at", template.home)
+    if at not in template.locations:
+        fail(at, f"robot.at to be a {template.name} location, not {at!r}{closest(at, template.locations)}")
+    objects = raw.get("objects", [])
+    if not isinstance(objects, list):
+        fail(objects, f"objects to be a list, not {type(objects).__name__}")
+    names = set()
+    for i, o in enumerate(objects):
+        if not isinstance(o, dict):
+            fail(o, f"objects[{i}] to be an object, not {type(o).__name__}")
+        _keys(o, OBJECT_KEYS, f"objects[{i}].", fail)
+        name, where = o.get("name"), o.get("at")
+        if not isinstance(name, str) or base_name(name) not in template.objects:
+            fail(name, f"objects[{i}].name to be a {template.name} object, not {name!r}"
+                       f"{closest(name, template.objects)}")
+        if name in names:
+            fail(name, f"objects[{i}].name used once; {name!r} is listed twice (two of a kind: {name}_1, {name}_2)")
+        names.add(name)
+        if where not in template.locations:
+            fail(where, f"objects[{i}].at to be a {template.name} location, not {where!r}"
+                        f"{closest(where, template.locations)}")
+        for flag in ("hidden", "unreachable"):
+            if not isinstance(o.get(flag, False), bool):
+                fail(o[flag], f"objects[{i}].{flag} to be true or false, not {o[flag]!r}")
+    holding = robot.get("holding")
+    if holding is not None and (not isinstance(holding, str) or base_name(holding) not in template.objects
+                                or holding in names):
+        fail(holding, f"robot.holding to be null or a {template.name} object not also in objects, not {holding!r}")
+    _check_open_and_faults(raw, template, fail)
+
+
+def _check_open_and_faults(raw: dict, template: Template, fail) -> None:
+    opened = raw.get("open", [])
+    if not isinstance(opened, list):
+        fail(opened, f"open to be a list of containers, not {type(opened).__name__}")
+    for i, c in enumerate(opened):
+        if c not in template.containers:
+            fail(c, f"open[{i}] to be a {template.name} container, not {c!r}{closest(c, template.containers)}")
+    faults = raw.get("faults", {})
+    if not isinstance(faults, dict):
+        fail(faults, f"faults to be an object (skill: reason), not {type(faults).__name__}")
+    for skill, reason in faults.items():
+        if skill not in template.skills:
+            fail(skill, f"faults keys to be skills ({', '.join(template.skills)}), not {skill!r}"
+                        f"{closest(skill, template.skills)}")
+        if not isinstance(reason, str):
+            fail(reason, f"faults.{skill} to be a reason (a string), not {reason!r}")
+
+
+def _keys(raw: dict, allowed: tuple[str, ...], where: str, fail) -> None:
+    for key in raw:
+        if key not in allowed:
+            fail(key, f"{where}{key} to be one of the keys {', '.join(allowed)}{closest(key, allowed)}")
