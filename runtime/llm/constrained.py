@@ -155,9 +155,7 @@ class Preconditions:
     - a `turn` is followed by a `search` (a plan does not end on one either);
     - no action twice with nothing changed in the world in between (the hand, what is placed,
       what is open): driving back to look again where nothing moved is a loop;
-    - at most `max_steps` actions (`step_bound`: what the round's objects and places can need);
-    - no `search` for an object `<vision>` reports where it is (a tour of the candidates'
-      places, searching each, went on until the bound).
+    - at most `max_steps` actions (`step_bound`: what the round's objects and places can need).
     Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
     yet), or the bound is reached, the plan may end there; its end token then scores against the
     continuations the rules cut (`ReplyConstraint.scope`), plus INCOMPLETE_END, so that such a
@@ -179,7 +177,6 @@ class Preconditions:
     tried: frozenset[tuple] = frozenset()  # (action, world state) pairs this plan has done
     steps: int = 0
     max_steps: int = MAX_ACTIONS
-    seen: frozenset[str] = frozenset()  # what `<vision>` reports where it is: no search for it
 
     @staticmethod
     def for_round(inputs: C.PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -190,8 +187,7 @@ class Preconditions:
                              requested, places,
                              C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs)),
                              at=inputs.state.location, progress=progress,
-                             max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
-                             seen=frozenset(i.name for s in inputs.vision for i in s.instances))
+                             max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
 
     def may_end(self) -> bool:
         return not (self.release and self.fresh) and not (self.progress and self.last == "turn")
@@ -214,8 +210,6 @@ class Preconditions:
             return "two go in a row"
         if skill == "go" and args[0] == self.at and self.steps > 0:  # a first go may re-approach
             return "a go to where it stands"
-        if skill == "search" and args[0] in self.seen:
-            return "a search for what vision sees"
         return None
 
     def _state(self) -> tuple:

@@ -530,10 +530,3 @@ def test_the_search_never_crashes_under_the_round_rules(tiny, seed, forwards):
     if isinstance(reply, C.Plan):
         C.validate_plan(reply, vocab)
         assert len(reply.actions) <= bound
-
-
-def test_no_search_for_what_vision_sees(tiny):
-    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, seen=frozenset({"apple"}))),
-               "<robot>: go(shelf), ")
-    assert not accepts(cons, "search(apple)") and accepts(cons, "search(pear)") and accepts(cons, "pick(apple)")
