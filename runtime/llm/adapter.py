@@ -60,6 +60,8 @@ def read_manifest(folder: Path) -> dict:
         manifest = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ModelLoadError(f"{path}: line {e.lineno}: expected valid JSON") from None
+    if not isinstance(manifest, dict):
+        raise ModelLoadError(f"{path}: expected a JSON object, not {type(manifest).__name__}")
     if manifest.get("kind") != "inteliplan-adapter":
         raise ModelLoadError(f"{path}: kind: expected 'inteliplan-adapter'")
     return manifest
@@ -78,14 +80,28 @@ def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
             f"but the loaded base is {lm.identity['name']!r} (sha256 {str(lm.identity['sha256'])[:12]}…)")
     if manifest.get("tokenizer") != tokenizer_identity(lm.tokenizer):
         raise AdapterMismatchError(f"{folder}: trained with a different tokenizer or chat template")
-    cfg = json.loads((folder / ADAPTER_CONFIG).read_text())
+    cfg = _read_config(folder / ADAPTER_CONFIG)
+    _check_file(folder, manifest, ADAPTER_WEIGHTS)  # before loading: a damaged file is refused whole
     weights = load_file(str(folder / ADAPTER_WEIGHTS))
-    _check_file(folder, manifest, ADAPTER_WEIGHTS)
     drafts = None
     if DRAFTS in manifest.get("files", {}):
         _check_file(folder, manifest, DRAFTS)
         drafts = read_drafts(folder / DRAFTS, lm.tokenizer.vocab_size)
     return Adapter(folder, manifest, weights, float(cfg["lora_alpha"]), int(cfg["r"]), drafts)
+
+
+def _read_config(path: Path) -> dict:
+    try:
+        cfg = json.loads(path.read_text())
+    except OSError:
+        raise ModelLoadError(f"{path}: expected the adapter's LoRA config (missing)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise ModelLoadError(f"{path}: expected valid JSON") from None
+    ok = isinstance(cfg, dict) and isinstance(cfg.get("r"), int) and cfg["r"] > 0 \
+        and isinstance(cfg.get("lora_alpha"), (int, float))
+    if not ok:
+        raise ModelLoadError(f"{path}: expected an object with a positive integer 'r' and a number 'lora_alpha'")
+    return cfg
 
 
 def _check_file(folder: Path, manifest: dict, name: str) -> None:
