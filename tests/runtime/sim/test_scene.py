@@ -27,7 +27,7 @@ def test_a_misspelt_object_names_the_file_line_and_the_closest_name(tmp_path):
 def test_an_unknown_location_is_reported(tmp_path):
     path = tmp_path / "scene.json"
     path.write_text(json.dumps({"objects": [{"name": "apple", "at": "the_moon"}]}))
-    with pytest.raises(DataError, match="location with a surface, not 'the_moon'"):
+    with pytest.raises(DataError, match=r"objects\[0\].at to be a hsr location, not 'the_moon'"):
         load_mujoco_scene(path, HSR)
 
 
