@@ -375,16 +375,13 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
         why = "" if ok else f"expected a {task.expect} message, got {got}"
         return TaskScore(task.id, family, task.instruction, ok, ok, ok, ok, episode.status, replies, why, why,
                          sum(queries), queries)
+    def planned(i: int) -> tuple[bool, str]:  # round i's plan, scored from the state it planned in
+        return _best_outcome(planner.template, snapshots[i], rounds[i].raw_reply,
+                             [snapshots.goal(i, g) for g in task.goals])
+
     plans = [i for i, r in enumerate(rounds) if r.reply_kind == "plan"]
-    plan_ok, why = False, "no plan"
-    if plans:
-        i = plans[-1]
-        plan_ok, why = _best_outcome(planner.template, snapshots[i], rounds[i].raw_reply,
-                                     [snapshots.goal(i, g) for g in task.goals])
-    solo_ok, solo_why = (plan_ok, why) if plans and plans[0] == 0 and len(rounds) == 1 else (False, "no plan")
-    if plans and plans[0] == 0 and len(rounds) > 1:
-        solo_ok, solo_why = _best_outcome(planner.template, snapshots[0], rounds[0].raw_reply,
-                                          [snapshots.goal(0, g) for g in task.goals])
+    plan_ok, why = planned(plans[-1]) if plans else (False, "no plan")
+    solo_ok, solo_why = planned(0) if plans and plans[0] == 0 else (False, "no plan")
     execute_ok, exec_why = _execution(planner.template, task, snapshots, rounds, episode.status)
     # Without a person the episode ends after the first round: it executes only if that one did.
     solo_execute = execute_ok and len(rounds) == 1

@@ -276,6 +276,7 @@ class ReplyConstraint:
         self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
         self.action = ""  # the action being written
         self.calls = action_calls(vocab)
+        self._legal_memo: dict[Preconditions, tuple[str, ...]] = {}  # shared by forks: same calls
         self.full = _trie(tuple(self.calls))  # the grammar alone, without the rules
         # Without a round's rules: the hand and container rules, picks only of `required`.
         self.pre = rules or Preconditions(containers=frozenset(vocab.containers), requested=frozenset(required))
@@ -491,8 +492,12 @@ class ReplyConstraint:
         return _trie(self._legal(self.pre))
 
     def _legal(self, pre: Preconditions) -> tuple[str, ...]:
-        return tuple(s for s, call in self.calls.items() if pre.allows(*call)
-                     and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
+        # Memoised: the token walk asks again at every step for the tokens that end an action.
+        if pre not in self._legal_memo:
+            self._legal_memo[pre] = tuple(
+                s for s, call in self.calls.items() if pre.allows(*call)
+                and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
+        return self._legal_memo[pre]
 
     def _search_follows(self, pre: Preconditions, turn: tuple) -> bool:
         """A turn only where a search may follow it (there is something of the round to look for)."""
