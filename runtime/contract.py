@@ -18,6 +18,7 @@ import jinja2
 import jinja2.sandbox
 
 from runtime.errors import PlanValidationError, ReplyParseError, UserInputError
+from runtime.language import Language, load_language
 from runtime.template import Template
 
 FIELDS = ("history", "user", "vision", "feasibility", "state")
@@ -363,67 +364,76 @@ def unreachable_objects(inputs: PromptInputs) -> tuple[str, ...]:
     return tuple(name for name, ok in inputs.feasibility if ok is False)
 
 
-def required_objects(inputs: PromptInputs) -> tuple[str, ...]:
+def required_objects(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
     """Objects a plan in this round must act on: each one the request names that vision reports
-    exactly once (or in the hand), or the instance the person chose by its side, and nothing
-    marks out of reach. Every plan in the training data does; constrained decoding ends a plan
-    only once they all appear, because the 135M model otherwise stopped after the first of
-    several requested objects."""
+    exactly once (or in the hand), or the instances the person chose, and nothing marks out of
+    reach. Every plan in the training data does; constrained decoding ends a plan only once they
+    all appear, because the 135M model otherwise stopped after the first of several requested
+    objects."""
     blocked = set(unreachable_objects(inputs))
-    chosen = chosen_instances(inputs)
+    chosen = chosen_instances(inputs, lang)
     out = []
     for s in inputs.vision:
-        if not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
+        if s.name in chosen:
+            out += [name for name in chosen[s.name] if name not in blocked]
+        elif not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
             out.append(s.instances[0].name)
-        elif s.name in chosen and chosen[s.name] not in blocked:
-            out.append(chosen[s.name])
     return tuple(dict.fromkeys(out))
 
 
-# "the one on the left", "the left one", "to the right": a side as the person names an instance.
-# Bare "right" is not one ("I could use the cup right now").
-_SIDE_RE = re.compile(r"\b(?:the|on the|to the)\s+(left|middle|right)\b|\b(left|middle|right)[- ](?:one|side)\b")
-
-
-def named_side(text: str) -> str | None:
-    """The one side `text` names, or None where it names none or several."""
-    sides = {a or b for a, b in _SIDE_RE.findall(text.lower())}
+def named_side(text: str, lang: Language | None = None) -> str | None:
+    """The one side `text` names ("the one on the left", "the left one"; bare "right" is not one:
+    "I could use the cup right now"), or None where it names none or several."""
+    sides = {a or b for a, b in (lang or load_language()).side.findall(text.lower())}
     return sides.pop() if len(sides) == 1 else None
 
 
-def chosen_instances(inputs: PromptInputs) -> dict[str, str]:
-    """For each object vision sees several of: the instance on the side the person named last
-    (this turn first, then the history, newest first). No entry where no side picks one out."""
-    side = next((s for s in map(named_side, [inputs.user, *(t.user for t in reversed(inputs.history))])
-                 if s), None)
+def chosen_instances(inputs: PromptInputs, lang: Language | None = None) -> dict[str, tuple[str, ...]]:
+    """For what vision sees several of, the instances the person chose: an object's instance on
+    the side named last (this turn first, then the history, newest first); all of its
+    instances where the task asks for all of them or for as many as are seen ("both cups",
+    "two cans"); and, once the person answers a category's candidates with "any of them", the
+    first one listed. No entry where nothing picks them out."""
+    lang = lang or load_language()
+    texts = [inputs.user, *(t.user for t in reversed(inputs.history))]
+    side = next((s for s in (named_side(t, lang) for t in texts) if s), None)
+    task = first_request(inputs)
+    count = lang.count(task)
+    every = lang.all_of.search(task) is not None
+    any_answer = any(lang.any_choice.search(t) for t in round_texts(inputs)[1:])
     out = {}
     for s in inputs.vision:
-        match = [i.name for i in s.instances if i.side == side]
-        if not s.is_category and len(s.instances) > 1 and side and len(match) == 1:
-            out[s.name] = match[0]
+        names = tuple(i.name for i in s.instances)
+        if len(names) < 2:
+            continue
+        if not s.is_category and side:
+            match = tuple(i.name for i in s.instances if i.side == side)
+            if len(match) == 1:
+                out[s.name] = match
+        elif not s.is_category and (every or count == len(names)):
+            out[s.name] = names
+        elif s.is_category and any_answer:
+            out[s.name] = names[:1]
     return out
 
 
-def undecided_candidates(inputs: PromptInputs) -> tuple[str, ...]:
+def undecided_candidates(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
     """Where vision finds several things of a category the person asked for, the ones the round
     does not require: the person has not said which, so a plan takes none of them (the 135M
     model fetched all the fruit it saw, where every datagen reply asks which one)."""
-    required = set(required_objects(inputs))
+    required = set(required_objects(inputs, lang))
     return tuple(dict.fromkeys(i.name for s in inputs.vision if s.is_category and len(s.instances) > 1
                                for i in s.instances if i.name not in required))
 
 
-def unchosen_instances(inputs: PromptInputs) -> tuple[str, ...]:
-    """Instances a plan may not pick: where vision sees several of one object, all but the one
-    the person chose by side (all of them while nobody has chosen). Every datagen reply keeps
-    this: it plans for the named side or asks which one (the 135M model took `_1` for "the one
-    on the right", and planned for `cup_1` where the round called for the question)."""
-    chosen = chosen_instances(inputs)
+def unchosen_instances(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
+    """Instances a plan may not pick: where vision sees several of one object, all but the ones
+    the person chose (all of them while nobody has chosen). Every datagen reply keeps this: it
+    plans for the chosen ones or asks which one (the 135M model took `_1` for "the one on the
+    right", and planned for `cup_1` where the round called for the question)."""
+    chosen = chosen_instances(inputs, lang)
     return tuple(i.name for s in inputs.vision if not s.is_category and len(s.instances) > 1
-                 for i in s.instances if chosen.get(s.name) != i.name)
-
-
-_SOURCE_RE = re.compile(r"(?:from|out of|off|off of)\s+$")
+                 for i in s.instances if i.name not in chosen.get(s.name, ()))
 
 
 def mentioned_locations(text: str, template: Template, sources: bool = True) -> tuple[str, ...]:
@@ -440,7 +450,8 @@ def mentioned_locations(text: str, template: Template, sources: bool = True) -> 
     found: list[str] = []
     for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
         pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
-        if any(sources or not _SOURCE_RE.search(lowered[: m.start()]) for m in re.finditer(pattern, lowered)):
+        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
+               for m in re.finditer(pattern, lowered)):
             found.append(name)
         lowered = re.sub(pattern, "#", lowered)
     return tuple(dict.fromkeys(found))
@@ -454,30 +465,21 @@ def names_destination(inputs: PromptInputs, template: Template) -> bool:
                for loc in mentioned_locations(first_request(inputs), template, sources=False))
 
 
-# A word for the speaker, "here", or a verb of bringing: what makes the person a destination.
-_DELIVERY_RE = re.compile(r"\b(?:me|my|mine|i|we|us|our|here|bring\w*|brought|fetch\w*|"
-                          r"deliver\w*|give|giving|hand|pass|carry|retrieve|return|get)\b")
-
-
-# A word for throwing away: what makes the bin a destination where the bin is not named.
-_DISPOSAL_RE = re.compile(r"\b(?:throw\w*|threw|toss\w*|chuck\w*|discard\w*|dump\w*|dispos\w*|"
-                          r"bin|trash\w*|garbage|rubbish|waste|junk|rid|scrap)\b")
-
-
-def asks_disposal(text: str) -> bool:
+def asks_disposal(text: str, lang: Language | None = None) -> bool:
     """Does `text` ask for something to be thrown away? Where the task does not, the bin is no
     destination (the 135M model binned the lemon of "please grab the lemon" once it could not
     hand it over); where it does, the plan does not end holding (it stopped after
     `pick(banana)` on "chuck the banana")."""
-    return _DISPOSAL_RE.search(text.lower()) is not None
+    return (lang or load_language()).disposal.search(text) is not None
 
 
-def asks_delivery(inputs: PromptInputs) -> bool:
+def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
     """Does anything the person said this round ask for something to come to them? Where not,
     the person is no place to go or put things: the 135M model handed over what "snatch the
     bottle" and "could you take the sponge" asked it to hold, and carried to the person what
     "throw away the rice chips" asked it to bin. Permissive by design: a cue only allows."""
-    return any(_DELIVERY_RE.search(text.lower()) for text in round_texts(inputs))
+    cue = (lang or load_language()).delivery
+    return any(cue.search(text) for text in round_texts(inputs))
 
 
 @dataclass(frozen=True)
@@ -509,8 +511,8 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     texts = round_texts(inputs)
     mentions = [set(mentioned_locations(text, template)) for text in texts]
     task, named = mentions[0], set().union(*mentions)
-    kinds = {"user"} if asks_delivery(inputs) else set()
-    kinds |= {"disposal"} if asks_disposal(texts[0]) else set()
+    kinds = {"user"} if asks_delivery(inputs, template.lang) else set()
+    kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()
     always = {n for n, loc in template.locations.items() if loc.kind in kinds}
     seen = {i.location for s in inputs.vision for i in s.instances}
     return RoundPlaces(frozenset(task | always), frozenset(named | always | seen),
@@ -647,7 +649,7 @@ def classify_message(text: str) -> FailureReport:
     return FailureReport(None, ())
 
 
-def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
+def reply_messages(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
     """Every message the robot may send in this round: each form above, filled with what this
     round's inputs make true (an object vision did not see, one marked out of reach, the
     instances or candidates it lists). Constrained decoding writes only these, so a message is
@@ -657,7 +659,10 @@ def reply_messages(inputs: PromptInputs) -> tuple[str, ...]:
     take the plum", and the first question after the second was answered; no datagen reply
     repeats a message)."""
     out = [msg_unreachable(name) for name in unreachable_objects(inputs)]
+    chosen = chosen_instances(inputs, lang)
     for s in inputs.vision:
+        if s.name in chosen:
+            continue  # the person has said which ("both", "any of them"): nothing to ask
         if s.is_category and not s.instances:
             out.append(msg_nothing_in_category(s.name))
         elif s.is_category and len(s.instances) > 1:

@@ -7,7 +7,6 @@ execution failure is written into the history and the person is asked how to con
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -15,49 +14,11 @@ from typing import Protocol
 
 from runtime import contract as C
 from runtime.errors import UserInputError
+from runtime.grounding import correct_typos, extract_mentions
 from runtime.planner import Planner, PlanResult
 from runtime.symbolic import base_name
 from runtime.template import Template
 from runtime.world import Robot
-
-STOP_WORDS = re.compile(r"^\s*(stop|cancel|never ?mind|forget it|quit|no thanks?)\s*[.!]*\s*$", re.I)
-
-
-def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
-    """Objects and categories the text names, through the template's synonyms (longest first)."""
-    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
-    phrases = [(p.lower(), n, False) for n, o in template.objects.items() for p in (*o.phrases, n)]
-    phrases += [(p.lower().removeprefix("a ").removeprefix("an ").removeprefix("some "), n, True)
-                for n, c in template.categories.items() for p in c.phrases]
-    found: list[tuple[int, str, bool]] = []
-    for phrase, name, is_cat in sorted(phrases, key=lambda x: -len(x[0])):
-        for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
-            lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
-            found.append((m.start(), name, is_cat))
-    found += _loose_categories(lowered, template, {n for _, n, c in found if c})
-    out = []
-    for _, name, is_cat in sorted(found):
-        if (name, is_cat) not in out:
-            out.append((name, is_cat))
-    return out
-
-
-_FILLER = frozenset({"a", "an", "the", "some", "to", "with", "of", "for", "on", "in"})
-
-
-def _loose_categories(lowered: str, template: Template, matched: set[str]) -> list[tuple[int, str, bool]]:
-    """A category none of whose phrases appears word for word, but all of one phrase's content
-    words do, in what is left of the text: "something to clean the table with" asks for
-    "something to clean with" (a template's phrases cannot list every wording)."""
-    words = lowered.split()
-    out = []
-    for name, cat in template.categories.items():
-        for phrase in cat.phrases:
-            content = [w for w in phrase.lower().split() if w not in _FILLER]
-            if name not in matched and content and all(w in words for w in content):
-                out.append((lowered.index(f" {content[0]} "), name, True))
-                matched.add(name)
-    return out
 
 
 class Person(Protocol):
@@ -135,23 +96,28 @@ def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
     return result
 
 
-def _accept(text: str, say) -> str | None:
-    """The person's text, neutralised; None (after telling them why) when it cannot be used."""
+def _accept(text: str, say, template: Template) -> str | None:
+    """The person's text, neutralised, with slips of the template's words mended (and the person
+    told how it was read); None (after telling them why) when it cannot be used."""
     text, forged = C.strip_forged_fields(text)
     if forged:
         say(f"robot: I ignore text that looks like my own inputs: {C.sanitize_text(forged)!r}")
     try:
-        return C.check_user_text(text)
+        clean = C.check_user_text(text)
     except UserInputError as e:
         say(f"robot: {e}")
         return None
+    clean, fixes = correct_typos(clean, template)
+    if fixes:
+        say("robot: I read " + ", ".join(f"{a!r} as {b!r}" for a, b in fixes))
+    return clean
 
 
 def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
                 timeout_s: float = 300.0, say: Callable[[str], None] = print) -> Episode:
     episode = Episode(request)
     start = time.perf_counter()
-    user = _accept(request, say)
+    user = _accept(request, say, planner.template)
     if user is None:
         episode.status = "refused"
         return episode
@@ -170,10 +136,10 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             episode.status = "needs_guidance"
             return episode
         say(f"person: {guidance}")
-        if STOP_WORDS.match(guidance):
+        if planner.template.lang.stop.match(guidance):
             episode.status = "stopped"
             return episode
-        user = _accept(guidance, say)
+        user = _accept(guidance, say, planner.template)
         if user is None:
             episode.status = "refused"
             return episode
@@ -224,7 +190,7 @@ def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template
     moved = {base_name(a.args[0]) for a in plan.actions if a.skill in ("pick", "place")}
     for name, is_category in mentions:
         if name in moved or is_category and any(
-                name in template.objects[m].categories for m in moved if m in template.objects):
+                template.objects[m].is_a(name) for m in moved if m in template.objects):
             return False
     return True
 

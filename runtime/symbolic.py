@@ -225,7 +225,7 @@ def observe(
     sightings, feasibility = [], []
     for name, is_category in mentions:
         if is_category:
-            found = [o for o in visible if name in template.objects[base_name(o)].categories]
+            found = [o for o in visible if template.objects[base_name(o)].is_a(name)]
         else:
             found = [o for o in visible if base_name(o) == name]
         sides = SIDES.get(len(found), ("",) * len(found)) if not is_category else ()

@@ -6,14 +6,16 @@ error names the file and the key, because templates are written by hand.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from runtime.errors import TemplateError
+from runtime.language import Language, load_language
 
 ARG_KINDS = ("object", "location", "container", "direction")
 LOCATION_KINDS = ("place", "user", "surface", "container", "disposal")
@@ -37,12 +39,22 @@ class ObjectSpec:
     shape: str
     size: tuple[float, ...]
     rgba: tuple[float, ...]
+    aliases: tuple[str, ...] = ()  # more names people use; grounding reads them, v6 data did not
+    attributes: tuple[str, ...] = ()  # ids of `attributes` in objects.json: what it is like or for
+
+    def is_a(self, kind: str) -> bool:
+        """Of this category, or with this attribute."""
+        return kind in self.categories or kind in self.attributes
 
 
 @dataclass(frozen=True)
 class Category:
+    """A kind of object (`drink`) or an attribute (`sweet`, `for_cleaning`): its phrases name it
+    ("something to drink"); its cues imply it without naming it ("I'm parched")."""
+
     name: str
     phrases: tuple[str, ...]
+    cues: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -57,6 +69,8 @@ class Template:
     objects: dict[str, ObjectSpec]
     categories: dict[str, Category]
     sha256: str
+    attributes: dict[str, Category] = field(default_factory=dict)
+    lang: Language = field(default_factory=load_language)
 
     @property
     def containers(self) -> tuple[str, ...]:
@@ -70,7 +84,12 @@ class Template:
         return tuple(n for n, o in self.objects.items() if o.seen == seen)
 
     def members(self, category: str) -> tuple[str, ...]:
-        return tuple(n for n, o in self.objects.items() if category in o.categories)
+        """The objects of a category or with an attribute."""
+        return tuple(n for n, o in self.objects.items() if o.is_a(category))
+
+    def kinds(self) -> dict[str, Category]:
+        """Categories and attributes: what a request may ask for without naming an object."""
+        return {**self.categories, **self.attributes}
 
 
 def templates_root() -> Path:
@@ -94,15 +113,18 @@ def load_template(name_or_dir: str | Path) -> Template:
     raw = {f: _read_json(folder / f) for f in TEMPLATE_FILES}
     skills, directions, robot = _parse_skills(folder / "skills.json", raw["skills.json"])
     locations, home, user = _parse_locations(folder / "locations.json", raw["locations.json"])
-    objects, categories = _parse_objects(folder / "objects.json", raw["objects.json"])
-    _check_names_disjoint(folder, locations, objects, categories)
+    objects, categories, attributes = _parse_objects(folder / "objects.json", raw["objects.json"])
+    _check_names_disjoint(folder, locations, objects, {**categories, **attributes})
+    lang = raw["skills.json"].get("language", "en")
+    if not isinstance(lang, str):
+        raise TemplateError(str(folder / "skills.json"), "language", "a language code such as \"en\"")
     digest = hashlib.sha256()
     for f in TEMPLATE_FILES:
         digest.update((folder / f).read_bytes())
     return Template(
         name=folder.name, robot=robot, skills=skills, directions=directions,
         locations=locations, home=home, user=user, objects=objects, categories=categories,
-        sha256=digest.hexdigest(),
+        sha256=digest.hexdigest(), attributes=attributes, lang=load_language(lang),
     )
 
 
@@ -181,24 +203,48 @@ def _parse_locations(path: Path, raw: dict[str, Any]):
     return locations, home, user
 
 
-def _parse_objects(path: Path, raw: dict[str, Any]):
-    cats_raw = _get(path, raw, "categories", dict)
-    categories = {}
-    for name, spec in cats_raw.items():
-        _identifier(path, name, f"categories.{name}")
+def _parse_kinds(path: Path, raw: dict[str, Any], key: str) -> dict[str, Category]:
+    table = _get(path, raw, key, dict) if key == "categories" or key in raw else {}
+    out = {}
+    for name, spec in table.items():
+        where = f"{key}.{name}"
+        _identifier(path, name, where)
         if not isinstance(spec, dict):
-            raise TemplateError(str(path), f"categories.{name}", "an object with phrases")
-        categories[name] = Category(name, _str_list(path, spec, "phrases", f"categories.{name}"))
+            raise TemplateError(str(path), where, "an object with phrases (and optional cues)")
+        _no_unknown_keys(path, spec, ("phrases", "cues"), where)
+        cues = _str_list(path, spec, "cues", where) if "cues" in spec else ()
+        out[name] = Category(name, _str_list(path, spec, "phrases", where), cues)
+    return out
+
+
+def _no_unknown_keys(path: Path, spec: dict[str, Any], known: tuple[str, ...], where: str) -> None:
+    for key in spec:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise TemplateError(str(path), f"{where}.{key}", f"one of {', '.join(known)}{hint}")
+
+
+def _parse_objects(path: Path, raw: dict[str, Any]):
+    categories = _parse_kinds(path, raw, "categories")
+    attributes = _parse_kinds(path, raw, "attributes")
+    for name in set(categories) & set(attributes):
+        raise TemplateError(str(path), f"attributes.{name}", "a name that is not also a category")
     objects = {}
     for name, spec in _get(path, raw, "objects", dict).items():
-        objects[name] = _parse_object(path, name, spec, categories)
+        objects[name] = _parse_object(path, name, spec, categories, attributes)
     for seen in (True, False):
         if not any(o.seen == seen for o in objects.values()):
             raise TemplateError(str(path), "objects", f"at least one object with seen={seen}")
-    return objects, categories
+    return objects, categories, attributes
 
 
-def _parse_object(path: Path, name: str, spec: Any, categories: dict[str, Category]) -> ObjectSpec:
+# MuJoCo's size numbers per geom type: a radius; a radius and a half-length; three half-sizes.
+_SIZE_NUMBERS = {"sphere": 1, "capsule": 2, "cylinder": 2, "box": 3}
+
+
+def _parse_object(path: Path, name: str, spec: Any, categories: dict[str, Category],
+                  attributes: dict[str, Category]) -> ObjectSpec:
     where = f"objects.{name}"
     _identifier(path, name, where)
     if "_" in name and name.rsplit("_", 1)[1].isdigit():
@@ -214,12 +260,23 @@ def _parse_object(path: Path, name: str, spec: Any, categories: dict[str, Catego
     shape = _get(path, spec, "shape", str, where)
     if shape not in ("sphere", "box", "cylinder", "capsule"):
         raise TemplateError(str(path), f"{where}.shape", "sphere, box, cylinder or capsule")
-    size = tuple(float(x) for x in _get(path, spec, "size", list, where))
+    size_raw = _get(path, spec, "size", list, where)
+    n = _SIZE_NUMBERS[shape]
+    if len(size_raw) != n or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in size_raw):
+        raise TemplateError(str(path), f"{where}.size",
+                            f"{n} positive number{'s' if n > 1 else ''} in metres for a {shape}")
+    size = tuple(float(x) for x in size_raw)
     rgba = tuple(float(x) for x in _get(path, spec, "rgba", list, where))
     if len(rgba) != 4:
         raise TemplateError(str(path), f"{where}.rgba", "four numbers")
     phrases = _str_list(path, spec, "phrases", where)
-    return ObjectSpec(name, seen, cats, phrases, shape, size, rgba)
+    aliases = _str_list(path, spec, "aliases", where) if "aliases" in spec else ()
+    attrs = _str_list(path, spec, "attributes", where) if "attributes" in spec else ()
+    for x in attrs:
+        if x not in attributes:
+            raise TemplateError(str(path), f"{where}.attributes", f"known attributes, not {x!r}")
+    return ObjectSpec(name, seen, cats, phrases, shape, size, rgba, aliases, attrs)
 
 
 def _check_names_disjoint(folder: Path, locations, objects, categories) -> None:

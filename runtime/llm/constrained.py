@@ -181,11 +181,13 @@ class Preconditions:
     @staticmethod
     def for_round(inputs: C.PromptInputs, template: Template, progress: bool = True) -> Preconditions:
         """The rules as this round's inputs set them."""
-        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs), *C.undecided_candidates(inputs)}
-        requested, places = frozenset(C.required_objects(inputs)), C.round_places(inputs, template)
+        lang = template.lang
+        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs, lang),
+                  *C.undecided_candidates(inputs, lang)}
+        requested, places = frozenset(C.required_objects(inputs, lang)), C.round_places(inputs, template)
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              requested, places,
-                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs)),
+                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs), lang),
                              at=inputs.state.location, progress=progress,
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
 

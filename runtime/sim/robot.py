@@ -206,7 +206,7 @@ class MujocoRobot:
         return self.names.get(name, name)
 
     def _matches(self, label: str, name: str, is_category: bool) -> bool:
-        return name in self.template.objects[label].categories if is_category else label == name
+        return self.template.objects[label].is_a(name) if is_category else label == name
 
     def _lateral(self, p) -> float:
         return lateral(self.sim.base_pose(), p)

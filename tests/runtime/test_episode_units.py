@@ -1,5 +1,6 @@
 from runtime.contract import parse_reply
-from runtime.episode import STOP_WORDS, extract_mentions, hand_problems
+from runtime.episode import hand_problems
+from runtime.grounding import extract_mentions
 from runtime.template import load_template
 
 T = load_template("hsr")
@@ -15,7 +16,8 @@ def test_extract_mentions_uses_synonyms_longest_first():
     assert extract_mentions("the one on the left", T) == []
     # All the content words of a category phrase, not word for word: the category.
     assert extract_mentions("bring me something to clean the table with", K) == [("cleaning", True)]
-    assert extract_mentions("I want something cold to drink", T) == [("drink", True)]
+    # Of two kinds that share members, the narrower: "cold" is an attribute of three drinks.
+    assert extract_mentions("I want something cold to drink", T) == [("cold", True)]
 
 
 def test_hand_preconditions():
@@ -26,8 +28,9 @@ def test_hand_preconditions():
 
 
 def test_stop_words():
-    assert STOP_WORDS.match("stop") and STOP_WORDS.match("never mind.")
-    assert not STOP_WORDS.match("stop by the table")
+    stop = T.lang.stop
+    assert stop.match("stop") and stop.match("never mind.") and stop.match("No thanks!")
+    assert not stop.match("stop by the table")
 
 
 class Replies:

@@ -1,0 +1,160 @@
+"""What a request is about: the objects, categories and attributes it names, through the
+template's words only (phrases, aliases, cues) and the language file's plural endings.
+
+`extract_mentions` gives (name, is_category) pairs for vision to look for; an attribute counts as
+a category ("something sweet": every object with `sweet` in its attributes). `correct_typos`
+rewrites a word that is one slip away from a word of the template ("bananna", "dinning"), so that
+the prompt and the place rules read what the person meant. Both are used by the runtime and by
+datagen, so that training prompts carry the same mentions a real request gets.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from typing import Any
+
+from runtime.template import Template
+
+_MEMO: dict[tuple[str, str, str], Any] = {}
+
+
+def _memo(fn: Callable[[Template], Any]) -> Callable[[Template], Any]:
+    """Once per template (templates are frozen, but hold dicts, so they do not hash)."""
+    def wrapped(template: Template) -> Any:
+        key = (fn.__name__, template.name, template.sha256)
+        if key not in _MEMO:
+            _MEMO[key] = fn(template)
+        return _MEMO[key]
+    return wrapped
+
+
+def _lower(text: str) -> str:
+    return " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+
+
+@_memo
+def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
+    suffixes = ("", *template.lang.words["plural_suffixes"])
+    out = set()
+    for name, o in template.objects.items():
+        for p in (*o.phrases, *o.aliases, name, name.replace("_", " ")):
+            out |= {(p.lower() + s, name) for s in suffixes}
+    return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
+
+
+@_memo
+def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
+    articles = ("a ", "an ", "some ")
+    out = set()
+    for name, k in template.kinds().items():
+        for p in k.phrases:
+            p = p.lower()
+            out.add((next((p.removeprefix(a) for a in articles if p.startswith(a)), p), name))
+    return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
+
+
+def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
+    """Objects and kinds the text names, in the order it names them; longest phrase first, so
+    "the coke can" is one mention. A kind none of whose phrases appears word for word counts
+    where all of one phrase's content words do ("something to clean the table with"). A cue
+    ("I'm parched") names its kind where the text names no object of it; the objects it then
+    names that are not of a cued kind are context ("I spilled the juice"), not what to fetch.
+    Of two kinds with members in common, the narrower stands ("a fizzy drink": soda)."""
+    lowered = _lower(text)
+    found: list[tuple[int, str, bool]] = []
+    for phrases, is_kind in ((_object_phrases(template), False), (_kind_phrases(template), True)):
+        for phrase, name in phrases:
+            for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
+                lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
+                found.append((m.start(), name, is_kind))
+    found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
+    cued = _cued_kinds(lowered, template)
+    if cued:
+        objects = {n for _, n, k in found if not k}
+        found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)]
+        found += [(p, c, True) for p, c in cued
+                  if not any(template.objects[o].is_a(c) for o in objects)
+                  and c not in {n for _, n, k in found if k}]
+    return _narrowest(sorted(found), template)
+
+
+def _loose_kinds(lowered: str, template: Template, matched: set[str]) -> list[tuple[int, str, bool]]:
+    words, filler = lowered.split(), set(template.lang.words["filler"])
+    out = []
+    for name, kind in template.kinds().items():
+        for phrase in kind.phrases:
+            content = [w for w in phrase.lower().split() if w not in filler]
+            if name not in matched and content and all(w in words for w in content):
+                out.append((lowered.index(f" {content[0]} "), name, True))
+                matched.add(name)
+    return out
+
+
+def _cued_kinds(lowered: str, template: Template) -> list[tuple[int, str]]:
+    out = []
+    for name, kind in template.kinds().items():
+        for cue in kind.cues:
+            stem = re.escape(cue.lower().removesuffix("*")) + (r"\w*" if cue.endswith("*") else "")
+            m = re.search(rf"(?<=[ ']){stem}(?=[ '])", lowered)
+            if m:
+                out.append((m.start(), name))
+                break
+    return out
+
+
+def _narrowest(found: list[tuple[int, str, bool]], template: Template) -> list[tuple[str, bool]]:
+    members = {n: set(template.members(n)) for _, n, k in found if k}
+    out: list[tuple[str, bool]] = []
+    for _, name, is_kind in found:
+        if is_kind and any(o != name and members[o] & members[name] and
+                           (len(members[o]), o) < (len(members[name]), name) for o in members):
+            continue
+        if is_kind and len(members[name]) == 1:  # "something with potassium": the banana
+            name, is_kind = next(iter(members[name])), False
+        if (name, is_kind) not in out:
+            out.append((name, is_kind))
+    return out
+
+
+@_memo
+def _vocabulary(template: Template) -> frozenset[str]:
+    texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
+    texts += [p for k in template.kinds().values() for p in k.phrases]
+    texts += [p for loc in template.locations.values() for p in loc.phrases]
+    words = {w for t in texts for w in re.findall(r"[a-z]+", t.lower())}
+    return frozenset(w + s for w in words for s in ("", *template.lang.words["plural_suffixes"]))
+
+
+def correct_typos(text: str, template: Template) -> tuple[str, list[tuple[str, str]]]:
+    """The text with each word of five letters or more that is no template word, but one slip
+    from exactly one (a letter doubled, dropped or added, two swapped; a wrong letter only in
+    words of seven or more, where a real word rarely lies one letter away), replaced by it; and
+    the (typed, read) pairs, so that the robot can say how it read them."""
+    vocab = _vocabulary(template)
+    fixes = []
+
+    def fix(m: re.Match[str]) -> str:
+        word = m.group(0)
+        low = word.lower()
+        if len(low) < 5 or low in vocab:
+            return word
+        near = [v for v in vocab if len(v) >= 4 and _one_slip(low, v)]
+        if len(near) != 1:
+            return word
+        fixes.append((word, near[0]))
+        return near[0]
+
+    return re.sub(r"[A-Za-z]+", fix, text), fixes
+
+
+def _one_slip(typed: str, word: str) -> bool:
+    if typed == word or abs(len(typed) - len(word)) > 1:
+        return False
+    if len(typed) == len(word):
+        diff = [i for i, (a, b) in enumerate(zip(typed, word, strict=True)) if a != b]
+        if len(diff) == 2 and diff[1] == diff[0] + 1:
+            return typed[diff[0]] == word[diff[1]] and typed[diff[1]] == word[diff[0]]
+        return len(diff) == 1 and len(word) >= 7
+    short, long_ = sorted((typed, word), key=len)
+    return any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))

@@ -1,0 +1,120 @@
+"""The words the runtime reads a request by, from `robot_templates/lang/<code>.json`.
+
+A cue ("bring" makes the person a destination, "throw" the bin) is data: a new language, or a
+word a list lacks, is an edit of that file, not of the code. The lists are compiled to regular
+expressions once per language. A word ending in `*` also matches its longer forms ("bring*":
+"brings", "bringing").
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from runtime.errors import TemplateError
+
+_LISTS = ("delivery", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
+          "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of")
+
+
+@dataclass(frozen=True, eq=False)
+class Language:
+    code: str
+    words: dict[str, tuple[str, ...]]
+    counts: dict[str, int]
+
+    def __post_init__(self):
+        missing = [k for k in _LISTS if k not in self.words]
+        if missing:
+            raise TemplateError(f"lang/{self.code}.json", missing[0], "a list of words")
+
+    def _alternatives(self, key: str) -> str:
+        return "|".join(re.escape(w[:-1]) + r"\w*" if w.endswith("*") else re.escape(w)
+                        for w in sorted(self.words[key], key=len, reverse=True))
+
+    @property
+    def delivery(self) -> re.Pattern[str]:
+        return _compiled(self, "delivery")
+
+    @property
+    def disposal(self) -> re.Pattern[str]:
+        return _compiled(self, "disposal")
+
+    @property
+    def any_choice(self) -> re.Pattern[str]:
+        return _compiled(self, "any_choice")
+
+    @property
+    def all_of(self) -> re.Pattern[str]:
+        return _compiled(self, "all_of")
+
+    @property
+    def side(self) -> re.Pattern[str]:
+        sides = self._alternatives("sides")
+        return _pattern(self, "side", rf"\b(?:{self._alternatives('side_before')})\s+({sides})\b"
+                                      rf"|\b({sides})[- ](?:{self._alternatives('side_after')})\b")
+
+    @property
+    def source_before(self) -> re.Pattern[str]:
+        return _pattern(self, "source", rf"(?:{self._alternatives('source_before')})\s+$")
+
+    @property
+    def stop(self) -> re.Pattern[str]:
+        return _pattern(self, "stop", rf"^\s*(?:{self._alternatives('stop')})\s*[.!]*\s*$")
+
+    def count(self, text: str) -> int | None:
+        """The number a text asks for ("two cans", "both apples"), or None."""
+        for word in re.findall(r"[a-z0-9]+", text.lower()):
+            if word in self.counts:
+                return self.counts[word]
+        return None
+
+
+def _pattern(lang: Language, key: str, source: str) -> re.Pattern[str]:
+    return _regex(source)
+
+
+@cache
+def _regex(source: str) -> re.Pattern[str]:
+    return re.compile(source, re.I)
+
+
+def _compiled(lang: Language, key: str) -> re.Pattern[str]:
+    return _pattern(lang, key, rf"\b(?:{lang._alternatives(key)})\b")
+
+
+def lang_root() -> Path:
+    return Path(str(resources.files("robot_templates"))) / "lang"
+
+
+@cache
+def load_language(code: str = "en") -> Language:
+    path = lang_root() / f"{code}.json"
+    if not path.is_file():
+        known = sorted(p.stem for p in lang_root().glob("*.json"))
+        raise TemplateError(str(path), "language", f"a language file; known: {', '.join(known)}")
+    try:
+        raw: Any = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    if not isinstance(raw, dict):
+        raise TemplateError(str(path), "", "a JSON object at the top level")
+    words = {}
+    for key in _LISTS:
+        items = raw.get(key)
+        if not isinstance(items, list) or not all(isinstance(w, str) and w for w in items):
+            raise TemplateError(str(path), key, "a list of non-empty strings")
+        words[key] = tuple(w.lower() for w in items)
+    unknown = sorted(set(raw) - {*_LISTS, "counts", "language"})
+    if unknown:
+        raise TemplateError(str(path), unknown[0], f"one of the keys {', '.join(_LISTS)}, counts")
+    counts = raw.get("counts", {})
+    if not isinstance(counts, dict) or not all(isinstance(v, int) and v > 1 for v in counts.values()):
+        raise TemplateError(str(path), "counts", "an object of words to whole numbers above 1")
+    return Language(code, words, {k.lower(): v for k, v in counts.items()})
+
