@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from datagen import phrases
 from runtime import contract as C
 from runtime.contract import Action, Plan, PromptInputs, Turn
+from runtime.grounding import correct_typos, extract_mentions, vocabulary
 from runtime.symbolic import (
     HAND,
     Goal,
@@ -37,6 +38,7 @@ class Ctx:
     pool: tuple[str, ...]  # target objects (seen or unseen)
     phrasing: str  # "seen" | "unseen"
     distractor_pool: tuple[str, ...] = ()
+    wide: bool = False  # v10's wider language (aliases, openers, slips); train only
 
 
 @dataclass
@@ -60,14 +62,12 @@ def a(skill: str, *args: str) -> Action:
     return Action(skill, args)
 
 
-MASS_NOUNS = frozenset({"jam", "wine", "tea", "iced tea", "water", "juice", "orange juice"})
-
-
 def obj_phrase(ctx: Ctx, obj: str) -> str:
     """Mostly "the orange", sometimes "an orange": people ask for one of a kind too, and without
     such requests in training the model read "an orange" as a category ("I cannot find any ...")."""
-    p = ctx.rng.choice(ctx.template.objects[obj].phrases)
-    if ctx.rng.random() < 0.3 and not p.endswith("s") and p not in MASS_NOUNS:
+    spec = ctx.template.objects[obj]
+    p = ctx.rng.choice((*spec.phrases, *spec.aliases) if ctx.wide else spec.phrases)
+    if ctx.rng.random() < 0.3 and not p.endswith("s") and p not in ctx.template.lang.words["mass_nouns"]:
         return ("an " if p[0] in "aeiou" else "a ") + p
     return "the " + p
 
@@ -89,7 +89,36 @@ def say(ctx: Ctx, table: dict[str, tuple[str, ...]], family: str, **slots: str) 
 
 
 def request(ctx: Ctx, family: str, **slots: str) -> tuple[str, str]:
-    return say(ctx, phrases.REQUESTS[family], family, **slots)
+    text, pid = say(ctx, phrases.REQUESTS[family], family, **slots)
+    return (dress(ctx, text) if ctx.wide else text), pid
+
+
+def dress(ctx: Ctx, text: str) -> str:
+    """A request as people say it around the words that matter: an opener or a closer, and now
+    and then a slip of the keyboard in a word that is no template word and no cue (the runtime
+    mends slips of the template's words itself, `grounding.correct_typos`)."""
+    rng = ctx.rng
+    if rng.random() < 0.15:
+        text = rng.choice(phrases.OPENERS) + text
+    if rng.random() < 0.2:
+        text += rng.choice(phrases.CLOSERS)
+    if rng.random() < 0.1:
+        text = slip(ctx, text)
+    return correct_typos(text, ctx.template)[0]
+
+
+def slip(ctx: Ctx, text: str) -> str:
+    words = text.split(" ")
+    cues = {w.rstrip("*") for key in ("delivery", "disposal", "sides", "stop", "any_choice", "all_of")
+            for w in ctx.template.lang.words[key]} | set(ctx.template.lang.counts)
+    options = [i for i, w in enumerate(words) if len(w) >= 5 and w.isalpha()
+               and w.lower() not in vocabulary(ctx.template) and not any(w.lower().startswith(c) for c in cues)]
+    if not options:
+        return text
+    i = ctx.rng.choice(options)
+    w, j = words[i], ctx.rng.randrange(1, len(words[i]) - 1)
+    words[i] = w[:j] + w[j + 1] + w[j] + w[j + 2:]  # two letters swapped
+    return " ".join(words)
 
 
 def guidance(ctx: Ctx, kind: str, **slots: str) -> tuple[str, str]:
@@ -110,7 +139,7 @@ def world(ctx: Ctx, placed: dict[str, str], robot_at: str | None = None,
     objects = dict(placed)
     bases = {base_name(o) for o in objects}
     pool = [o for o in (ctx.distractor_pool or ctx.pool) if o not in bases and o != holding
-            and not set(t.objects[o].categories) & set(avoid_categories)]
+            and not any(t.objects[o].is_a(c) for c in avoid_categories)]
     for o in rng.sample(pool, min(n_distractors, len(pool))):
         objects[o] = rng.choice(t.surfaces)
     if holding:
@@ -131,7 +160,8 @@ def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: st
                state: WorldState, mentions, reply: C.Reply, goal: Goal | None,
                history: tuple[Turn, ...] = (), out_of_view=frozenset(), ids=()) -> Round:
     vision, feas = observe(ctx.template, state, tuple(mentions), frozenset(out_of_view))
-    inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding), history)
+    opened = tuple(c for c in ctx.template.containers if c not in state.closed)
+    inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding, opened), history)
     if isinstance(reply, Plan) and goal is not None:
         outcome = evaluate_plan(ctx.template, state, reply, goal)
         if not outcome.ok:
@@ -503,6 +533,190 @@ def two_round_execution(ctx: Ctx) -> list[Round]:
     return [r1, r2, r3]
 
 
+# --- v10: language the v6 families lacked (train only) ------------------------------------
+def wide_request(ctx: Ctx, family: str, **slots: str) -> tuple[str, str]:
+    options = phrases.REQUESTS_V10[family]
+    i = ctx.rng.randrange(len(options))
+    return dress(ctx, options[i].format(**slots)), f"{family}/v10/{i}"
+
+
+def grounded(ctx: Ctx, text: str, expected: list[tuple[str, bool]]) -> list[tuple[str, bool]]:
+    """The mentions the runtime reads off `text`, which must be what the family meant: the
+    training prompt then shows what a real request's prompt would (a dressed word that grounds
+    to something else makes the draw unfit)."""
+    found = extract_mentions(text, ctx.template)
+    if found != expected:
+        raise Unfit(f"{text!r} grounds to {found}, not {expected}")
+    return found
+
+
+def open_close(ctx: Ctx) -> list[Round]:
+    t = ctx.template
+    if not t.containers:
+        raise Unfit("no container")
+    c, closing = ctx.rng.choice(t.containers), ctx.rng.random() < 0.5
+    state = world(ctx, {}, robot_at=ctx.rng.choice((t.home, *t.surfaces)))
+    if closing:
+        state = replace(state, closed=state.closed - {c})
+    text, pid = wide_request(ctx, "close" if closing else "open", c=loc_phrase(ctx, c))
+    reply = plan([a("go", c), a("close" if closing else "open", c)])
+    goal = Goal(closed=(c,)) if closing else Goal(opened=(c,))
+    return [make_round(ctx, "open_close", None, 1, text, state, grounded(ctx, text, []), reply, goal,
+                       ids=[pid])]
+
+
+def put_down(ctx: Ctx) -> list[Round]:
+    """Holding something anywhere, asked to put it down: where the robot stands."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    at = ctx.rng.choice(t.surfaces)
+    state = world(ctx, {}, holding=o, robot_at=at)
+    text, pid = wide_request(ctx, "put_down", x=obj_phrase(ctx, o))
+    mentions = extract_mentions(text, t)
+    if mentions not in ([], [(o, False)]):
+        raise Unfit(f"{text!r} grounds to {mentions}")
+    return [make_round(ctx, "put_down", None, 1, text, state, mentions, plan([a("place", o, at)]),
+                       Goal(at=((o, at),), touches=(o,)), ids=[pid])]
+
+
+def put_held_anywhere(ctx: Ctx) -> list[Round]:
+    """"Put it on the table" with the robot away from home: at a surface, or at the table itself."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    dest, at = ctx.rng.choice(t.surfaces), ctx.rng.choice(t.surfaces)
+    state = world(ctx, {}, holding=o, robot_at=at)
+    text, pid = request(ctx, "put_held", l=loc_phrase(ctx, dest))
+    steps = [] if at == dest else [a("go", dest)]
+    return [make_round(ctx, "put_held", None, 1, text, state, grounded(ctx, text, []),
+                       plan([*steps, a("place", o, dest)]), Goal(at=((o, dest),), touches=(o,)),
+                       ids=[pid])]
+
+
+def visit(ctx: Ctx) -> list[Round]:
+    t = ctx.template
+    places = [n for n, loc in t.locations.items() if loc.kind in ("surface", "container")]
+    if len(places) < 2:
+        raise Unfit("needs two places")
+    first, then = ctx.rng.sample(places, 2)
+    state = world(ctx, {}, robot_at=ctx.rng.choice([p for p in (t.home, *t.surfaces) if p != first]))
+    text, pid = wide_request(ctx, "visit", l=loc_phrase(ctx, first), m=loc_phrase(ctx, then))
+    return [make_round(ctx, "visit", None, 1, text, state, grounded(ctx, text, []),
+                       plan([a("go", first), a("go", then)]),
+                       Goal(robot_at=then, visits=(first, then)), ids=[pid])]
+
+
+def plural(ctx: Ctx, obj: str) -> str:
+    options = [p for p in ctx.template.objects[obj].phrases
+               if " of " not in p and p not in ctx.template.lang.words["mass_nouns"]]
+    if not options:
+        raise Unfit("no phrase takes a plural")
+    p = ctx.rng.choice(options)
+    return p if p.endswith("s") else p + ctx.template.lang.words["plural_suffixes"][0]
+
+
+def count_fetch(ctx: Ctx) -> list[Round]:
+    """"Bring me two cans", "both cans", "all the cans": every instance vision sees."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    n = ctx.rng.choice((2, 2, 3))
+    twins = _twins(ctx, o, n)
+    state = world(ctx, twins, n_distractors=1)
+    number = next(w for w, k in t.lang.counts.items() if k == n and w.isalpha())
+    text, pid = wide_request(ctx, "count", n=number, p=plural(ctx, o))
+    if "both" in text and n != 2:
+        raise Unfit("both of three")
+    mentions = grounded(ctx, text, [(o, False)])
+    vision, _ = observe(t, state, tuple(mentions))
+    actions, s = [], state
+    for inst in vision[0].instances:
+        steps = fetch_actions(s, inst.name, t.user)
+        s, _ = run_plan(t, s, plan(steps))
+        actions += steps
+    return [make_round(ctx, "count_fetch", None, 1, text, state, mentions, plan(actions),
+                       fetch_goal(*twins, user=t.user), ids=[pid])]
+
+
+def mixed(ctx: Ctx) -> list[Round]:
+    """One object to the bin and one to the person, in one request."""
+    t = ctx.template
+    bins = [n for n, loc in t.locations.items() if loc.kind == "disposal"]
+    if not bins:
+        raise Unfit("no bin")
+    x, y = pick_objects(ctx, 2)
+    state = world(ctx, {x: ctx.rng.choice(t.surfaces), y: ctx.rng.choice(t.surfaces)}, n_distractors=1)
+    text, pid = wide_request(ctx, "mixed", x=obj_phrase(ctx, x), y=obj_phrase(ctx, y))
+    first = [x, y] if text.index(obj_phrase_stub(text, x, ctx)) <= text.index(obj_phrase_stub(text, y, ctx)) else [y, x]
+    mentions = grounded(ctx, text, [(o, False) for o in first])
+    actions, s = [], state
+    for o in first:
+        where = s.objects[o]
+        dest = bins[0] if o == x else t.user
+        steps = ([] if s.robot_at == where else [a("go", where)]) + [a("pick", o), a("go", dest), a("place", o, dest)]
+        s, _ = run_plan(t, s, plan(steps))
+        actions += steps
+    goal = Goal(at=((x, bins[0]), (y, t.user)), touches=(x, y))
+    return [make_round(ctx, "mixed", None, 1, text, state, mentions, plan(actions), goal, ids=[pid])]
+
+
+def obj_phrase_stub(text: str, obj: str, ctx: Ctx) -> str:
+    """The phrase of `obj` that `text` uses (for the order in which it names them)."""
+    spec = ctx.template.objects[obj]
+    return next((p for p in sorted((*spec.phrases, *spec.aliases), key=len, reverse=True) if p in text), obj)
+
+
+def any_choice(ctx: Ctx) -> list[Round]:
+    """A kind with several candidates; the person leaves the choice to the robot: the first one."""
+    t = ctx.template
+    kinds = [k for k in t.kinds() if len([o for o in ctx.pool if t.objects[o].is_a(k)]) >= 2]
+    if not kinds:
+        raise Unfit("no kind with two members")
+    k = ctx.rng.choice(kinds)
+    members = ctx.rng.sample([o for o in ctx.pool if t.objects[o].is_a(k)], 2)
+    state = world(ctx, {m: ctx.rng.choice(t.surfaces) for m in members}, avoid_categories=[k])
+    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.kinds()[k].phrases))
+    mentions = grounded(ctx, text, [(k, True)])
+    vision, _ = observe(t, state, tuple(mentions))
+    names = tuple(i.name for i in vision[0].instances)
+    msg = C.Message(C.msg_candidates(names))
+    r1 = make_round(ctx, "any_choice", "ambiguous_task", 1, text, state, mentions, msg, None, ids=[pid])
+    g = ctx.rng.choice(phrases.ANY_CHOICE)
+    r2 = make_round(ctx, "any_choice", "ambiguous_task", 2, g, state, mentions,
+                    plan(fetch_actions(state, names[0], t.user)), fetch_goal(names[0], user=t.user),
+                    (Turn(text, msg.text),), ids=[pid, "any"])
+    return [r1, r2]
+
+
+def fetch_kind(ctx: Ctx) -> list[Round]:
+    """An attribute or a need, with one candidate in the scene: fetch it. Asked by the kind's
+    phrase ("something sweet") or by a context that cues it ("I'm so tired, can you help")."""
+    t = ctx.template
+    kinds = [k for k in t.kinds() if any(t.objects[o].is_a(k) for o in ctx.pool)]
+    cued = [k for k in kinds if k in phrases.CONTEXT]
+    k = ctx.rng.choice(cued if cued and ctx.rng.random() < 0.5 else kinds)
+    o = ctx.rng.choice([m for m in ctx.pool if t.objects[m].is_a(k)])
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces)}, avoid_categories=[k])
+    if k in phrases.CONTEXT and ctx.rng.random() < 0.8:
+        others = [x for x in state.objects if x != o and not t.objects[base_name(x)].is_a(k)]
+        clause = ctx.rng.choice(phrases.CONTEXT[k])
+        if "{x}" in clause and not others:
+            raise Unfit("no context object")
+        x = ctx.rng.choice(others) if others else ""
+        text = dress(ctx, f"{clause.format(x=obj_phrase(ctx, x) if x else '')}, "
+                          f"{ctx.rng.choice(phrases.ASK_FOR_NEED)}")
+        pid = f"context/{k}"
+    else:
+        text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.kinds()[k].phrases))
+    mentions = extract_mentions(text, t)
+    if len(mentions) != 1 or not mentions[0][1] and mentions[0][0] != o:
+        raise Unfit(f"{text!r} grounds to {mentions}")
+    if mentions[0][1] and len(t.members(mentions[0][0])) < 2:
+        raise Unfit("a kind of one")
+    vision, _ = observe(t, state, tuple(mentions))
+    if len(vision[0].instances) != 1:
+        raise Unfit("not one candidate")
+    target = vision[0].instances[0].name
+    return [make_round(ctx, "fetch_kind", None, 1, text, state, mentions,
+                       plan(fetch_actions(state, target, t.user)), fetch_goal(target, user=t.user),
+                       ids=[pid])]
+
+
 FAMILIES = {
     "fetch": fetch, "fetch_category": fetch_category, "pick": pick, "go": go,
     "put_away": put_away, "dispose": dispose, "put_in": put_in, "fetch_from": fetch_from,
@@ -512,6 +726,15 @@ FAMILIES = {
     "feasibility_failure": feasibility_failure, "ambiguous_reference": ambiguous_reference,
     "ambiguous_task": ambiguous_task, "two_round_choice": two_round_choice,
     "execution_failure": execution_failure, "two_round_execution": two_round_execution,
+    "open_close": open_close, "put_down": put_down, "put_held_anywhere": put_held_anywhere,
+    "visit": visit, "count_fetch": count_fetch, "mixed": mixed, "any_choice": any_choice,
+    "fetch_kind": fetch_kind,
 }
+# The families of generator v6: the evaluation splits draw from these alone, with v6's phrase
+# inventories, so that they hold still while the training language grows.
+V6_FAMILIES = ("fetch", "fetch_category", "pick", "go", "put_away", "dispose", "put_in", "fetch_from",
+               "fetch_held", "give_held", "put_held", "multi_fetch", "vision_failure",
+               "category_vision_failure", "feasibility_failure", "ambiguous_reference",
+               "ambiguous_task", "two_round_choice", "execution_failure", "two_round_execution")
 PLANNING_FAMILIES = ("fetch", "fetch_category", "pick", "go", "put_away", "dispose", "put_in",
                      "fetch_from", "fetch_held", "give_held", "put_held", "multi_fetch")

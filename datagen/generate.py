@@ -18,12 +18,12 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from datagen.families import FAMILIES, PLANNING_FAMILIES, Ctx, Round, Unfit
+from datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
 from runtime import contract as C
 from runtime.errors import ConfigError
 from runtime.template import Template, load_template
 
-GENERATOR_VERSION = 6
+GENERATOR_VERSION = 10
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
@@ -49,6 +49,10 @@ WEIGHTS = {
                 "ambiguous_reference": 44, "ambiguous_task": 14, "two_round_choice": 30,
                 "execution_failure": 8, "two_round_execution": 6},
 }
+# v10's families (train only), the same share in both templates.
+for _w in WEIGHTS.values():
+    _w.update({"open_close": 16, "put_down": 16, "put_held_anywhere": 10, "visit": 16,
+               "count_fetch": 20, "mixed": 12, "any_choice": 24, "fetch_kind": 40})
 
 
 @dataclass(frozen=True)
@@ -56,8 +60,8 @@ class DatagenConfig:
     template: str
     out: Path
     seed: int = 0
-    size: int = 480  # 300 left the rarer families (pick, put away) with a dozen samples each;
-    # v6's minimal pairs (pick/fetch, every side, a second question) take the extra 80
+    size: int = 640  # 300 left the rarer families (pick, put away) with a dozen samples each;
+    # v6's minimal pairs (pick/fetch, every side, a second question) took 480; v10's families 160
     eval_size: int = 40  # samples per split part
 
     def __post_init__(self):
@@ -99,7 +103,7 @@ def most_behind(weights: dict[str, int], made: Counter, total: int) -> str:
 
 def make_train(t: Template, cfg: DatagenConfig, rng: random.Random) -> list[dict]:
     seen = t.objects_where(True)
-    ctx = Ctx(t, rng, seen, "seen", seen)
+    ctx = Ctx(t, rng, seen, "seen", seen, wide=True)
     weights = dict(WEIGHTS.get(t.name, WEIGHTS["hsr"]))
     out, keys, made, misses = [], set(), Counter(), Counter()
     with tqdm(total=cfg.size, desc=f"train {t.name}", unit="sample") as bar:
@@ -146,7 +150,7 @@ def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
               "recovery": {c: cfg.eval_size / len(RECOVER_CATEGORIES) for c in RECOVER_CATEGORIES}}
     parts: dict[str, list[dict]] = {p: [] for p in PARTS}
     counts: Counter = Counter()
-    weights = {f: 1 for f in FAMILIES}
+    weights = {f: 1 for f in V6_FAMILIES}
     for _ in range(200 * cfg.eval_size):
         if all(len(parts[p]) >= cfg.eval_size for p in PARTS):
             break

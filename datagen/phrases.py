@@ -159,3 +159,57 @@ EXEC_REASONS = {
     "search": ("the object was not found",),
     "go": ("the path is blocked",),
 }
+
+
+# --- v10: the parts a request is composed of (train only: the evaluation splits keep the
+# inventories above, so that they hold still across generator versions) ----------------------
+REQUESTS_V10: dict[str, tuple[str, ...]] = {
+    "open": ("open {c}", "please open {c}", "can you open {c}", "pull {c} open", "get {c} open",
+             "open up {c}", "could you open {c} for me", "{c} needs to be opened"),
+    "close": ("close {c}", "please close {c}", "shut {c}", "can you shut {c}", "push {c} closed",
+              "close {c} please", "{c} is open, close it", "could you close {c}"),
+    "put_down": ("put down {x}", "put {x} down", "set {x} down", "set down {x}", "put it down",
+                 "let go of {x}", "release {x}", "drop {x} where you are", "put {x} down right there",
+                 "you can put {x} down now", "place {x} down", "set it down"),
+    "visit": ("go to {l} and then {m}", "visit {l}, then {m}", "first go to {l}, then to {m}",
+              "drive to {l} and after that to {m}", "stop by {l} and then go to {m}",
+              "head to {l}, then over to {m}", "go to {l}, then {m}", "check {l} and then {m}"),
+    "count": ("bring me {n} {p}", "I need {n} {p}", "get me {n} {p} please", "can you bring {n} {p}",
+              "fetch {n} {p} for me", "bring me both {p}", "get me all the {p}", "hand me both {p}",
+              "bring all the {p} to me", "I want {n} {p}"),
+    "mixed": ("throw away {x} and bring me {y}", "bin {x}, then get me {y}",
+              "put {x} in the trash and hand me {y}", "get rid of {x} and bring me {y}",
+              "toss {x} and fetch me {y}", "bring me {y} and throw away {x}"),
+}
+
+# What the person says about themselves that makes them need a kind of thing; `{x}` an object of
+# the scene that is context, not the need. Keyed by category or attribute id; a template uses
+# those it has.
+CONTEXT: dict[str, tuple[str, ...]] = {
+    "cleaning": ("I spilled {x} everywhere", "I knocked over {x}, what a mess", "oops, I spilled {x}",
+                 "there's a sticky mess on the floor", "the table is dirty", "I made a mess"),
+    "for_cleaning": ("I spilled {x} everywhere", "I knocked over {x}, what a mess", "oops, I spilled {x}",
+                     "there's a sticky mess on the floor", "the table is dirty"),
+    "drink": ("I'm so thirsty", "I'm parched", "I just got back from a run and I'm thirsty",
+              "my mouth is so dry, I'm thirsty", "I'm dehydrated"),
+    "food": ("I'm hungry", "I'm starving", "I skipped lunch and I'm famished", "I feel a bit peckish",
+             "I need something to munch on", "I could use a bite"),
+    "caffeinated": ("I'm so tired", "I can barely stay awake", "I'm sleepy but I have to work",
+                    "I need something to wake me up"),
+    "cold": ("it's so hot today", "I'm sweating", "I'm too hot"),
+    "sweet": ("I have a sweet tooth", "I'm craving sugar"),
+    "for_calls": ("I need to call my mother", "I have to make a phone call"),
+    "for_tv": ("I want to change the channel", "the tv is too loud"),
+    "for_fun": ("I'm bored", "this is so boring"),
+}
+# Each says who it is for: without a word for the speaker the person is no destination.
+ASK_FOR_NEED = ("can you help me", "could you bring me something", "help me out", "bring me something",
+                "can you get me something", "what can you get me", "do something about it for me")
+
+# The person leaves the choice to the robot.
+ANY_CHOICE = ("any of them", "either is fine", "whichever", "you choose", "I don't mind, you pick",
+              "any one is fine", "surprise me", "doesn't matter", "up to you", "any will do")
+
+# Said around a request, without changing what it asks (no cue words here).
+OPENERS = ("hey, ", "ok, ", "robot, ", "so, ", "hi, ", "alright, ", "um, ")
+CLOSERS = (", please", " please", ", thanks", ", thank you", " when you can", " if you can", "!")

@@ -52,6 +52,7 @@ class Sighting:
 class RobotState:
     location: str
     holding: str | None = None
+    open: tuple[str, ...] = ()  # containers standing open (most rounds: none, and it is not said)
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,8 @@ class PromptInputs:
                 for s in self.vision
             ],
             "feasibility": [[n, f] for n, f in self.feasibility],
-            "state": {"location": self.state.location, "holding": self.state.holding},
+            "state": {"location": self.state.location, "holding": self.state.holding,
+                      **({"open": list(self.state.open)} if self.state.open else {})},
             "history": [[t.user, t.robot, t.result] for t in self.history],
         }
 
@@ -93,7 +95,8 @@ class PromptInputs:
                 for s in d["vision"]
             ),
             feasibility=tuple((n, f) for n, f in d["feasibility"]),
-            state=RobotState(d["state"]["location"], d["state"]["holding"]),
+            state=RobotState(d["state"]["location"], d["state"]["holding"],
+                             tuple(d["state"].get("open", ()))),
             history=tuple(Turn(*t) for t in d["history"]),
         )
 
@@ -181,7 +184,8 @@ def render_feasibility(feasibility: tuple[tuple[str, bool | None], ...]) -> str:
 
 
 def render_state(state: RobotState) -> str:
-    return f"at {state.location}, holding {state.holding or 'nothing'}"
+    opened = f", {' and '.join(state.open)} open" if state.open else ""
+    return f"at {state.location}, holding {state.holding or 'nothing'}{opened}"
 
 
 def render_history(history: tuple[Turn, ...]) -> str:
@@ -507,13 +511,16 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     """The bin counts only where the task asks for something to be thrown away or names the bin:
     "put the can on the coffee table" gives no reason to go there (the 135M model binned it).
     Guidance says where things are, the task where they go: after "I moved it to the close
-    counter" the model put the soda there instead of handing it over."""
+    counter" the model put the soda there instead of handing it over. With something in hand, a
+    task that names no place and nobody to bring it to puts it down where the robot stands."""
     texts = round_texts(inputs)
     mentions = [set(mentioned_locations(text, template)) for text in texts]
     task, named = mentions[0], set().union(*mentions)
     kinds = {"user"} if asks_delivery(inputs, template.lang) else set()
     kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()
     always = {n for n, loc in template.locations.items() if loc.kind in kinds}
+    if inputs.state.holding and not task and not kinds:
+        always.add(inputs.state.location)  # "put down the can": where the robot stands
     seen = {i.location for s in inputs.vision for i in s.instances}
     return RoundPlaces(frozenset(task | always), frozenset(named | always | seen),
                        frozenset((named | seen) & set(template.containers)))

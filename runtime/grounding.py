@@ -118,7 +118,7 @@ def _narrowest(found: list[tuple[int, str, bool]], template: Template) -> list[t
 
 
 @_memo
-def _vocabulary(template: Template) -> frozenset[str]:
+def vocabulary(template: Template) -> frozenset[str]:
     texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
     texts += [p for k in template.kinds().values() for p in k.phrases]
     texts += [p for loc in template.locations.values() for p in loc.phrases]
@@ -128,10 +128,12 @@ def _vocabulary(template: Template) -> frozenset[str]:
 
 def correct_typos(text: str, template: Template) -> tuple[str, list[tuple[str, str]]]:
     """The text with each word of five letters or more that is no template word, but one slip
-    from exactly one (a letter doubled, dropped or added, two swapped; a wrong letter only in
-    words of seven or more, where a real word rarely lies one letter away), replaced by it; and
+    from exactly one of five letters or more (two letters swapped; a letter doubled, dropped or
+    added where the longer word has six; a wrong letter only in words of seven or more, where a
+    real word rarely lies one letter away: "could" slipped to "cuold" is not "cold"), replaced
+    by it; and
     the (typed, read) pairs, so that the robot can say how it read them."""
-    vocab = _vocabulary(template)
+    vocab = vocabulary(template)
     fixes = []
 
     def fix(m: re.Match[str]) -> str:
@@ -139,7 +141,7 @@ def correct_typos(text: str, template: Template) -> tuple[str, list[tuple[str, s
         low = word.lower()
         if len(low) < 5 or low in vocab:
             return word
-        near = [v for v in vocab if len(v) >= 4 and _one_slip(low, v)]
+        near = [v for v in vocab if len(v) >= 5 and _one_slip(low, v)]
         if len(near) != 1:
             return word
         fixes.append((word, near[0]))
@@ -157,4 +159,4 @@ def _one_slip(typed: str, word: str) -> bool:
             return typed[diff[0]] == word[diff[1]] and typed[diff[1]] == word[diff[0]]
         return len(diff) == 1 and len(word) >= 7
     short, long_ = sorted((typed, word), key=len)
-    return any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))
+    return len(long_) >= 6 and any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))

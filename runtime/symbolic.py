@@ -44,19 +44,20 @@ class Goal:
     touches: tuple[str, ...] = field(default=())
     # Places the robot must stand at some time during the plan, in any order.
     visits: tuple[str, ...] = ()
+    opened: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         d = {"at": [list(p) for p in self.at], "holding": self.holding,
              "robot_at": self.robot_at, "closed": list(self.closed),
              "touches": list(self.touches)}
-        # Only where set: datagen's records (and so its dataset hash) stay as they were.
-        return {**d, "visits": list(self.visits)} if self.visits else d
+        # Only where set: the records of goals without them read as they always have.
+        return {**d, **{k: list(getattr(self, k)) for k in ("visits", "opened") if getattr(self, k)}}
 
     @staticmethod
     def from_dict(d: dict) -> Goal:
         return Goal(tuple((o, loc) for o, loc in d.get("at", [])), d.get("holding"),
                     d.get("robot_at"), tuple(d.get("closed", [])), tuple(d.get("touches", [])),
-                    tuple(d.get("visits", [])))
+                    tuple(d.get("visits", [])), tuple(d.get("opened", [])))
 
 
 class StepError(Exception):
@@ -186,6 +187,7 @@ def goal_problems(start: WorldState, final: WorldState, goal: Goal,
     if goal.robot_at is not None and final.robot_at != goal.robot_at:
         problems.append(f"robot at {final.robot_at}, not {goal.robot_at}")
     problems += [f"the {c} is open" for c in goal.closed if c not in final.closed]
+    problems += [f"the {c} is closed" for c in goal.opened if c in final.closed]
     problems += [f"{o} moved but the request did not ask for it"
                  for o, loc in start.objects.items()
                  if final.objects.get(o) != loc and o not in goal.touches]

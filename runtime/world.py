@@ -53,7 +53,8 @@ class SymbolicRobot:
         return observe(self.template, self.world, tuple(mentions), frozenset(self.out_of_view))
 
     def robot_state(self) -> C.RobotState:
-        return C.RobotState(self.world.robot_at, self.world.holding)
+        w = self.world
+        return C.RobotState(w.robot_at, w.holding, tuple(c for c in self.template.containers if c not in w.closed))
 
     def execute(self, action: C.Action) -> SkillResult:
         if action.skill in self.faults:

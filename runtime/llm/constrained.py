@@ -130,9 +130,9 @@ class Preconditions:
       multi-object request until the budget ran out);
     - no `pick` of an object `<feasibility>` marks out of reach (it planned through the line,
       where the round called for the message or for the substitute the person offered);
-    - a container starts closed (the prompt never says one is open, and the symbolic executor
-      starts so): `place` into it only once this plan has opened it, `open` only when it is
-      closed, `close` only when open, and both with an empty hand (the gripper works the handle);
+    - a container is closed unless `<state>` says it stands open: `place` into it only while
+      open, `open` only when closed, `close` only when open, and both with an empty hand (the
+      gripper works the handle);
     - where the round requires objects (`contract.required_objects`), `pick` only those: the
       robot fetches nothing the person did not ask for (after "I'll take the juice" it fetched
       the sprite first, then the juice);
@@ -151,7 +151,8 @@ class Preconditions:
 
     And the progress rules (`progress`), so that a plan cannot wander to the token budget:
     - no `go` to where the robot already stands (but as the first action: a recovery may
-      re-approach the surface it looked at), and no two `go` in a row;
+      re-approach the surface it looked at), and no two `go` in a row, but from one place the
+      task names to the next (`visit_places`);
     - a `turn` is followed by a `search` (a plan does not end on one either);
     - no action twice with nothing changed in the world in between (the hand, what is placed,
       what is open): driving back to look again where nothing moved is a loop;
@@ -175,6 +176,7 @@ class Preconditions:
     progress: bool = True  # the progress rules on
     last: str | None = None  # the skill of the plan's last action
     tried: frozenset[tuple] = frozenset()  # (action, world state) pairs this plan has done
+    visits: frozenset[str] = frozenset()  # places the task names in turn: go from one to the next
     steps: int = 0
     max_steps: int = MAX_ACTIONS
 
@@ -188,7 +190,8 @@ class Preconditions:
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              requested, places,
                              C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs), lang),
-                             at=inputs.state.location, progress=progress,
+                             opened=frozenset(inputs.state.open), at=inputs.state.location,
+                             progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
 
     def may_end(self) -> bool:
@@ -208,7 +211,7 @@ class Preconditions:
             return "a repeat with nothing changed"
         if self.last == "turn" and skill != "search":
             return "a turn no search follows"
-        if skill == "go" and self.last == "go":
+        if skill == "go" and self.last == "go" and not {self.at, args[0]} <= self.visits:
             return "two go in a row"
         if skill == "go" and args[0] == self.at and self.steps > 0:  # a first go may re-approach
             return "a go to where it stands"
@@ -255,6 +258,14 @@ class Preconditions:
         if skill == "go":
             return replace(self, at=args[0])
         return self
+
+
+def visit_places(inputs: C.PromptInputs, template: Template) -> frozenset[str]:
+    """The places a task names to go to, where it names two or more ("the counter, then the
+    table"): a plan may drive from one straight on to the next."""
+    named = [loc for loc in C.mentioned_locations(C.first_request(inputs), template, sources=False)
+             if template.locations[loc].kind != "user"]
+    return frozenset(named) if len(named) >= 2 else frozenset()
 
 
 def step_bound(requested: frozenset[str], places: RoundPlaces, holding: str | None) -> int:

@@ -134,7 +134,8 @@ class MujocoRobot:
 
     # --- the Robot protocol ----------------------------------------------------------------
     def robot_state(self) -> C.RobotState:
-        return C.RobotState(self.at, self.shown(self.holding) if self.holding else None)
+        return C.RobotState(self.at, self.shown(self.holding) if self.holding else None,
+                            tuple(c for c in self.template.containers if self.is_open(c)))
 
     def look(self, views=SCAN, pipelined: bool = True) -> dict[str, Detection]:
         """Scan with the head; keep each instance's best view. `pipelined=False` reads each

@@ -27,7 +27,7 @@ def test_same_seed_gives_identical_bytes(tmp_path):
 
 
 def test_layout_and_sizes(dataset):
-    assert len(rows(dataset / "train.jsonl")) == 480
+    assert len(rows(dataset / "train.jsonl")) == DatagenConfig.size
     for split in SPLITS:
         for part in PARTS:
             recs = rows(dataset / "eval" / split / f"{part}.jsonl")
