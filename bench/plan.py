@@ -37,7 +37,7 @@ from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
 from runtime.sim.layout import load_layout  # noqa: E402
 from runtime.sim.scene import object_fits  # noqa: E402
 from runtime.symbolic import HAND  # noqa: E402
-from runtime.template import load_template, templates_root  # noqa: E402
+from runtime.template import load_template  # noqa: E402
 
 # Surfaces whose front is seen at an angle from the start pose, so that a screen on the line of
 # sight does not stand in the arm's way (measured: scene setup finds no such spot on the others).
@@ -80,7 +80,7 @@ def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     surfaces = list(template.surfaces)
     high = max(surfaces, key=lambda s: template.locations[s].height or 0)
     objects = [{"name": o, "at": rng.choice(surfaces)} for o in others]
-    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    layout = load_layout(template.folder, tuple(template.locations))
     fitting = [c for c in template.containers if object_fits(template, layout, target, c)]
     if case == "container" and not fitting:
         case = "visible"

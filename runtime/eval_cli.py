@@ -10,13 +10,18 @@ from pathlib import Path
 from runtime.plan_cli import add_weights_flag
 
 SYSTEMS = ("ours", "ours-unconstrained", "prompt")
+EVAL_KIND = "inteliplan-eval"
+# An eval folder written before eval wrote a manifest holds one of these.
+EVAL_FILES = ("report.md", "summary.json", "tasks_report.md", "tasks_summary.json")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", type=Path, default=None, help="a datagen output folder (with eval/)")
     p.add_argument("--tasks", type=Path, default=None, help="a task file (JSONL, schema in the README)")
     p.add_argument("--template", default="hsr", help="the template a task file refers to")
-    p.add_argument("--out", type=Path, required=True, help="report folder")
+    p.add_argument("--out", type=Path, required=True,
+                   help="report folder: new, empty, or an earlier eval's (else --force)")
+    p.add_argument("--force", action="store_true", help="write into a folder eval did not write")
     p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
     p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
@@ -32,8 +37,11 @@ def run(args: argparse.Namespace) -> int:
     from runtime.evaluate import SPLITS, evaluate, evaluate_tasks
 
     command = "inteliplan " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    from runtime.outputs import prepare_output
+
     if (args.data is None) == (args.tasks is None):
         raise ConfigError("eval: give exactly one of --data DIR or --tasks FILE")
+    args.out = prepare_output(args.out, EVAL_KIND, args.force, own=EVAL_FILES)
     if args.tasks:
         summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
                                  command, args.world, args.weights)

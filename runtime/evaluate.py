@@ -195,9 +195,15 @@ def plot_categories(summary: dict, key: str, title: str, path: Path) -> None:
     plt.close(fig)
 
 
+def mark_eval_folder(out: Path) -> None:
+    """The manifest that says eval wrote this folder, so that a later eval may write it again."""
+    (out / "manifest.json").write_text(json.dumps({"kind": "inteliplan-eval"}) + "\n")
+
+
 def write_outputs(out: Path, template: str, results: dict[str, list[Scored]], info: dict) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(results)
+    mark_eval_folder(out)
     (out / "report.md").write_text(report_markdown(template, summary, results, info))
     (out / "summary.json").write_text(json.dumps({"info": info, "summary": summary}, indent=2))
     with (out / "results.csv").open("w", newline="") as f:
@@ -281,7 +287,6 @@ def _task_robot(template, task, world: str):
     from runtime.sim.layout import load_layout
     from runtime.sim.robot import MujocoRobot
     from runtime.sim.scene import setup_scene
-    from runtime.template import templates_root
 
     class Watched(MujocoRobot):
         def observe(self, mentions):
@@ -294,7 +299,7 @@ def _task_robot(template, task, world: str):
             snapshots.names.append(shown)
             return out
 
-    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    layout = load_layout(template.folder, tuple(template.locations))
     robot = Watched(template, setup_scene(scene_from_state(task.start, template, task.hidden), template, layout,
                                           f"task {task.id}", 0), 0)
     snapshots = _Snapshots(robot.symbolic_state)
@@ -473,6 +478,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
         results[system] = rows
         wall[system] = time.perf_counter() - started
     out.mkdir(parents=True, exist_ok=True)
+    mark_eval_folder(out)
     summary = summarize_tasks(results)
     (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
                                                         summary, results, wall))

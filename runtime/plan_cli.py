@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
     from runtime.errors import ConfigError
     from runtime.planner import Planner, PlannerConfig
-    from runtime.template import load_template, templates_root
+    from runtime.template import load_template
     from runtime.world import load_robot
 
     if args.json:  # before the episode, so that a bad path does not lose its trace
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--json {args.json}: is a folder; give a file name")
         check_writable(args.json.parent.resolve())
     template = load_template(args.template)
-    scene = args.scene or templates_root() / template.name / "scenes" / "default.json"
+    scene = args.scene or template.folder / "scenes" / "default.json"
     if args.scene is None and args.seed is not None:
         scene = _generated_scene(template, args.seed)
     robot = load_robot(args.world, scene, template, args.seed or 0, record=args.record, viewer=args.viewer)

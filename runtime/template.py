@@ -71,6 +71,7 @@ class Template:
     sha256: str
     attributes: dict[str, Category] = field(default_factory=dict)
     lang: Language = field(default_factory=load_language)
+    folder: Path = Path()  # where it was read from: its world.json, scenes/ and robot live there
 
     @property
     def containers(self) -> tuple[str, ...]:
@@ -124,7 +125,7 @@ def load_template(name_or_dir: str | Path) -> Template:
     return Template(
         name=folder.name, robot=robot, skills=skills, directions=directions,
         locations=locations, home=home, user=user, objects=objects, categories=categories,
-        sha256=digest.hexdigest(), attributes=attributes, lang=load_language(lang),
+        sha256=digest.hexdigest(), attributes=attributes, lang=load_language(lang), folder=folder,
     )
 
 

@@ -34,6 +34,8 @@ def add_export_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--base", default=None, help="the base it was trained on (default: embedded SmolLM2)")
     p.add_argument("--gguf", type=Path, help="write a llama.cpp LoRA GGUF here")
     p.add_argument("--merged", type=Path, help="write merged safetensors + HF config into this folder")
+    p.add_argument("--force", action="store_true",
+                   help="replace a --gguf file, or a --merged folder export did not write")
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -41,8 +43,20 @@ def run_export(args: argparse.Namespace) -> int:
     from runtime.llm.loading import load_model
     from train.export import export_gguf, export_merged
 
+    from runtime.outputs import OutputError, check_writable, prepare_output
+    from train.export import MERGED_KIND
+
     if not args.gguf and not args.merged:
         raise ConfigError("export: give --gguf FILE and/or --merged DIR")
+    if args.gguf:
+        args.gguf = args.gguf.expanduser().resolve()
+        if args.gguf.is_dir():
+            raise OutputError(f"{args.gguf}: is a folder; give a file path for --gguf (such as adapter.gguf)")
+        if args.gguf.exists() and not args.force:
+            raise OutputError(f"{args.gguf}: exists; choose a new file, or pass --force to replace it")
+        check_writable(args.gguf.parent)
+    if args.merged:
+        args.merged = prepare_output(args.merged, MERGED_KIND, args.force)
     lm = load_model(args.base)
     if args.gguf:
         print(f"wrote {export_gguf(args.adapter, lm, args.gguf)}")

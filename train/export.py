@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 from runtime.llm.adapter import ADAPTER_CONFIG, ADAPTER_WEIGHTS, DRAFTS, MANIFEST, read_adapter, tokenizer_identity
@@ -95,15 +97,38 @@ def export_merged(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
     merged = merge_state_dict(base, adapter.weights, adapter.scaling)
     if lm.model.cfg.tie_embeddings:
         merged.pop("lm_head.weight", None)
-    out.mkdir(parents=True, exist_ok=True)
-    save_file({k: v.contiguous() for k, v in merged.items()}, str(out / "model.safetensors"))
-    cfg = hf_config_dict(lm.model.cfg, lm.identity["name"] + "+" + adapter_dir.name, lm.tokenizer.eos_ids[0])
-    (out / "config.json").write_text(json.dumps(cfg, indent=1))
-    lm.tokenizer.tk.save(str(out / "tokenizer.json"))
-    (out / "tokenizer_config.json").write_text(json.dumps(
-        {"chat_template": lm.tokenizer.chat_template,
-         "eos_token": lm.tokenizer.tk.id_to_token(lm.tokenizer.eos_ids[0])}))
+    # Written whole beside the target and swapped in: nothing of an earlier export (a shard
+    # index that would win over the new file) survives, and a crash leaves the old folder.
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        save_file({k: v.contiguous() for k, v in merged.items()}, str(tmp / "model.safetensors"))
+        cfg = hf_config_dict(lm.model.cfg, lm.identity["name"] + "+" + adapter_dir.name, lm.tokenizer.eos_ids[0])
+        (tmp / "config.json").write_text(json.dumps(cfg, indent=1))
+        lm.tokenizer.tk.save(str(tmp / "tokenizer.json"))
+        (tmp / "tokenizer_config.json").write_text(json.dumps(
+            {"chat_template": lm.tokenizer.chat_template,
+             "eos_token": lm.tokenizer.tk.id_to_token(lm.tokenizer.eos_ids[0])}))
+        (tmp / "manifest.json").write_text(json.dumps({"kind": MERGED_KIND, "adapter": str(adapter_dir)}) + "\n")
+        swap_in(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return out
+
+
+MERGED_KIND = "inteliplan-merged"
+
+
+def swap_in(new: Path, target: Path) -> None:
+    if target.exists():
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(target, old)
+        os.replace(new, target)
+        shutil.rmtree(old)
+    else:
+        os.replace(new, target)
 
 
 GGUF_MODULES = {"self_attn.q_proj": "attn_q", "self_attn.k_proj": "attn_k", "self_attn.v_proj": "attn_v",
@@ -117,7 +142,8 @@ def export_gguf(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
 
     adapter = read_adapter(adapter_dir, lm)
     cfg = lm.model.cfg
-    writer = gguf.GGUFWriter(str(out), cfg.arch)
+    tmp = out.with_name(f".{out.name}.tmp")
+    writer = gguf.GGUFWriter(str(tmp), cfg.arch)
     writer.add_string("general.type", "adapter")
     writer.add_string("adapter.type", "lora")
     writer.add_float32("adapter.lora.alpha", float(adapter.alpha))
@@ -134,5 +160,6 @@ def export_gguf(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
     writer.write_kv_data_to_file()
     writer.write_tensors_to_file()
     writer.close()
+    os.replace(tmp, out)  # a crash mid-write leaves no half file under the name asked for
     return out
 

@@ -36,7 +36,7 @@ from runtime.sim.vision import (
     start_capture,
 )
 from runtime.symbolic import HAND, SIDES, WorldState, base_name
-from runtime.template import Template, templates_root
+from runtime.template import Template
 from runtime.world import SkillResult
 
 # (pan, tilt): two rows across the room, the second back the way the first came (the head does not
@@ -286,5 +286,5 @@ def mujoco_robot(raw: dict, template: Template, seed: int = 0, source: str = "<s
     """A robot from a scene dict (the scene-file format, checked as the symbolic world checks
     it); `source` names it in errors."""
     check_scene(raw, template, source)
-    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    layout = load_layout(template.folder, tuple(template.locations))
     return MujocoRobot(template, setup_scene(raw, template, layout, source, seed), seed)

@@ -18,7 +18,7 @@ from runtime.sim.build import Placement, load_robot_spec, rest_height
 from runtime.sim.feasibility import Reachability, approach_waypoints, grasp_target
 from runtime.sim.layout import Box, Furniture, Layout, load_layout
 from runtime.symbolic import base_name
-from runtime.template import Template, templates_root
+from runtime.template import Template
 
 SCREEN = (0.02, 0.09, 0.16)  # half sizes of the box that hides an object: 18 cm wide, 32 cm tall
 
@@ -216,7 +216,7 @@ def generate_scene(template: Template, seed: int, n_objects: int = 4, n_distract
         objects.append({"name": name, "at": rng.choice(surfaces)})
     for name in rng.sample(template.objects_where(False), n_distractors):
         objects.append({"name": name, "at": rng.choice(surfaces)})
-    layout = load_layout(templates_root() / template.name, tuple(template.locations))
+    layout = load_layout(template.folder, tuple(template.locations))
     fitting = [c for c in template.containers if object_fits(template, layout, objects[0]["name"], c)]
     if fitting and rng.random() < 0.6:
         objects[0]["at"] = rng.choice(fitting)  # hidden: the container starts closed

@@ -91,3 +91,27 @@ def test_two_round_case(planner, robot):
     e = episode(planner, r, "bring me some fruit", ["the orange please", "the one on the right"])
     assert [x.reply_kind for x in e.rounds[:2]] == ["message", "message"]
     assert e.status == "success" and where(r, "orange_1") == "user"
+
+
+def test_a_users_own_template_folder_runs_in_mujoco(planner, tmp_path):
+    """`--template PATH`: the world, the scenes and the robot come from that folder, not from the
+    package's template of the same name."""
+    import dataclasses
+    import shutil
+
+    from runtime.errors import TemplateError
+    from runtime.template import templates_root
+
+    mine = tmp_path / "my_flat"
+    shutil.copytree(templates_root() / "hsr", mine)
+    (mine / "scenes" / "default.json").write_text(json.dumps(
+        {"robot": {"at": "home", "holding": None}, "objects": [{"name": "apple", "at": "dining_table"}]}))
+    t = load_template(mine)
+    assert t.name == "my_flat" and t.folder == mine
+    r = load_mujoco_scene(mine / "scenes" / "default.json", t)
+    assert r.layout.folder == mine and r.layout.robot_file.is_relative_to(mine)
+    e = episode(dataclasses.replace(planner, template=t), r, "bring me the apple", [])
+    assert e.status == "success" and where(r, "apple") == "user"
+    (mine / "world.json").write_text("{")
+    with pytest.raises(TemplateError, match="my_flat"):
+        load_mujoco_scene(mine / "scenes" / "default.json", t)

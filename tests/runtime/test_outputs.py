@@ -57,3 +57,24 @@ def test_datagen_cli_refuses_in_one_line_with_rc_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "did not write" in err[0]
     assert (d / "notes.txt").read_text() == "x" and (d / "sub").is_dir()
+
+
+@pytest.mark.parametrize("argv", [
+    ["eval", "--tasks", "examples/kitchen_tasks.jsonl", "--template", "kitchen", "--out", "{d}"],
+    ["export", "runtime/adapters/default", "--merged", "{d}"],
+    ["export", "runtime/adapters/default", "--gguf", "{d}"],
+    ["export", "runtime/adapters/default", "--gguf", "{d}/notes.txt"],
+])
+def test_eval_and_export_refuse_what_they_did_not_write(tmp_path, capsys, argv):
+    """Before any model loads: a folder of the user's (an earlier sharded export, notes), a
+    folder given as the GGUF file, an existing file."""
+    from inteliplan.cli import main
+
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "notes.txt").write_text("x")
+    (d / "model.safetensors.index.json").write_text("{}")
+    assert main([a.replace("{d}", str(d)) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(d) in err[0], err
+    assert sorted(p.name for p in d.iterdir()) == ["model.safetensors.index.json", "notes.txt"]

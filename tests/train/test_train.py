@@ -248,3 +248,19 @@ def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
             plain = lm.model.run_layers(lm.model.model.embed_tokens(torch.tensor([e.ids])), 0, 1)[0]
             assert c.bottom.shape == plain.shape and torch.allclose(c.bottom, plain, atol=1e-5)
 
+
+
+def test_a_merged_export_replaces_an_earlier_one_whole(tiny_base, small_data, tmp_path):
+    """Exported twice into one folder: the second is the whole folder (a stale file from the
+    first, such as a shard index, would win over the new weights), with its manifest."""
+    from runtime.outputs import prepare_output
+    from train.export import MERGED_KIND, export_merged
+
+    out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=1))
+    lm = load_model(tiny_base)
+    merged = export_merged(out, lm, tmp_path / "merged")
+    (merged / "model.safetensors.index.json").write_text("{}")
+    again = export_merged(out, lm, prepare_output(merged, MERGED_KIND))
+    assert not (again / "model.safetensors.index.json").exists()
+    assert json.loads((again / "manifest.json").read_text())["kind"] == MERGED_KIND
+    load_model(again)
