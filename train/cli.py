@@ -41,10 +41,8 @@ def add_export_arguments(p: argparse.ArgumentParser) -> None:
 def run_export(args: argparse.Namespace) -> int:
     from runtime.errors import ConfigError
     from runtime.llm.loading import load_model
-    from train.export import export_gguf, export_merged
-
     from runtime.outputs import OutputError, check_writable, prepare_output
-    from train.export import MERGED_KIND
+    from train.export import MERGED_KIND, export_gguf, export_merged
 
     if not args.gguf and not args.merged:
         raise ConfigError("export: give --gguf FILE and/or --merged DIR")
