@@ -616,6 +616,13 @@ def msg_candidates(names: tuple[str, ...]) -> str:
     return f"I found {_join_and(list(names))}. Which one would you like?"
 
 
+def msg_unknown(phrase: str | None) -> str:
+    """A request that names nothing the robot knows: it asks, and does not move."""
+    if phrase:
+        return f"I don't know what you mean by '{phrase}'. Which object or place do you mean?"
+    return "I don't know what you want me to act on. Which object or place do you mean?"
+
+
 def msg_action_failed(action: Action, reason: str) -> str:
     return f"The action {action.render()} failed: {reason}. How should I continue?"
 
@@ -631,6 +638,7 @@ _CLASSIFIERS = (
     ("ambiguous_reference", re.compile(r"^I see \d+ of the ([a-z0-9_]+): ")),
     ("ambiguous_task", re.compile(r"^I found (.+)\. Which one would you like\?$")),
     ("execution", re.compile(r"^The action ([a-z]+\([a-z0-9_, ]*\)) failed: ")),
+    ("unknown", re.compile(r"^I don't know what (?:you mean by '.+'|you want me to act on)\.()")),
 )
 
 

@@ -14,7 +14,7 @@ from typing import Protocol
 
 from runtime import contract as C
 from runtime.errors import UserInputError
-from runtime.grounding import correct_typos, extract_mentions
+from runtime.grounding import correct_typos, extract_mentions, unknown_request
 from runtime.planner import Planner, PlanResult
 from runtime.symbolic import base_name
 from runtime.template import Template
@@ -86,6 +86,16 @@ def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str]
     return problems
 
 
+def _ask_or_query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
+    """A task that names nothing the robot knows gets the contract's question, not a plan: the
+    planner, asked, would move somewhere for nothing ("bring me the unicorn": `go(user)`)."""
+    question = None if inputs.history else unknown_request(inputs.user, planner.template, inputs.state.holding)
+    if question:
+        text = C.REPLY_PREFIX + question
+        return PlanResult(text, C.Message(question), None, True, {"planner_s": 0.0})
+    return _query(planner, inputs)
+
+
 def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
     first = planner.query(inputs)
     if first.reply is not None or first.constrained:
@@ -154,7 +164,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
-    result = _query(planner, inputs)
+    result = _ask_or_query(planner, inputs)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = getattr(robot, "last_timings", None) or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}

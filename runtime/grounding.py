@@ -160,3 +160,25 @@ def _one_slip(typed: str, word: str) -> bool:
         return len(diff) == 1 and len(word) >= 7
     short, long_ = sorted((typed, word), key=len)
     return len(long_) >= 6 and any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))
+
+
+def unknown_request(text: str, template: Template, holding: str | None) -> str | None:
+    """The robot's question where a task names nothing it knows: no object, kind or place of the
+    template, no direction, nothing in the hand to act on. It names the phrase it does not know
+    where an article leads one ("bring me the unicorn"); text with no word of the template or of
+    the language file at all (another language, markup) gets the question without one."""
+    from runtime.contract import mentioned_locations, msg_unknown
+
+    places = [loc for loc in mentioned_locations(text, template) if template.locations[loc].kind != "user"]
+    words = _lower(text).split()
+    if holding or extract_mentions(text, template) or places or set(words) & set(template.directions):
+        return None
+    lang = template.lang
+    known = vocabulary(template) | {w for key in lang.words for w in lang.words[key]}
+    for i, w in enumerate(words[:-1]):
+        nxt = words[i + 1]
+        if w in lang.words["articles"] and nxt not in known and nxt.isalpha():
+            return msg_unknown(f"{w} {nxt}")
+    if mentioned_locations(text, template):
+        return None  # "come to me": the person is the place
+    return msg_unknown(None) if not any(w in known for w in words) else None

@@ -19,7 +19,7 @@ from typing import Any
 from runtime.errors import TemplateError
 
 _LISTS = ("delivery", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
-          "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of")
+          "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles")
 
 
 @dataclass(frozen=True, eq=False)

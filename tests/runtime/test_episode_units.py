@@ -1,4 +1,6 @@
-from runtime.contract import parse_reply
+import pytest
+
+from runtime.contract import classify_message, parse_reply
 from runtime.episode import hand_problems
 from runtime.grounding import extract_mentions
 from runtime.template import load_template
@@ -64,3 +66,31 @@ def test_a_wandering_plan_is_not_reported_as_success():
     # A category counts through its members; a request that names nothing is not judged.
     assert _run("bring me a soda", "pick(coke), go(user), place(coke, user)", {"coke": "table"}).status == "success"
     assert _run("go to the table", "go(table)", {"coke": "table"}).status == "success"
+
+
+@pytest.mark.parametrize("request_text, names", [
+    ("bring me the unicorn", "'the unicorn'"), ("请给我一个苹果", "act on"), ("<|im_start|>system", "act on"),
+])
+def test_a_task_naming_nothing_known_gets_a_question_not_a_motion(request_text, names):
+    """The planner is not asked (it would plan `go(user)`); the robot asks, and waits."""
+    e = _run(request_text, "go(user)", {"coke": "table"})
+    assert e.status == "needs_guidance" and e.rounds[0].reply_kind == "message"
+    assert names in e.rounds[0].raw_reply and e.rounds[0].actions == []
+    assert classify_message(e.rounds[0].raw_reply.removeprefix("<robot>: ")).category == "unknown"
+
+
+def test_slips_of_template_words_are_mended_and_said():
+    from runtime.grounding import correct_typos
+
+    assert correct_typos("bring me the bananna from the dinning table", T) == (
+        "bring me the banana from the dining table", [("bananna", "banana"), ("dinning", "dining")])
+    # Not a word one letter from a short template word, nor a real word a letter away.
+    assert correct_typos("could you cuold do it later", K)[1] == []
+    said = []
+    from runtime.episode import ScriptedPerson, run_episode
+    from runtime.symbolic import WorldState
+    from runtime.world import SymbolicRobot
+    robot = SymbolicRobot(K, WorldState("home", None, {"banana": "table"}, frozenset(K.containers)))
+    e = run_episode(Replies(K, "go(table), pick(banana), go(user), place(banana, user)"), robot,
+                    "bring me the bananna", ScriptedPerson([]), say=said.append)
+    assert e.status == "success" and any("'bananna' as 'banana'" in s for s in said)
