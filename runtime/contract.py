@@ -368,14 +368,14 @@ def unreachable_objects(inputs: PromptInputs) -> tuple[str, ...]:
     return tuple(name for name, ok in inputs.feasibility if ok is False)
 
 
-def required_objects(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
+def required_objects(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Objects a plan in this round must act on: each one the request names that vision reports
     exactly once (or in the hand), or the instances the person chose, and nothing marks out of
     reach. Every plan in the training data does; constrained decoding ends a plan only once they
     all appear, because the 135M model otherwise stopped after the first of several requested
     objects."""
     blocked = set(unreachable_objects(inputs))
-    chosen = chosen_instances(inputs, lang)
+    chosen = chosen_instances(inputs, template)
     out = []
     for s in inputs.vision:
         if s.name in chosen:
@@ -392,19 +392,21 @@ def named_side(text: str, lang: Language | None = None) -> str | None:
     return sides.pop() if len(sides) == 1 else None
 
 
-def chosen_instances(inputs: PromptInputs, lang: Language | None = None) -> dict[str, tuple[str, ...]]:
+def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> dict[str, tuple[str, ...]]:
     """For what vision sees several of, the instances the person chose: an object's instance on
     the side named last (this turn first, then the history, newest first); all of its
     instances where the task asks for all of them or for as many as are seen ("both cups",
-    "two cans"); and, once the person answers a category's candidates with "any of them", the
-    first one listed. No entry where nothing picks them out."""
-    lang = lang or load_language()
+    "two cans"); once the person answers a category's candidates with "any of them", the first
+    one listed; and the one standing at the place a fetch or a disposal names as its source
+    (with the template). No entry where nothing picks them out."""
+    lang = template.lang if template else load_language()
     texts = [inputs.user, *(t.user for t in reversed(inputs.history))]
     side = next((s for s in (named_side(t, lang) for t in texts) if s), None)
     task = first_request(inputs)
     count = lang.count(task)
     every = lang.all_of.search(task) is not None
     any_answer = any(lang.any_choice.search(t) for t in round_texts(inputs)[1:])
+    source = _named_source(inputs, template) if template else None
     out = {}
     for s in inputs.vision:
         names = tuple(i.name for i in s.instances)
@@ -418,24 +420,38 @@ def chosen_instances(inputs: PromptInputs, lang: Language | None = None) -> dict
             out[s.name] = names
         elif s.is_category and any_answer:
             out[s.name] = names[:1]
+        elif source and len(there := tuple(i.name for i in s.instances if i.location == source)) == 1:
+            out[s.name] = there
     return out
 
 
-def undecided_candidates(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
+def _named_source(inputs: PromptInputs, template: Template) -> str | None:
+    """Where a task that brings something to the person or to the bin says it is: the one
+    other place it names ("throw away the chips on the table", "the coke from the counter").
+    A task that puts things somewhere names their destination instead, and gives no source."""
+    task = first_request(inputs)
+    if not (asks_disposal(task, template.lang) or template.lang.delivery.search(task)):
+        return None
+    named = [loc for loc in mentioned_locations(task, template)
+             if template.locations[loc].kind not in ("user", "disposal")]
+    return named[0] if len(named) == 1 else None
+
+
+def undecided_candidates(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Where vision finds several things of a category the person asked for, the ones the round
     does not require: the person has not said which, so a plan takes none of them (the 135M
     model fetched all the fruit it saw, where every datagen reply asks which one)."""
-    required = set(required_objects(inputs, lang))
+    required = set(required_objects(inputs, template))
     return tuple(dict.fromkeys(i.name for s in inputs.vision if s.is_category and len(s.instances) > 1
                                for i in s.instances if i.name not in required))
 
 
-def unchosen_instances(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
+def unchosen_instances(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Instances a plan may not pick: where vision sees several of one object, all but the ones
     the person chose (all of them while nobody has chosen). Every datagen reply keeps this: it
     plans for the chosen ones or asks which one (the 135M model took `_1` for "the one on the
     right", and planned for `cup_1` where the round called for the question)."""
-    chosen = chosen_instances(inputs, lang)
+    chosen = chosen_instances(inputs, template)
     return tuple(i.name for s in inputs.vision if not s.is_category and len(s.instances) > 1
                  for i in s.instances if i.name not in chosen.get(s.name, ()))
 
@@ -664,7 +680,7 @@ def classify_message(text: str) -> FailureReport:
     return FailureReport(None, ())
 
 
-def reply_messages(inputs: PromptInputs, lang: Language | None = None) -> tuple[str, ...]:
+def reply_messages(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Every message the robot may send in this round: each form above, filled with what this
     round's inputs make true (an object vision did not see, one marked out of reach, the
     instances or candidates it lists). Constrained decoding writes only these, so a message is
@@ -674,7 +690,7 @@ def reply_messages(inputs: PromptInputs, lang: Language | None = None) -> tuple[
     take the plum", and the first question after the second was answered; no datagen reply
     repeats a message)."""
     out = [msg_unreachable(name) for name in unreachable_objects(inputs)]
-    chosen = chosen_instances(inputs, lang)
+    chosen = chosen_instances(inputs, template)
     for s in inputs.vision:
         if s.name in chosen:
             continue  # the person has said which ("both", "any of them"): nothing to ask

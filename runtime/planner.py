@@ -125,7 +125,7 @@ class Planner:
         ids = self.prompt_ids(inputs)
         rules = Preconditions.for_round(inputs, self.template, self.cfg.progress) if constrained else None
         cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, tuple(rules.requested),
-                                C.reply_messages(inputs, self.template.lang), rules)
+                                C.reply_messages(inputs, self.template), rules)
                 if rules is not None else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
                                   detours=self.cfg.detours, search_forwards=self.cfg.search_forwards)

@@ -184,9 +184,9 @@ class Preconditions:
     def for_round(inputs: C.PromptInputs, template: Template, progress: bool = True) -> Preconditions:
         """The rules as this round's inputs set them."""
         lang = template.lang
-        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs, lang),
-                  *C.undecided_candidates(inputs, lang)}
-        requested, places = frozenset(C.required_objects(inputs, lang)), C.round_places(inputs, template)
+        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs, template),
+                  *C.undecided_candidates(inputs, template)}
+        requested, places = frozenset(C.required_objects(inputs, template)), C.round_places(inputs, template)
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              requested, places,
                              C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs), lang),
