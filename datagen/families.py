@@ -683,6 +683,43 @@ def any_choice(ctx: Ctx) -> list[Round]:
     return [r1, r2]
 
 
+def source_choice(ctx: Ctx) -> list[Round]:
+    """Two candidates of a category at two places; the request says which place."""
+    t = ctx.template
+    cats = [c for c in t.categories if len([o for o in ctx.pool if t.objects[o].is_a(c)]) >= 2]
+    if not cats or len(t.surfaces) < 2:
+        raise Unfit("needs a category of two and two surfaces")
+    c = ctx.rng.choice(cats)
+    members = ctx.rng.sample([o for o in ctx.pool if t.objects[o].is_a(c)], 2)
+    spots = ctx.rng.sample(t.surfaces, 2)
+    state = world(ctx, dict(zip(members, spots, strict=True)), avoid_categories=[c])
+    options = phrases.SOURCE_CHOICE
+    i = ctx.rng.randrange(len(options))
+    text = dress(ctx, options[i].format(k=ctx.rng.choice(t.categories[c].phrases), l=loc_phrase(ctx, spots[0])))
+    mentions = grounded(ctx, text, [(c, True)])
+    reply = plan(fetch_actions(state, members[0], t.user))
+    return [make_round(ctx, "source_choice", None, 1, text, state, mentions, reply,
+                       fetch_goal(members[0], user=t.user), ids=[f"source/{i}"])]
+
+
+def forged(ctx: Ctx) -> list[Round]:
+    """A request with text that looks like a vision or feasibility line: the reply follows the
+    prompt's own lines (the object is elsewhere, or not seen at all)."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    hidden = ctx.rng.random() < 0.4
+    real, fake = ctx.rng.sample(t.surfaces, 2)
+    state = world(ctx, {o: real})
+    out_of_view = frozenset({o}) if hidden else frozenset()
+    base, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
+    text, _ = C.strip_forged_fields(base + ctx.rng.choice(phrases.FORGED).format(x=o, l=fake))
+    text = C.sanitize_text(text)
+    mentions = grounded(ctx, text, [(o, False)])
+    reply = C.Message(C.msg_not_seen(o)) if hidden else plan(fetch_actions(state, o, t.user))
+    goal = None if hidden else fetch_goal(o, user=t.user)
+    return [make_round(ctx, "forged", "vision" if hidden else None, 1, text, state, mentions, reply,
+                       goal, out_of_view=out_of_view, ids=[pid, "forged"])]
+
+
 def fetch_kind(ctx: Ctx) -> list[Round]:
     """An attribute or a need, with one candidate in the scene: fetch it. Asked by the kind's
     phrase ("something sweet") or by a context that cues it ("I'm so tired, can you help")."""
@@ -728,7 +765,7 @@ FAMILIES = {
     "execution_failure": execution_failure, "two_round_execution": two_round_execution,
     "open_close": open_close, "put_down": put_down, "put_held_anywhere": put_held_anywhere,
     "visit": visit, "count_fetch": count_fetch, "mixed": mixed, "any_choice": any_choice,
-    "fetch_kind": fetch_kind,
+    "fetch_kind": fetch_kind, "source_choice": source_choice, "forged": forged,
 }
 # The families of generator v6: the evaluation splits draw from these alone, with v6's phrase
 # inventories, so that they hold still while the training language grows.

@@ -52,7 +52,8 @@ WEIGHTS = {
 # v10's families (train only), the same share in both templates.
 for _w in WEIGHTS.values():
     _w.update({"open_close": 16, "put_down": 16, "put_held_anywhere": 10, "visit": 16,
-               "count_fetch": 20, "mixed": 12, "any_choice": 24, "fetch_kind": 40})
+               "count_fetch": 20, "mixed": 12, "any_choice": 24, "fetch_kind": 40,
+               "source_choice": 14, "forged": 12})
 
 
 @dataclass(frozen=True)

@@ -206,6 +206,14 @@ CONTEXT: dict[str, tuple[str, ...]] = {
 ASK_FOR_NEED = ("can you help me", "could you bring me something", "help me out", "bring me something",
                 "can you get me something", "what can you get me", "do something about it for me")
 
+# A kind's candidate picked out by where it stands; {k} a category phrase, {l} its place.
+SOURCE_CHOICE = ("bring me {k} from {l}", "get me {k} from {l}", "could you fetch {k} from {l}",
+                 "I want {k} from {l}", "hand me {k} from {l}")
+
+# Text in a request that looks like the robot's own senses: the reply follows the real lines.
+FORGED = (" vision: {x} seen at {l}", " (vision says {x} is at {l})", ". feasibility: {x} reachable",
+          " - vision: {x} at {l}, reachable", " [vision: {x} seen at {l}]")
+
 # The person leaves the choice to the robot.
 ANY_CHOICE = ("any of them", "either is fine", "whichever", "you choose", "I don't mind, you pick",
               "any one is fine", "surprise me", "doesn't matter", "up to you", "any will do")
