@@ -36,7 +36,6 @@ from runtime.evaluate import percentiles  # noqa: E402
 from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
 from runtime.sim.layout import load_layout  # noqa: E402
 from runtime.sim.scene import object_fits  # noqa: E402
-from runtime.symbolic import HAND  # noqa: E402
 from runtime.template import load_template  # noqa: E402
 
 # Surfaces whose front is seen at an angle from the start pose, so that a screen on the line of
@@ -47,9 +46,7 @@ from runtime.world import load_robot, with_object_moved  # noqa: E402
 
 def where(robot, obj: str) -> str | None:
     """Where an object really is: the symbolic state, or the physics."""
-    if hasattr(robot, "world"):
-        return robot.world.objects.get(obj)
-    return HAND if robot.holding == obj else robot.locate(robot.sim.body_pos(obj))
+    return robot.where(obj)
 
 
 class GroundTruthPerson(ScriptedPerson):
@@ -107,7 +104,7 @@ def describe(ep) -> str:
 def left_twin(robot, target: str) -> str:
     (sighting,), _ = robot.observe(((target, False),))
     left = next((i.name for i in sighting.instances if i.side == "left"), target)
-    return robot.scene_name(left) if hasattr(robot, "scene_name") else left  # perception's name -> the scene's
+    return robot.scene_name(left)  # perception's name -> the scene's
 
 
 def main() -> int:
@@ -149,8 +146,7 @@ def main() -> int:
             (tmp / f"failed_{i}.json").write_text(json.dumps(raw))  # to replay: plan --scene FILE
             failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; {describe(ep)}")
         rounds.append(len(ep.rounds))
-        if hasattr(robot, "close"):
-            robot.close()
+        robot.close()
         for r in ep.rounds:
             for k in times:
                 if k in r.timings:

@@ -16,9 +16,9 @@ from runtime import contract as C
 from runtime.errors import UserInputError
 from runtime.grounding import correct_typos, extract_mentions, unknown_request
 from runtime.planner import Planner, PlanResult
+from runtime.robot import Robot
 from runtime.symbolic import base_name
 from runtime.template import Template
-from runtime.world import Robot
 
 
 class Person(Protocol):
@@ -166,7 +166,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
     result = _ask_or_query(planner, inputs)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
-    split = getattr(robot, "last_timings", None) or {"vision_s": t1 - t0, "feasibility_s": 0.0}
+    split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
     trace = RoundTrace(index, user, {"history": C.render_history(inputs.history), "user": user,
                                      "vision": C.render_vision(vision),

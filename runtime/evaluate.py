@@ -366,8 +366,7 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
     robot, snapshots = _task_robot(planner.template, task, world)
     episode = run_episode(planner, robot, task.instruction, ScriptedPerson(list(task.guidance)),
                           say=lambda s: None)
-    if hasattr(robot, "close"):
-        robot.close()
+    robot.close()
     rounds = episode.rounds
     replies = [r.raw_reply for r in rounds]
     queries = [r.timings["planner_s"] for r in rounds]

@@ -76,9 +76,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"final status: {episode.status}")
     if args.json:
         args.json.write_text(json.dumps(episode.to_dict(), indent=2))
-    if hasattr(robot, "finish"):
-        for line in robot.finish():
-            print(line)
+    for line in robot.finish():
+        print(line)
     return 0 if episode.status == "success" else 1  # "done" too: nothing asked for was moved
 
 

@@ -12,33 +12,16 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Protocol
 
 from runtime import contract as C
+from runtime.robot import Robot, SkillResult
 from runtime.scenes import read_scene
 from runtime.symbolic import HAND, WorldState, observe, step
 from runtime.template import Template
 
 
-@dataclass(frozen=True)
-class SkillResult:
-    ok: bool
-    reason: str = ""
-    # A failure's kind, for code that branches on it: not_grasped, slipped, blocked, not_found,
-    # unreachable, precondition (the skill could not start: full hand, closed container, ...).
-    kind: str = ""
-
-
-class Robot(Protocol):
-    template: Template
-
-    def observe(self, mentions: tuple[tuple[str, bool], ...]) -> tuple[tuple[C.Sighting, ...], tuple]: ...
-    def robot_state(self) -> C.RobotState: ...
-    def execute(self, action: C.Action) -> SkillResult: ...
-
-
 @dataclass
-class SymbolicRobot:
+class SymbolicRobot(Robot):
     template: Template
     world: WorldState
     out_of_view: set[str] = field(default_factory=set)
@@ -55,6 +38,15 @@ class SymbolicRobot:
     def robot_state(self) -> C.RobotState:
         w = self.world
         return C.RobotState(w.robot_at, w.holding, tuple(c for c in self.template.containers if c not in w.closed))
+
+    def move_object(self, obj: str, to: str) -> SymbolicRobot:
+        self.world = replace(self.world, objects={**self.world.objects, obj: to},
+                             unreachable=self.world.unreachable - {obj})
+        self.out_of_view.discard(obj)
+        return self
+
+    def where(self, obj: str) -> str | None:
+        return self.world.objects.get(obj)
 
     def execute(self, action: C.Action) -> SkillResult:
         if action.skill in self.faults:
@@ -91,14 +83,9 @@ def load_scene(path: Path, template: Template) -> SymbolicRobot:
     return SymbolicRobot(template, world, hidden, dict(raw.get("faults", {})))
 
 
-def with_object_moved(robot, obj: str, to: str):
+def with_object_moved(robot: Robot, obj: str, to: str) -> Robot:
     """The person helps: they put the object somewhere reachable."""
-    if hasattr(robot, "move_object"):
-        return robot.move_object(obj, to)
-    robot.world = replace(robot.world, objects={**robot.world.objects, obj: to},
-                          unreachable=robot.world.unreachable - {obj})
-    robot.out_of_view.discard(obj)
-    return robot
+    return robot.move_object(obj, to)
 
 
 def load_robot(world: str, scene: Path, template: Template, seed: int = 0, record: Path | None = None,

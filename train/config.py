@@ -101,6 +101,12 @@ class TrainConfig:
 RUN_CONTROLS = ("resume", "stop_after", "threads", "out")
 
 
+def defining(cfg: TrainConfig) -> dict:
+    """The settings that define a run's result (not how it is run): a checkpoint resumes only
+    under the same ones, and the adapter's manifest records them."""
+    return {k: v for k, v in cfg.to_dict().items() if k not in RUN_CONTROLS}
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """One flag per config field: `--batch-size 8`, `--base-dtype bf16`, `--data A B`."""
     hints = get_type_hints(TrainConfig)

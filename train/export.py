@@ -46,7 +46,7 @@ def write_adapter(run, lm: LoadedModel, datasets: list[dict], wall_s: float) -> 
     plot_losses(run.metrics, out / "loss.png")
     last = run.metrics[-1] if run.metrics else {}
     evals = [m["eval_loss"] for m in run.metrics if m.get("eval_loss") is not None]
-    from train.recipe import defining
+    from train.config import defining
 
     manifest = {
         "kind": "inteliplan-adapter", "format_version": FORMAT_VERSION,

@@ -27,7 +27,7 @@ from runtime.errors import ConfigError
 from runtime.llm.loading import load_model
 from runtime.llm.lora import inject_lora, load_lora_state_dict, lora_state_dict, mark_only_lora_trainable
 from train import data as D
-from train.config import RUN_CONTROLS, TrainConfig, resolve_dtype
+from train.config import TrainConfig, defining, resolve_dtype
 from train.export import write_adapter
 
 CHECKPOINT = "checkpoint.pt"
@@ -193,10 +193,6 @@ def eval_loss(run: Run) -> float | None:
 
 
 # --- checkpoints ----------------------------------------------------------------------------
-def defining(cfg: TrainConfig) -> dict:
-    return {k: v for k, v in cfg.to_dict().items() if k not in RUN_CONTROLS}
-
-
 def save_checkpoint(run: Run) -> None:
     if run.world.rank != 0:
         return

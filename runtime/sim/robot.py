@@ -18,6 +18,7 @@ import numpy as np
 
 from runtime import contract as C
 from runtime.errors import UserInputError
+from runtime.robot import Robot, SkillResult
 from runtime.scenes import check_scene, read_scene
 from runtime.sim.build import load_robot_spec
 from runtime.sim.feasibility import Reach, Reachability, grasp_target
@@ -37,7 +38,6 @@ from runtime.sim.vision import (
 )
 from runtime.symbolic import HAND, SIDES, WorldState, base_name
 from runtime.template import Template
-from runtime.world import SkillResult
 
 # (pan, tilt): two rows across the room, the second back the way the first came (the head does not
 # swing back across the room between them: 0.6 s less head motion to simulate), then one steep
@@ -54,7 +54,7 @@ class Observation:
 
 
 @dataclass
-class MujocoRobot:
+class MujocoRobot(Robot):
     template: Template
     setup: SceneSetup
     seed: int = 0
@@ -273,6 +273,9 @@ class MujocoRobot:
         from runtime.sim.record import write_recording
 
         return write_recording(self.sim.frames, self.record_dir)
+
+    def where(self, obj: str) -> str | None:
+        return HAND if self.holding == obj else self.locate(self.sim.body_pos(obj))
 
     def close(self) -> None:
         self.sim.close()

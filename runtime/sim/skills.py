@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 
+from runtime.robot import SkillResult
 from runtime.sim.feasibility import approach_waypoints, rz
 from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
 from runtime.sim.scene import find_spot
-from runtime.world import SkillResult
 
 PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
 TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
