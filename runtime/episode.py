@@ -17,6 +17,7 @@ from runtime.errors import UserInputError
 from runtime.grounding import correct_typos, extract_mentions, unknown_request
 from runtime.planner import Planner, PlanResult
 from runtime.robot import Robot
+from runtime.skills import Hand, after, problem
 from runtime.symbolic import base_name
 from runtime.template import Template
 
@@ -66,23 +67,18 @@ class Episode:
         return {"request": self.request, "status": self.status, "rounds": [asdict(r) for r in self.rounds]}
 
 
-def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset()) -> list[str]:
-    """The symbolic precondition check on what the robot itself knows: its hand, and what the
-    feasibility module found out of reach in this round."""
-    problems = []
+def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset(),
+                  opened: frozenset[str] = frozenset(), containers: frozenset[str] = frozenset()) -> list[str]:
+    """The skill table's check (`runtime.skills`) on what the robot itself knows: its hand, the
+    containers standing open, and what the feasibility module found out of reach this round."""
+    problems, hand = [], Hand(holding, frozenset(opened))
     for i, a in enumerate(plan.actions, 1):
         if a.skill == "pick" and a.args[0] in unreachable:
             problems.append(f"action {i} {a.render()}: the {a.args[0]} is out of reach")
-        if a.skill == "pick":
-            if holding is not None:
-                problems.append(f"action {i} {a.render()}: the hand already holds {holding}")
-            holding = a.args[0]
-        elif a.skill == "place":
-            if holding != a.args[0]:
-                problems.append(f"action {i} {a.render()}: the hand does not hold {a.args[0]}")
-            holding = None
-        elif a.skill in ("open", "close") and holding is not None:
-            problems.append(f"action {i} {a.render()}: the hand must be empty")
+        reason = problem(hand, a, frozenset(containers))
+        if reason:
+            problems.append(f"action {i} {a.render()}: {reason}")
+        hand = after(hand, a)
     return problems
 
 
@@ -208,7 +204,9 @@ def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template
 def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset()) -> str:
     trace.reply_kind, trace.actions = "plan", [a.render() for a in plan.actions]
     say(f"robot plans: {plan.render()}")
-    problems = hand_problems(plan, robot.robot_state().holding, unreachable)
+    state = robot.robot_state()
+    problems = hand_problems(plan, state.holding, unreachable, frozenset(state.open),
+                             frozenset(robot.template.containers))
     if problems:
         message = f"The plan is not executable: {problems[0]}. How should I continue?"
         say(f"robot: {message}")

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from runtime.contract import Action, Instance, Plan, Sighting
+from runtime.skills import SKILLS, Hand, after, problem
 from runtime.template import Template
 
 HAND = "hand"
@@ -65,13 +66,43 @@ class StepError(Exception):
 
 
 def step(template: Template, state: WorldState, action: Action) -> WorldState:
-    handler = _HANDLERS.get(action.skill)
-    if handler is None:
+    """One skill call: the names checked against the template, what the hand and the containers
+    allow checked by the skill table (`runtime.skills`), then what only the world knows (where
+    the object is, whether it is in reach); the table's effects, and the world's own."""
+    if action.skill not in SKILLS:
         raise StepError(f"unknown skill {action.skill}")
-    return handler(template, state, *action.args)
+    kinds = template.skills.get(action.skill)
+    if kinds is not None and len(kinds) != len(action.args):
+        raise StepError(f"{action.skill} takes {len(kinds)} argument(s)")
+    _check_names(template, state, action)
+    containers = frozenset(template.containers)
+    hand = Hand(state.holding, containers - state.closed, state.robot_at)
+    reason = problem(hand, action, containers)
+    if reason:
+        raise StepError(reason)
+    where = _WORLD_CHECKS[action.skill](state, *action.args) if action.skill in _WORLD_CHECKS else None
+    moved = after(hand, action)
+    objects = dict(state.objects)
+    if action.skill == "pick":
+        objects[action.args[0]] = HAND
+    elif state.holding is not None and moved.holding is None:
+        objects[state.holding] = moved.at or state.robot_at  # placed where the skill put it
+    return replace(state, robot_at=moved.at or where or state.robot_at, holding=moved.holding,
+                   objects=objects, closed=containers - moved.open)
 
 
-def _reachable_object(template: Template, state: WorldState, obj: str) -> str:
+def _check_names(template: Template, state: WorldState, action: Action) -> None:
+    for kind, arg in zip(template.skills.get(action.skill, ()), action.args, strict=False):
+        if kind == "location" and arg not in template.locations:
+            raise StepError(f"unknown location {arg}")
+        if kind == "container" and arg not in template.containers:
+            raise StepError(f"{arg} is not a container")
+        if kind == "direction" and arg not in template.directions:
+            raise StepError(f"unknown direction {arg}")
+
+
+def _reachable_object(state: WorldState, obj: str) -> str:
+    """Where `obj` stands, where the camera and the gripper can get at it."""
     if obj not in state.objects:
         raise StepError(f"{obj} is not in the scene")
     where = state.objects[obj]
@@ -82,64 +113,15 @@ def _reachable_object(template: Template, state: WorldState, obj: str) -> str:
     return where
 
 
-def _go(template: Template, state: WorldState, loc: str) -> WorldState:
-    if loc not in template.locations:
-        raise StepError(f"unknown location {loc}")
-    return replace(state, robot_at=loc)
-
-
-def _pick(template: Template, state: WorldState, obj: str) -> WorldState:
-    if state.holding is not None:
-        raise StepError(f"the hand already holds {state.holding}")
-    where = _reachable_object(template, state, obj)
+def _pick_world(state: WorldState, obj: str) -> str:
+    where = _reachable_object(state, obj)
     if obj in state.unreachable:
         raise StepError(f"{obj} is out of reach")
-    return replace(state, robot_at=where, holding=obj, objects={**state.objects, obj: HAND})
+    return where  # the robot ends where the object stood
 
 
-def _place(template: Template, state: WorldState, obj: str, loc: str) -> WorldState:
-    if state.holding != obj:
-        raise StepError(f"the hand does not hold {obj}")
-    if loc not in template.locations:
-        raise StepError(f"unknown location {loc}")
-    if loc in state.closed:
-        raise StepError(f"the {loc} is closed")
-    return replace(state, robot_at=loc, holding=None, objects={**state.objects, obj: loc})
-
-
-def _open(template: Template, state: WorldState, container: str) -> WorldState:
-    if container not in template.containers:
-        raise StepError(f"{container} is not a container")
-    if container not in state.closed:
-        raise StepError(f"the {container} is already open")
-    if state.holding is not None:
-        raise StepError(f"the hand must be empty to open, it holds {state.holding}")
-    return replace(state, robot_at=container, closed=state.closed - {container})
-
-
-def _close(template: Template, state: WorldState, container: str) -> WorldState:
-    if container not in template.containers:
-        raise StepError(f"{container} is not a container")
-    if container in state.closed:
-        raise StepError(f"the {container} is already closed")
-    if state.holding is not None:
-        raise StepError(f"the hand must be empty to close, it holds {state.holding}")
-    return replace(state, robot_at=container, closed=state.closed | {container})
-
-
-def _search(template: Template, state: WorldState, obj: str) -> WorldState:
-    _reachable_object(template, state, obj)
-    return state
-
-
-def _turn(template: Template, state: WorldState, direction: str) -> WorldState:
-    if direction not in template.directions:
-        raise StepError(f"unknown direction {direction}")
-    return state
-
-
-_HANDLERS = {"go": _go, "pick": _pick, "place": _place, "open": _open, "close": _close,
-             "search": _search, "turn": _turn}
+# What the world checks beyond the skill table (and, for a pick, where the robot ends).
+_WORLD_CHECKS = {"pick": _pick_world, "search": lambda state, obj: _reachable_object(state, obj) and None}
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from typing import Any
 
 from runtime.errors import TemplateError
 from runtime.language import Language, load_language
+from runtime.skills import SKILLS
 
 ARG_KINDS = ("object", "location", "container", "direction")
 LOCATION_KINDS = ("place", "user", "surface", "container", "disposal")
@@ -175,6 +176,9 @@ def _parse_skills(path: Path, raw: dict[str, Any]):
             raise TemplateError(
                 str(path), f"skills.{name}", f"a non-empty list of argument kinds from {ARG_KINDS}"
             )
+        if name not in SKILLS:
+            raise TemplateError(str(path), f"skills.{name}",
+                                f"a skill with a row in runtime/skills.py SKILLS ({', '.join(SKILLS)})")
         skills[name] = tuple(kinds)
     directions = _str_list(path, raw, "directions", "")
     for d in directions:

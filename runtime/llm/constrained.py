@@ -28,9 +28,10 @@ from itertools import product
 import torch
 
 from runtime import contract as C
-from runtime.contract import REPLY_PREFIX, RoundPlaces, Vocabulary
+from runtime.contract import REPLY_PREFIX, Action, RoundPlaces, Vocabulary
 from runtime.errors import ConfigError
 from runtime.llm.tokenizer import TextTokenizer
+from runtime.skills import Hand, after, problem
 from runtime.template import Template
 
 PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
@@ -221,20 +222,23 @@ class Preconditions:
         return self.holding, self.placed, self.opened  # the world, not where the robot stands
 
     def keeps_preconditions(self, skill: str, args: Sequence[str]) -> bool:
+        """The skill table's check of the hand and the containers, and the round's own rules."""
+        if problem(self._hand(), Action(skill, tuple(args)), self.containers):
+            return False
         if skill == "pick":
-            return (self.holding is None and args[0] not in self.placed | self.barred
-                    and (not self.requested or args[0] in self.requested))
+            return args[0] not in self.placed | self.barred and (not self.requested or args[0] in self.requested)
         if skill == "place":
-            return (args[0] == self.holding and (args[1] not in self.containers or args[1] in self.opened)
-                    and self._may("destinations", args[1]))
+            return self._may("destinations", args[1])
         if skill in ("open", "close"):
-            return (self.holding is None and (args[0] in self.opened) == (skill == "close")
-                    and self._may("openable", args[0]))
+            return self._may("openable", args[0])
         if skill == "go":
             return self._may("stops", args[0])
         if skill == "search":
             return self.at not in self.containers - self.opened
         return True
+
+    def _hand(self) -> Hand:
+        return Hand(self.holding, self.opened, self.at)
 
     def _may(self, kind: str, where: str) -> bool:
         return self.places is None or where in getattr(self.places, kind)
@@ -247,17 +251,13 @@ class Preconditions:
                        tried=self.tried | {(skill, tuple(args), self._state())})
 
     def _after(self, skill: str, args: Sequence[str]) -> Preconditions:
+        moved = after(self._hand(), Action(skill, tuple(args)))
+        new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at)
         if skill == "pick":
-            return replace(self, holding=args[0], fresh=True, at=None)
+            return replace(new, fresh=True)
         if skill == "place":
-            return replace(self, holding=None, placed=self.placed | {args[0]}, fresh=False, at=args[1])
-        if skill == "open":
-            return replace(self, opened=self.opened | {args[0]}, at=args[0])
-        if skill == "close":
-            return replace(self, opened=self.opened - {args[0]}, at=args[0])
-        if skill == "go":
-            return replace(self, at=args[0])
-        return self
+            return replace(new, placed=self.placed | {args[0]}, fresh=False)
+        return new
 
 
 def visit_places(inputs: C.PromptInputs, template: Template) -> frozenset[str]:

@@ -1,0 +1,114 @@
+"""The skill table is the one place the skills' preconditions live: the symbolic world, the
+decoder's preconditions and the episode's plan check agree on every datagen plan and on broken
+variants of them, and a new skill is a row of the table plus the template's data."""
+
+import dataclasses
+import json
+import random
+import shutil
+
+import pytest
+
+from runtime import contract as C
+from runtime import skills
+from runtime.episode import hand_problems
+from runtime.errors import TemplateError
+from runtime.llm.constrained import Preconditions
+from runtime.symbolic import StepError, WorldState, step
+from runtime.template import load_template, templates_root
+
+
+def _broken(plan: C.Plan, rng: random.Random) -> list[C.Plan]:
+    """Variants that break the hand or the containers: an action repeated, two swapped, one dropped."""
+    acts = list(plan.actions)
+    out = []
+    for _ in range(3):
+        a = acts.copy()
+        i = rng.randrange(len(a))
+        kind = rng.choice(("repeat", "swap", "drop"))
+        if kind == "repeat":
+            a.insert(i, a[i])
+        elif kind == "swap" and len(a) > 1:
+            j = min(i + 1, len(a) - 1) if i < len(a) - 1 else i - 1
+            a[i], a[j] = a[j], a[i]
+        elif len(a) > 1:
+            a.pop(i)
+        out.append(C.Plan(tuple(a)))
+    return out
+
+
+def _agree(template, start: WorldState, inputs: C.PromptInputs, plan: C.Plan) -> int:
+    """Walk the plan; where the table finds a problem, the other two layers must refuse the same
+    step. Returns the number of steps the table refused (0 or 1: the walk stops there)."""
+    containers = frozenset(template.containers)
+    hand = skills.Hand(inputs.state.holding, frozenset(inputs.state.open), inputs.state.location)
+    pre = Preconditions.for_round(inputs, template, progress=False)
+    world = start
+    reported = hand_problems(plan, inputs.state.holding, frozenset(), frozenset(inputs.state.open), containers)
+    for i, action in enumerate(plan.actions, 1):
+        reason = skills.problem(hand, action, containers)
+        if reason:
+            with pytest.raises(StepError):
+                step(template, world, action)
+            assert not pre.keeps_preconditions(action.skill, list(action.args)), (plan.render(), i)
+            assert any(r.startswith(f"action {i} ") and reason in r for r in reported), (plan.render(), reported)
+            return 1
+        try:
+            world = step(template, world, action)
+        except StepError:
+            return 0  # a reason only the world knows (not in the scene, out of reach): stop here
+        pre, hand = pre.after(action.skill, list(action.args)), skills.after(hand, action)
+        assert world.holding == hand.holding and containers - world.closed == hand.open
+    assert reported == [], (plan.render(), reported)  # the whole plan ran: nothing to report
+    return 0
+
+
+@pytest.mark.parametrize("template_name", ["hsr", "kitchen"])
+def test_the_three_layers_agree_on_every_datagen_plan_and_its_broken_variants(template_name, tmp_path):
+    from datagen.generate import DatagenConfig, generate
+
+    template = load_template(template_name)
+    out = generate(DatagenConfig(template_name, tmp_path / template_name, size=200, eval_size=4))
+    rng, plans, refused = random.Random(0), 0, 0
+    for path in [out / "train.jsonl", *sorted((out / "eval").glob("*/*.jsonl"))]:
+        for line in path.read_text().splitlines():
+            meta = json.loads(line)["meta"]
+            reply = C.parse_reply(meta["expected"])
+            if not isinstance(reply, C.Plan):
+                continue
+            inputs, start = C.PromptInputs.from_dict(meta["inputs"]), WorldState.from_dict(meta["start"])
+            assert _agree(template, start, inputs, reply) == 0, reply.render()  # datagen's plans run
+            plans += 1
+            refused += sum(_agree(template, start, inputs, p) for p in _broken(reply, rng))
+    assert plans > 150 and refused > 50  # the broken variants did break the hand or a container
+
+
+PUSH = skills.Skill(  # shut a container with a push: the hand may be full
+    lambda h, a, containers: None if a[0] in h.open else f"the {a[0]} is already closed",
+    lambda h, a: dataclasses.replace(h, open=h.open - {a[0]}, at=a[0]))
+
+
+def test_a_new_skill_is_a_table_row_and_template_data(tmp_path, monkeypatch):
+    folder = tmp_path / "pushing_kitchen"
+    shutil.copytree(templates_root() / "kitchen", folder)
+    raw = json.loads((folder / "skills.json").read_text())
+    raw["skills"]["push"] = ["container"]
+    (folder / "skills.json").write_text(json.dumps(raw))
+    with pytest.raises(TemplateError, match="skills.push: .*a row in runtime/skills.py"):
+        load_template(folder)  # data alone is not enough: the skill needs its row
+    monkeypatch.setitem(skills.SKILLS, "push", PUSH)
+    t = load_template(folder)
+    text = "<robot>: pick(apple), go(drawer), push(drawer), go(user), place(apple, user)"
+    plan = C.validate_plan(C.parse_reply(text), C.Vocabulary.for_scene(t, ("apple",)))
+    start = WorldState("table", None, {"apple": "table"}, frozenset(t.containers) - {"drawer"})
+    seen = (C.Sighting("apple", (C.Instance("apple", "table"),)),)
+    inputs = C.PromptInputs("bring me the apple and shut the drawer", seen, (("apple", True),),
+                            C.RobotState("table", None, ("drawer",)))
+    assert _agree(t, start, inputs, plan) == 0
+    world = start
+    for action in plan.actions:
+        world = step(t, world, action)
+    assert "drawer" in world.closed and world.objects["apple"] == "user"
+    # Pushed twice: the table refuses the second, and so do the world, the decoder and the check.
+    twice = C.Plan(plan.actions[:3] + plan.actions[2:3])
+    assert _agree(t, start, inputs, twice) == 1
