@@ -8,6 +8,7 @@ real: what the camera does not see is not reported.
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import time
@@ -25,7 +26,7 @@ from runtime.sim.feasibility import Reach, Reachability, grasp_target
 from runtime.sim.layout import load_layout
 from runtime.sim.motion import attach, drive
 from runtime.sim.scene import SceneSetup, find_spot, setup_scene
-from runtime.sim.sim import Sim
+from runtime.sim.sim import Sim, wrap
 from runtime.sim.vision import (
     Detection,
     Detector,
@@ -43,6 +44,9 @@ from runtime.template import Template
 # swing back across the room between them: 0.6 s less head motion to simulate), then one steep
 # look at what is right in front.
 SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (0.9, -0.6), (0.0, -0.6), (-0.9, -0.6), (0.0, -1.0))
+# The bearing (rad, from the base's heading) up to which a furniture centre lies inside the scan:
+# pans of 0.9 plus half the head camera's ~60 degree horizontal view, less a margin for the width.
+COVER = 1.3
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,35 @@ class MujocoRobot(Robot):
         self._keep_best(best, pending() if pending else None)
         return best
 
+    def look_around(self) -> dict[str, Detection]:
+        """A round's first look: the head scan, and where furniture that can hold objects lies
+        outside it (behind the robot at the person's spot, say), the same scan with the base
+        turned a quarter or half round towards it, then back: what a person standing there
+        would see by turning round."""
+        best = self.look()
+        x, y, yaw = self.sim.base_pose()
+        turns = self._blind_turns(x, y, yaw)
+        for turn in turns:
+            drive(self.sim, {self.spec.base_joints[2]: yaw + turn})
+            for name, d in self.look().items():
+                if name not in best or d.pixels > best[name].pixels:
+                    best[name] = d
+        if turns:
+            drive(self.sim, {self.spec.base_joints[2]: yaw})
+        return best
+
+    def _blind_turns(self, x: float, y: float, yaw: float) -> list[float]:
+        turns = set()
+        for name, loc in self.template.locations.items():
+            if loc.kind not in ("surface", "container"):
+                continue
+            fx, fy, _ = self.layout.furniture[name].pose
+            bearing = wrap(math.atan2(fy - y, fx - x) - yaw)
+            if abs(bearing) > COVER:
+                quarter = round(bearing / (math.pi / 2))
+                turns.add(math.pi if abs(quarter) == 2 else quarter * math.pi / 2)
+        return sorted(turns)
+
     def _keep_best(self, best: dict[str, Detection], frame: Frame | None) -> None:
         for d in self.detector.detect(frame) if frame else ():
             if d.instance != self.holding and (d.instance not in best or d.pixels > best[d.instance].pixels):
@@ -164,7 +197,7 @@ class MujocoRobot(Robot):
 
     def observe(self, mentions):
         t0 = time.perf_counter()
-        seen = {n: d for n, d in self.look().items() if self.locate(d.position)}
+        seen = {n: d for n, d in self.look_around().items() if self.locate(d.position)}
         t1 = time.perf_counter()
         self._name_instances(seen)
         sightings, feasibility = [], []

@@ -135,3 +135,30 @@ def test_an_object_the_scene_does_not_hide_stands_in_sight(scene_file):
     scene = {"robot": {"at": "home", "holding": None}, "objects": [{"name": n, "at": a} for n, a in objects]}
     seen = load_mujoco_scene(scene_file(scene), KITCHEN).look()
     assert {"apple", "seven_up", "coke", "sponge", "rice_chips"} <= set(seen)
+
+
+ON_EVERY_SURFACE = {
+    "hsr": [("apple", "living_table"), ("mug", "dining_table"), ("bottle", "kitchen_counter"), ("can", "shelf")],
+    "kitchen": [("coke", "close_counter"), ("apple", "far_counter"), ("sponge", "table"), ("banana", "bowl")],
+}
+
+
+@pytest.mark.parametrize("template_name", ["hsr", "kitchen"])
+def test_the_first_look_sees_every_open_surface_from_every_start(scene_file, template_name):
+    """Standing anywhere, at the person's spot facing them included, the round's first look
+    reports what a person there would see by turning round; and the robot faces as before."""
+    from runtime.sim.robot import load_mujoco_scene
+
+    t = HSR if template_name == "hsr" else KITCHEN
+    objects = ON_EVERY_SURFACE[template_name]
+    missed = {}
+    for start in t.locations:
+        scene = {"robot": {"at": start, "holding": None}, "objects": [{"name": o, "at": at} for o, at in objects]}
+        r = load_mujoco_scene(scene_file(scene, f"{start}.json"), t)
+        before = r.sim.base_pose()
+        sightings, _ = r.observe(tuple((o, False) for o, _ in objects))
+        got = {s.name: [i.location for i in s.instances] for s in sightings}
+        missed.update({(start, o): got[o] for o, at in objects if got[o] != [at]})
+        assert abs(r.sim.base_pose()[2] - before[2]) < 0.05, start
+        r.close()
+    assert not missed
