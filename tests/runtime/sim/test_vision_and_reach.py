@@ -5,7 +5,7 @@ import math
 import pytest
 
 from runtime.sim.vision import Detection, Frame
-from tests.runtime.sim.conftest import hsr_robot
+from tests.runtime.sim.conftest import HSR, KITCHEN, hsr_robot
 
 
 def test_vision_finds_visible_objects_and_misses_hidden_ones(scene_file):
