@@ -47,6 +47,7 @@ SCAN = ((-0.9, -0.2), (0.0, -0.2), (0.9, -0.2), (0.9, -0.6), (0.0, -0.6), (-0.9,
 # The bearing (rad, from the base's heading) up to which a furniture centre lies inside the scan:
 # pans of 0.9 plus half the head camera's ~60 degree horizontal view, less a margin for the width.
 COVER = 1.3
+YAW_LIMIT = 6.2  # rad: inside the base yaw joint's range (+-6.3)
 
 
 @dataclass(frozen=True)
@@ -168,15 +169,28 @@ class MujocoRobot(Robot):
         would see by turning round."""
         best = self.look()
         x, y, yaw = self.sim.base_pose()
-        turns = self._blind_turns(x, y, yaw)
-        for turn in turns:
-            drive(self.sim, {self.spec.base_joints[2]: yaw + turn})
-            for name, d in self.look().items():
+        steps = self._quarter_turns(yaw, self._blind_turns(x, y, yaw))
+        for offset, look in steps:
+            drive(self.sim, {self.spec.base_joints[2]: yaw + offset})
+            for name, d in (self.look() if look else {}).items():
                 if name not in best or d.pixels > best[name].pixels:
                     best[name] = d
-        if turns:
-            drive(self.sim, {self.spec.base_joints[2]: yaw})
         return best
+
+    def _quarter_turns(self, yaw: float, turns: list[float]) -> list[tuple[float, bool]]:
+        """Quarter turns one way round to each heading to look from, and back the same way (the
+        base's yaw joint has limits, and a half turn has no short way): (offset, look there)."""
+        if not turns:
+            return []
+        options = []
+        for way in (1, -1):
+            stops = {round(way * t / (math.pi / 2)) % 4 for t in turns}
+            k = max(stops)
+            if abs(yaw + way * k * math.pi / 2) < YAW_LIMIT:
+                options.append((k, way, stops))
+        k, way, stops = min(options)
+        there = [(way * i * math.pi / 2, i in stops) for i in range(1, k + 1)]
+        return there + [(way * i * math.pi / 2, False) for i in range(k - 1, -1, -1)]
 
     def _blind_turns(self, x: float, y: float, yaw: float) -> list[float]:
         turns = set()

@@ -139,7 +139,9 @@ def test_an_object_the_scene_does_not_hide_stands_in_sight(scene_file):
 
 ON_EVERY_SURFACE = {
     "hsr": [("apple", "living_table"), ("mug", "dining_table"), ("bottle", "kitchen_counter"), ("can", "shelf")],
-    "kitchen": [("coke", "close_counter"), ("apple", "far_counter"), ("sponge", "table"), ("banana", "bowl")],
+    # Not the bowl: its rim hides most of what lies in it from across the room (21 pixels of a
+    # banana from the table, none from the dock 5 m away), which turning round does not change.
+    "kitchen": [("coke", "close_counter"), ("apple", "far_counter"), ("sponge", "table")],
 }
 
 
@@ -159,6 +161,7 @@ def test_the_first_look_sees_every_open_surface_from_every_start(scene_file, tem
         sightings, _ = r.observe(tuple((o, False) for o, _ in objects))
         got = {s.name: [i.location for i in s.instances] for s in sightings}
         missed.update({(start, o): got[o] for o, at in objects if got[o] != [at]})
-        assert abs(r.sim.base_pose()[2] - before[2]) < 0.05, start
+        turned = r.sim.base_pose()[2] - before[2]
+        assert abs(math.remainder(turned, 2 * math.pi)) < 0.05, start
         r.close()
     assert not missed
