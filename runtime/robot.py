@@ -10,7 +10,7 @@ in `scene_name`; one that holds resources releases them in `close`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from runtime import contract as C
 from runtime.template import Template
@@ -23,6 +23,7 @@ class SkillResult:
     # A failure's kind, for code that branches on it: not_grasped, slipped, blocked, not_found,
     # unreachable, precondition (the skill could not start: full hand, closed container, ...).
     kind: str = ""
+    info: dict = field(default_factory=dict)  # what the skill measured (a search: places, sim_s)
 
 
 class Robot(ABC):

@@ -54,9 +54,11 @@ class SymbolicRobot(Robot):
         if action.skill == "pick" and self.rng.random() < self.fault_rate:
             return SkillResult(False, "the grasp slipped")
         if action.skill == "search" and action.args[0] in self.out_of_view:
-            if self.world.objects.get(action.args[0]) in self.world.closed:
+            where = self.world.objects.get(action.args[0])
+            if where in self.world.closed:
                 return SkillResult(False, "the object was not found")
             self.out_of_view.discard(action.args[0])
+            self.world = replace(self.world, robot_at=where)  # it walked there and saw it, as in MuJoCo
         if action.skill == "turn":
             self.out_of_view.clear()  # turning brings the rest of the room into view
         if action.skill == "pick" and action.args[0] in self.out_of_view:

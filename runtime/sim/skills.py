@@ -251,10 +251,52 @@ def skill_close(robot, container: str) -> SkillResult:
 WIDE_SCAN = tuple((pan, tilt) for tilt in (-0.15, -0.6) for pan in (-1.5, -0.75, 0.0, 0.75, 1.5))
 
 
+SEARCH_SIM_S = 60.0  # the most simulated time a search may take
+
+
 def skill_search(robot, obj: str) -> SkillResult:
-    """Pan and tilt the head; then look from a step to either side; then turn the base round."""
-    if obj in robot.look(WIDE_SCAN):
-        return SkillResult(True)
+    """Look here (the head, a step to either side); where that fails, walk the room: to each
+    surface and open container of the template, nearest first, looking from each, until the
+    object is seen (the robot then stands there) or the places or SEARCH_SIM_S of simulated
+    time run out."""
+    start = robot.sim.time
+
+    def spent(places: int) -> dict:
+        return {"places": places, "sim_s": round(robot.sim.time - start, 2)}
+
+    if _search_here(robot, obj):
+        return SkillResult(True, "seen from where it stood", info=spent(0))
+    looked = 0
+    for place in _viewpoints(robot):
+        if robot.sim.time - start > SEARCH_SIM_S:
+            break
+        if not skill_go(robot, place).ok:
+            continue
+        looked += 1
+        if _sees(robot, obj):
+            return SkillResult(True, f"seen from the {place}", info=spent(looked))
+    return SkillResult(False, "the object was not found", "not_found", info=spent(looked))
+
+
+def _sees(robot, obj: str) -> bool:
+    """Look with the wide scan; what is seen is remembered where it stands, for the next pick."""
+    seen = robot.look(WIDE_SCAN)
+    if obj in seen:
+        robot.last_seen[obj] = robot.locate(seen[obj].position)
+    return obj in seen
+
+
+def _viewpoints(robot) -> list[str]:
+    """Where things stand that the camera can see into: surfaces, open containers; nearest first."""
+    x, y, _ = robot.sim.base_pose()
+    places = [n for n, loc in robot.template.locations.items() if n != robot.at and (
+        loc.kind == "surface" or loc.kind == "container" and robot.is_open(n))]
+    return sorted(places, key=lambda n: math.dist((x, y), robot.layout.furniture[n].stand_pose()[:2]))
+
+
+def _search_here(robot, obj: str) -> bool:
+    if _sees(robot, obj):
+        return True
     x, y, yaw = robot.sim.base_pose()
     bx, by, byaw = robot.spec.base_joints
     for side in (0.5, -0.5):
@@ -262,12 +304,7 @@ def skill_search(robot, obj: str) -> SkillResult:
         if base_route(robot.layout, robot.sim.base_pose(), (*p, yaw), robot.spec.base_radius, ()) is None:
             continue
         drive(robot.sim, {bx: p[0], by: p[1]})
-        if obj in robot.look(WIDE_SCAN):
-            return SkillResult(True)
+        if _sees(robot, obj):
+            return True
         drive(robot.sim, {bx: x, by: y})
-    for k in (1, 2, 3):
-        drive(robot.sim, {byaw: yaw + k * math.pi / 2})
-        if obj in robot.look(WIDE_SCAN):
-            return SkillResult(True)
-    drive(robot.sim, {byaw: yaw})
-    return SkillResult(False, "the object was not found", "not_found")
+    return False  # no turning round here: the walk that follows looks at every surface

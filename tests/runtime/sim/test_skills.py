@@ -101,3 +101,13 @@ def test_the_planners_instance_names_map_back_to_the_scene(scene_file):
     r.observe((("apple", False),))
     run(r, "go(kitchen_counter)", "pick(apple_1)")  # apple_1 is the left one: the scene's apple_2
     assert r.holding == "apple_2" and r.robot_state().holding == "apple_1"  # names hold until the next look
+
+
+def test_search_walks_the_room_when_the_local_look_fails(scene_file):
+    """Behind a screen on the dining table, out of sight from the dock and a step to either side:
+    the search goes to the surfaces in turn, stops where it sees the apple, and the pick works."""
+    r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table", "hidden": True}])
+    result = act(r, "search(apple)")
+    assert result.ok and result.info["places"] >= 1 and 0 < result.info["sim_s"] <= 60
+    assert r.at != "home" and result.reason == f"seen from the {r.at}"
+    assert act(r, "pick(apple)").ok and r.holding == "apple"
