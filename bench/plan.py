@@ -67,13 +67,16 @@ class GroundTruthPerson(ScriptedPerson):
             return f"I moved it to the {dest.replace('_', ' ')}, try again"
         if self.case == "twins":
             return "the one on the left"
+        if self.case == "search_far":
+            return self.rng.choice(("search for it yourself", "look for it", "go ahead and find it"))
         return None
 
 
 def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     seen = list(template.objects_where(True))
     target, *others = rng.sample(seen, 3)
-    case = rng.choices(["visible", "container", "out_of_view", "unreachable", "twins"], [5, 2, 1, 1, 1])[0]
+    case = rng.choices(["visible", "container", "out_of_view", "unreachable", "twins", "search_far"],
+                       [5, 2, 1, 1, 1, 1.2])[0]
     surfaces = list(template.surfaces)
     high = max(surfaces, key=lambda s: template.locations[s].height or 0)
     objects = [{"name": o, "at": rng.choice(surfaces)} for o in others]
@@ -84,9 +87,10 @@ def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     at = rng.choice(fitting) if case == "container" else rng.choice(surfaces)
     if case == "unreachable":
         at = high
-    if case == "out_of_view":  # behind a screen: only where one can hide it and leave the approach free
+    if case in ("out_of_view", "search_far"):  # behind a screen: where one can hide it, the approach free
         at = rng.choice([s for s in surfaces if s in HIDEABLE.get(template.name, surfaces)])
-    first = {"name": target, "at": at, "hidden": case == "out_of_view", "unreachable": case == "unreachable"}
+    hidden = case in ("out_of_view", "search_far")  # search_far: the person says only "search"
+    first = {"name": target, "at": at, "hidden": hidden, "unreachable": case == "unreachable"}
     objects.append(first)
     if case == "twins":
         first["name"] = f"{target}_1"  # instances are named as in the training data
