@@ -107,6 +107,9 @@ def main() -> int:
     p.add_argument("--threads", type=int, default=None, help="planner threads (default: the usable cores)")
     p.add_argument("--search-forwards", type=int, default=None,
                    help="the bounded planner's search budget (forwards per query; default: the shipped one)")
+    p.add_argument("--search-seconds", type=float, default=None,
+                   help="also run the bounded planner with this wall-clock budget for its search")
+    p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
     args = p.parse_args()
     quiet_openmp(args.omp_wait)  # before torch loads
 
@@ -122,7 +125,10 @@ def main() -> int:
     budget = {} if args.search_forwards is None else {"search_forwards": args.search_forwards}
     configs = {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
                "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None)}
-    planner = Planner.load(template, cfg=configs["bounded (shipped)"])
+    if args.search_seconds is not None:
+        configs[f"bounded, search <= {args.search_seconds:g} s"] = PlannerConfig(
+            threads=args.threads, search_seconds=args.search_seconds, **budget)
+    planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
     load = start_load(args.load, args.load_s)
     try:
         results = {}

@@ -41,6 +41,9 @@ class PlannerConfig:
     detours: int = 6
     # ... spending at most this many decode forwards on them per query (None: no limit).
     search_forwards: int | None = 48
+    # ... and no revisit starts once the query has run this long (None: no limit; machine-dependent,
+    # so off by default: the replies then depend only on the inputs).
+    search_seconds: float | None = None
     # The progress rules of constrained decoding (Preconditions): no wandering plans.
     progress: bool = True
 
@@ -50,7 +53,7 @@ class PlannerConfig:
         if self.max_new_tokens < 16:
             raise ConfigError("max_new_tokens must be >= 16")
         SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours,
-                       search_forwards=self.search_forwards)  # validates
+                       search_forwards=self.search_forwards, search_seconds=self.search_seconds)  # validates
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"threads: expected at least 1, got {self.threads}")
 
@@ -128,7 +131,8 @@ class Planner:
                                 C.reply_messages(inputs, self.template), rules)
                 if rules is not None else None)
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
-                                  detours=self.cfg.detours, search_forwards=self.cfg.search_forwards)
+                                  detours=self.cfg.detours, search_forwards=self.cfg.search_forwards,
+                                  search_seconds=self.cfg.search_seconds)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
         g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix(), drafts)
         reply, error = None, None

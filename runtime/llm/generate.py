@@ -38,6 +38,10 @@ class SamplingConfig:
     # The most decode forwards the revisits may spend in all (None: no limit); once spent, the
     # best reply so far stands. A hard bound on the search's time, whatever the request.
     search_forwards: int | None = None
+    # The most wall-clock seconds a query may run before the search starts no further revisit
+    # (None: no limit). Unlike the forwards budget it depends on the machine: for onboard use,
+    # where a reply is due in time whatever the load.
+    search_seconds: float | None = None
 
     def __post_init__(self):
         if self.temperature < 0:
@@ -46,6 +50,8 @@ class SamplingConfig:
             raise ConfigError("detours must be >= 0")
         if self.search_forwards is not None and self.search_forwards < 0:
             raise ConfigError("search_forwards must be >= 0 (or None: no limit)")
+        if self.search_seconds is not None and self.search_seconds < 0:
+            raise ConfigError("search_seconds must be >= 0 (or None: no limit)")
         if not 0 < self.top_p <= 1:
             raise ConfigError("top_p must be in (0, 1]")
         if self.max_new_tokens < 1:
@@ -249,6 +255,7 @@ class Decoding:
     stops: frozenset[int] = frozenset()  # tokens that end the reply like the end token
     cached: list[int] = field(default_factory=list)  # reply tokens in the KV cache, from `start`
     start: int = 0  # the cache position of the reply's first token
+    deadline: float | None = None  # perf_counter time after which the search revisits no more
 
 
 @dataclass
@@ -279,9 +286,10 @@ def generate(
     searching = constraint is not None and cfg.temperature == 0 and cfg.detours > 0
     # A reply is one line: unconstrained, a newline ends it (the grammar never allows one).
     stops = line_breaks(tokenizer) if constraint is None else frozenset()
-    d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text,
-                 [] if searching else None, stops, start=pos)
     t0 = time.perf_counter()
+    d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text,
+                 [] if searching else None, stops, start=pos,
+                 deadline=None if cfg.search_seconds is None else t0 + cfg.search_seconds)
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0, cached=done)
@@ -467,7 +475,8 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
     d = replace(d, stream=None)  # the lists in it are shared
     best = decode(d, hidden, d.start, budget, constraint, before=before)
     revisits, left = 0, d.cfg.search_forwards
-    while revisits < d.cfg.detours and d.detours and (left is None or left > 0):
+    while (revisits < d.cfg.detours and d.detours and (left is None or left > 0)
+           and (d.deadline is None or time.perf_counter() < d.deadline)):
         det = max(d.detours, key=lambda x: x.score)
         d.detours.remove(det)
         if det.score <= best.score:
