@@ -371,17 +371,22 @@ def unreachable_objects(inputs: PromptInputs) -> tuple[str, ...]:
 def required_objects(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Objects a plan in this round must act on: each one the request names that vision reports
     exactly once (or in the hand), or the instances the person chose, and nothing marks out of
-    reach. Every plan in the training data does; constrained decoding ends a plan only once they
+    reach; and, with the template, what vision did not see where the round names a container
+    (it may lie inside). Every plan in the training data does; constrained decoding ends a plan only once they
     all appear, because the 135M model otherwise stopped after the first of several requested
     objects."""
     blocked = set(unreachable_objects(inputs))
     chosen = chosen_instances(inputs, template)
+    inside = bool(template) and any(loc in template.containers for text in round_texts(inputs)
+                                    for loc in mentioned_locations(text, template))
     out = []
     for s in inputs.vision:
         if s.name in chosen:
             out += [name for name in chosen[s.name] if name not in blocked]
         elif not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
             out.append(s.instances[0].name)
+        elif not s.is_category and not s.instances and inside:
+            out.append(s.name)  # "it's in the drawer": once the plan has opened it, it takes it
     return tuple(dict.fromkeys(out))
 
 

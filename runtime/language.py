@@ -18,7 +18,7 @@ from typing import Any
 
 from runtime.errors import TemplateError
 
-_LISTS = ("delivery", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
+_LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles")
 
 
@@ -40,6 +40,10 @@ class Language:
     @property
     def delivery(self) -> re.Pattern[str]:
         return _compiled(self, "delivery")
+
+    @property
+    def delivery_verb(self) -> re.Pattern[str]:
+        return _compiled(self, "delivery_verbs")
 
     @property
     def disposal(self) -> re.Pattern[str]:

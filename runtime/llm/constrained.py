@@ -144,8 +144,9 @@ class Preconditions:
       to them (`contract.asks_delivery`);
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
-    - where the task names a destination (`contract.names_destination`) or asks for something
-      to be thrown away (`contract.asks_disposal`), the plan does not end holding what it picked;
+    - where the task names a destination (`contract.names_destination`), asks for something to
+      be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
+      language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it (after "check the cupboard" it went there and searched instead of
       opening). Where the robot stands is unknown after a `pick`, and then search is allowed.
@@ -190,7 +191,8 @@ class Preconditions:
         requested, places = frozenset(C.required_objects(inputs, template)), C.round_places(inputs, template)
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              requested, places,
-                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs), lang),
+                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs), lang)
+                             or lang.delivery_verb.search(C.first_request(inputs)) is not None,
                              opened=frozenset(inputs.state.open), at=inputs.state.location,
                              progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
