@@ -252,6 +252,8 @@ def dispose(ctx: Ctx) -> list[Round]:
 
 def put_in(ctx: Ctx) -> list[Round]:
     t, (o,) = ctx.template, pick_objects(ctx, 1)
+    if not t.containers:
+        raise Unfit("no container")
     c, src = ctx.rng.choice(t.containers), ctx.rng.choice(t.surfaces)
     state = world(ctx, {o: src})
     text, pid = request(ctx, "put_in", x=obj_phrase(ctx, o), c=loc_phrase(ctx, c))
@@ -264,6 +266,8 @@ def put_in(ctx: Ctx) -> list[Round]:
 
 def fetch_from(ctx: Ctx) -> list[Round]:
     t, (o,) = ctx.template, pick_objects(ctx, 1)
+    if not t.containers:
+        raise Unfit("no container")
     c = ctx.rng.choice(t.containers)
     state = world(ctx, {o: c})
     text, pid = request(ctx, "fetch_from", x=obj_phrase(ctx, o), c=loc_phrase(ctx, c))
@@ -332,15 +336,17 @@ def vision_failure(ctx: Ctx) -> list[Round]:
     a place comes with its minimal pair, the other kind of place ("it's in the cupboard": open it;
     "check the table": go and search), so that the place's kind is what decides the plan."""
     (o,) = pick_objects(ctx, 1)
-    kind = ctx.rng.choice(["in_container", "search_self", "turn", "at_location"])
+    kinds = ["in_container", "search_self", "turn", "at_location"] if ctx.template.containers else [
+        "search_self", "turn", "at_location"]
+    kind = ctx.rng.choice(kinds)
     text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
     msg = C.Message(C.msg_not_seen(o))
     state, hidden, r2 = _vision_recovery(ctx, o, kind, text, pid, msg)
     r1 = make_round(ctx, "vision_failure", "vision", 1, text, state, [(o, False)], msg, None,
                     out_of_view=hidden, ids=[pid])
     # Turning and searching pair up the same way (they were the rarest recoveries: 0-67%).
-    other = {"in_container": "at_location", "at_location": "in_container",
-             "turn": "search_self", "search_self": "turn"}[kind]
+    other = {"in_container": "at_location", "at_location": "in_container" if ctx.template.containers
+             else "search_self", "turn": "search_self", "search_self": "turn"}[kind]
     return [r1, r2, _vision_recovery(ctx, o, other, text, pid, msg)[2]]
 
 
@@ -516,6 +522,8 @@ def execution_failure(ctx: Ctx) -> list[Round]:
 def two_round_execution(ctx: Ctx) -> list[Round]:
     """Not seen -> "it's in the drawer" -> the grasp slips -> "try again" -> finish."""
     t = ctx.template
+    if not t.containers:
+        raise Unfit("no container")
     rounds = None
     while rounds is None or rounds[1].family != "vision_in_container":
         rounds = vision_failure(ctx)

@@ -194,6 +194,7 @@ def _parse_locations(path: Path, raw: dict[str, Any]):
         _identifier(path, name, where)
         if not isinstance(spec, dict):
             raise TemplateError(str(path), where, "an object with kind and phrases")
+        _no_unknown_keys(path, spec, ("kind", "phrases", "height", "opening"), where)
         kind = _get(path, spec, "kind", str, where)
         if kind not in LOCATION_KINDS:
             raise TemplateError(str(path), f"{where}.kind", f"one of {LOCATION_KINDS}")
@@ -257,6 +258,8 @@ def _parse_object(path: Path, name: str, spec: Any, categories: dict[str, Catego
         raise TemplateError(str(path), where, "a name that does not end in _<number>")
     if not isinstance(spec, dict):
         raise TemplateError(str(path), where, "an object with seen, categories and phrases")
+    _no_unknown_keys(path, spec, ("seen", "categories", "phrases", "aliases", "attributes", "shape",
+                                  "size", "rgba"), where)
     seen = _get(path, spec, "seen", bool, where)
     cats = _str_list(path, spec, "categories", where)
     for c in cats:
@@ -272,9 +275,11 @@ def _parse_object(path: Path, name: str, spec: Any, categories: dict[str, Catego
         raise TemplateError(str(path), f"{where}.size",
                             f"{n} positive number{'s' if n > 1 else ''} in metres for a {shape}")
     size = tuple(float(x) for x in size_raw)
-    rgba = tuple(float(x) for x in _get(path, spec, "rgba", list, where))
-    if len(rgba) != 4:
-        raise TemplateError(str(path), f"{where}.rgba", "four numbers")
+    rgba_raw = _get(path, spec, "rgba", list, where)
+    if len(rgba_raw) != 4 or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) and 0 <= x <= 1 for x in rgba_raw):
+        raise TemplateError(str(path), f"{where}.rgba", "four numbers from 0 to 1")
+    rgba = tuple(float(x) for x in rgba_raw)
     phrases = _str_list(path, spec, "phrases", where)
     aliases = _str_list(path, spec, "aliases", where) if "aliases" in spec else ()
     attrs = _str_list(path, spec, "attributes", where) if "attributes" in spec else ()

@@ -1,7 +1,10 @@
+import contextlib
 import json
 import shutil
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from runtime.errors import TemplateError
 from runtime.template import available_templates, load_template, templates_root
@@ -62,3 +65,78 @@ def test_broken_json_gives_line(tmp_path):
 def test_unknown_template_lists_known():
     with pytest.raises(TemplateError, match="hsr"):
         load_template("no_such_robot")
+
+
+@pytest.mark.parametrize("file, mutate, key, pattern", [
+    ("objects.json", lambda d: d["objects"]["apple"].__setitem__("size", []), "objects.apple.size",
+     "1 positive number"),
+    ("objects.json", lambda d: d["objects"]["apple"].__setitem__("size", ["big"]), "objects.apple.size", "positive"),
+    ("objects.json", lambda d: d["objects"]["mug"].__setitem__("size", [0.04, -0.05]), "objects.mug.size", "positive"),
+    ("objects.json", lambda d: d["objects"]["apple"].__setitem__("phrase", ["x"]), "objects.apple.phrase",
+     "did you mean 'phrases'"),
+    ("locations.json", lambda d: d["locations"]["shelf"].__setitem__("heigth", 1.0), "locations.shelf.heigth",
+     "did you mean 'height'"),
+    ("skills.json", lambda d: d["skills"].__setitem__("pour", ["object"]), "skills.pour", "a row in runtime/skills.py"),
+])
+def test_bad_sizes_unknown_keys_and_skills_without_a_row(tmp_path, file, mutate, key, pattern):
+    folder = _copy(tmp_path)
+    data = json.loads((folder / file).read_text())
+    mutate(data)
+    (folder / file).write_text(json.dumps(data))
+    with pytest.raises(TemplateError, match=pattern) as e:
+        load_template(folder)
+    assert e.value.key == key
+
+
+def test_a_template_without_containers_generates_data(tmp_path):
+    """Families that need a container are not drawn where there is none (datagen crashed)."""
+    from datagen.generate import DatagenConfig, generate
+
+    folder = _copy(tmp_path)
+    locs = json.loads((folder / "locations.json").read_text())
+    for c in [n for n, loc in locs["locations"].items() if loc["kind"] == "container"]:
+        del locs["locations"][c]
+    (folder / "locations.json").write_text(json.dumps(locs))
+    out = generate(DatagenConfig(str(folder), tmp_path / "ds", size=40, eval_size=2))
+    assert len((out / "train.jsonl").read_text().splitlines()) == 40
+
+
+_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.floats(-1, 1), st.text(max_size=4),
+                    st.lists(st.text(max_size=3), max_size=2),
+                    st.dictionaries(st.text(max_size=3), st.integers(), max_size=1))
+
+
+def _paths(node, path=()):
+    yield path
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, (*path, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, (*path, i))
+
+
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(["skills.json", "locations.json", "objects.json"]), st.data())
+def test_mutated_templates_load_or_give_a_template_error(tmp_path_factory, file, data):
+    """Dropped keys, wrong types, strings for lists, truncation: success or the typed error, never
+    another exception."""
+    folder = tmp_path_factory.mktemp("fuzz") / "t"
+    shutil.copytree(templates_root() / "kitchen", folder)
+    raw = json.loads((folder / file).read_text())
+    kind = data.draw(st.sampled_from(["drop", "replace", "truncate"]))
+    if kind == "truncate":
+        text = json.dumps(raw)
+        (folder / file).write_text(text[: data.draw(st.integers(0, len(text) - 1))])
+    else:
+        path = data.draw(st.sampled_from([p for p in _paths(raw) if p]))
+        parent = raw
+        for k in path[:-1]:
+            parent = parent[k]
+        if kind == "drop":
+            del parent[path[-1]]
+        else:
+            parent[path[-1]] = data.draw(_VALUES)
+        (folder / file).write_text(json.dumps(raw))
+    with contextlib.suppress(TemplateError):
+        load_template(folder)
