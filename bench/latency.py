@@ -69,7 +69,7 @@ def progress_cuts(seen: list, template):
     from collections import Counter
 
     from runtime import contract as C
-    from runtime.llm.constrained import Preconditions
+    from runtime.contract.round import Preconditions
 
     cuts, plans = Counter(), 0
     for inputs, reply in seen:

@@ -13,9 +13,10 @@ from pathlib import Path
 import torch
 
 from runtime import contract as C
+from runtime.contract.round import RoundRules
 from runtime.errors import ConfigError, PlanValidationError, ReplyParseError
 from runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
-from runtime.llm.constrained import Preconditions, ReplyConstraint, token_table
+from runtime.llm.constrained import ReplyConstraint, token_table
 from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
 from runtime.llm.loading import LoadedModel, load_model
 from runtime.llm.quant import pack_int4
@@ -123,13 +124,11 @@ class Planner:
 
     def query(self, inputs: C.PromptInputs, constrained: bool | None = None, on_text=None) -> PlanResult:
         constrained = self.cfg.constrained if constrained is None else constrained
-        vocab = C.Vocabulary.for_scene(self.template, C.plan_objects(inputs))
         t0 = time.perf_counter()
         ids = self.prompt_ids(inputs)
-        rules = Preconditions.for_round(inputs, self.template, self.cfg.progress) if constrained else None
-        cons = (ReplyConstraint(self.lm.tokenizer, vocab, self.cfg.max_new_tokens, tuple(rules.requested),
-                                C.reply_messages(inputs, self.template), rules)
-                if rules is not None else None)
+        rules = RoundRules.for_round(inputs, self.template, self.cfg.progress)
+        vocab = rules.vocab
+        cons = ReplyConstraint.for_round(self.lm.tokenizer, rules, self.cfg.max_new_tokens) if constrained else None
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
                                   detours=self.cfg.detours, search_forwards=self.cfg.search_forwards,
                                   search_seconds=self.cfg.search_seconds)

@@ -20,24 +20,20 @@ tells them (`Preconditions`), followed through the plan from the prompt's `<stat
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from itertools import product
 
 import torch
 
-from runtime import contract as C
-from runtime.contract import REPLY_PREFIX, Action, RoundPlaces, Vocabulary
+from runtime.contract import REPLY_PREFIX, Vocabulary
+from runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
 from runtime.errors import ConfigError
 from runtime.llm.tokenizer import TextTokenizer
-from runtime.skills import Hand, after, problem
-from runtime.template import Template
 
 PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
 # The contract's message forms add capitals and sentence punctuation.
 REPLY_ALPHABET = PLAN_ALPHABET | frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ.?")
-MAX_ACTIONS = 16
 MAX_MESSAGE_CHARS = 240
 # Added to the log-probability of a plan that ends before it is complete (a required object not
 # acted on, or the rules' end conditions unmet), where a dead end or a bound forces the end: as if
@@ -121,169 +117,15 @@ def _trie(strings: tuple[str, ...]) -> Node:
     return root
 
 
-@dataclass(frozen=True)
-class Preconditions:
-    """The skills' preconditions that the prompt lets the decoder know, and where the plan has
-    got to with them. Each rule is one the 135M model broke in evaluation:
-    - `pick` only with an empty hand, `place` only of what the hand holds (it picked what it
-      already held in "put down what you hold", and placed one object twice);
-    - an object this plan has placed is not picked again (it re-fetched the first object of a
-      multi-object request until the budget ran out);
-    - no `pick` of an object `<feasibility>` marks out of reach (it planned through the line,
-      where the round called for the message or for the substitute the person offered);
-    - a container is closed unless `<state>` says it stands open: `place` into it only while
-      open, `open` only when closed, `close` only when open, and both with an empty hand (the
-      gripper works the handle);
-    - where the round requires objects (`contract.required_objects`), `pick` only those: the
-      robot fetches nothing the person did not ask for (after "I'll take the juice" it fetched
-      the sprite first, then the juice);
-    - of several instances, `pick` only the one the person chose by side
-      (`contract.unchosen_instances`);
-    - `place`, `go`, `open` and `close` only where the round gives a reason
-      (`contract.round_places`); the person is one only where they asked for something to come
-      to them (`contract.asks_delivery`);
-    - of several candidates for a category, `pick` none the person has not chosen
-      (`contract.undecided_candidates`);
-    - where the task names a destination (`contract.names_destination`), asks for something to
-      be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
-      language file's `delivery_verbs`), the plan does not end holding what it picked;
-    - no `search` where the robot stands at a container this plan has not opened: the camera
-      cannot see into it (after "check the cupboard" it went there and searched instead of
-      opening). Where the robot stands is unknown after a `pick`, and then search is allowed.
-
-    And the progress rules (`progress`), so that a plan cannot wander to the token budget:
-    - no `go` to where the robot already stands (but as the first action: a recovery may
-      re-approach the surface it looked at), and no two `go` in a row, but from one place the
-      task names to the next (`visit_places`);
-    - a `turn` is followed by a `search` (a plan does not end on one either);
-    - no action twice with nothing changed in the world in between (the hand, what is placed,
-      what is open): driving back to look again where nothing moved is a loop;
-    - at most `max_steps` actions (`step_bound`: what the round's objects and places can need).
-    Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
-    yet), or the bound is reached, the plan may end there; its end token then scores against the
-    continuations the rules cut (`ReplyConstraint.scope`), plus INCOMPLETE_END, so that such a
-    plan cannot outscore a complete one the search finds. It is incomplete, never wandering.
-    """
-
-    holding: str | None = None
-    containers: frozenset[str] = frozenset()
-    barred: frozenset[str] = frozenset()  # never picked: out of reach, or an instance not chosen
-    requested: frozenset[str] = frozenset()  # empty: the round names nothing it requires
-    places: RoundPlaces | None = None  # None: anywhere the grammar allows
-    release: bool = False  # the plan may not end holding what it picked
-    placed: frozenset[str] = frozenset()
-    opened: frozenset[str] = frozenset()
-    fresh: bool = False  # the hand holds what this plan picked
-    at: str | None = None  # where the robot stands; None: not known (after a pick)
-    progress: bool = True  # the progress rules on
-    last: str | None = None  # the skill of the plan's last action
-    tried: frozenset[tuple] = frozenset()  # (action, world state) pairs this plan has done
-    visits: frozenset[str] = frozenset()  # places the task names in turn: go from one to the next
-    steps: int = 0
-    max_steps: int = MAX_ACTIONS
-
-    @staticmethod
-    def for_round(inputs: C.PromptInputs, template: Template, progress: bool = True) -> Preconditions:
-        """The rules as this round's inputs set them."""
-        lang = template.lang
-        barred = {*C.unreachable_objects(inputs), *C.unchosen_instances(inputs, template),
-                  *C.undecided_candidates(inputs, template)}
-        requested, places = frozenset(C.required_objects(inputs, template)), C.round_places(inputs, template)
-        return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
-                             requested, places,
-                             C.names_destination(inputs, template) or C.asks_disposal(C.first_request(inputs), lang)
-                             or lang.delivery_verb.search(C.first_request(inputs)) is not None,
-                             opened=frozenset(inputs.state.open), at=inputs.state.location,
-                             progress=progress, visits=visit_places(inputs, template),
-                             max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
-
-    def may_end(self) -> bool:
-        return not (self.release and self.fresh) and not (self.progress and self.last == "turn")
-
-    def allows(self, skill: str, args: Sequence[str]) -> bool:
-        return self.keeps_preconditions(skill, args) and (not self.progress or self.makes_progress(skill, args))
-
-    def makes_progress(self, skill: str, args: Sequence[str]) -> bool:
-        return self.progress_problem(skill, args) is None
-
-    def progress_problem(self, skill: str, args: Sequence[str]) -> str | None:
-        """Which progress rule the action would break, or None."""
-        if self.steps >= self.max_steps:
-            return "longer than the round needs"
-        if (skill, tuple(args), self._state()) in self.tried:
-            return "a repeat with nothing changed"
-        if self.last == "turn" and skill != "search":
-            return "a turn no search follows"
-        if skill == "go" and self.last == "go" and not {self.at, args[0]} <= self.visits:
-            return "two go in a row"
-        if skill == "go" and args[0] == self.at and self.steps > 0:  # a first go may re-approach
-            return "a go to where it stands"
-        return None
-
-    def _state(self) -> tuple:
-        return self.holding, self.placed, self.opened  # the world, not where the robot stands
-
-    def keeps_preconditions(self, skill: str, args: Sequence[str]) -> bool:
-        """The skill table's check of the hand and the containers, and the round's own rules."""
-        if problem(self._hand(), Action(skill, tuple(args)), self.containers):
-            return False
-        if skill == "pick":
-            return args[0] not in self.placed | self.barred and (not self.requested or args[0] in self.requested)
-        if skill == "place":
-            return self._may("destinations", args[1])
-        if skill in ("open", "close"):
-            return self._may("openable", args[0])
-        if skill == "go":
-            return self._may("stops", args[0])
-        if skill == "search":
-            return self.at not in self.containers - self.opened
-        return True
-
-    def _hand(self) -> Hand:
-        return Hand(self.holding, self.opened, self.at)
-
-    def _may(self, kind: str, where: str) -> bool:
-        return self.places is None or where in getattr(self.places, kind)
-
-    def after(self, skill: str, args: Sequence[str]) -> Preconditions:
-        moved = self._after(skill, args)
-        if not self.progress:
-            return moved
-        return replace(moved, last=skill, steps=self.steps + 1,
-                       tried=self.tried | {(skill, tuple(args), self._state())})
-
-    def _after(self, skill: str, args: Sequence[str]) -> Preconditions:
-        moved = after(self._hand(), Action(skill, tuple(args)))
-        new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at)
-        if skill == "pick":
-            return replace(new, fresh=True)
-        if skill == "place":
-            return replace(new, placed=self.placed | {args[0]}, fresh=False)
-        return new
-
-
-def visit_places(inputs: C.PromptInputs, template: Template) -> frozenset[str]:
-    """The places a task names to go to, where it names two or more ("the counter, then the
-    table"): a plan may drive from one straight on to the next."""
-    named = [loc for loc in C.mentioned_locations(C.first_request(inputs), template, sources=False)
-             if template.locations[loc].kind != "user"]
-    return frozenset(named) if len(named) >= 2 else frozenset()
-
-
-def step_bound(requested: frozenset[str], places: RoundPlaces, holding: str | None) -> int:
-    """The most actions a plan of this round can need: for each object it must move (the
-    required ones and the one in hand, or one where the round names none) a look (turn,
-    search), a drive, a pick, a drive and a place (6); for each place the round gives a reason
-    to go (`RoundPlaces.stops`), a drive there and an open or a close (2). Every datagen plan
-    fits, most with room to spare (tested)."""
-    objects = len(requested | ({holding} if holding else set())) or 1
-    return min(MAX_ACTIONS, 6 * objects + 2 * len(places.stops))
-
-
 # Automaton states: ("P", i) inside the forced prefix; ("A", node) inside an action (the root
 # at a body or action start); ("E",) after a complete action; ("S",) after a comma; ("M", node)
 # inside one of the round's messages; ("T",) in a free-text message.
 class ReplyConstraint:
+    @staticmethod
+    def for_round(tokenizer: TextTokenizer, rules: RoundRules, budget: int) -> ReplyConstraint:
+        """The decoder's automaton for one round, from the one object that holds its rules."""
+        return ReplyConstraint(tokenizer, rules.vocab, budget, rules.required, rules.messages, rules.preconditions)
+
     def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
                  required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None,
                  rules: Preconditions | None = None):

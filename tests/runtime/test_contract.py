@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from runtime import contract as C
+from runtime.contract.round import Preconditions
 from runtime.errors import PlanValidationError, ReplyParseError, UserInputError
-from runtime.llm.constrained import Preconditions
 from runtime.template import load_template
 
 HSR = load_template("hsr")

@@ -11,9 +11,9 @@ import pytest
 
 from runtime import contract as C
 from runtime import skills
+from runtime.contract.round import Preconditions
 from runtime.episode import hand_problems
 from runtime.errors import TemplateError
-from runtime.llm.constrained import Preconditions
 from runtime.symbolic import StepError, WorldState, step
 from runtime.template import load_template, templates_root
 

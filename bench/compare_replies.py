@@ -1,0 +1,48 @@
+"""Compare the replies of two eval runs query by query (a refactor must not change one).
+
+    .venv/bin/python bench/compare_replies.py OLD/results.csv NEW/results.csv
+
+Prints each query whose reply differs and exits 1 if any does; the rows are matched by split,
+part and position, as `inteliplan eval` writes them in the dataset's order.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from collections import Counter
+from pathlib import Path
+
+
+def rows(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def keyed(table: list[dict]) -> dict[tuple, str]:
+    seen: Counter = Counter()
+    out = {}
+    for r in table:
+        k = (r["system"], r["split"], r["part"])
+        out[(*k, seen[k])] = r["got"]
+        seen[k] += 1
+    return out
+
+
+def main() -> int:
+    if len(sys.argv) != 3:
+        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        return 2
+    old, new = (keyed(rows(Path(p))) for p in sys.argv[1:])
+    if old.keys() != new.keys():
+        print(f"the runs cover different queries: {len(old)} against {len(new)}")
+        return 1
+    differ = [k for k in old if old[k] != new[k]]
+    for k in differ:
+        print(f"{k}: {old[k]!r} -> {new[k]!r}")
+    print(f"{len(old)} queries, {len(differ)} replies differ")
+    return 1 if differ else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

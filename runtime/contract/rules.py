@@ -1,0 +1,209 @@
+"""What a round's inputs imply for its reply: the objects a plan must act on, the instances the
+person chose, where there is reason to go. Heuristics over the text, with their words from the
+language file (`runtime/language.py`); every datagen reply keeps them (tests/runtime/test_contract.py)."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from runtime.contract.inputs import PromptInputs
+from runtime.language import Language, load_language
+from runtime.template import Template
+
+
+def plan_objects(inputs: PromptInputs) -> tuple[str, ...]:
+    """The object names a plan may use in this round: what vision reports, what the
+    conversation mentions (guidance may point at something unseen), and what the hand holds."""
+    names: list[str] = []
+    for s in inputs.vision:
+        if not s.is_category:
+            names.append(s.name)
+        names += [i.name for i in s.instances]
+    if inputs.state.holding:
+        names.append(inputs.state.holding)
+    return tuple(dict.fromkeys(names))
+
+
+def unreachable_objects(inputs: PromptInputs) -> tuple[str, ...]:
+    """What `<feasibility>` marks out of reach (unknown is not out of reach)."""
+    return tuple(name for name, ok in inputs.feasibility if ok is False)
+
+
+def required_objects(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
+    """Objects a plan in this round must act on: each one the request names that vision reports
+    exactly once (or in the hand), or the instances the person chose, and nothing marks out of
+    reach; and, with the template, what vision did not see where the round names a container
+    (it may lie inside). Every plan in the training data does; constrained decoding ends a plan only once they
+    all appear, because the 135M model otherwise stopped after the first of several requested
+    objects."""
+    blocked = set(unreachable_objects(inputs))
+    chosen = chosen_instances(inputs, template)
+    inside = bool(template) and any(loc in template.containers for text in round_texts(inputs)
+                                    for loc in mentioned_locations(text, template))
+    out = []
+    for s in inputs.vision:
+        if s.name in chosen:
+            out += [name for name in chosen[s.name] if name not in blocked]
+        elif not s.is_category and len(s.instances) == 1 and s.instances[0].name not in blocked:
+            out.append(s.instances[0].name)
+        elif not s.is_category and not s.instances and inside:
+            out.append(s.name)  # "it's in the drawer": once the plan has opened it, it takes it
+    return tuple(dict.fromkeys(out))
+
+
+def named_side(text: str, lang: Language | None = None) -> str | None:
+    """The one side `text` names ("the one on the left", "the left one"; bare "right" is not one:
+    "I could use the cup right now"), or None where it names none or several."""
+    sides = {a or b for a, b in (lang or load_language()).side.findall(text.lower())}
+    return sides.pop() if len(sides) == 1 else None
+
+
+def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> dict[str, tuple[str, ...]]:
+    """For what vision sees several of, the instances the person chose: an object's instance on
+    the side named last (this turn first, then the history, newest first); all of its
+    instances where the task asks for all of them or for as many as are seen ("both cups",
+    "two cans"); once the person answers a category's candidates with "any of them", the first
+    one listed; and the one standing at the place a fetch or a disposal names as its source
+    (with the template). No entry where nothing picks them out."""
+    lang = template.lang if template else load_language()
+    texts = [inputs.user, *(t.user for t in reversed(inputs.history))]
+    side = next((s for s in (named_side(t, lang) for t in texts) if s), None)
+    task = first_request(inputs)
+    count = lang.count(task)
+    every = lang.all_of.search(task) is not None
+    any_answer = any(lang.any_choice.search(t) for t in round_texts(inputs)[1:])
+    source = _named_source(inputs, template) if template else None
+    out = {}
+    for s in inputs.vision:
+        names = tuple(i.name for i in s.instances)
+        if len(names) < 2:
+            continue
+        if not s.is_category and side:
+            match = tuple(i.name for i in s.instances if i.side == side)
+            if len(match) == 1:
+                out[s.name] = match
+        elif not s.is_category and (every or count == len(names)):
+            out[s.name] = names
+        elif s.is_category and any_answer:
+            out[s.name] = names[:1]
+        elif source and len(there := tuple(i.name for i in s.instances if i.location == source)) == 1:
+            out[s.name] = there
+    return out
+
+
+def _named_source(inputs: PromptInputs, template: Template) -> str | None:
+    """Where a task that brings something to the person or to the bin says it is: the one
+    other place it names ("throw away the chips on the table", "the coke from the counter").
+    A task that puts things somewhere names their destination instead, and gives no source."""
+    task = first_request(inputs)
+    if not (asks_disposal(task, template.lang) or template.lang.delivery.search(task)):
+        return None
+    named = [loc for loc in mentioned_locations(task, template)
+             if template.locations[loc].kind not in ("user", "disposal")]
+    return named[0] if len(named) == 1 else None
+
+
+def undecided_candidates(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
+    """Where vision finds several things of a category the person asked for, the ones the round
+    does not require: the person has not said which, so a plan takes none of them (the 135M
+    model fetched all the fruit it saw, where every datagen reply asks which one)."""
+    required = set(required_objects(inputs, template))
+    return tuple(dict.fromkeys(i.name for s in inputs.vision if s.is_category and len(s.instances) > 1
+                               for i in s.instances if i.name not in required))
+
+
+def unchosen_instances(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
+    """Instances a plan may not pick: where vision sees several of one object, all but the ones
+    the person chose (all of them while nobody has chosen). Every datagen reply keeps this: it
+    plans for the chosen ones or asks which one (the 135M model took `_1` for "the one on the
+    right", and planned for `cup_1` where the round called for the question)."""
+    chosen = chosen_instances(inputs, template)
+    return tuple(i.name for s in inputs.vision if not s.is_category and len(s.instances) > 1
+                 for i in s.instances if i.name not in chosen.get(s.name, ()))
+
+
+def mentioned_locations(text: str, template: Template, sources: bool = True) -> tuple[str, ...]:
+    """Locations `text` names through the template's phrases, with or without the article, or
+    by their own name ("the far counter", "far counter", "far_counter"); longest first, so "the
+    kitchen counter" is not also "the counter". Without `sources`, a location named as where
+    something comes from ("from the table", "out of the drawer") does not count."""
+    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    phrases = []
+    for name, loc in template.locations.items():
+        for p in (*loc.phrases, name, name.replace("_", " ")):
+            p = p.lower()
+            phrases += [(p, name), (p.removeprefix("the "), name)]
+    found: list[str] = []
+    for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
+        pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
+        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
+               for m in re.finditer(pattern, lowered)):
+            found.append(name)
+        lowered = re.sub(pattern, "#", lowered)
+    return tuple(dict.fromkeys(found))
+
+
+def names_destination(inputs: PromptInputs, template: Template) -> bool:
+    """Does the task (the round's first request) say where something goes, other than to the
+    person? Then a plan does not end holding what it picked up: every datagen plan puts it
+    there, and the 135M model stopped after `pick(apple)` on "park an apple on the table"."""
+    return any(template.locations[loc].kind != "user"
+               for loc in mentioned_locations(first_request(inputs), template, sources=False))
+
+
+def asks_disposal(text: str, lang: Language | None = None) -> bool:
+    """Does `text` ask for something to be thrown away? Where the task does not, the bin is no
+    destination (the 135M model binned the lemon of "please grab the lemon" once it could not
+    hand it over); where it does, the plan does not end holding (it stopped after
+    `pick(banana)` on "chuck the banana")."""
+    return (lang or load_language()).disposal.search(text) is not None
+
+
+def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
+    """Does anything the person said this round ask for something to come to them? Where not,
+    the person is no place to go or put things: the 135M model handed over what "snatch the
+    bottle" and "could you take the sponge" asked it to hold, and carried to the person what
+    "throw away the rice chips" asked it to bin. Permissive by design: a cue only allows."""
+    cue = (lang or load_language()).delivery
+    return any(cue.search(text) for text in round_texts(inputs))
+
+
+@dataclass(frozen=True)
+class RoundPlaces:
+    """Where a plan in this round has reason to take the robot, from what the inputs say.
+    Every datagen plan keeps to them; constrained decoding does too, because the 135M model
+    put objects on a surface next to the one the person named, and drove to the wrong one."""
+
+    destinations: frozenset[str]  # place(x, L): the person if asked, the bin, a place the task names
+    stops: frozenset[str]  # go(L): those, and where vision saw an object of the request
+    openable: frozenset[str]  # open / close(C): a container named or one vision saw into
+
+
+def round_texts(inputs: PromptInputs) -> tuple[str, ...]:
+    """What the person said this round, in order: the task first, the latest turn last."""
+    return (*(t.user for t in inputs.history), inputs.user)
+
+
+def first_request(inputs: PromptInputs) -> str:
+    """What the person asked for in the round's first turn: the task."""
+    return round_texts(inputs)[0]
+
+
+def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
+    """The bin counts only where the task asks for something to be thrown away or names the bin:
+    "put the can on the coffee table" gives no reason to go there (the 135M model binned it).
+    Guidance says where things are, the task where they go: after "I moved it to the close
+    counter" the model put the soda there instead of handing it over. With something in hand, a
+    task that names no place and nobody to bring it to puts it down where the robot stands."""
+    texts = round_texts(inputs)
+    mentions = [set(mentioned_locations(text, template)) for text in texts]
+    task, named = mentions[0], set().union(*mentions)
+    kinds = {"user"} if asks_delivery(inputs, template.lang) else set()
+    kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()
+    always = {n for n, loc in template.locations.items() if loc.kind in kinds}
+    if inputs.state.holding and not task and not kinds:
+        always.add(inputs.state.location)  # "put down the can": where the robot stands
+    seen = {i.location for s in inputs.vision for i in s.instances}
+    return RoundPlaces(frozenset(task | always), frozenset(named | always | seen),
+                       frozenset((named | seen) & set(template.containers)))
