@@ -45,7 +45,7 @@ def start_load(n: int, seconds: float) -> list[mp.Process]:
 def run(planner, tasks) -> list:
     from tqdm import tqdm
 
-    from runtime.evaluate import score_task
+    from evaluation.evaluate import score_task
 
     return [score_task(planner, task, "symbolic")
             for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False)]
@@ -90,7 +90,7 @@ def progress_cuts(seen: list, template):
 
 
 def row(name: str, scores: list) -> str:
-    from runtime.evaluate import percentiles
+    from evaluation.evaluate import percentiles
 
     q = percentiles([x for s in scores for x in s.queries_s])
     plans = 100 * sum(s.solo_plan_ok for s in scores) / len(scores)
@@ -113,9 +113,9 @@ def main() -> int:
     args = p.parse_args()
     quiet_openmp(args.omp_wait)  # before torch loads
 
-    from runtime.evaluate import percentiles
+    from evaluation.evaluate import percentiles
+    from evaluation.tasks import load_tasks
     from runtime.planner import Planner, PlannerConfig
-    from runtime.tasks import load_tasks
     from runtime.template import load_template
     from runtime.threads import usable_cores
 

@@ -30,9 +30,9 @@ from runtime.threads import quiet_openmp  # noqa: E402
 
 quiet_openmp()  # before torch loads, as `inteliplan` does
 
+from evaluation.evaluate import percentiles  # noqa: E402
 from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
 from runtime.errors import DataError  # noqa: E402
-from runtime.evaluate import percentiles  # noqa: E402
 from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
 from runtime.sim.layout import load_layout  # noqa: E402
 from runtime.sim.scene import object_fits  # noqa: E402

@@ -23,7 +23,7 @@ JOBS = {
     "datagen": ("datagen.cli", "generate the fine-tuning set and the evaluation splits"),
     "train": ("train.cli", "LoRA fine-tune the base model on datagen's train.jsonl"),
     "export": ("train.export_cli", "export an adapter as a llama.cpp GGUF or merged safetensors"),
-    "eval": ("runtime.eval_cli", "score planners on the evaluation splits (the paper's tables)"),
+    "eval": ("evaluation.cli", "score planners on the evaluation splits (the paper's tables)"),
     "chat": ("runtime.chat_cli", "talk to the base model, for debugging"),
 }
 

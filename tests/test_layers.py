@@ -1,4 +1,4 @@
-"""The runtime ships onboard alone: it must never import datagen or train."""
+"""The runtime ships onboard alone: it must never import datagen, train or the evaluation."""
 
 import ast
 from pathlib import Path
@@ -17,8 +17,8 @@ def imported_modules(path: Path) -> set[str]:
     return names
 
 
-def test_runtime_never_imports_datagen_or_train():
-    offenders = {str(p.relative_to(ROOT)): imported_modules(p) & {"datagen", "train"}
+def test_runtime_never_imports_datagen_train_or_evaluation():
+    offenders = {str(p.relative_to(ROOT)): imported_modules(p) & {"datagen", "train", "evaluation"}
                  for p in (ROOT / "runtime").rglob("*.py")}
     assert not {k: v for k, v in offenders.items() if v}
 
@@ -47,7 +47,8 @@ def _module_graph() -> dict[str, set[str]]:
         parts = list(p.relative_to(ROOT).with_suffix("").parts)
         return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
-    mods = {name(p): p for pkg in ("runtime", "datagen", "train", "inteliplan") for p in (ROOT / pkg).rglob("*.py")}
+    mods = {name(p): p for pkg in ("runtime", "datagen", "train", "evaluation", "inteliplan")
+            for p in (ROOT / pkg).rglob("*.py")}
 
     def resolve(dotted: str) -> str | None:
         while dotted and dotted not in mods:

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from datagen.generate import DatagenConfig, generate
-from runtime.evaluate import evaluate, evaluate_tasks
+from evaluation.evaluate import evaluate, evaluate_tasks
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from evaluation.tasks import load_tasks
 from runtime.errors import DataError
 from runtime.scenes import check_scene
-from runtime.tasks import load_tasks
 from runtime.template import load_template
 from runtime.world import load_scene
 

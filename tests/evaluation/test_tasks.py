@@ -2,8 +2,8 @@ import json
 
 import pytest
 
+from evaluation.tasks import load_tasks
 from runtime.errors import DataError
-from runtime.tasks import load_tasks
 from runtime.template import load_template
 
 K = load_template("kitchen")

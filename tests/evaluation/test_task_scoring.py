@@ -2,10 +2,10 @@
 
 import json
 
+from evaluation.evaluate import percentiles, score_task, summarize_tasks, tasks_markdown
+from evaluation.tasks import load_tasks
 from runtime import contract as C
-from runtime.evaluate import percentiles, score_task, summarize_tasks, tasks_markdown
 from runtime.planner import PlanResult
-from runtime.tasks import load_tasks
 from runtime.template import load_template
 
 K = load_template("kitchen")

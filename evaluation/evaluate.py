@@ -459,7 +459,7 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
                    command: str, world: str = "mujoco", weights: str = "int4") -> dict:
-    from runtime.tasks import load_tasks
+    from evaluation.tasks import load_tasks
 
     template = load_template(template_name)
     tasks = load_tasks(tasks_file, template)

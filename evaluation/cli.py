@@ -33,8 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from evaluation.evaluate import SPLITS, evaluate, evaluate_tasks
     from runtime.errors import ConfigError
-    from runtime.evaluate import SPLITS, evaluate, evaluate_tasks
 
     command = "inteliplan " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     from runtime.outputs import prepare_output
