@@ -92,9 +92,8 @@ def reply_messages(inputs: PromptInputs, template: Template | None = None) -> tu
     instances or candidates it lists). Constrained decoding writes only these, so a message is
     always one the classifier reads and never names what the inputs contradict. What the robot
     said in earlier rounds is left out: the person has answered it, and asking again word for
-    word tells them nothing (the 135M model repeated "Which one would you like?" after "I'll
-    take the plum", and the first question after the second was answered; no datagen reply
-    repeats a message)."""
+    word tells them nothing (no datagen reply repeats a message; what each rule fixed is in
+    docs/decoding.md)."""
     out = [msg_unreachable(name) for name in unreachable_objects(inputs)]
     chosen = chosen_instances(inputs, template)
     for s in inputs.vision:

@@ -46,19 +46,16 @@ class RoundRules:
 @dataclass(frozen=True)
 class Preconditions:
     """The skills' preconditions that the prompt lets the decoder know, and where the plan has
-    got to with them. Each rule is one the 135M model broke in evaluation:
-    - `pick` only with an empty hand, `place` only of what the hand holds (it picked what it
-      already held in "put down what you hold", and placed one object twice);
-    - an object this plan has placed is not picked again (it re-fetched the first object of a
-      multi-object request until the budget ran out);
-    - no `pick` of an object `<feasibility>` marks out of reach (it planned through the line,
-      where the round called for the message or for the substitute the person offered);
+    got to with them (each rule, and what it fixed in evaluation, is a row of docs/decoding.md):
+    - the skill table's checks (`runtime/skills.py`): `pick` only with an empty hand, `place`
+      only of what the hand holds;
+    - an object this plan has placed is not picked again;
+    - no `pick` of an object `<feasibility>` marks out of reach;
     - a container is closed unless `<state>` says it stands open: `place` into it only while
       open, `open` only when closed, `close` only when open, and both with an empty hand (the
       gripper works the handle);
     - where the round requires objects (`contract.required_objects`), `pick` only those: the
-      robot fetches nothing the person did not ask for (after "I'll take the juice" it fetched
-      the sprite first, then the juice);
+      robot fetches nothing the person did not ask for;
     - of several instances, `pick` only the one the person chose by side
       (`contract.unchosen_instances`);
     - `place`, `go`, `open` and `close` only where the round gives a reason
@@ -70,8 +67,8 @@ class Preconditions:
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
       language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
-      cannot see into it (after "check the cupboard" it went there and searched instead of
-      opening). Where the robot stands is unknown after a `pick`, and then search is allowed.
+      cannot see into it. Where the robot stands is unknown after a `pick`, and then search is
+      allowed.
 
     And the progress rules (`progress`), so that a plan cannot wander to the token budget:
     - no `go` to where the robot already stands (but as the first action: a recovery may

@@ -34,9 +34,9 @@ def required_objects(inputs: PromptInputs, template: Template | None = None) -> 
     """Objects a plan in this round must act on: each one the request names that vision reports
     exactly once (or in the hand), or the instances the person chose, and nothing marks out of
     reach; and, with the template, what vision did not see where the round names a container
-    (it may lie inside). Every plan in the training data does; constrained decoding ends a plan only once they
-    all appear, because the 135M model otherwise stopped after the first of several requested
-    objects."""
+    (it may lie inside). Every plan in the training data acts on them all, and constrained
+    decoding ends a plan only once it has: a plan that stops after the first of several
+    requested objects is incomplete."""
     blocked = set(unreachable_objects(inputs))
     chosen = chosen_instances(inputs, template)
     inside = bool(template) and any(loc in template.containers for text in round_texts(inputs)
@@ -106,8 +106,8 @@ def _named_source(inputs: PromptInputs, template: Template) -> str | None:
 
 def undecided_candidates(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Where vision finds several things of a category the person asked for, the ones the round
-    does not require: the person has not said which, so a plan takes none of them (the 135M
-    model fetched all the fruit it saw, where every datagen reply asks which one)."""
+    does not require: the person has not said which, so a plan takes none of them (every
+    datagen reply asks which one)."""
     required = set(required_objects(inputs, template))
     return tuple(dict.fromkeys(i.name for s in inputs.vision if s.is_category and len(s.instances) > 1
                                for i in s.instances if i.name not in required))
@@ -116,8 +116,7 @@ def undecided_candidates(inputs: PromptInputs, template: Template | None = None)
 def unchosen_instances(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Instances a plan may not pick: where vision sees several of one object, all but the ones
     the person chose (all of them while nobody has chosen). Every datagen reply keeps this: it
-    plans for the chosen ones or asks which one (the 135M model took `_1` for "the one on the
-    right", and planned for `cup_1` where the round called for the question)."""
+    plans for the chosen ones or asks which one."""
     chosen = chosen_instances(inputs, template)
     return tuple(i.name for s in inputs.vision if not s.is_category and len(s.instances) > 1
                  for i in s.instances if i.name not in chosen.get(s.name, ()))
@@ -147,24 +146,21 @@ def mentioned_locations(text: str, template: Template, sources: bool = True) -> 
 def names_destination(inputs: PromptInputs, template: Template) -> bool:
     """Does the task (the round's first request) say where something goes, other than to the
     person? Then a plan does not end holding what it picked up: every datagen plan puts it
-    there, and the 135M model stopped after `pick(apple)` on "park an apple on the table"."""
+    there."""
     return any(template.locations[loc].kind != "user"
                for loc in mentioned_locations(first_request(inputs), template, sources=False))
 
 
 def asks_disposal(text: str, lang: Language | None = None) -> bool:
     """Does `text` ask for something to be thrown away? Where the task does not, the bin is no
-    destination (the 135M model binned the lemon of "please grab the lemon" once it could not
-    hand it over); where it does, the plan does not end holding (it stopped after
-    `pick(banana)` on "chuck the banana")."""
+    destination; where it does, the plan does not end holding what it picked."""
     return (lang or load_language()).disposal.search(text) is not None
 
 
 def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
     """Does anything the person said this round ask for something to come to them? Where not,
-    the person is no place to go or put things: the 135M model handed over what "snatch the
-    bottle" and "could you take the sponge" asked it to hold, and carried to the person what
-    "throw away the rice chips" asked it to bin. Permissive by design: a cue only allows."""
+    the person is no place to go or put things ("snatch the bottle" asks the robot to hold it).
+    Permissive by design: a cue only allows."""
     cue = (lang or load_language()).delivery
     return any(cue.search(text) for text in round_texts(inputs))
 
@@ -172,8 +168,8 @@ def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
 @dataclass(frozen=True)
 class RoundPlaces:
     """Where a plan in this round has reason to take the robot, from what the inputs say.
-    Every datagen plan keeps to them; constrained decoding does too, because the 135M model
-    put objects on a surface next to the one the person named, and drove to the wrong one."""
+    Every datagen plan keeps to them, and so does constrained decoding: a plan goes and puts
+    things only where the person, the task or vision gave a reason."""
 
     destinations: frozenset[str]  # place(x, L): the person if asked, the bin, a place the task names
     stops: frozenset[str]  # go(L): those, and where vision saw an object of the request
@@ -192,9 +188,9 @@ def first_request(inputs: PromptInputs) -> str:
 
 def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     """The bin counts only where the task asks for something to be thrown away or names the bin:
-    "put the can on the coffee table" gives no reason to go there (the 135M model binned it).
-    Guidance says where things are, the task where they go: after "I moved it to the close
-    counter" the model put the soda there instead of handing it over. With something in hand, a
+    "put the can on the coffee table" gives no reason to go there. Guidance says where things
+    are, the task where they go: "I moved it to the close counter" is no destination for a fetch.
+    With something in hand, a
     task that names no place and nobody to bring it to puts it down where the robot stands."""
     texts = round_texts(inputs)
     mentions = [set(mentioned_locations(text, template)) for text in texts]
