@@ -20,6 +20,7 @@ import random
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from tqdm import tqdm
@@ -130,6 +131,8 @@ def main() -> int:
         {k: [] for k in ("vision_s", "feasibility_s", "planner_s", "execution_s", "round_s")},
     )
     tmp = Path(tempfile.mkdtemp())
+    walls: dict[str, list[float]] = {}  # episode wall time by case
+    searches: list[dict] = []  # each search's result: places looked, simulated time
     for i in tqdm(range(args.episodes), desc="episodes"):
         robot = None
         while robot is None:  # a draw that cannot be set up physically (nowhere to hide it) is redrawn
@@ -142,7 +145,10 @@ def main() -> int:
         wanted = left_twin(robot, target) if case == "twins" else target
         person = GroundTruthPerson(robot, target, case, rng, at)
         request = f"bring me the {rng.choice(template.objects[target].phrases)}"
+        started = time.perf_counter()
         ep = run_episode(planner, robot, request, person, say=lambda s: None)
+        walls.setdefault(case, []).append(time.perf_counter() - started)
+        searches += [x for r in ep.rounds for x in r.results if x["action"].startswith("search(")]
         delivered = [o["name"] for o in raw["objects"] if where(robot, o["name"]) == template.user]
         ok = ep.status == "success" and delivered == [wanted]
         by_case.setdefault(case, []).append(ok)
@@ -157,6 +163,12 @@ def main() -> int:
                     times[k].append(r.timings[k])
             times["round_s"].append(r.timings["vision_s"] + r.timings["feasibility_s"] + r.timings["planner_s"])
     report(args, template, by_case, rounds, times)
+    print("episode wall time by case (median / max s): " + ", ".join(
+        f"{c} {statistics.median(v):.1f} / {max(v):.1f}" for c, v in sorted(walls.items())))
+    sims = [x["sim_s"] for x in searches if "sim_s" in x]
+    if sims:
+        print(f"search: {len(sims)} runs, simulated time median {statistics.median(sims):.1f} s, "
+              f"max {max(sims):.1f} s; places looked at most {max(x.get('places', 0) for x in searches)}")
     if args.plot:
         plot(by_case, args.plot, f"fetch-me success on {template.name} ({args.world}), {args.episodes} episodes")
     print(f"failed episodes (scenes in {tmp}):" if failures else "no failed episodes", *failures, sep="\n  ")

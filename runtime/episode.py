@@ -215,7 +215,7 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
     t0 = time.perf_counter()
     for action in plan.actions:
         r = robot.execute(action)
-        trace.results.append({"action": action.render(), "ok": r.ok, "reason": r.reason})
+        trace.results.append({"action": action.render(), "ok": r.ok, "reason": r.reason, **r.info})
         say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")
         if not r.ok:
             message = C.msg_action_failed(action, r.reason)
