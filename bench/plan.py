@@ -77,7 +77,7 @@ def scene(template, rng: random.Random) -> tuple[dict, str, str, str]:
     seen = list(template.objects_where(True))
     target, *others = rng.sample(seen, 3)
     case = rng.choices(["visible", "container", "out_of_view", "unreachable", "twins", "search_far"],
-                       [5, 2, 1, 1, 1, 1.2])[0]
+                       [5, 2, 1, 1, 1, 2])[0]
     surfaces = list(template.surfaces)
     high = max(surfaces, key=lambda s: template.locations[s].height or 0)
     objects = [{"name": o, "at": rng.choice(surfaces)} for o in others]

@@ -18,6 +18,8 @@ from runtime.sim.scene import find_spot
 
 PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
 TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
+# The search's head scan: wider pans and a higher tilt than the round's look (robot.SCAN).
+WIDE_SCAN = tuple((pan, tilt) for tilt in (-0.15, -0.6) for pan in (-1.5, -0.75, 0.0, 0.75, 1.5))
 
 
 def _carry(robot) -> None:
@@ -97,6 +99,8 @@ def skill_pick(robot, obj: str) -> SkillResult:
         if not moved.ok:
             return moved
         seen = robot.look()
+    if obj not in seen:  # the search may have seen it at a pan the round's look does not reach
+        seen = robot.look(WIDE_SCAN)
     if obj not in seen:
         return SkillResult(False, "the object is not in view", "not_found")
     reach = robot.can_pick(seen[obj])
@@ -248,10 +252,10 @@ def skill_close(robot, container: str) -> SkillResult:
     return _move_part(robot, container, 0.0)
 
 
-WIDE_SCAN = tuple((pan, tilt) for tilt in (-0.15, -0.6) for pan in (-1.5, -0.75, 0.0, 0.75, 1.5))
 
 
 SEARCH_SIM_S = 60.0  # the most simulated time a search may take
+PLACE_S = 15.0  # about what driving to one more place and looking there takes (simulated)
 
 
 def skill_search(robot, obj: str) -> SkillResult:
@@ -268,7 +272,7 @@ def skill_search(robot, obj: str) -> SkillResult:
         return SkillResult(True, "seen from where it stood", info=spent(0))
     looked = 0
     for place in _viewpoints(robot):
-        if robot.sim.time - start > SEARCH_SIM_S:
+        if robot.sim.time - start + PLACE_S > SEARCH_SIM_S:
             break
         if not skill_go(robot, place).ok:
             continue
