@@ -131,11 +131,13 @@ def main() -> int:
     planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
     load = start_load(args.load, args.load_s)
     try:
-        results = {}
+        results, query = {}, planner.query
         for name, cfg in configs.items():
             planner.cfg = cfg
-            seen = watch(planner) if name == "unbounded" else None
+            if name == "unbounded":
+                seen = watch(planner)
             results[name] = run(planner, tasks)
+            planner.query = query  # the other planners' queries are not recorded
         cuts, plans = progress_cuts(seen, template)
     finally:
         for proc in load:
