@@ -254,8 +254,7 @@ def skill_close(robot, container: str) -> SkillResult:
 
 
 
-SEARCH_SIM_S = 60.0  # the most simulated time a search may take
-PLACE_S = 15.0  # about what driving to one more place and looking there takes (simulated)
+SEARCH_SIM_S = 60.0  # no new place is started after this much simulated time
 
 
 def skill_search(robot, obj: str) -> SkillResult:
@@ -272,7 +271,7 @@ def skill_search(robot, obj: str) -> SkillResult:
         return SkillResult(True, "seen from where it stood", info=spent(0))
     looked = 0
     for place in _viewpoints(robot):
-        if robot.sim.time - start + PLACE_S > SEARCH_SIM_S:
+        if robot.sim.time - start > SEARCH_SIM_S:  # checked between places: one more may run over
             break
         if not skill_go(robot, place).ok:
             continue
@@ -282,9 +281,9 @@ def skill_search(robot, obj: str) -> SkillResult:
     return SkillResult(False, "the object was not found", "not_found", info=spent(looked))
 
 
-def _sees(robot, obj: str) -> bool:
-    """Look with the wide scan; what is seen is remembered where it stands, for the next pick."""
-    seen = robot.look(WIDE_SCAN)
+def _sees(robot, obj: str, views=WIDE_SCAN) -> bool:
+    """Look (the wide scan by default); what is seen is remembered where it stands, for the pick."""
+    seen = robot.look(views)
     if obj in seen:
         robot.last_seen[obj] = robot.locate(seen[obj].position)
     return obj in seen
