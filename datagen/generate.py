@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import random
 import shutil
 import tempfile
@@ -21,6 +20,7 @@ from tqdm import tqdm
 from datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
 from runtime import contract as C
 from runtime.errors import ConfigError
+from runtime.outputs import swap_in
 from runtime.template import Template, load_template
 
 GENERATOR_VERSION = 10
@@ -195,7 +195,7 @@ def generate(cfg: DatagenConfig) -> Path:
                 write_jsonl(tmp / "eval" / s / f"{p}.jsonl", recs)
         (tmp / "dataset_card.md").write_text(dataset_card(t, cfg, train, splits), encoding="utf-8")
         write_manifest(tmp, t, cfg)
-        _replace_dir(tmp, out)
+        swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -217,16 +217,6 @@ def manifest_hash(folder: Path) -> str:
     """The dataset's identity: the sha256 of its manifest, which pins every file's hash."""
     return sha256_file(Path(folder) / "manifest.json")
 
-
-def _replace_dir(new: Path, target: Path) -> None:
-    if target.exists():
-        old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-        os.replace(new, target)
-        shutil.rmtree(old)
-    else:
-        os.replace(new, target)
 
 
 def _table(counter: Counter, head: str) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -54,3 +55,16 @@ def check_writable(folder: Path) -> None:
         os.unlink(probe)
     except OSError as e:
         raise OutputError(f"{folder}: cannot write there ({e.strerror or e})") from None
+
+
+def swap_in(new: Path, target: Path) -> None:
+    """Put the folder `new` (written whole beside `target`) in `target`'s place: the old one is
+    renamed aside first and removed last, so a crash leaves one of the two whole."""
+    if target.exists():
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(target, old)
+        os.replace(new, target)
+        shutil.rmtree(old)
+    else:
+        os.replace(new, target)

@@ -13,6 +13,7 @@ from runtime.llm.adapter import ADAPTER_CONFIG, ADAPTER_WEIGHTS, DRAFTS, MANIFES
 from runtime.llm.drafts import build_drafts, drafts_json
 from runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
 from runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
+from runtime.outputs import swap_in
 
 FORMAT_VERSION = 1
 
@@ -119,16 +120,6 @@ def export_merged(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
 
 MERGED_KIND = "inteliplan-merged"
 
-
-def swap_in(new: Path, target: Path) -> None:
-    if target.exists():
-        old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-        os.replace(new, target)
-        shutil.rmtree(old)
-    else:
-        os.replace(new, target)
 
 
 GGUF_MODULES = {"self_attn.q_proj": "attn_q", "self_attn.k_proj": "attn_k", "self_attn.v_proj": "attn_v",
