@@ -650,8 +650,10 @@ def mixed(ctx: Ctx) -> list[Round]:
     x, y = pick_objects(ctx, 2)
     state = world(ctx, {x: ctx.rng.choice(t.surfaces), y: ctx.rng.choice(t.surfaces)}, n_distractors=1)
     text, pid = wide_request(ctx, "mixed", x=obj_phrase(ctx, x), y=obj_phrase(ctx, y))
-    first = [x, y] if text.index(obj_phrase_stub(text, x, ctx)) <= text.index(obj_phrase_stub(text, y, ctx)) else [y, x]
-    mentions = grounded(ctx, text, [(o, False) for o in first])
+    mentions = extract_mentions(text, t)  # in the order the text names them
+    if sorted(mentions) != sorted([(x, False), (y, False)]):
+        raise Unfit(f"{text!r} grounds to {mentions}")
+    first = [name for name, _ in mentions]
     actions, s = [], state
     for o in first:
         where = s.objects[o]
@@ -661,12 +663,6 @@ def mixed(ctx: Ctx) -> list[Round]:
         actions += steps
     goal = Goal(at=((x, bins[0]), (y, t.user)), touches=(x, y))
     return [make_round(ctx, "mixed", None, 1, text, state, mentions, plan(actions), goal, ids=[pid])]
-
-
-def obj_phrase_stub(text: str, obj: str, ctx: Ctx) -> str:
-    """The phrase of `obj` that `text` uses (for the order in which it names them)."""
-    spec = ctx.template.objects[obj]
-    return next((p for p in sorted((*spec.phrases, *spec.aliases), key=len, reverse=True) if p in text), obj)
 
 
 def any_choice(ctx: Ctx) -> list[Round]:

@@ -14,6 +14,7 @@ import re
 from collections.abc import Callable
 from typing import Any
 
+from runtime.contract import mentioned_locations, msg_unknown
 from runtime.template import Template
 
 _MEMO: dict[tuple[str, str, str], Any] = {}
@@ -167,8 +168,6 @@ def unknown_request(text: str, template: Template, holding: str | None) -> str |
     template, no direction, nothing in the hand to act on. It names the phrase it does not know
     where an article leads one ("bring me the unicorn"); text with no word of the template or of
     the language file at all (another language, markup) gets the question without one."""
-    from runtime.contract import mentioned_locations, msg_unknown
-
     places = [loc for loc in mentioned_locations(text, template) if template.locations[loc].kind != "user"]
     words = _lower(text).split()
     if holding or extract_mentions(text, template) or places or set(words) & set(template.directions):

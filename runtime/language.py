@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -33,43 +33,46 @@ class Language:
         if missing:
             raise TemplateError(f"lang/{self.code}.json", missing[0], "a list of words")
 
+    def _words_re(self, key: str) -> re.Pattern[str]:
+        return re.compile(rf"\b(?:{self._alternatives(key)})\b", re.I)
+
     def _alternatives(self, key: str) -> str:
         return "|".join(re.escape(w[:-1]) + r"\w*" if w.endswith("*") else re.escape(w)
                         for w in sorted(self.words[key], key=len, reverse=True))
 
-    @property
+    @cached_property
     def delivery(self) -> re.Pattern[str]:
-        return _compiled(self, "delivery")
+        return self._words_re("delivery")
 
-    @property
+    @cached_property
     def delivery_verb(self) -> re.Pattern[str]:
-        return _compiled(self, "delivery_verbs")
+        return self._words_re("delivery_verbs")
 
-    @property
+    @cached_property
     def disposal(self) -> re.Pattern[str]:
-        return _compiled(self, "disposal")
+        return self._words_re("disposal")
 
-    @property
+    @cached_property
     def any_choice(self) -> re.Pattern[str]:
-        return _compiled(self, "any_choice")
+        return self._words_re("any_choice")
 
-    @property
+    @cached_property
     def all_of(self) -> re.Pattern[str]:
-        return _compiled(self, "all_of")
+        return self._words_re("all_of")
 
-    @property
+    @cached_property
     def side(self) -> re.Pattern[str]:
         sides = self._alternatives("sides")
-        return _pattern(self, "side", rf"\b(?:{self._alternatives('side_before')})\s+({sides})\b"
-                                      rf"|\b({sides})[- ](?:{self._alternatives('side_after')})\b")
+        return re.compile(rf"\b(?:{self._alternatives('side_before')})\s+({sides})\b"
+                          rf"|\b({sides})[- ](?:{self._alternatives('side_after')})\b", re.I)
 
-    @property
+    @cached_property
     def source_before(self) -> re.Pattern[str]:
-        return _pattern(self, "source", rf"(?:{self._alternatives('source_before')})\s+$")
+        return re.compile(rf"(?:{self._alternatives('source_before')})\s+$", re.I)
 
-    @property
+    @cached_property
     def stop(self) -> re.Pattern[str]:
-        return _pattern(self, "stop", rf"^\s*(?:{self._alternatives('stop')})\s*[.!]*\s*$")
+        return re.compile(rf"^\s*(?:{self._alternatives('stop')})\s*[.!]*\s*$", re.I)
 
     def count(self, text: str) -> int | None:
         """The number a text asks for ("two cans", "both apples"), or None."""
@@ -77,19 +80,6 @@ class Language:
             if word in self.counts:
                 return self.counts[word]
         return None
-
-
-def _pattern(lang: Language, key: str, source: str) -> re.Pattern[str]:
-    return _regex(source)
-
-
-@cache
-def _regex(source: str) -> re.Pattern[str]:
-    return re.compile(source, re.I)
-
-
-def _compiled(lang: Language, key: str) -> re.Pattern[str]:
-    return _pattern(lang, key, rf"\b(?:{lang._alternatives(key)})\b")
 
 
 def lang_root() -> Path:

@@ -45,10 +45,8 @@ class Skill:
     apply: Apply
 
 
-def _empty_hand(verb: str) -> Check:
-    def check(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
-        return f"the hand must be empty to {verb}, it holds {h.holding}" if h.holding else None
-    return check
+def _empty_hand(h: Hand, verb: str) -> str | None:
+    return f"the hand must be empty to {verb}, it holds {h.holding}" if h.holding else None
 
 
 def _pick(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
@@ -63,13 +61,13 @@ def _place(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | 
 
 
 def _open(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
-    return f"the {args[0]} is already open" if args[0] in h.open else _empty_hand("open")(h, args, containers)
+    return f"the {args[0]} is already open" if args[0] in h.open else _empty_hand(h, "open")
 
 
 def _close(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
     if args[0] not in h.open:
         return f"the {args[0]} is already closed"
-    return _empty_hand("close")(h, args, containers)
+    return _empty_hand(h, "close")
 
 
 def _anything(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:

@@ -121,7 +121,11 @@ def _pick_world(state: WorldState, obj: str) -> str:
 
 
 # What the world checks beyond the skill table (and, for a pick, where the robot ends).
-_WORLD_CHECKS = {"pick": _pick_world, "search": lambda state, obj: _reachable_object(state, obj) and None}
+def _search_world(state: WorldState, obj: str) -> None:
+    _reachable_object(state, obj)  # the robot stays where it stands
+
+
+_WORLD_CHECKS = {"pick": _pick_world, "search": _search_world}
 
 
 @dataclass(frozen=True)
