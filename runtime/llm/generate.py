@@ -38,9 +38,10 @@ class SamplingConfig:
     # The most decode forwards the revisits may spend in all (None: no limit); once spent, the
     # best reply so far stands. A hard bound on the search's time, whatever the request.
     search_forwards: int | None = None
-    # The most wall-clock seconds a query may run before the search starts no further revisit
-    # (None: no limit). Unlike the forwards budget it depends on the machine: for onboard use,
-    # where a reply is due in time whatever the load.
+    # The most wall-clock seconds a query may run before the search stops (None: no limit): no
+    # revisit starts after it, and one still running is dropped, so the best finished reply
+    # stands. The greedy reply always finishes. Unlike the forwards budget it depends on the
+    # machine: for onboard use, where a reply is due in time whatever the load.
     search_seconds: float | None = None
 
     def __post_init__(self):
@@ -256,6 +257,9 @@ class Decoding:
     cached: list[int] = field(default_factory=list)  # reply tokens in the KV cache, from `start`
     start: int = 0  # the cache position of the reply's first token
     deadline: float | None = None  # perf_counter time after which the search revisits no more
+    # Where set (the search's revisits), a branch still running at this perf_counter time stops
+    # ("timeout") and is not a finished reply.
+    cutoff: float | None = None
 
 
 @dataclass
@@ -362,6 +366,9 @@ def decode(d: Decoding, hidden: torch.Tensor, pos: int, budget: int, constraint:
     speculate = d.drafts is not None and d.cfg.temperature == 0
     before = list(before or [])
     while len(out.tokens) < budget and out.stopped == "length":
+        if d.cutoff is not None and time.perf_counter() > d.cutoff:
+            out.stopped = "timeout"
+            break
         if pending is None:
             starts = _kind_starts(d.model, hidden, constraint) if compare and first is None else []
             if len(starts) > 1:
@@ -435,7 +442,7 @@ def _best_branch(d: Decoding, out: Branch, hidden: torch.Tensor, pos: int, budge
     for tok, lp, c in starts:
         floor = max([bound - out.score, *(br.score for br in branches)])
         branches.append(decode(quiet, hidden, pos, left, c, (tok, lp), floor, before + out.tokens, here))
-    best = max(branches, key=lambda br: br.score)
+    best = max(branches, key=lambda br: (br.stopped != "timeout", br.score))  # a cut one is unfinished
     _emit(d, best.tokens)
     return Branch(out.tokens + best.tokens, out.score + best.score, out.sampled + best.sampled,
                   out.forced + best.forced, best.stopped,
@@ -491,7 +498,7 @@ def search(d: Decoding, hidden: torch.Tensor, budget: int, constraint: Constrain
         c.advance(det.token)
         # A forward feeds at least one token: a branch of `left` tokens spends at most `left`.
         room = budget - len(det.prefix) if left is None else min(left, budget - len(det.prefix))
-        br = decode(d, det.hidden, d.start + len(det.prefix), room, c,
+        br = decode(replace(d, cutoff=d.deadline), det.hidden, d.start + len(det.prefix), room, c,
                     (det.token, det.logp), best.score - det.prefix_score, before + det.prefix,
                     Branch(det.prefix, det.prefix_score))
         if br.stopped == "end" and det.prefix_score + br.score > best.score:

@@ -2,7 +2,7 @@ import random
 from dataclasses import replace
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from runtime import contract as C
@@ -530,3 +530,46 @@ def test_the_search_never_crashes_under_the_round_rules(tiny, seed, forwards):
     if isinstance(reply, C.Plan):
         C.validate_plan(reply, vocab)
         assert len(reply.actions) <= bound
+
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1), seconds=st.sampled_from([0.0, 10.0, 40.0, 100.0]))
+@example(seed=1, seconds=60.0).via("a revisit of 167 forwards starts before the budget ends")
+@example(seed=9, seconds=80.0).via("a revisit of 445 forwards")
+def test_the_search_time_budget_is_hard(tiny, seed, seconds):
+    """`search_seconds` bounds the revisits, a running one included. On a clock that moves one
+    second per forward, the search spends no forward after the budget (the greedy reply always
+    finishes); a budget of 0 leaves the greedy reply; a cut revisit never stands as the reply."""
+    import runtime.llm.generate as G
+
+    rng = random.Random(seed)
+    vocab = random_vocab(rng)
+    required = tuple(rng.sample(vocab.objects, rng.randint(0, min(2, len(vocab.objects)))))
+    messages = random_messages(rng, vocab)
+    prompt = [rng.randrange(3, 200) for _ in range(6)]
+
+    def run(detours: int, budget: float | None):
+        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+        cfg = SamplingConfig(0.0, max_new_tokens=160, detours=detours, search_seconds=budget)
+        return generate(tiny.model, tiny.tokenizer, prompt, cfg, cons)
+
+    greedy = run(0, None)
+    clock = [0.0]
+    real_feed, real_clock = G.feed, G.time.perf_counter
+
+    def ticking_feed(*args, **kwargs):
+        clock[0] += 1.0
+        return real_feed(*args, **kwargs)
+
+    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
+    try:
+        searched = run(8, seconds)
+    finally:
+        G.feed, G.time.perf_counter = real_feed, real_clock
+    assert searched.forwards <= max(greedy.forwards, seconds + 1)
+    if seconds == 0:
+        assert searched.tokens == greedy.tokens
+    assert searched.stopped == "end" and searched.score >= greedy.score - 1e-4
+    fresh = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+    assert abs(rescored(tiny, prompt, fresh, searched.tokens) - searched.score) < 1e-3
