@@ -3,13 +3,14 @@
     .venv/bin/python bench/latency.py [--tasks FILE ...] [--load N] [--omp-wait passive|active]
 
 Runs every task of the stress set (`bench/stress_tasks.jsonl`) and the real-request dev
-benchmark (`examples/saycan_families_dev.jsonl`) on the symbolic kitchen, twice in the same
-process: once as shipped (the progress rules and the search's forward budget on), once with
-both off (`PlannerConfig(progress=False, search_forwards=None)`, the planner as it was before
-them). Prints the planner time per query (p50 / p90 / p99 / max), the plan rate, and the ratio
-of the two. `--load N` starts N busy processes of its own beside it (each stops after at most
-`--load-s` seconds, and all are stopped at the end), to show what a shared onboard computer
-does to the figures.
+benchmark (`examples/saycan_families_dev.jsonl`) on the symbolic kitchen, three times in the same
+process: as shipped (the progress rules, the search's forward budget and its time budget on),
+without the time budget, and with all three off (`PlannerConfig(progress=False,
+search_forwards=None, search_seconds=None)`, the planner as it was before them). Prints the
+planner time per query (p50 / p90 / p99 / max), the plan rate, and the ratio of the unbounded
+to the shipped planner. `--load N` starts N busy processes of its own beside it (each stops
+after at most `--load-s` seconds, and all are stopped at the end), to show what a shared
+onboard computer does to the figures.
 """
 
 from __future__ import annotations
@@ -108,7 +109,7 @@ def main() -> int:
     p.add_argument("--search-forwards", type=int, default=None,
                    help="the bounded planner's search budget (forwards per query; default: the shipped one)")
     p.add_argument("--search-seconds", type=float, default=None,
-                   help="also run the bounded planner with this wall-clock budget for its search")
+                   help="the bounded planner's time budget per query (default: the shipped one)")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
     args = p.parse_args()
     quiet_openmp(args.omp_wait)  # before torch loads
@@ -123,11 +124,12 @@ def main() -> int:
     files = {f.name: load_tasks(f, template) for f in args.tasks}
     tasks = [t for ts in files.values() for t in ts]
     budget = {} if args.search_forwards is None else {"search_forwards": args.search_forwards}
-    configs = {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
-               "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None)}
     if args.search_seconds is not None:
-        configs[f"bounded, search <= {args.search_seconds:g} s"] = PlannerConfig(
-            threads=args.threads, search_seconds=args.search_seconds, **budget)
+        budget["search_seconds"] = args.search_seconds
+    configs = {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
+               "no time budget": PlannerConfig(threads=args.threads, **{**budget, "search_seconds": None}),
+               "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None,
+                                          search_seconds=None)}
     planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
     load = start_load(args.load, args.load_s)
     try:

@@ -23,15 +23,15 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from runtime import jsonfile
 from runtime.contract import FAILURE_CATEGORIES
 from runtime.errors import DataError
-from runtime.symbolic import Goal, WorldState, base_name
+from runtime.scenes import check_scene, scene_world
+from runtime.symbolic import Goal, WorldState
 from runtime.template import Template
 
 TASK_KEYS = {"id", "family", "instruction", "start", "goal", "guidance", "expect"}
-START_KEYS = {"robot", "objects", "open"}
-ROBOT_KEYS = {"at", "holding"}
-OBJECT_KEYS = {"name", "at", "hidden", "unreachable"}
+START_KEYS = ("robot", "objects", "open")
 GOAL_KEYS = {"at", "holding", "robot_at", "closed", "visits", "any_of"}
 
 
@@ -91,44 +91,15 @@ def parse_task(raw: dict, template: Template, path: Path, line: int) -> Task:
         raise _field(path, line, "family", "a non-empty string")
     start = _object(raw.get("start"), path, line, "start")
     goal = _object(raw.get("goal"), path, line, "goal")
-    _keys(start, START_KEYS, path, line, "start.")
-    locs = template.locations
-    objects, hidden, unreachable = {}, set(), set()
-    for i, o in enumerate(_list(start.get("objects", []), path, line, "start.objects")):
-        _keys(_object(o, path, line, f"start.objects[{i}]"), OBJECT_KEYS, path, line, f"start.objects[{i}].")
-        name = o.get("name")
-        if not isinstance(name, str) or base_name(name) not in template.objects:
-            raise _field(path, line, f"start.objects[{i}].name",
-                         f"an object of this template, not {name!r}{_closest(name, template.objects)}")
-        if name in objects:
-            raise _field(path, line, f"start.objects[{i}].name",
-                         f"a name used once; {name!r} is listed twice (two of a kind: {name}_1, {name}_2)")
-        objects[name] = _name(path, line, f"start.objects[{i}].at", o.get("at"), locs, "location")
-        if o.get("hidden"):
-            hidden.add(name)
-        if o.get("unreachable"):
-            unreachable.add(name)
-    robot = _object(start.get("robot", {}), path, line, "start.robot")
-    _keys(robot, ROBOT_KEYS, path, line, "start.robot.")
-    at = _name(path, line, "start.robot.at", robot.get("at", template.home), locs, "location")
-    holding = robot.get("holding")
-    if holding is not None:
-        if not isinstance(holding, str) or base_name(holding) not in template.objects:
-            raise _field(path, line, "start.robot.holding", f"an object, not {holding!r}")
-        if holding in objects:
-            raise _field(path, line, "start.robot.holding", f"an object not also in start.objects: {holding!r}")
-        objects[holding] = "hand"
-    opened = _list(start.get("open", []), path, line, "start.open")
-    for i, c in enumerate(opened):
-        _name(path, line, f"start.open[{i}]", c, template.containers, "container")
-    closed = frozenset(c for c in template.containers if c not in opened)
+    # A task's start is a scene (without faults or seed): the scene loader checks it, as for both worlds.
+    check_scene(start, template, str(path), line, "start.", START_KEYS)
+    world, hidden = scene_world(start, template)
     guidance = _list(raw.get("guidance", []), path, line, "guidance")
     for i, g in enumerate(guidance):
         if not isinstance(g, str) or not g.strip():
             raise _field(path, line, f"guidance[{i}]", "a non-empty string (one reply of the person)")
-    return Task(raw["id"], raw["instruction"],
-                WorldState(at, holding, objects, closed, frozenset(unreachable)), frozenset(hidden),
-                _parse_goals(goal, objects, template, path, line),
+    return Task(raw["id"], raw["instruction"], world, hidden,
+                _parse_goals(goal, world.objects, template, path, line),
                 tuple(guidance), _parse_expect(raw.get("expect"), path, line), family)
 
 
@@ -195,9 +166,11 @@ def load_tasks(path: Path, template: Template) -> list[Task]:
         if not text.strip():
             continue
         try:
-            raw = json.loads(text)
+            raw = jsonfile.loads(text)
         except json.JSONDecodeError as e:
             raise DataError(str(path), n, f"one JSON object per line ({e.msg})") from None
+        except jsonfile.DuplicateKeyError as e:
+            raise DataError(str(path), n, str(e)) from None
         if not isinstance(raw, dict):
             raise DataError(str(path), n, "a JSON object")
         task = parse_task(raw, template, path, n)

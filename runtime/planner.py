@@ -42,9 +42,12 @@ class PlannerConfig:
     detours: int = 6
     # ... spending at most this many decode forwards on them per query (None: no limit).
     search_forwards: int | None = 48
-    # ... and no revisit starts once the query has run this long (None: no limit; machine-dependent,
-    # so off by default: the replies then depend only on the inputs).
-    search_seconds: float | None = None
+    # ... and the search stops once the query has run this long, a running revisit included; the
+    # greedy reply always finishes (None: no limit). On a real robot a reply is due in time: the
+    # forward budget alone let a query run 3 s on 2 quiet cores and far longer beside other work.
+    # The price: on a slow or busy machine the search is cut sooner, so replies can differ by
+    # machine; None gives replies that depend only on the inputs.
+    search_seconds: float | None = 1.0
     # The progress rules of constrained decoding (Preconditions): no wandering plans.
     progress: bool = True
 

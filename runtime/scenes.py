@@ -13,8 +13,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from runtime import jsonfile
 from runtime.errors import DataError, closest, line_of
-from runtime.symbolic import base_name
+from runtime.symbolic import WorldState, base_name
 from runtime.template import Template
 
 SCENE_KEYS = ("robot", "objects", "open", "faults", "seed")
@@ -25,9 +26,11 @@ OBJECT_KEYS = ("name", "at", "hidden", "unreachable")
 def read_scene(path: Path, template: Template) -> dict:
     """The scene at `path`, checked (`check_scene`)."""
     try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+        raw = jsonfile.loads(Path(path).read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
         raise DataError(str(path), e.lineno, f"valid JSON ({e.msg})") from None
+    except jsonfile.DuplicateKeyError as e:
+        raise DataError(str(path), e.line, str(e)) from None
     except UnicodeDecodeError as e:
         raise DataError(str(path), 0, f"UTF-8 text ({e.reason})") from None
     except OSError as e:
@@ -36,13 +39,18 @@ def read_scene(path: Path, template: Template) -> dict:
     return raw
 
 
-def check_scene(raw: object, template: Template, source: str) -> None:
+def check_scene(raw: object, template: Template, source: str, line: int | None = None, prefix: str = "",
+                keys: tuple[str, ...] = SCENE_KEYS) -> None:
+    """Check a scene for `template`; raises DataError naming the field. `line`: where in `source`
+    the scene stands (a task file's line; else looked up in the file by value), `prefix` the
+    start of its field names there and `keys` the keys allowed at its top (a task's `start` is
+    a scene without faults or seed)."""
     def fail(value, expected: str):
-        raise DataError(source, line_of(source, value), expected)
+        raise DataError(source, line_of(source, value) if line is None else line, prefix + expected)
 
     if not isinstance(raw, dict):
         fail(None, f"a JSON object (a scene), not {type(raw).__name__}")
-    _keys(raw, SCENE_KEYS, "", fail)
+    _keys(raw, keys, "", fail)
     robot = raw.get("robot", {})
     if not isinstance(robot, dict):
         fail(robot, f"robot to be an object, not {type(robot).__name__}")
@@ -76,6 +84,19 @@ def check_scene(raw: object, template: Template, source: str) -> None:
                                 or holding in names):
         fail(holding, f"robot.holding to be null or a {template.name} object not also in objects, not {holding!r}")
     _check_open_and_faults(raw, template, fail)
+
+
+def scene_world(raw: dict, template: Template) -> tuple[WorldState, frozenset[str]]:
+    """A checked scene as the symbolic world state, with the objects it hides."""
+    objects = {o["name"]: o["at"] for o in raw.get("objects", [])}
+    hidden = frozenset(o["name"] for o in raw.get("objects", []) if o.get("hidden"))
+    unreachable = frozenset(o["name"] for o in raw.get("objects", []) if o.get("unreachable"))
+    robot = raw.get("robot", {})
+    holding = robot.get("holding")
+    if holding:
+        objects[holding] = "hand"
+    closed = frozenset(c for c in template.containers if c not in raw.get("open", []))
+    return WorldState(robot.get("at", template.home), holding, objects, closed, unreachable), hidden
 
 
 def _check_open_and_faults(raw: dict, template: Template, fail) -> None:

@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from runtime import jsonfile
 from runtime.errors import TemplateError
 from runtime.language import Language, load_language
 from runtime.skills import SKILLS
@@ -134,9 +135,11 @@ def _read_json(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise TemplateError(str(path), "", "this file to exist")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = jsonfile.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
         raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    except jsonfile.DuplicateKeyError as e:
+        raise TemplateError(str(path), f"line {e.line}", str(e)) from None
     if not isinstance(data, dict):
         raise TemplateError(str(path), "", "a JSON object at the top level")
     return data

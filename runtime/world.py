@@ -15,7 +15,7 @@ from pathlib import Path
 
 from runtime import contract as C
 from runtime.robot import Robot, SkillResult
-from runtime.scenes import read_scene
+from runtime.scenes import read_scene, scene_world
 from runtime.symbolic import HAND, WorldState, observe, step
 from runtime.template import Template
 
@@ -73,16 +73,8 @@ class SymbolicRobot(Robot):
 def load_scene(path: Path, template: Template) -> SymbolicRobot:
     """A scene file (`runtime/scenes.py` checks it, as for MuJoCo) as the symbolic robot."""
     raw = read_scene(path, template)
-    objects = {o["name"]: o["at"] for o in raw.get("objects", [])}
-    hidden = {o["name"] for o in raw.get("objects", []) if o.get("hidden")}
-    unreachable = frozenset(o["name"] for o in raw.get("objects", []) if o.get("unreachable"))
-    robot = raw.get("robot", {})
-    holding = robot.get("holding")
-    if holding:
-        objects[holding] = "hand"
-    closed = frozenset(c for c in template.containers if c not in raw.get("open", []))
-    world = WorldState(robot.get("at", template.home), holding, objects, closed, unreachable)
-    return SymbolicRobot(template, world, hidden, dict(raw.get("faults", {})))
+    world, hidden = scene_world(raw, template)
+    return SymbolicRobot(template, world, set(hidden), dict(raw.get("faults", {})))
 
 
 def with_object_moved(robot: Robot, obj: str, to: str) -> Robot:

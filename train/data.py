@@ -13,8 +13,9 @@ from pathlib import Path
 
 import torch
 
-from runtime.contract import split_training_text
-from runtime.errors import DataError
+from runtime import jsonfile
+from runtime.contract import Plan, parse_reply, split_training_text, system_skills, user_turn_problem
+from runtime.errors import DataError, ReplyParseError, closest
 from runtime.llm.tokenizer import TextTokenizer
 
 IGNORE = -100
@@ -40,33 +41,77 @@ def dataset_files(sources: list[str]) -> list[Path]:
     return files
 
 
+ROW_KEYS = ("messages", "meta")  # meta: datagen's record of how the sample was made; not trained on
+MESSAGE_KEYS = ("role", "content")
+
+
 def read_jsonl(path: Path) -> list[dict]:
+    """The samples of a dataset file, each checked against the contract (`_check_row`): a sample
+    the runtime could never prompt for or parse teaches the adapter nothing it will use."""
     rows = []
-    with path.open(encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError as e:
-                raise DataError(str(path), n, f"one JSON object per line ({e.msg})") from None
-            rows.append(_check_row(row, path, n))
+    try:
+        with path.open(encoding="utf-8") as f:
+            for n, line in enumerate(f, 1):
+                if not line.strip():
+                    continue
+                try:
+                    row = jsonfile.loads(line)
+                except json.JSONDecodeError as e:
+                    raise DataError(str(path), n, f"one JSON object per line ({e.msg})") from None
+                except jsonfile.DuplicateKeyError as e:
+                    raise DataError(str(path), n, str(e)) from None
+                rows.append(_check_row(row, path, n))
+    except UnicodeDecodeError as e:
+        raise DataError(str(path), 0, f"UTF-8 text ({e.reason})") from None
+    except OSError as e:
+        raise DataError(str(path), 0, f"a readable dataset file ({e.strerror or e})") from None
     if not rows:
         raise DataError(str(path), 0, "at least one sample")
     return rows
 
 
 def _check_row(row, path: Path, n: int) -> dict:
-    msgs = row.get("messages") if isinstance(row, dict) else None
+    def fail(expected: str):
+        return DataError(str(path), n, expected)
+
+    if not isinstance(row, dict):
+        raise fail(f'an object with a non-empty "messages" list, not {type(row).__name__}')
+    for key in row:
+        if key not in ROW_KEYS:
+            raise fail(f"the keys {', '.join(ROW_KEYS)}, not {key!r}{closest(key, ROW_KEYS)}")
+    msgs = row.get("messages")
     if not isinstance(msgs, list) or not msgs:
-        raise DataError(str(path), n, 'an object with a non-empty "messages" list')
-    for m in msgs:
-        if not isinstance(m, dict) or not isinstance(m.get("content"), str) or m.get("role") not in (
-                "system", "user", "assistant"):
-            raise DataError(str(path), n, "messages with role system/user/assistant and string content")
+        raise fail('an object with a non-empty "messages" list')
+    for k, m in enumerate(msgs):
+        if not isinstance(m, dict) or set(m) != set(MESSAGE_KEYS) or not isinstance(m["content"], str) \
+                or m["role"] not in ("system", "user", "assistant"):
+            raise fail(f"messages[{k}]: an object with a role (system, user or assistant) and a string content")
     if msgs[-1]["role"] != "assistant":
-        raise DataError(str(path), n, "the last message to be the assistant's reply")
+        raise fail("the last message to be the assistant's reply")
+    skills = system_skills(msgs[0]["content"]) if msgs[0]["role"] == "system" else None
+    for k, m in enumerate(msgs):
+        problem = _contract_problem(m, skills)
+        if problem:
+            raise fail(f"messages[{k}] ({m['role']}): {problem}")
     return row
+
+
+def _contract_problem(message: dict, skills: dict[str, int] | None) -> str | None:
+    """What keeps a message from being one the contract writes: a user turn of the five fields,
+    a reply in the action grammar that calls only the skills its system message lists."""
+    if message["role"] == "user":
+        return user_turn_problem(message["content"])
+    if message["role"] != "assistant":
+        return None
+    try:
+        reply = parse_reply(message["content"])
+    except ReplyParseError as e:
+        return f"a reply in the action grammar ({e.expected} at {e.pos})"
+    for action in reply.actions if isinstance(reply, Plan) and skills is not None else ():
+        if skills.get(action.skill) != len(action.args):
+            listed = ", ".join(f"{n}/{a}" for n, a in skills.items())
+            return f"only the skills the system message lists ({listed}), not {action.render()}"
+    return None
 
 
 def encode(rows: list[dict], tok: TextTokenizer, max_len: int, source: str, group: int = 0) -> list[Example]:

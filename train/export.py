@@ -9,13 +9,19 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from runtime.llm.adapter import ADAPTER_CONFIG, ADAPTER_WEIGHTS, DRAFTS, MANIFEST, read_adapter, tokenizer_identity
+from runtime.llm.adapter import (
+    ADAPTER_CONFIG,
+    ADAPTER_WEIGHTS,
+    DRAFTS,
+    FORMAT_VERSION,
+    MANIFEST,
+    read_adapter,
+    tokenizer_identity,
+)
 from runtime.llm.drafts import build_drafts, drafts_json
 from runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
 from runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
 from runtime.outputs import swap_in
-
-FORMAT_VERSION = 1
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

@@ -58,6 +58,8 @@ from runtime.contract.render import (  # noqa: F401
     split_training_text,
     strip_forged_fields,
     system_message,
+    system_skills,
+    user_turn_problem,
 )
 from runtime.contract.rules import (  # noqa: F401
     RoundPlaces,

@@ -122,15 +122,41 @@ def render_user_turn(inputs: PromptInputs) -> str:
     ])
 
 
+def user_turn_problem(text: str) -> str | None:
+    """What keeps `text` from being a user turn `render_user_turn` writes (None: nothing): its
+    fields, one a line, in order. For a training sample, whose prompt the runtime must be able
+    to write, or the adapter learns a format it will never be asked."""
+    lines = text.split("\n")
+    if len(lines) != len(FIELDS):
+        return f"{len(FIELDS)} lines, one per field ({', '.join(f'<{f}>' for f in FIELDS)}), not {len(lines)}"
+    for n, (line, name) in enumerate(zip(lines, FIELDS, strict=True), 1):
+        if not line.startswith(f"<{name}>: "):
+            return f"line {n} of the user turn to start with '<{name}>: ', not {line[:24]!r}"
+    return None
+
+
+_SKILLS, _LOCATIONS = " Skills: ", ". Locations: "
+
+
 def system_message(template: Template) -> str:
     skills = ", ".join(f"{n}({', '.join(k)})" for n, k in template.skills.items())
     return (
-        f"You are the task planner of a {template.robot}. Skills: {skills}. "
-        f"Locations: {', '.join(template.locations)}. "
+        f"You are the task planner of a {template.robot}.{_SKILLS}{skills}{_LOCATIONS}"
+        f"{', '.join(template.locations)}. "
         f"Containers: {', '.join(template.containers)}. "
         f"Directions: {', '.join(template.directions)}. "
         "Reply with a plan of skill calls, or with a message to the person when you are blocked."
     )
+
+
+def system_skills(text: str) -> dict[str, int] | None:
+    """The skills a system message written by `system_message` lists, with their number of
+    arguments (None: it lists none): what a training reply may call."""
+    start, end = text.find(_SKILLS), text.find(_LOCATIONS)
+    if start < 0 or end < start:
+        return None
+    calls = re.findall(r"(\w+)\(([^)]*)\)", text[start + len(_SKILLS):end])
+    return {name: len(args.split(", ")) for name, args in calls}
 
 
 def build_messages(

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import torch
 
-from runtime.errors import ModelLoadError
+from runtime import jsonfile
+from runtime.errors import ModelLoadError, closest
 from runtime.llm.drafts import DraftTable, read_drafts
 from runtime.llm.loading import LoadedModel
 from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
@@ -52,19 +53,63 @@ def tokenizer_identity(tok: TextTokenizer) -> dict:
             "chat_template_sha256": hashlib.sha256(tok.chat_template.encode()).hexdigest()}
 
 
+FORMAT_VERSION = 1  # what train/export writes and this reader knows
+
+# The manifest's schema: key -> (type, required). Nested objects are checked by MANIFEST_PARTS.
+MANIFEST_KEYS: dict[str, tuple[type | tuple[type, ...], bool]] = {
+    "kind": (str, True), "format_version": (int, True), "base": (dict, True), "tokenizer": (dict, True),
+    "files": (dict, True), "datasets": (list, False), "train_config": (dict, False), "metrics": (dict, False),
+}
+MANIFEST_PARTS: dict[str, dict[str, type | tuple[type, ...]]] = {
+    "base": {"name": str, "format": str, "file": str, "sha256": str},
+    "tokenizer": {"vocab_size": int, "eos_ids": list, "chat_template_sha256": str},
+}
+
+
 def read_manifest(folder: Path) -> dict:
+    """The adapter folder's manifest, checked against its schema: a misspelt or missing key, a
+    value of the wrong type or a key given twice is an error naming it, never a guess."""
     path = folder / MANIFEST
     if not path.is_file():
         raise ModelLoadError(f"{path}: expected an adapter manifest (is {folder} an adapter folder?)")
     try:
-        manifest = json.loads(path.read_text())
+        manifest = jsonfile.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
         raise ModelLoadError(f"{path}: line {e.lineno}: expected valid JSON") from None
+    except jsonfile.DuplicateKeyError as e:
+        raise ModelLoadError(f"{path}: line {e.line}: expected {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ModelLoadError(f"{path}: expected a readable UTF-8 file ({e})") from None
     if not isinstance(manifest, dict):
         raise ModelLoadError(f"{path}: expected a JSON object, not {type(manifest).__name__}")
     if manifest.get("kind") != "inteliplan-adapter":
         raise ModelLoadError(f"{path}: kind: expected 'inteliplan-adapter'")
+    _check_keys(path, "", manifest, {k: t for k, (t, _) in MANIFEST_KEYS.items()},
+                required=[k for k, (_, need) in MANIFEST_KEYS.items() if need])
+    if manifest["format_version"] != FORMAT_VERSION:
+        raise ModelLoadError(f"{path}: format_version: expected {FORMAT_VERSION}, the version this "
+                             f"toolkit reads, not {manifest['format_version']!r}")
+    for part, keys in MANIFEST_PARTS.items():
+        _check_keys(path, f"{part}.", manifest[part], keys, required=list(keys))
+    if not all(isinstance(v, str) for v in manifest["files"].values()):
+        raise ModelLoadError(f"{path}: files: expected an object of file name -> sha256 string")
+    if not all(isinstance(i, int) and not isinstance(i, bool) for i in manifest["tokenizer"]["eos_ids"]):
+        raise ModelLoadError(f"{path}: tokenizer.eos_ids: expected a list of token ids")
     return manifest
+
+
+def _check_keys(path: Path, where: str, obj: dict, types: dict, required: list[str]) -> None:
+    for key, value in obj.items():
+        if key not in types:
+            raise ModelLoadError(f"{path}: {where}{key}: expected one of the keys "
+                                 f"{', '.join(types)}{closest(key, types)}")
+        typ = types[key]
+        if not isinstance(value, typ) or isinstance(value, bool) and typ is int:
+            raise ModelLoadError(f"{path}: {where}{key}: expected a {getattr(typ, '__name__', typ)}, "
+                                 f"not {type(value).__name__}")
+    for key in required:
+        if key not in obj:
+            raise ModelLoadError(f"{path}: {where}{key}: expected this key (the manifest is incomplete)")
 
 
 def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
@@ -73,10 +118,10 @@ def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
 
     folder = Path(folder)
     manifest = read_manifest(folder)
-    base = manifest.get("base", {})
-    if base.get("sha256") != lm.identity["sha256"]:
+    base = manifest["base"]
+    if base["sha256"] != lm.identity["sha256"]:
         raise AdapterMismatchError(
-            f"{folder}: trained on base {base.get('name')!r} (sha256 {str(base.get('sha256'))[:12]}…), "
+            f"{folder}: trained on base {base['name']!r} (sha256 {base['sha256'][:12]}…), "
             f"but the loaded base is {lm.identity['name']!r} (sha256 {str(lm.identity['sha256'])[:12]}…)")
     if manifest.get("tokenizer") != tokenizer_identity(lm.tokenizer):
         raise AdapterMismatchError(f"{folder}: trained with a different tokenizer or chat template")
@@ -84,7 +129,7 @@ def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
     _check_file(folder, manifest, ADAPTER_WEIGHTS)  # before loading: a damaged file is refused whole
     weights = load_file(str(folder / ADAPTER_WEIGHTS))
     drafts = None
-    if DRAFTS in manifest.get("files", {}):
+    if DRAFTS in manifest["files"]:
         _check_file(folder, manifest, DRAFTS)
         drafts = read_drafts(folder / DRAFTS, lm.tokenizer.vocab_size)
     return Adapter(folder, manifest, weights, float(cfg["lora_alpha"]), int(cfg["r"]), drafts)
@@ -108,7 +153,7 @@ def _check_file(folder: Path, manifest: dict, name: str) -> None:
     path = folder / name
     if not path.is_file():
         raise ModelLoadError(f"{path}: listed in the manifest, but missing")
-    if manifest.get("files", {}).get(name) != hashlib.sha256(path.read_bytes()).hexdigest():
+    if manifest["files"].get(name) != hashlib.sha256(path.read_bytes()).hexdigest():
         raise ModelLoadError(f"{path}: sha256 differs from the manifest's")
 
 

@@ -26,9 +26,9 @@ def test_example_task_file_loads():
 
 @pytest.mark.parametrize("mutate,pattern", [
     (lambda t: t["start"]["objects"][0].__setitem__("name", "cokee"),
-     r"tasks.jsonl:2: expected start.objects\[0\].name: an object of this template, not 'cokee' \(closest: coke"),
+     r"tasks.jsonl:2: expected start.objects\[0\].name to be a kitchen object, not 'cokee'; did you mean 'coke'"),
     (lambda t: t["start"]["objects"][0].__setitem__("at", "far counter"),
-     r":2: expected start.objects\[0\].at: a location of this template, not 'far counter' \(closest: far_counter"),
+     r":2: expected start.objects\[0\].at to be a kitchen location, not 'far counter'; did you mean 'far_counter'"),
     (lambda t: t["goal"].__setitem__("at", [["pepsi", "user"]]), r"goal.at\[0\]\[0\]: a start object"),
     (lambda t: t.__setitem__("goal", {}), r"goal: at least one of"),
     (lambda t: t.__setitem__("expect", "confusion"), r"expect: 'plan' or a failure category"),
@@ -123,13 +123,13 @@ def test_old_task_files_load_unchanged():
     ({"guidance": ["", "x"]}, r"guidance\[0\]: a non-empty string"),
     ({"family": 3}, r"family: a non-empty string"),
     ({"start": {"robot": {"at": "home", "holdng": "coke"}, "objects": []}},
-     r"start.robot.holdng: one of the keys .*closest: holding"),
-    ({"start": {"robot": "home", "objects": []}}, r"start.robot: an object, not str"),
+     r"start.robot.holdng to be one of the keys .*did you mean 'holding'"),
+    ({"start": {"robot": "home", "objects": []}}, r"start.robot to be an object, not str"),
     ({"start": {"objects": [{"name": "coke", "at": "table", "hiden": True}]}},
-     r"start.objects\[0\].hiden: one of the keys .*closest: hidden"),
+     r"start.objects\[0\].hiden to be one of the keys .*did you mean 'hidden'"),
     ({"start": {"objects": [{"name": "coke", "at": "table"}, {"name": "coke", "at": "bowl"}]}},
-     r"start.objects\[1\].name: a name used once"),
-    ({"start": {"objects": [{"name": "coke", "at": "table"}], "open": "drawer"}}, r"start.open: a list"),
+     r"start.objects\[1\].name used once"),
+    ({"start": {"objects": [{"name": "coke", "at": "table"}], "open": "drawer"}}, r"start.open to be a list"),
 ])
 def test_goal_and_start_errors_give_line_and_field(tmp_path, changes, pattern):
     with pytest.raises(DataError, match=pattern):

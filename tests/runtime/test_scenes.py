@@ -12,12 +12,14 @@ from runtime.errors import DataError
 from runtime.scenes import check_scene
 from runtime.template import load_template
 from runtime.world import load_scene
+from tests.fuzz import mutate, mutations
 
 HSR = load_template("hsr")
 K = load_template("kitchen")
 GOOD = {"robot": {"at": "home", "holding": None},
         "objects": [{"name": "orange", "at": "cupboard"}, {"name": "can", "at": "shelf", "unreachable": True}],
         "open": [], "faults": {"pick": "slip"}}
+SCENE_KEYS = ("robot", "objects", "open", "faults", "at", "holding", "name", "hidden", 0, 1)
 
 
 def write(tmp_path, raw, name="scene.json"):
@@ -65,47 +67,10 @@ def test_a_missing_or_broken_scene_file(tmp_path):
         load_scene(tmp_path / "bin.json", HSR)
 
 
-def _mutations():
-    """Mutated valid files: dropped keys, wrong types, strings for lists, duplicates, truncation."""
-    values = st.one_of(st.none(), st.booleans(), st.integers(), st.text(max_size=8),
-                       st.lists(st.text(max_size=4), max_size=2),
-                       st.dictionaries(st.text(max_size=4), st.none(), max_size=2))
-    return st.tuples(st.sampled_from(["drop", "set", "dup", "truncate", "bytes"]),
-                     st.lists(st.sampled_from(["robot", "objects", "open", "faults", "at", "holding", "name",
-                                               "hidden", 0, 1]), min_size=1, max_size=3),
-                     values, st.integers(0, 400), st.binary(max_size=40))
-
-
-def _mutate(raw, op, path, value, cut, noise) -> str:
-    import copy
-
-    raw = copy.deepcopy(raw)
-    node = raw
-    for key in path[:-1]:
-        nxt = node[key] if isinstance(node, dict) and key in node else (
-            node[key] if isinstance(node, list) and isinstance(key, int) and key < len(node) else None)
-        if nxt is None or not isinstance(nxt, (dict, list)):
-            break
-        node = nxt
-    key = path[-1]
-    if op == "drop" and isinstance(node, dict):
-        node.pop(key, None)
-    elif op == "set" and (isinstance(node, dict) or isinstance(key, int) and key < len(node)):
-        node[key] = value
-    elif op == "dup" and isinstance(node, list) and node:
-        node.append(node[0])
-    text = json.dumps(raw)
-    if op == "truncate":
-        return text[:cut]
-    if op == "bytes":
-        return text[:cut] + noise.decode("latin-1")
-    return text
-
-
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(_mutations())
+@given(mutations(SCENE_KEYS))
 def test_fuzzed_scenes_load_or_give_the_typed_error(tmp_path, mutation):
-    path = write(tmp_path, _mutate(GOOD, *mutation))
+    path = write(tmp_path, mutate(GOOD, *mutation))
     try:
         load_scene(path, HSR)
     except DataError as e:
@@ -119,10 +84,10 @@ TASK = {"id": "t", "family": "f", "instruction": "bring me the coke",
 
 
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(_mutations(), st.sampled_from(["start", "goal", "any_of", "guidance", "visits", "id", "instruction"]))
+@given(mutations(SCENE_KEYS), st.sampled_from(["start", "goal", "any_of", "guidance", "visits", "id", "instruction"]))
 def test_fuzzed_task_files_load_or_give_the_typed_error(tmp_path, mutation, head):
     op, path, value, cut, noise = mutation
-    text = _mutate(TASK, op, [head, *path], value, cut, noise)
+    text = mutate(TASK, op, [head, *path], value, cut, noise)
     p = tmp_path / "tasks.jsonl"
     p.write_text(text.replace("\n", " ") + "\n", encoding="utf-8", errors="surrogateescape")
     try:

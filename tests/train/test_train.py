@@ -62,7 +62,12 @@ def test_tiny_model_overfits_8_samples_and_base_is_unchanged(tmp_path):
     lm = load_model(tiny_base)
     before = {k: v.clone() for k, v in lm.model.state_dict().items()}
     objs = ["apple", "mug", "orange", "can", "lime", "cup", "glass", "lemon"]
-    rows = [{"messages": [{"role": "system", "content": "plan"}, {"role": "user", "content": f"get {o}"},
+
+    def turn(o: str) -> str:  # the contract's five fields: train takes nothing else
+        return (f"<history>: none\n<user>: get {o}\n<vision>: {o} seen at shelf\n<feasibility>: {o} reachable\n"
+                "<state>: at home, holding nothing")
+
+    rows = [{"messages": [{"role": "system", "content": "plan"}, {"role": "user", "content": turn(o)},
                           {"role": "assistant", "content": f"<robot>: pick({o})"}]} for o in objs]
     (tmp_path / "eight.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     c = cfg(tiny_base, tmp_path / "eight.jsonl", tmp_path / "a", epochs=80, eval_fraction=0.0, lr=3e-2,
@@ -123,9 +128,9 @@ def test_wrong_base_is_refused(tiny_base, small_data, tmp_path):
         read_adapter(out, load_model(tiny_base))
 
 
-def test_malformed_jsonl_names_the_line(tiny_base, tmp_path):
+def test_malformed_jsonl_names_the_line(tiny_base, small_data, tmp_path):
     bad = tmp_path / "bad.jsonl"
-    good = '{"messages": [{"role": "user", "content": "hi"}, {"role": "assistant", "content": "x"}]}'
+    good = (small_data / "train.jsonl").read_text().splitlines()[0]
     bad.write_text(good + '\n{"messages": oops}\n')
     with pytest.raises(DataError, match=r"bad.jsonl:2: expected one JSON object per line"):
         train(cfg(tiny_base, bad, tmp_path / "a"))
