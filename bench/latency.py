@@ -3,8 +3,8 @@
     .venv/bin/python bench/latency.py [--tasks FILE ...] [--load N] [--omp-wait passive|active]
 
 Runs every task of the stress set (`bench/stress_tasks.jsonl`) and the real-request dev
-benchmark (`examples/saycan_families_dev.jsonl`) on the symbolic kitchen, three times in the same
-process: as shipped (the progress rules, the search's forward budget and its time budget on),
+benchmark (`examples/saycan_families_dev.jsonl`) on the symbolic kitchen, under three configs in the
+same process, task by task: as shipped (the progress rules, the search's forward budget and its time budget on),
 without the time budget, and with all three off (`PlannerConfig(progress=False,
 search_forwards=None, search_seconds=None)`, the planner as it was before them). Prints the
 planner time per query (p50 / p90 / p99 / max), the plan rate, and the ratio of the unbounded
@@ -43,26 +43,38 @@ def start_load(n: int, seconds: float) -> list[mp.Process]:
     return procs
 
 
-def run(planner, tasks) -> list:
+def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list]:
+    """Each task under each planner config in turn, so that warm-up, other work on the machine
+    and the clock's drift fall on all configs alike (one config after another favoured the
+    later ones: the first run's max came out 1.5x the same config's run later). The first task
+    runs once unrecorded first. Returns the scores per config and the unbounded one's queries."""
     from tqdm import tqdm
 
     from evaluation.evaluate import score_task
 
-    return [score_task(planner, task, "symbolic")
-            for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False)]
+    query = planner.query
+    seen, recorded = watch(query)
+    planner.cfg = configs["bounded (shipped)"]
+    score_task(planner, tasks[0], "symbolic")  # warm-up: caches, graphs, page faults
+    results: dict[str, list] = {name: [] for name in configs}
+    for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False):
+        for name, cfg in configs.items():
+            planner.cfg, planner.query = cfg, recorded if name == "unbounded" else query
+            results[name].append(score_task(planner, task, "symbolic"))
+    planner.query = query
+    return results, seen
 
 
-def watch(planner) -> list:
-    """Record each query's inputs and reply (the planner's `query`, wrapped)."""
-    seen, query = [], planner.query
+def watch(query):
+    """A list of each query's inputs and reply, and `query` wrapped to append to it."""
+    seen = []
 
     def recorded(inputs, constrained=None, on_text=None):
         result = query(inputs, constrained, on_text)
         seen.append((inputs, result.reply))
         return result
 
-    planner.query = recorded
-    return seen
+    return seen, recorded
 
 
 def progress_cuts(seen: list, template):
@@ -133,13 +145,7 @@ def main() -> int:
     planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
     load = start_load(args.load, args.load_s)
     try:
-        results, query = {}, planner.query
-        for name, cfg in configs.items():
-            planner.cfg = cfg
-            if name == "unbounded":
-                seen = watch(planner)
-            results[name] = run(planner, tasks)
-            planner.query = query  # the other planners' queries are not recorded
+        results, seen = run(planner, tasks, configs)
         cuts, plans = progress_cuts(seen, template)
     finally:
         for proc in load:
