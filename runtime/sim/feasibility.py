@@ -30,7 +30,9 @@ MAX_HEIGHT = 1.6  # above this no posture of the HSR gets the hand there (facts 
 # edge is reachable from the front (the facts table measured 0.47 m). Checked before any solve.
 MAX_DEPTH = 0.50
 ITERATIONS = 10
-APPROACHES = (0.0, 0.45, -0.45)  # rad around the direction from the stand pose: the base-placement search
+# rad around the direction from the stand pose: the base-placement search. The wide pair reaches
+# past a screen beside the object (a fetch behind one failed at +-0.45 alone, tests/runtime/sim).
+APPROACHES = (0.0, 0.45, -0.45, 0.9, -0.9)
 PREGRASP = 0.10  # m back along the approach
 # Hand postures tried, as arm joints; each gives the seed's hand orientation and base offset.
 POSTURES = {
@@ -215,7 +217,13 @@ class Reachability:
                     grasp_q = self.config()
                     pre_q, why = self._pregrasp(grasp_q, posture, parts)
                     if pre_q:
-                        return Reach(True, "", pre_q, grasp_q, tuple(float(c) for c in T[:3, 2]), posture)
+                        reach = Reach(True, "", pre_q, grasp_q, tuple(float(c) for c in T[:3, 2]), posture)
+                        # What the skill will drive must be clear too, or the next base placement
+                        # is tried: a screen beside the object let the grasp pose pass and then
+                        # blocked the arm unfolding on the way in ("the path hits the screen").
+                        ok, why = self.waypoints_clear(approach_waypoints(self.spec, reach)[1], parts)
+                        if ok:
+                            return reach
                 reasons.append(why)
         return Reach(False, _worst(reasons))
 
@@ -332,7 +340,7 @@ def approach_waypoints(spec: RobotSpec, reach: Reach) -> tuple[dict[str, float],
 
 def _worst(reasons: list[str]) -> str:
     """The most telling reason across the approaches tried: a blocker beats plain distance."""
-    for key in ("collision", "blocked", "too high", "out of reach"):
+    for key in ("collision", "blocked", "the path hits", "the approach hits", "too high", "out of reach"):
         for r in reasons:
             if r.startswith(key):
                 return r

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 from runtime.errors import DataError, closest, line_of
 from runtime.sim.build import Placement, load_robot_spec, rest_height
-from runtime.sim.feasibility import Reachability, approach_waypoints, grasp_target
+from runtime.sim.feasibility import Reachability, grasp_target
 from runtime.sim.layout import Box, Furniture, Layout, load_layout
 from runtime.symbolic import base_name
 from runtime.template import Template
@@ -143,8 +143,7 @@ def _reachable(layout: Layout, piece: Furniture, p: Placement, screen: Furniture
             _REACH.clear()
         _REACH[key] = Reachability(layout, load_robot_spec(layout.robot_file))
     target, down = grasp_target(piece, p.pos)
-    reach = _REACH[key].query(target, piece.stand_pose()[2], {}, down, piece)
-    return reach.ok and _REACH[key].waypoints_clear(approach_waypoints(_REACH[key].spec, reach)[1], {})[0]
+    return _REACH[key].query(target, piece.stand_pose()[2], {}, down, piece).ok  # its path checked too
 
 
 def find_spot(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,

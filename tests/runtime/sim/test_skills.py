@@ -5,7 +5,7 @@ import math
 import pytest
 
 from runtime import contract as C
-from tests.runtime.sim.conftest import hsr_robot
+from tests.runtime.sim.conftest import HSR, hsr_robot
 
 
 def act(robot, text: str):
@@ -111,3 +111,23 @@ def test_search_walks_the_room_when_the_local_look_fails(scene_file):
     assert result.ok and result.info["places"] >= 1 and 0 < result.info["sim_s"] <= 60
     assert r.at != "home" and result.reason == f"seen from the {r.at}"
     assert act(r, "pick(apple)").ok and r.holding == "apple"
+
+
+@pytest.mark.parametrize("objects,seed", [
+    # The grasp pose cleared the screen, but the arm unfolding on the way in hit it.
+    ([{"name": "apple", "at": "kitchen_counter"}, {"name": "can", "at": "living_table"},
+      {"name": "banana", "at": "living_table", "hidden": True}], 54),
+    # Seen from where the search stood, 8 mm off in height: no approach within 26 degrees of
+    # straight on cleared the screen; one at 52 degrees does.
+    ([{"name": "bottle", "at": "kitchen_counter"}, {"name": "orange", "at": "kitchen_counter"},
+      {"name": "glass", "at": "living_table", "hidden": True}], 68),
+])
+def test_a_pick_behind_a_screen_finds_an_approach_that_clears_it(scene_file, objects, seed):
+    """Two scenes of `bench/plan.py` whose fetch failed: the reach query accepts only an approach
+    whose whole driven path is clear, and tries base placements wide enough to find one."""
+    from runtime.sim.robot import load_mujoco_scene
+
+    r = load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), HSR, seed)
+    target = objects[-1]["name"]
+    run(r, "go(living_table)", f"search({target})", f"pick({target})")
+    assert r.holding == target
