@@ -110,7 +110,7 @@ def row(name: str, scores: list) -> str:
     return f"| {name} | {q['n']} | {q['p50']:.2f} | {q['p90']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | {plans:.0f} |"
 
 
-def main() -> int:
+def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", type=Path, nargs="+", default=DEFAULT_TASKS)
     p.add_argument("--load", type=int, default=0, help="busy processes to run beside the planner")
@@ -123,37 +123,31 @@ def main() -> int:
     p.add_argument("--search-seconds", type=float, default=None,
                    help="the bounded planner's time budget per query (default: the shipped one)")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
-    args = p.parse_args()
-    quiet_openmp(args.omp_wait)  # before torch loads
+    return p.parse_args()
 
-    from evaluation.evaluate import percentiles
-    from evaluation.tasks import load_tasks
-    from runtime.planner import Planner, PlannerConfig
-    from runtime.template import load_template
-    from runtime.threads import usable_cores
 
-    template = load_template("kitchen")
-    files = {f.name: load_tasks(f, template) for f in args.tasks}
-    tasks = [t for ts in files.values() for t in ts]
+def planner_configs(args) -> dict:
+    """The shipped planner (with any budget the flags set), it without the time budget, and the
+    unbounded one."""
+    from runtime.planner import PlannerConfig
+
     budget = {} if args.search_forwards is None else {"search_forwards": args.search_forwards}
     if args.search_seconds is not None:
         budget["search_seconds"] = args.search_seconds
-    configs = {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
-               "no time budget": PlannerConfig(threads=args.threads, **{**budget, "search_seconds": None}),
-               "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None,
-                                          search_seconds=None)}
-    planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
-    load = start_load(args.load, args.load_s)
-    try:
-        results, seen = run(planner, tasks, configs)
-        cuts, plans = progress_cuts(seen, template)
-    finally:
-        for proc in load:
-            proc.terminate()
-            proc.join()
+    return {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
+            "no time budget": PlannerConfig(threads=args.threads, **{**budget, "search_seconds": None}),
+            "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None,
+                                       search_seconds=None)}
+
+
+def report(args, files: dict, results: dict, cuts, plans: int) -> None:
     import torch
 
-    print(f"{len(tasks)} tasks ({', '.join(str(f.relative_to(ROOT)) for f in args.tasks)}), symbolic kitchen; "
+    from evaluation.evaluate import percentiles
+    from runtime.threads import usable_cores
+
+    tasks = sum(len(ts) for ts in files.values())
+    print(f"{tasks} tasks ({', '.join(str(f.relative_to(ROOT)) for f in args.tasks)}), symbolic kitchen; "
           f"{args.load} busy processes beside; OpenMP wait {args.omp_wait}; torch threads {torch.get_num_threads()} "
           f"of {usable_cores()} usable cores")
     print("\n| planner, tasks | queries | p50 s | p90 s | p99 s | max s | plan % (without a person) |")
@@ -166,9 +160,34 @@ def main() -> int:
     print("\nWhat the progress rules cut, on the unbounded planner's plans (the first rule each breaks):")
     for rule, n in cuts.most_common():
         print(f"  {rule}: {n} of {plans} plans")
-    a, b = ({k: percentiles([x for s in results[n] for x in s.queries_s])[k] for k in ("p50", "p90", "p99", "max")}
+    keys = ("p50", "p90", "p99", "max")
+    a, b = ({k: percentiles([x for s in results[n] for x in s.queries_s])[k] for k in keys}
             for n in ("unbounded", "bounded (shipped)"))
-    print("\nratio unbounded / bounded: " + ", ".join(f"{k} {a[k] / b[k]:.2f}x" for k in ("p50", "p90", "p99", "max")))
+    print("\nratio unbounded / bounded: " + ", ".join(f"{k} {a[k] / b[k]:.2f}x" for k in keys))
+
+
+def main() -> int:
+    args = parse_args()
+    quiet_openmp(args.omp_wait)  # before torch loads
+
+    from evaluation.tasks import load_tasks
+    from runtime.planner import Planner
+    from runtime.template import load_template
+
+    template = load_template("kitchen")
+    files = {f.name: load_tasks(f, template) for f in args.tasks}
+    tasks = [t for ts in files.values() for t in ts]
+    configs = planner_configs(args)
+    planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
+    load = start_load(args.load, args.load_s)
+    try:
+        results, seen = run(planner, tasks, configs)
+        cuts, plans = progress_cuts(seen, template)
+    finally:
+        for proc in load:
+            proc.terminate()
+            proc.join()
+    report(args, files, results, cuts, plans)
     return 0
 
 

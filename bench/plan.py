@@ -21,6 +21,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
@@ -112,7 +113,7 @@ def left_twin(robot, target: str) -> str:
     return robot.scene_name(left)  # perception's name -> the scene's
 
 
-def main() -> int:
+def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser()
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--template", default="hsr")
@@ -120,58 +121,80 @@ def main() -> int:
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco")
     p.add_argument("--plot", type=Path, default=None, help="write a success-by-case bar chart (PNG) here")
     p.add_argument("--weights", choices=WEIGHTS, default="int4")
-    args = p.parse_args()
+    return p.parse_args()
+
+
+@dataclass
+class Tally:
+    """What the episodes gave: success by case, rounds, per-round timings, wall times, searches."""
+
+    by_case: dict[str, list[bool]] = field(default_factory=dict)
+    rounds: list[int] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+    times: dict[str, list[float]] = field(default_factory=lambda: {
+        k: [] for k in ("vision_s", "feasibility_s", "planner_s", "execution_s", "round_s")})
+    walls: dict[str, list[float]] = field(default_factory=dict)  # episode wall time by case
+    searches: list[dict] = field(default_factory=list)  # each search's result: places looked, simulated time
+
+    def add(self, ep, case: str, ok: bool, wall_s: float) -> None:
+        self.by_case.setdefault(case, []).append(ok)
+        self.walls.setdefault(case, []).append(wall_s)
+        self.searches += [x for r in ep.rounds for x in r.results if x["action"].startswith("search(")]
+        self.rounds.append(len(ep.rounds))
+        for r in ep.rounds:
+            for k in self.times:
+                if k in r.timings:
+                    self.times[k].append(r.timings[k])
+            self.times["round_s"].append(r.timings["vision_s"] + r.timings["feasibility_s"] + r.timings["planner_s"])
+
+    def print_walls_and_searches(self) -> None:
+        print("episode wall time by case (median / max s): " + ", ".join(
+            f"{c} {statistics.median(v):.1f} / {max(v):.1f}" for c, v in sorted(self.walls.items())))
+        sims = [x["sim_s"] for x in self.searches if "sim_s" in x]
+        if sims:
+            print(f"search: {len(sims)} runs, simulated time median {statistics.median(sims):.1f} s, "
+                  f"max {max(sims):.1f} s; places looked at most {max(x.get('places', 0) for x in self.searches)}")
+
+
+def draw(args, template, rng: random.Random, tmp: Path, i: int):
+    """A seeded scene and its robot; a draw that cannot be set up physically (nowhere to hide the
+    object) is redrawn. Returns (robot, scene, target, case, where the target is)."""
+    while True:
+        raw, target, case, at = scene(template, rng)
+        (tmp / "scene.json").write_text(json.dumps(raw))
+        try:
+            return load_robot(args.world, tmp / "scene.json", template, args.seed + i), raw, target, case, at
+        except DataError as e:
+            print(f"redrawn: {e}", file=sys.stderr)
+
+
+def main() -> int:
+    args = parse_args()
     template = load_template(args.template)
     planner = Planner.load(template, cfg=PlannerConfig(weights=args.weights))
-    rng = random.Random(args.seed)
-    by_case: dict[str, list[bool]] = {}
-    rounds, failures, times = (
-        [],
-        [],
-        {k: [] for k in ("vision_s", "feasibility_s", "planner_s", "execution_s", "round_s")},
-    )
-    tmp = Path(tempfile.mkdtemp())
-    walls: dict[str, list[float]] = {}  # episode wall time by case
-    searches: list[dict] = []  # each search's result: places looked, simulated time
+    rng, tally, tmp = random.Random(args.seed), Tally(), Path(tempfile.mkdtemp())
     for i in tqdm(range(args.episodes), desc="episodes"):
-        robot = None
-        while robot is None:  # a draw that cannot be set up physically (nowhere to hide it) is redrawn
-            raw, target, case, at = scene(template, rng)
-            (tmp / "scene.json").write_text(json.dumps(raw))
-            try:
-                robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
-            except DataError as e:
-                print(f"redrawn: {e}", file=sys.stderr)
+        robot, raw, target, case, at = draw(args, template, rng, tmp, i)
         wanted = left_twin(robot, target) if case == "twins" else target
         person = GroundTruthPerson(robot, target, case, rng, at)
         request = f"bring me the {rng.choice(template.objects[target].phrases)}"
         started = time.perf_counter()
         ep = run_episode(planner, robot, request, person, say=lambda s: None)
-        walls.setdefault(case, []).append(time.perf_counter() - started)
-        searches += [x for r in ep.rounds for x in r.results if x["action"].startswith("search(")]
+        wall_s = time.perf_counter() - started
         delivered = [o["name"] for o in raw["objects"] if where(robot, o["name"]) == template.user]
         ok = ep.status == "success" and delivered == [wanted]
-        by_case.setdefault(case, []).append(ok)
+        tally.add(ep, case, ok, wall_s)
         if not ok:
             (tmp / f"failed_{i}.json").write_text(json.dumps(raw))  # to replay: plan --scene FILE
-            failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; {describe(ep)}")
-        rounds.append(len(ep.rounds))
+            tally.failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; "
+                                  f"{describe(ep)}")
         robot.close()
-        for r in ep.rounds:
-            for k in times:
-                if k in r.timings:
-                    times[k].append(r.timings[k])
-            times["round_s"].append(r.timings["vision_s"] + r.timings["feasibility_s"] + r.timings["planner_s"])
-    report(args, template, by_case, rounds, times)
-    print("episode wall time by case (median / max s): " + ", ".join(
-        f"{c} {statistics.median(v):.1f} / {max(v):.1f}" for c, v in sorted(walls.items())))
-    sims = [x["sim_s"] for x in searches if "sim_s" in x]
-    if sims:
-        print(f"search: {len(sims)} runs, simulated time median {statistics.median(sims):.1f} s, "
-              f"max {max(sims):.1f} s; places looked at most {max(x.get('places', 0) for x in searches)}")
+    report(args, template, tally.by_case, tally.rounds, tally.times)
+    tally.print_walls_and_searches()
     if args.plot:
-        plot(by_case, args.plot, f"fetch-me success on {template.name} ({args.world}), {args.episodes} episodes")
-    print(f"failed episodes (scenes in {tmp}):" if failures else "no failed episodes", *failures, sep="\n  ")
+        plot(tally.by_case, args.plot, f"fetch-me success on {template.name} ({args.world}), {args.episodes} episodes")
+    print(f"failed episodes (scenes in {tmp}):" if tally.failures else "no failed episodes", *tally.failures,
+          sep="\n  ")
     return 0
 
 
