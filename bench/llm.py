@@ -5,7 +5,9 @@
 Prints prefill and decode tokens/s for ours (fp32, and int4: the GGUF's 4-bit projections packed
 for torch's CPU kernel; int4 also with the step graphs off) and for transformers (fp32), the
 ratios, and the latency of real planner queries (prompts from the datagen evaluation splits) with
-the shipped adapter: constrained and not, and constrained without the adapter's drafts.
+the shipped adapter: constrained and not, constrained without the adapter's drafts, and
+constrained with the LM head over the whole vocabulary (the peer of computing only the allowed
+rows). The queries run without the search's time budget, so each config does the same work.
 llama-cpp-python is measured too when it is installed.
 """
 
@@ -100,11 +102,13 @@ def planner_latency(template, data: Path, n: int) -> dict:
     for weights in WEIGHTS:
         planner = Planner.load(template, cfg=PlannerConfig(weights=weights))
         modes = [("constrained", True, True), ("unconstrained", False, True)]
-        modes += [("constrained, no drafts", True, False)] if weights == "int4" else []
+        modes += [("constrained, no drafts", True, False), ("constrained, full head", True, True)] \
+            if weights == "int4" else []
         replies = {}
         for name, constrained, drafts in modes:
-            planner.cfg = dataclasses.replace(planner.cfg, drafts=drafts)
-            results = [planner.query(i, constrained=constrained) for i in inputs]
+            planner.cfg = dataclasses.replace(planner.cfg, drafts=drafts, search_seconds=None)  # the same work each
+            run = full_head if name.endswith("full head") else (lambda f, *a: f(*a))
+            results = run(queries, planner, inputs, constrained)
             times = [r.timings["planner_s"] for r in results]
             replies[name] = [r.text for r in results]
             out[f"{weights}, {name}"] = (statistics.median(times), max(times),
@@ -112,7 +116,34 @@ def planner_latency(template, data: Path, n: int) -> dict:
         if weights == "int4":
             same = sum(a == b for a, b in zip(replies["constrained"], replies["constrained, no drafts"], strict=True))
             print(f"int4 constrained replies with and without drafts: {same} of {len(inputs)} identical")
+            same = sum(a == b for a, b in zip(replies["constrained"], replies["constrained, full head"], strict=True))
+            print(f"int4 constrained replies with the head at the allowed rows and in full: {same} of "
+                  f"{len(inputs)} identical")
     return out
+
+
+def queries(planner, inputs: list, constrained: bool) -> list:
+    return [planner.query(i, constrained=constrained) for i in inputs]
+
+
+def full_head(fn, *args):
+    """Run with the LM head over the whole vocabulary, the allowed tokens then picked out of it:
+    the peer of the shipped head, which computes only the allowed rows (generate.scored_candidates)."""
+    shipped = G.scored_candidates
+
+    @torch.inference_mode()
+    def scored(model, hidden, constraint):
+        ids = constraint.candidates() if constraint else None
+        if ids is None:
+            return None
+        logits = model.lm_head(hidden).float()[constraint.scope(ids)]
+        return ids, logits[: len(ids)], torch.logsumexp(logits, -1)
+
+    G.scored_candidates = scored
+    try:
+        return fn(*args)
+    finally:
+        G.scored_candidates = shipped
 
 
 def eager(fn, *args):
@@ -174,6 +205,9 @@ def main() -> int:
     drafts, plain = latency["int4, constrained"], latency["int4, constrained, no drafts"]
     print(f"ratio drafts/no drafts (int4 constrained): median latency {plain[0] / drafts[0]:.2f}x faster, "
           f"forwards {drafts[2] / plain[2]:.2f}x")
+    full = latency["int4, constrained, full head"]
+    print(f"ratio head at the allowed rows/full head (int4 constrained): median latency {full[0] / drafts[0]:.2f}x "
+          f"faster, max {full[1] / drafts[1]:.2f}x")
     return 0
 
 
