@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from runtime.plan_cli import add_weights_flag
+from runtime.plan_cli import add_weights_flag, planner_options
 
 SYSTEMS = ("ours", "ours-unconstrained", "prompt")
 EVAL_KIND = "inteliplan-eval"
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     args.out = prepare_output(args.out, EVAL_KIND, args.force, own=EVAL_FILES)
     if args.tasks:
         summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
-                                 command, args.world, args.weights)
+                                 command, args.world, args.weights, planner_options(args))
         for system, s in summary.items():
             for family, f in s["by_family"].items():
                 print(f"{system:10s} {family:20s} tasks={f['n']:3d}  without a person: plan={f['solo_plan_ok']:5.1f} "
@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"report: {args.out / 'tasks_report.md'}")
         return 0
     summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,
-                       args.shots, command, weights=args.weights)
+                       args.shots, command, weights=args.weights, options=planner_options(args))
     for system, s in summary.items():
         for split in SPLITS:
             t = s["table2"][split]

@@ -220,12 +220,14 @@ def write_outputs(out: Path, template: str, results: dict[str, list[Scored]], in
 
 
 def evaluate(data_dir: Path, out: Path, systems: list[str], base: str | None, adapter: str | None,
-             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "int4") -> dict:
+             limit: int | None, shots: int, command: str, seed: int = 0, weights: str = "int4",
+             options: dict | None = None) -> dict:
+    """`options`: PlannerConfig fields beyond `weights` (the search's time budget)."""
     manifest = json.loads((data_dir / "manifest.json").read_text())
     template = load_template(manifest["template"])
     started = time.perf_counter()
     results: dict[str, list[Scored]] = {}
-    cfg = PlannerConfig(weights=weights)
+    cfg = PlannerConfig(weights=weights, **(options or {}))
     tuned = Planner.load(template, base, adapter or "default", cfg) if {"ours", "ours-unconstrained"} & set(
         systems) else None
     for system in systems:
@@ -237,7 +239,8 @@ def evaluate(data_dir: Path, out: Path, systems: list[str], base: str | None, ad
             results[system] = run_system(bare, data_dir, system, False, limit)
     lm = (tuned or bare).lm
     info = {"command": command, "base": f"{lm.identity['name']} sha256 {lm.identity['sha256']}",
-            "adapter": _adapter_info(tuned), "weights": weights, "seed": seed, "limit_per_part": limit,
+            "adapter": _adapter_info(tuned), "weights": weights, "search_seconds": cfg.search_seconds,
+            "seed": seed, "limit_per_part": limit,
             "dataset_sha256": hashlib.sha256((data_dir / "manifest.json").read_bytes()).hexdigest(),
             "wall_s": time.perf_counter() - started}
     return write_outputs(out, template.name, results, info)
@@ -458,7 +461,8 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
-                   command: str, world: str = "mujoco", weights: str = "int4") -> dict:
+                   command: str, world: str = "mujoco", weights: str = "int4", options: dict | None = None) -> dict:
+    """`options`: PlannerConfig fields beyond `weights` (the search's time budget)."""
     from evaluation.tasks import load_tasks
 
     template = load_template(template_name)
@@ -467,7 +471,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     wall: dict[str, float] = {}
     for system in systems:
         started = time.perf_counter()
-        cfg = PlannerConfig(constrained=system == "ours", weights=weights)
+        cfg = PlannerConfig(constrained=system == "ours", weights=weights, **(options or {}))
         planner = Planner.load(template, base, None if system == "prompt" else (adapter or "default"), cfg)
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
@@ -482,7 +486,9 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
                                                         summary, results, wall))
     (out / "tasks_summary.json").write_text(json.dumps(
-        {"command": command, "weights": weights, "world": world, "wall_s": wall, "summary": summary,
+        {"command": command, "weights": weights,
+         "search_seconds": PlannerConfig(weights=weights, **(options or {})).search_seconds, "world": world,
+         "wall_s": wall, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary
 

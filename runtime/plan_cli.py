@@ -7,11 +7,34 @@ import json
 import sys
 from pathlib import Path
 
+SHIPPED = object()  # a flag left out: the planner's own default
+
+
+def _seconds(text: str) -> float | None:
+    if text.lower() in ("off", "none"):
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds (a number >= 0) or 'off', not {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected seconds (a number >= 0) or 'off', not {text!r}")
+    return value
+
 
 def add_weights_flag(p: argparse.ArgumentParser) -> None:
-    """--weights for plan and eval (the choices are runtime.planner.WEIGHTS, which imports torch)."""
+    """--weights and --search-seconds for plan and eval (the choices are runtime.planner.WEIGHTS,
+    which imports torch)."""
     p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
                    help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
+    p.add_argument("--search-seconds", type=_seconds, default=SHIPPED, metavar="S|off",
+                   help="stop the search for a likelier reply this long into a query (default: 1); "
+                        "'off': no time limit, so the replies depend only on the inputs")
+
+
+def planner_options(args: argparse.Namespace) -> dict:
+    """The PlannerConfig fields the flags set beyond --weights (none where left out)."""
+    return {} if args.search_seconds is SHIPPED else {"search_seconds": args.search_seconds}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -62,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
     adapter = None if args.adapter == "none" else args.adapter
-    cfg = PlannerConfig(constrained=not args.unconstrained, weights=args.weights)
+    cfg = PlannerConfig(constrained=not args.unconstrained, weights=args.weights, **planner_options(args))
     planner = Planner.load(template, args.base, adapter, cfg)
     scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
     person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()

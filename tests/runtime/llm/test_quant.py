@@ -91,3 +91,19 @@ def test_cli_weight_choices_are_the_planners():
     p = argparse.ArgumentParser()
     add_weights_flag(p)
     assert tuple(p._option_string_actions["--weights"].choices) == WEIGHTS
+
+
+def test_cli_search_seconds_sets_the_planners_time_budget():
+    """Left out, the planner keeps its own default; 'off' is no limit; a negative value is refused."""
+    import argparse
+
+    from runtime.plan_cli import add_weights_flag, planner_options
+    from runtime.planner import PlannerConfig
+
+    p = argparse.ArgumentParser()
+    add_weights_flag(p)
+    assert PlannerConfig(**planner_options(p.parse_args([]))).search_seconds == PlannerConfig().search_seconds
+    assert planner_options(p.parse_args(["--search-seconds", "off"])) == {"search_seconds": None}
+    assert planner_options(p.parse_args(["--search-seconds", "0.5"])) == {"search_seconds": 0.5}
+    with pytest.raises(SystemExit):
+        p.parse_args(["--search-seconds", "-1"])
