@@ -469,9 +469,10 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     tasks = load_tasks(tasks_file, template)
     results: dict[str, list[TaskScore]] = {}
     wall: dict[str, float] = {}
+    shared = PlannerConfig(weights=weights, **(options or {}))
     for system in systems:
         started = time.perf_counter()
-        cfg = PlannerConfig(constrained=system == "ours", weights=weights, **(options or {}))
+        cfg = replace(shared, constrained=system == "ours")
         planner = Planner.load(template, base, None if system == "prompt" else (adapter or "default"), cfg)
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
@@ -486,8 +487,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
                                                         summary, results, wall))
     (out / "tasks_summary.json").write_text(json.dumps(
-        {"command": command, "weights": weights,
-         "search_seconds": PlannerConfig(weights=weights, **(options or {})).search_seconds, "world": world,
+        {"command": command, "weights": weights, "search_seconds": shared.search_seconds, "world": world,
          "wall_s": wall, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary

@@ -19,7 +19,6 @@ field; unknown names and keys come with the closest valid ones, and nothing is s
 from __future__ import annotations
 
 import difflib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,19 +157,7 @@ def load_tasks(path: Path, template: Template) -> list[Task]:
     tasks, ids = [], set()
     if not path.is_file():
         raise DataError(str(path), 0, "an existing task file (JSONL, one task per line)")
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except UnicodeDecodeError as e:
-        raise DataError(str(path), 0, f"UTF-8 text ({e.reason} at byte {e.start})") from None
-    for n, text in enumerate(lines, 1):
-        if not text.strip():
-            continue
-        try:
-            raw = jsonfile.loads(text)
-        except json.JSONDecodeError as e:
-            raise DataError(str(path), n, f"one JSON object per line ({e.msg})") from None
-        except jsonfile.DuplicateKeyError as e:
-            raise DataError(str(path), n, str(e)) from None
+    for n, raw in jsonfile.read_jsonl(path, "task file"):
         if not isinstance(raw, dict):
             raise DataError(str(path), n, "a JSON object")
         task = parse_task(raw, template, path, n)

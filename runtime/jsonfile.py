@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 from typing import Any
+
+from runtime.errors import DataError
 
 
 class DuplicateKeyError(ValueError):
@@ -32,6 +35,29 @@ def loads(text: str) -> Any:
         return out
 
     return json.loads(text, object_pairs_hook=pairs)
+
+
+def read_jsonl(path: Path, kind: str) -> list[tuple[int, Any]]:
+    """Each non-blank line of a JSONL file, parsed by `loads`, with its line number. A file that
+    cannot be read (`kind` names what it should be), is not UTF-8, or has a line that is not
+    JSON or gives a key twice is a DataError naming the line."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise DataError(str(path), 0, f"UTF-8 text ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise DataError(str(path), 0, f"a readable {kind} ({e.strerror or e})") from None
+    rows = []
+    for n, line in enumerate(text.split("\n"), 1):  # not splitlines: U+2028 may stand inside a string
+        if not line.strip():
+            continue
+        try:
+            rows.append((n, loads(line)))
+        except json.JSONDecodeError as e:
+            raise DataError(str(path), n, f"one JSON object per line ({e.msg})") from None
+        except DuplicateKeyError as e:
+            raise DataError(str(path), n, str(e)) from None
+    return rows
 
 
 def _line_of_repeat(text: str, key: str, value: Any) -> int:

@@ -7,7 +7,6 @@ and its end token).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,23 +47,7 @@ MESSAGE_KEYS = ("role", "content")
 def read_jsonl(path: Path) -> list[dict]:
     """The samples of a dataset file, each checked against the contract (`_check_row`): a sample
     the runtime could never prompt for or parse teaches the adapter nothing it will use."""
-    rows = []
-    try:
-        with path.open(encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
-                if not line.strip():
-                    continue
-                try:
-                    row = jsonfile.loads(line)
-                except json.JSONDecodeError as e:
-                    raise DataError(str(path), n, f"one JSON object per line ({e.msg})") from None
-                except jsonfile.DuplicateKeyError as e:
-                    raise DataError(str(path), n, str(e)) from None
-                rows.append(_check_row(row, path, n))
-    except UnicodeDecodeError as e:
-        raise DataError(str(path), 0, f"UTF-8 text ({e.reason})") from None
-    except OSError as e:
-        raise DataError(str(path), 0, f"a readable dataset file ({e.strerror or e})") from None
+    rows = [_check_row(row, path, n) for n, row in jsonfile.read_jsonl(path, "dataset file")]
     if not rows:
         raise DataError(str(path), 0, "at least one sample")
     return rows

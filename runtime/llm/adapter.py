@@ -55,12 +55,12 @@ def tokenizer_identity(tok: TextTokenizer) -> dict:
 
 FORMAT_VERSION = 1  # what train/export writes and this reader knows
 
-# The manifest's schema: key -> (type, required). Nested objects are checked by MANIFEST_PARTS.
-MANIFEST_KEYS: dict[str, tuple[type | tuple[type, ...], bool]] = {
-    "kind": (str, True), "format_version": (int, True), "base": (dict, True), "tokenizer": (dict, True),
-    "files": (dict, True), "datasets": (list, False), "train_config": (dict, False), "metrics": (dict, False),
-}
-MANIFEST_PARTS: dict[str, dict[str, type | tuple[type, ...]]] = {
+# The manifest's schema: key -> type, every key required but the optional ones. The nested
+# objects of MANIFEST_PARTS are checked key by key too.
+MANIFEST_KEYS: dict[str, type] = {"kind": str, "format_version": int, "base": dict, "tokenizer": dict, "files": dict,
+                                  "datasets": list, "train_config": dict, "metrics": dict}
+MANIFEST_OPTIONAL = ("datasets", "train_config", "metrics")
+MANIFEST_PARTS: dict[str, dict[str, type]] = {
     "base": {"name": str, "format": str, "file": str, "sha256": str},
     "tokenizer": {"vocab_size": int, "eos_ids": list, "chat_template_sha256": str},
 }
@@ -84,8 +84,7 @@ def read_manifest(folder: Path) -> dict:
         raise ModelLoadError(f"{path}: expected a JSON object, not {type(manifest).__name__}")
     if manifest.get("kind") != "inteliplan-adapter":
         raise ModelLoadError(f"{path}: kind: expected 'inteliplan-adapter'")
-    _check_keys(path, "", manifest, {k: t for k, (t, _) in MANIFEST_KEYS.items()},
-                required=[k for k, (_, need) in MANIFEST_KEYS.items() if need])
+    _check_keys(path, "", manifest, MANIFEST_KEYS, required=[k for k in MANIFEST_KEYS if k not in MANIFEST_OPTIONAL])
     if manifest["format_version"] != FORMAT_VERSION:
         raise ModelLoadError(f"{path}: format_version: expected {FORMAT_VERSION}, the version this "
                              f"toolkit reads, not {manifest['format_version']!r}")
@@ -105,7 +104,7 @@ def _check_keys(path: Path, where: str, obj: dict, types: dict, required: list[s
                                  f"{', '.join(types)}{closest(key, types)}")
         typ = types[key]
         if not isinstance(value, typ) or isinstance(value, bool) and typ is int:
-            raise ModelLoadError(f"{path}: {where}{key}: expected a {getattr(typ, '__name__', typ)}, "
+            raise ModelLoadError(f"{path}: {where}{key}: expected a {typ.__name__}, "
                                  f"not {type(value).__name__}")
     for key in required:
         if key not in obj:
