@@ -265,7 +265,15 @@ class MujocoRobot(Robot):
             return Reach(False, "it is not on any known location")
         piece = self.layout.furniture[where]
         target, down = grasp_target(piece, d.position)
-        return self.reach.query(target, piece.stand_pose()[2], self.part_state(), down, piece)
+        reach = self.reach.query(target, piece.stand_pose()[2], self.part_state(), down, piece)
+        x, y, _ = self.sim.base_pose()
+        here = math.atan2(target[1] - y, target[0] - x)  # facing it from where the robot stands
+        if reach.ok or abs(math.remainder(here - piece.stand_pose()[2], 2 * math.pi)) < 1.0:
+            return reach
+        # From the side it stands at (the search looked from an end of the table, say): a screen
+        # that blocks every approach from the front may leave that one free.
+        side = self.reach.query(target, here, self.part_state(), down, piece)
+        return side if side.ok else reach
 
     def execute(self, action: C.Action) -> SkillResult:
         from runtime.sim import skills

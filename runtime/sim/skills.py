@@ -13,13 +13,17 @@ import math
 
 from runtime.robot import SkillResult
 from runtime.sim.feasibility import approach_waypoints, rz
+from runtime.sim.layout import STANDOFF
 from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
 from runtime.sim.scene import find_spot
 
 PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
 TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
-# The search's head scan: wider pans and a higher tilt than the round's look (robot.SCAN).
-WIDE_SCAN = tuple((pan, tilt) for tilt in (-0.15, -0.6) for pan in (-1.5, -0.75, 0.0, 0.75, 1.5))
+# The search's head scan: wider pans and a higher tilt than the round's look (robot.SCAN), the
+# second row swept back the way the first came (a return sweep of 3 rad costs a second a look).
+_PANS = (-1.5, -0.75, 0.0, 0.75, 1.5)
+WIDE_SCAN = (tuple((pan, -0.15) for pan in _PANS) + tuple((pan, -0.6) for pan in reversed(_PANS))
+             + tuple((pan, -1.0) for pan in (-0.75, 0.0, 0.75)))
 
 
 def _carry(robot) -> None:
@@ -255,30 +259,38 @@ def skill_close(robot, container: str) -> SkillResult:
 
 
 SEARCH_SIM_S = 60.0  # no new place is started after this much simulated time
+NEW_ANGLE = 0.2  # m: a viewpoint this close to one already looked from adds no new angle
 
 
 def skill_search(robot, obj: str) -> SkillResult:
-    """Look here (the head, a step to either side); where that fails, walk the room: to each
-    surface and open container of the template, nearest first, looking from each, until the
-    object is seen (the robot then stands there) or the places or SEARCH_SIM_S of simulated
+    """Look where it stands; where that fails, walk the room: each surface and open container of
+    the template, nearest first, each from the side that looks at it from the angle most unlike
+    those it was already seen from (something hidden from one side is seen from another), until
+    the object is seen (the robot then stands there) or the places or SEARCH_SIM_S of simulated
     time run out."""
     start = robot.sim.time
 
     def spent(places: int) -> dict:
         return {"places": places, "sim_s": round(robot.sim.time - start, 2)}
 
-    if _search_here(robot, obj):
+    if _sees(robot, obj):
         return SkillResult(True, "seen from where it stood", info=spent(0))
-    looked = 0
-    for place in _viewpoints(robot):
+    eye = float(robot.sim.data.cam_xpos[0][2])  # the camera's height in the look posture
+    looked = [robot.sim.base_pose()[:2]]
+    for place in _places(robot):
         if robot.sim.time - start > SEARCH_SIM_S:  # checked between places: one more may run over
             break
-        if not skill_go(robot, place).ok:
+        pose = _viewpoint(robot, place, looked, eye)
+        if pose is None:
             continue
-        looked += 1
+        _carry(robot)
+        if not _drive_base(robot, pose, (robot.at, place)).ok:
+            continue
+        robot.at = place
+        looked.append(pose[:2])
         if _sees(robot, obj):
-            return SkillResult(True, f"seen from the {place}", info=spent(looked))
-    return SkillResult(False, "the object was not found", "not_found", info=spent(looked))
+            return SkillResult(True, f"seen from the {place}", info=spent(len(looked) - 1))
+    return SkillResult(False, "the object was not found", "not_found", info=spent(len(looked) - 1))
 
 
 def _sees(robot, obj: str, views=WIDE_SCAN) -> bool:
@@ -289,25 +301,33 @@ def _sees(robot, obj: str, views=WIDE_SCAN) -> bool:
     return obj in seen
 
 
-def _viewpoints(robot) -> list[str]:
-    """Where things stand that the camera can see into: surfaces, open containers; nearest first."""
+def _places(robot) -> list[str]:
+    """Where things stand that the camera can see into: surfaces, open containers; nearest first
+    (the one it stands at too: it may not have been seen from every side)."""
     x, y, _ = robot.sim.base_pose()
-    places = [n for n, loc in robot.template.locations.items() if n != robot.at and (
-        loc.kind == "surface" or loc.kind == "container" and robot.is_open(n))]
+    places = [n for n, loc in robot.template.locations.items() if
+              loc.kind == "surface" or loc.kind == "container" and robot.is_open(n)]
     return sorted(places, key=lambda n: math.dist((x, y), robot.layout.furniture[n].stand_pose()[:2]))
 
 
-def _search_here(robot, obj: str) -> bool:
-    if _sees(robot, obj):
-        return True
-    x, y, yaw = robot.sim.base_pose()
-    bx, by, byaw = robot.spec.base_joints
-    for side in (0.5, -0.5):
-        p = (x - side * math.sin(yaw), y + side * math.cos(yaw))
-        if base_route(robot.layout, robot.sim.base_pose(), (*p, yaw), robot.spec.base_radius, ()) is None:
-            continue
-        drive(robot.sim, {bx: p[0], by: p[1]})
-        if _sees(robot, obj):
-            return True
-        drive(robot.sim, {bx: x, by: y})
-    return False  # no turning round here: the walk that follows looks at every surface
+def _viewpoint(robot, place: str, looked: list, eye: float):
+    """Where to look at `place` from: its front, or for a top the camera sees from above (lower
+    than the eye by a margin), either end, facing its centre; of those the base can drive to, the
+    one whose bearing from the centre is furthest from every bearing it was looked at from."""
+    piece = robot.layout.furniture[place]
+    poses = [piece.stand_pose()]
+    if piece.height < eye - 0.3:
+        for side in (1, -1):
+            x, y, _ = piece.to_world((0.0, side * (piece.width / 2 + STANDOFF), 0.0))
+            poses.append((x, y, math.atan2(piece.pose[1] - y, piece.pose[0] - x)))
+    here = robot.sim.base_pose()
+
+    def bearing(p) -> float:
+        return math.atan2(p[1] - piece.pose[1], p[0] - piece.pose[0])
+
+    def novelty(pose) -> float:
+        return min(abs(math.remainder(bearing(pose) - bearing(q), 2 * math.pi)) for q in looked)
+
+    free = [p for p in poses if min(math.dist(p[:2], q) for q in looked) > NEW_ANGLE
+            and base_route(robot.layout, here, p, robot.spec.base_radius, (robot.at, place)) is not None]
+    return max(free, key=novelty, default=None)

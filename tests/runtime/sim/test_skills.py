@@ -74,11 +74,15 @@ def test_unreachable_pick_fails_with_a_reason(scene_file):
     assert not result.ok and "cannot reach" in result.reason
 
 
-def test_search_turns_until_the_camera_sees_it_and_turn_rotates_the_base(scene_file):
+def test_search_finds_what_is_behind_the_robot_and_turn_rotates_the_base(scene_file):
+    from runtime.sim.skills import WIDE_SCAN
+
     r = hsr_robot(scene_file, [{"name": "bottle", "at": "shelf"}], start={"at": "kitchen_counter"})
-    assert "bottle" not in r.look()  # the shelf is behind the robot
+    assert "bottle" not in r.look(WIDE_SCAN)  # the shelf is behind the robot
     run(r, "search(bottle)")
-    assert "bottle" in r.look()
+    assert "bottle" in r.look(WIDE_SCAN)  # it stands where it saw it
+    run(r, "pick(bottle)")
+    assert r.holding == "bottle"
     yaw = r.sim.base_pose()[2]
     run(r, "turn(left)")
     assert math.remainder(r.sim.base_pose()[2] - yaw - math.pi / 2, 2 * math.pi) == pytest.approx(0, abs=0.05)
@@ -104,8 +108,8 @@ def test_the_planners_instance_names_map_back_to_the_scene(scene_file):
 
 
 def test_search_walks_the_room_when_the_local_look_fails(scene_file):
-    """Behind a screen on the dining table, out of sight from the dock and a step to either side:
-    the search goes to the surfaces in turn, stops where it sees the apple, and the pick works."""
+    """Behind a screen on the dining table, out of sight from the dock: the search goes to the
+    surfaces in turn, stops where it sees the apple, and the pick works."""
     r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table", "hidden": True}])
     result = act(r, "search(apple)")
     assert result.ok and result.info["places"] >= 1 and 0 < result.info["sim_s"] <= 60
@@ -130,4 +134,27 @@ def test_a_pick_behind_a_screen_finds_an_approach_that_clears_it(scene_file, obj
     r = load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), HSR, seed)
     target = objects[-1]["name"]
     run(r, "go(living_table)", f"search({target})", f"pick({target})")
+    assert r.holding == target
+
+
+@pytest.mark.parametrize("objects,seed", [
+    ([{"name": "lime", "at": "shelf"}, {"name": "mug", "at": "dining_table"},
+      {"name": "lemon", "at": "living_table", "hidden": True}], 17),
+    ([{"name": "cup", "at": "shelf"}, {"name": "apple", "at": "kitchen_counter"},
+      {"name": "orange", "at": "living_table", "hidden": True}], 9),
+])
+def test_the_search_looks_from_a_new_side_and_the_pick_goes_from_there(scene_file, objects, seed):
+    """Two scenes of `bench/plan.py` whose search failed: the screen hides the object from the
+    table's front as well as from the dock. The walk looks at the table from an end, the side
+    least like those it was seen from, inside 60 s; the second scene's pick is blocked from every
+    approach about the front and goes from the side the robot stands at."""
+    from runtime.sim.robot import load_mujoco_scene
+
+    r = load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), HSR, seed)
+    target = objects[-1]["name"]
+    result = act(r, f"search({target})")
+    assert result.ok and result.info["sim_s"] <= 60, (result.reason, result.info)
+    front = r.layout.furniture["living_table"].stand_pose()
+    assert math.dist(r.sim.base_pose()[:2], front[:2]) > 0.5  # not the front: that view is blocked
+    run(r, f"pick({target})")
     assert r.holding == target
