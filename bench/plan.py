@@ -36,6 +36,7 @@ from evaluation.evaluate import percentiles  # noqa: E402
 from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
 from runtime.errors import DataError  # noqa: E402
 from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
+from runtime.sim.dataset import Recorder  # noqa: E402
 from runtime.sim.layout import load_layout  # noqa: E402
 from runtime.sim.scene import object_fits  # noqa: E402
 from runtime.template import load_template  # noqa: E402
@@ -121,6 +122,9 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco")
     p.add_argument("--plot", type=Path, default=None, help="write a success-by-case bar chart (PNG) here")
     p.add_argument("--weights", choices=WEIGHTS, default="int4")
+    p.add_argument("--lerobot", type=Path, default=None, metavar="DIR",
+                   help="record every executed plan as a LeRobotDataset here (MuJoCo); each episode is also "
+                        "run once without recording, for the overhead")
     return p.parse_args()
 
 
@@ -168,34 +172,74 @@ def draw(args, template, rng: random.Random, tmp: Path, i: int):
             print(f"redrawn: {e}", file=sys.stderr)
 
 
+def episode(args, template, planner, robot, raw, target, case, at, rng, recorder=None):
+    """One fetch-me episode: (episode, success, wall s, request, wanted)."""
+    wanted = left_twin(robot, target) if case == "twins" else target
+    person = GroundTruthPerson(robot, target, case, rng, at)
+    request = f"bring me the {rng.choice(template.objects[target].phrases)}"
+    started = time.perf_counter()
+    ep = run_episode(planner, robot, request, person, say=lambda s: None, recorder=recorder)
+    wall_s = time.perf_counter() - started
+    delivered = [o["name"] for o in raw["objects"] if where(robot, o["name"]) == template.user]
+    return ep, ep.status == "success" and delivered == [wanted], wall_s, request, (delivered, wanted)
+
+
 def main() -> int:
     args = parse_args()
+    if args.lerobot and args.world != "mujoco":
+        raise SystemExit("bench/plan.py: --lerobot records the MuJoCo world: use --world mujoco")
     template = load_template(args.template)
     planner = Planner.load(template, cfg=PlannerConfig(weights=args.weights))
     rng, tally, tmp = random.Random(args.seed), Tally(), Path(tempfile.mkdtemp())
-    for i in tqdm(range(args.episodes), desc="episodes"):
-        robot, raw, target, case, at = draw(args, template, rng, tmp, i)
-        wanted = left_twin(robot, target) if case == "twins" else target
-        person = GroundTruthPerson(robot, target, case, rng, at)
-        request = f"bring me the {rng.choice(template.objects[target].phrases)}"
-        started = time.perf_counter()
-        ep = run_episode(planner, robot, request, person, say=lambda s: None)
-        wall_s = time.perf_counter() - started
-        delivered = [o["name"] for o in raw["objects"] if where(robot, o["name"]) == template.user]
-        ok = ep.status == "success" and delivered == [wanted]
-        tally.add(ep, case, ok, wall_s)
-        if not ok:
-            (tmp / f"failed_{i}.json").write_text(json.dumps(raw))  # to replay: plan --scene FILE
-            tally.failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; "
-                                  f"{describe(ep)}")
-        robot.close()
+    recorder, plain_walls, recorded_walls = None, [], []
+    try:
+        for i in tqdm(range(args.episodes), desc="episodes"):
+            robot, raw, target, case, at = draw(args, template, rng, tmp, i)
+            if args.lerobot:  # the same episode without recording first: the overhead, paired
+                state = rng.getstate()
+                plain_walls.append(episode(args, template, planner, robot, raw, target, case, at, rng)[2])
+                robot.close()
+                rng.setstate(state)
+                robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
+                recorder = recorder or Recorder(args.lerobot, robot.spec)
+                recorder.context = {"episode": i, "seed": args.seed + i, "case": case, "scene": raw}
+            ep, ok, wall_s, request, (delivered, wanted) = episode(
+                args, template, planner, robot, raw, target, case, at, rng, recorder)
+            tally.add(ep, case, ok, wall_s)
+            recorded_walls.append(wall_s)
+            if not ok:
+                (tmp / f"failed_{i}.json").write_text(json.dumps(raw))  # to replay: plan --scene FILE
+                tally.failures.append(f"[{case}] {request!r} -> {ep.status}; got {delivered}, wanted {wanted}; "
+                                      f"{describe(ep)}")
+            robot.close()
+    finally:  # Ctrl-C included: what was recorded stays readable
+        if recorder is not None:
+            recorder.close()
     report(args, template, tally.by_case, tally.rounds, tally.times)
     tally.print_walls_and_searches()
+    if recorder is not None:
+        report_recording(recorder, plain_walls, recorded_walls)
     if args.plot:
         plot(tally.by_case, args.plot, f"fetch-me success on {template.name} ({args.world}), {args.episodes} episodes")
     print(f"failed episodes (scenes in {tmp}):" if tally.failures else "no failed episodes", *tally.failures,
           sep="\n  ")
     return 0
+
+
+def report_recording(recorder, plain: list[float], recorded: list[float]) -> None:
+    """Each episode ran without recording, then with it: the wall times side by side."""
+    size = sum(f.stat().st_size for f in recorder.root.rglob("*") if f.is_file())
+    frames = recorder.dataset.meta.total_frames
+    p, r = percentiles(plain), percentiles(recorded)
+    print(f"lerobot: {recorder.episodes} episodes ({len(recorded)} fetch episodes), {frames} frames "
+          f"in {recorder.root}, "
+          f"{size / 1e6:.1f} MB ({size / 1e6 / max(1, recorder.episodes):.2f} MB per episode, "
+          f"{size / 1e3 / max(1, frames):.1f} kB per frame)")
+    print(f"fetch-episode wall time without / with recording: p50 {p['p50']:.2f} / {r['p50']:.2f} s, "
+          f"p99 {p['p99']:.2f} / {r['p99']:.2f} s, max {p['max']:.2f} / {r['max']:.2f} s; "
+          f"ratio of the totals {sum(recorded) / sum(plain):.2f}x; rendering and adding frames "
+          f"{recorder.render_s / max(1, frames) * 1000:.1f} ms per frame")
+    print(f"open it: inteliplan episodes {recorder.root}")
 
 
 def plot(by_case: dict[str, list[bool]], path: Path, title: str) -> None:

@@ -19,6 +19,7 @@ from runtime.errors import InteLiPlanError  # noqa: E402
 # subcommand -> (module with `add_arguments(parser)` and `run(args)`, one-line help)
 JOBS = {
     "plan": ("runtime.plan_cli", "plan and execute a request, asking the person when blocked"),
+    "episodes": ("runtime.episodes_cli", "summarise a recorded LeRobot dataset and write its contact sheet"),
     "scene": ("runtime.scene_cli", "write a seeded MuJoCo scene file (objects, distractors, hidden, twins)"),
     "datagen": ("datagen.cli", "generate the fine-tuning set and the evaluation splits"),
     "train": ("train.cli", "LoRA fine-tune the base model on datagen's train.jsonl"),
@@ -49,6 +50,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(importlib.import_module(args._module).run(args) or 0)
     except InteLiPlanError as e:
         print(f"inteliplan {args.job}: error: {e}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:
+        if e.name != "torch":
+            raise
+        # pyproject does not name torch, so that a plain install never pulls a CUDA build
+        print(f"inteliplan {args.job}: error: torch is not installed; install the CPU build "
+              "(scripts/setup.sh does: pip install -c constraints.txt torch)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"inteliplan {args.job}: interrupted", file=sys.stderr)

@@ -26,6 +26,17 @@ class Person(Protocol):
     def guidance(self, robot_says: str) -> str | None: ...
 
 
+class Recorder(Protocol):
+    """Brackets each plan the robot executes: runtime/sim/dataset.py records them as LeRobot
+    episodes (the request as the task, the action being run as the step)."""
+
+    def start_round(self, robot: Robot, task: str, round_index: int, steps: list[str]) -> None: ...
+
+    def step(self, index: int) -> None: ...
+
+    def end_round(self, outcome: str, reason: str = "", dialogue: list[str] | None = None) -> None: ...
+
+
 @dataclass
 class ScriptedPerson:
     replies: list[str]
@@ -120,7 +131,8 @@ def _accept(text: str, say, template: Template) -> str | None:
 
 
 def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
-                timeout_s: float = 300.0, say: Callable[[str], None] = print) -> Episode:
+                timeout_s: float = 300.0, say: Callable[[str], None] = print,
+                recorder: Recorder | None = None) -> Episode:
     episode = Episode(request)
     start = time.perf_counter()
     user = _accept(request, say, planner.template)
@@ -133,7 +145,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if time.perf_counter() - start > timeout_s:
             episode.status = "timeout"
             return episode
-        outcome = _round(planner, robot, user, mentions, history, index, episode, say)
+        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder)
         if outcome in ("success", "done", "planner_failure"):
             episode.status = outcome
             return episode
@@ -154,7 +166,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     return episode
 
 
-def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
+def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None) -> str:
     t0 = time.perf_counter()
     vision, feasibility = robot.observe(tuple(mentions))
     t1 = time.perf_counter()
@@ -180,12 +192,40 @@ def _round(planner, robot, user, mentions, history, index, episode, say) -> str:
         history.append(C.Turn(user, result.reply.text))
         return "asked"
     unreachable = frozenset(n for n, f in feasibility if f is False)
-    outcome = _execute(robot, result.reply, user, history, trace, say, unreachable)
-    if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template):
-        # Every action ran, but none moved what the person asked about: not a success.
-        say("robot: I have done what I planned, but nothing you asked for was moved.")
-        return "done"
-    return outcome
+    outcome = "interrupted"
+    try:
+        outcome = _execute(robot, result.reply, user, history, trace, say, unreachable,
+                           _Steps(recorder, robot, episode.request, index))
+        if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template):
+            # Every action ran, but none moved what the person asked about: not a success.
+            say("robot: I have done what I planned, but nothing you asked for was moved.")
+            outcome = "done"
+        return outcome
+    finally:  # a failed or interrupted plan is recorded too
+        if recorder is not None:  # a no-op where no plan started executing
+            failed = next((x for x in trace.results if not x["ok"]), None)
+            recorder.end_round(failed["action"] + " failed" if failed and outcome == "asked" else outcome,
+                               failed["reason"] if failed else "",
+                               [f"user: {t.user} | robot: {t.robot}" + (f" | {t.result}" if t.result else "")
+                                for t in history])
+
+
+@dataclass
+class _Steps:
+    """Tells the recorder (if any) when execution starts and which action runs."""
+
+    recorder: Recorder | None
+    robot: Robot
+    task: str
+    round_index: int
+
+    def start(self, steps: list[str]) -> None:
+        if self.recorder is not None:
+            self.recorder.start_round(self.robot, self.task, self.round_index, steps)
+
+    def step(self, index: int) -> None:
+        if self.recorder is not None:
+            self.recorder.step(index)
 
 
 def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template) -> bool:
@@ -201,7 +241,8 @@ def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template
     return True
 
 
-def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset()) -> str:
+def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset(),
+             steps: _Steps | None = None) -> str:
     trace.reply_kind, trace.actions = "plan", [a.render() for a in plan.actions]
     say(f"robot plans: {plan.render()}")
     state = robot.robot_state()
@@ -213,7 +254,11 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
         history.append(C.Turn(user, plan.render(), message))
         return "asked"
     t0 = time.perf_counter()
-    for action in plan.actions:
+    if steps is not None:
+        steps.start(trace.actions)
+    for i, action in enumerate(plan.actions):
+        if steps is not None:
+            steps.step(i)
         r = robot.execute(action)
         trace.results.append({"action": action.render(), "ok": r.ok, "reason": r.reason, **r.info})
         say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")

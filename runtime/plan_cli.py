@@ -61,12 +61,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", type=Path, default=None, metavar="DIR",
                    help="save PNG frames of the episode (MuJoCo world) and an mp4 when OpenCV can write one")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
+    p.add_argument("--lerobot", type=Path, default=None, metavar="DIR",
+                   help="record each executed plan as a LeRobotDataset episode here (MuJoCo world; "
+                        "a folder this toolkit did not write is refused); see `inteliplan episodes DIR`")
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
     from runtime.errors import ConfigError
-    from runtime.planner import Planner, PlannerConfig
     from runtime.template import load_template
     from runtime.world import load_robot
 
@@ -80,17 +81,19 @@ def run(args: argparse.Namespace) -> int:
     scene = args.scene or template.folder / "scenes" / "default.json"
     if args.scene is None and args.seed is not None:
         scene = _generated_scene(template, args.seed)
+    if args.lerobot and args.world != "mujoco":
+        raise ConfigError("--lerobot records the MuJoCo world's camera and joints: use --world mujoco")
     robot = load_robot(args.world, scene, template, args.seed or 0, record=args.record, viewer=args.viewer)
     for f in args.fault:
         skill, _, reason = f.partition("=")
         robot.faults[skill] = reason or "the action failed"
-    adapter = None if args.adapter == "none" else args.adapter
-    cfg = PlannerConfig(constrained=not args.unconstrained, weights=args.weights, **planner_options(args))
-    planner = Planner.load(template, args.base, adapter, cfg)
-    scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
-    person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()
-    print(f"scene: {scene}")
-    episode = run_episode(planner, robot, args.request, person, args.rounds, args.timeout)
+    recorder = _recorder(args, robot, scene)  # before the model loads: a bad folder fails at once
+    try:
+        episode = _run(args, template, robot, scene, recorder)
+    finally:  # Ctrl-C or an error included: an unfinalised dataset cannot be reopened
+        if recorder is not None:
+            recorder.close()
+            print(f"lerobot: {recorder.episodes} episode(s) in {recorder.root}")
     for r in episode.rounds:
         t = r.timings
         print(f"[round {r.index} timings] vision {t['vision_s'] * 1000:.1f} ms, "
@@ -102,6 +105,27 @@ def run(args: argparse.Namespace) -> int:
     for line in robot.finish():
         print(line)
     return 0 if episode.status == "success" else 1  # "done" too: nothing asked for was moved
+
+
+def _run(args, template, robot, scene, recorder):
+    from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
+    from runtime.planner import Planner, PlannerConfig
+
+    adapter = None if args.adapter == "none" else args.adapter
+    cfg = PlannerConfig(constrained=not args.unconstrained, weights=args.weights, **planner_options(args))
+    planner = Planner.load(template, args.base, adapter, cfg)
+    scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
+    person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()
+    print(f"scene: {scene}")
+    return run_episode(planner, robot, args.request, person, args.rounds, args.timeout, recorder=recorder)
+
+
+def _recorder(args, robot, scene):
+    if args.lerobot is None:
+        return None
+    from runtime.sim.dataset import Recorder
+
+    return Recorder(args.lerobot, robot.spec, context={"scene": str(scene), "seed": args.seed or 0})
 
 
 def _generated_scene(template, seed: int) -> Path:

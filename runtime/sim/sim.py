@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -35,6 +36,7 @@ class Sim:
         self._head_camera = None
         self.frames: list[np.ndarray] = []  # filled when recording
         self.record_every = 0
+        self.taps: list[tuple[int, Callable[[Sim], None]]] = []  # (every n steps, call): the LeRobot recorder
         self.viewer = None
         self._steps = 0
         self.hold_posture()
@@ -92,6 +94,9 @@ class Sim:
             self._steps += 1
             if self.record_every and self._steps % self.record_every == 0:
                 self.frames.append(self.render_overview())
+            for every, call in self.taps:
+                if self._steps % every == 0:
+                    call(self)
             if self.viewer is not None and self._steps % 20 == 0:
                 self.viewer.sync()
 

@@ -1,0 +1,194 @@
+"""Every executed plan as a LeRobotDataset episode (v3.0, image features), with the real `lerobot`.
+
+While a plan runs in MuJoCo, a frame is taken every 1/fps s of simulated time: the head camera's
+RGB (`observation.images.head`, rendered at a lower resolution than vision's camera), the joint
+positions (`observation.state`) and the position targets the skill controller commands
+(`action`), both named as the robot template names its joints; the person's request is the
+frame's `task`, and `plan_step` and `round` say which action of which round it belongs to. Each
+round that executes a plan is one episode; `episodes.jsonl` beside the data holds each episode's
+steps, outcome, dialogue and scene.
+
+lerobot is imported here only, and only when a recorder is made: the runtime works without it.
+`finalize()` always runs (`close()`, also on Ctrl-C or a failed episode), since an unfinalised
+LeRobotDataset cannot be reopened.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from runtime.errors import InteLiPlanError
+from runtime.outputs import prepare_output
+
+KIND = "lerobot-episodes"  # the manifest kind: runtime/outputs.py replaces only folders of this kind
+SIDE_FILE = "episodes.jsonl"
+REPO_ID = "inteliplan/episodes"  # a name only: nothing is pushed or fetched
+
+
+class RecorderError(InteLiPlanError):
+    pass
+
+
+_TORCHVISION_OPS = []  # the op-schema library object: it must stay alive
+
+
+def import_lerobot():
+    """`LeRobotDataset`, after the torchvision step: PyPI's torchvision is a CUDA build whose
+    compiled ops do not load beside a CPU torch, and its import then fails registering fake
+    kernels for ops that do not exist. Where they do not load, their schemas are defined (the
+    dataset code never calls them); where they load, nothing is done."""
+    import importlib.util
+    import os
+    import sys
+
+    import torch
+
+    try:
+        spec = importlib.util.find_spec("torchvision")
+        found = spec is not None and importlib.util.find_spec("lerobot") is not None
+    except (ImportError, ValueError):  # hidden (a None in sys.modules) or broken
+        found = False
+    if not found:
+        raise RecorderError("--lerobot needs lerobot 0.4.4 and torchvision 0.28: run scripts/setup.sh "
+                            "(it installs them beside the CPU torch)")
+    if "torchvision" not in sys.modules and not _TORCHVISION_OPS:
+        folder = os.path.dirname(spec.origin)
+        so = next((f for f in os.listdir(folder) if f.startswith("_C") and f.endswith(".so")), None)
+        try:
+            torch.ops.load_library(os.path.join(folder, so or "_C.so"))
+        except (OSError, RuntimeError):
+            lib = torch.library.Library("torchvision", "DEF")
+            for op in ("nms", "qnms"):
+                lib.define(f"{op}(Tensor dets, Tensor scores, float iou_threshold) -> Tensor")
+            _TORCHVISION_OPS.append(lib)
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    return LeRobotDataset
+
+
+def joint_names(spec) -> list[str]:
+    """The joints a frame records, as the robot template names them: base, arm, head, gripper,
+    then the joints that follow another (torso, second finger)."""
+    return [*spec.base_joints, *spec.arm_joints, *spec.head_joints, spec.gripper["joint"], *spec.mimic]
+
+
+@dataclass
+class Recorder:
+    """One LeRobotDataset; `start_round` / `step` / `end_round` bracket each executed plan."""
+
+    root: Path
+    spec: object  # the robot template's RobotSpec
+    fps: int = 10
+    image_hw: tuple[int, int] = (120, 160)
+    context: dict = field(default_factory=dict)  # per-episode facts the caller adds (scene, seed, case)
+    force: bool = False
+
+    def __post_init__(self):
+        if self.fps <= 0 or min(self.image_hw) <= 0:
+            raise RecorderError(f"fps and the image size must be positive, not {self.fps}, {self.image_hw}")
+        self.root = prepare_output(self.root, KIND, self.force)
+        LeRobotDataset = import_lerobot()
+        if self.root.exists():  # empty, or a dataset this recorder wrote: replaced
+            shutil.rmtree(self.root)
+        self.names = joint_names(self.spec)
+        h, w = self.image_hw
+        features = {
+            "observation.images.head": {"dtype": "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]},
+            "observation.state": {"dtype": "float32", "shape": (len(self.names),), "names": self.names},
+            "action": {"dtype": "float32", "shape": (len(self.names),), "names": self.names},
+            "plan_step": {"dtype": "int64", "shape": (1,), "names": None},
+            "round": {"dtype": "int64", "shape": (1,), "names": None},
+        }
+        self.dataset = LeRobotDataset.create(REPO_ID, root=self.root, fps=self.fps, features=features,
+                                             use_videos=False)
+        (self.root / "manifest.json").write_text(json.dumps(
+            {"kind": KIND, "repo_id": REPO_ID, "fps": self.fps, "robot": self.spec.name, "joints": self.names},
+            indent=2) + "\n")
+        self._sim = self._renderer = None
+        self._open, self._active = True, False
+        self.episodes = 0
+        self.render_s = 0.0  # wall time spent rendering and adding frames
+
+    # --- one executed plan -------------------------------------------------------------------
+    def start_round(self, robot, task: str, round_index: int, steps: list[str]) -> None:
+        import mujoco
+
+        sim = getattr(robot, "sim", None)
+        if sim is None:
+            raise RecorderError("--lerobot records the MuJoCo world's camera and joints: use --world mujoco")
+        if self._sim is not sim:
+            self._close_renderer()
+            h, w = self.image_hw
+            self._renderer = mujoco.Renderer(sim.model, h, w)
+            self._sim = sim
+        self._task, self._round, self._steps, self._step = task, round_index, list(steps), 0
+        self._frames, self._active = 0, True
+        every = max(1, round(1.0 / (self.fps * sim.model.opt.timestep)))
+        sim.taps.append((every, self._capture))
+        self._capture(sim)  # the frame the plan starts from
+
+    def step(self, index: int) -> None:
+        self._step = index
+
+    def end_round(self, outcome: str, reason: str = "", dialogue: list[str] | None = None) -> None:
+        if not self._active:  # no plan started executing this round
+            return
+        self._active = False
+        self._sim.taps[:] = [t for t in self._sim.taps if t[1] != self._capture]
+        self.dataset.save_episode()
+        line = {"episode_index": self.episodes, "task": self._task, "round": self._round, "steps": self._steps,
+                "outcome": outcome, "reason": reason, "frames": self._frames, "dialogue": dialogue or [],
+                **self.context}
+        with open(self.root / SIDE_FILE, "a", encoding="utf-8") as f:
+            f.write(json.dumps(line) + "\n")
+        self.episodes += 1
+
+    def _capture(self, sim) -> None:
+        import time
+
+        t0 = time.perf_counter()
+        self._renderer.update_scene(sim.data, camera="head_rgbd")
+        state = np.array([sim.qpos(j) for j in self.names], dtype=np.float32)
+        self.dataset.add_frame({
+            "observation.images.head": self._renderer.render(),
+            "observation.state": state,
+            "action": np.array([self._target(sim, j) for j in self.names], dtype=np.float32),
+            "plan_step": np.array([self._step], dtype=np.int64),
+            "round": np.array([self._round], dtype=np.int64),
+            "task": self._task,
+        })
+        self._frames += 1
+        self.render_s += time.perf_counter() - t0
+
+    def _target(self, sim, joint: str) -> float:
+        """The commanded position: the actuator's target, or for a joint that follows another
+        (the torso follows the arm lift), its source's target times the ratio."""
+        if joint in self.spec.mimic:
+            source, ratio = self.spec.mimic[joint]
+            return ratio * sim.target(source)
+        return sim.target(joint)
+
+    # --- the end -------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Finalise the dataset (idempotent): without it the episodes' metadata is not written."""
+        if not self._open:
+            return
+        self._open = False
+        self._close_renderer()
+        self.dataset.finalize()
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
