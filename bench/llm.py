@@ -161,6 +161,9 @@ def main() -> int:
     p.add_argument("--prompts", type=int, default=20)
     p.add_argument("--new-tokens", type=int, default=32)
     args = p.parse_args()
+    from runtime.torchvision_ops import ensure_torchvision_ops
+
+    ensure_torchvision_ops()  # transformers imports torchvision, which needs this beside a CPU torch
     import transformers
 
     template = load_template(json.loads((args.data / "manifest.json").read_text())["template"])

@@ -36,6 +36,9 @@ def ours(cfg: TrainConfig, steps: int):
 
 
 def reference(cfg: TrainConfig, run, steps: int):
+    from runtime.torchvision_ops import ensure_torchvision_ops
+
+    ensure_torchvision_ops()  # transformers (and so peft) imports torchvision: needs this beside a CPU torch
     import peft
     import transformers
 

@@ -34,38 +34,23 @@ class RecorderError(InteLiPlanError):
     pass
 
 
-_TORCHVISION_OPS = []  # the op-schema library object: it must stay alive
-
-
 def import_lerobot():
-    """`LeRobotDataset`, after the torchvision step: PyPI's torchvision is a CUDA build whose
-    compiled ops do not load beside a CPU torch, and its import then fails registering fake
-    kernels for ops that do not exist. Where they do not load, their schemas are defined (the
-    dataset code never calls them); where they load, nothing is done."""
+    """`LeRobotDataset`, after the torchvision step (runtime/torchvision_ops.py)."""
     import importlib.util
-    import os
-    import sys
-
-    import torch
 
     try:
-        spec = importlib.util.find_spec("torchvision")
-        found = spec is not None and importlib.util.find_spec("lerobot") is not None
+        found = all(importlib.util.find_spec(m) is not None for m in ("torchvision", "lerobot"))
     except (ImportError, ValueError):  # hidden (a None in sys.modules) or broken
         found = False
     if not found:
         raise RecorderError("--lerobot needs lerobot 0.4.4 and torchvision 0.28: run scripts/setup.sh "
                             "(it installs them beside the CPU torch)")
-    if "torchvision" not in sys.modules and not _TORCHVISION_OPS:
-        folder = os.path.dirname(spec.origin)
-        so = next((f for f in os.listdir(folder) if f.startswith("_C") and f.endswith(".so")), None)
-        try:
-            torch.ops.load_library(os.path.join(folder, so or "_C.so"))
-        except (OSError, RuntimeError):
-            lib = torch.library.Library("torchvision", "DEF")
-            for op in ("nms", "qnms"):
-                lib.define(f"{op}(Tensor dets, Tensor scores, float iou_threshold) -> Tensor")
-            _TORCHVISION_OPS.append(lib)
+    from runtime.torchvision_ops import ensure_torchvision_ops
+
+    ensure_torchvision_ops()
+    import datasets
+
+    datasets.disable_progress_bars()  # a bar per episode saved; the caller shows its own progress
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     return LeRobotDataset
@@ -104,8 +89,9 @@ class Recorder:
             "plan_step": {"dtype": "int64", "shape": (1,), "names": None},
             "round": {"dtype": "int64", "shape": (1,), "names": None},
         }
+        # PNG encoding in a writer thread: a frame then costs the render alone (4.5 ms, not 7).
         self.dataset = LeRobotDataset.create(REPO_ID, root=self.root, fps=self.fps, features=features,
-                                             use_videos=False)
+                                             use_videos=False, image_writer_threads=1)
         (self.root / "manifest.json").write_text(json.dumps(
             {"kind": KIND, "repo_id": REPO_ID, "fps": self.fps, "robot": self.spec.name, "joints": self.names},
             indent=2) + "\n")
