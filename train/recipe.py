@@ -136,7 +136,7 @@ def loss_sum(model, batch: list[D.Shared], first: int = 0) -> tuple[torch.Tensor
 
 
 def _inputs(model, b: D.Batch) -> torch.Tensor:
-    return model.model.embed_tokens(b.ids) if b.bottoms is None else b.bottoms
+    return model.model.embed(b.ids) if b.bottoms is None else b.bottoms
 
 
 def _start(b: D.Batch, first: int) -> int:

@@ -1,8 +1,11 @@
-"""A Llama-family decoder in plain PyTorch: SmolLM2, Llama 2/3, Mistral, Qwen2.
+"""A Llama-family decoder in plain PyTorch: SmolLM2, Llama 2/3, Mistral, Qwen2, Gemma 3.
 
 Reads top to bottom: config, RMSNorm, RoPE, attention (GQA through scaled_dot_product_attention),
-SwiGLU MLP, block, model. Module names follow the Hugging Face layout (`model.layers.N.self_attn.
-q_proj`), so HF safetensors load without renaming and LoRA adapters export in peft's key naming.
+SwiGLU (GeGLU for Gemma) MLP, block, model. Gemma 3 adds, each behind its config field: norms of
+the queries and keys, norms after attention and after the MLP, embeddings scaled by sqrt(dim),
+and layers that alternate between a sliding window with their own RoPE base and global attention.
+Module names follow the Hugging Face layout (`model.layers.N.self_attn.q_proj`), so HF safetensors
+load without renaming and LoRA adapters export in peft's key naming.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from torch import nn
 
 from runtime.errors import ConfigError
 
-SUPPORTED_ARCHS = ("llama", "mistral", "qwen2")
+SUPPORTED_ARCHS = ("llama", "mistral", "qwen2", "gemma3")
+LAYER_TYPES = ("sliding_attention", "full_attention")  # Hugging Face's names
 
 
 @dataclass
@@ -36,6 +40,18 @@ class ModelConfig:
     qkv_bias: bool = False
     sliding_window: int | None = None
     rope_scaling: dict | None = field(default=None)
+    # Gemma 3 (all off for the Llama family):
+    qk_norm: bool = False  # RMSNorm of each query and key head before RoPE
+    post_norms: bool = False  # RMSNorm of the attention's and the MLP's outputs, before the residual add
+    activation: str = "silu"  # the MLP's gate: "silu" (SwiGLU) or "gelu_tanh" (GeGLU)
+    embed_scale: bool = False  # embeddings times sqrt(dim)
+    attn_scalar: float | None = None  # queries scaled by attn_scalar ** -0.5 (None: head_dim ** -0.5)
+    # Per layer: "sliding_attention" (the window, and `local_rope_theta`) or "full_attention".
+    # Empty: every layer attends within `sliding_window` (None: everything), at `rope_theta`.
+    layer_types: tuple[str, ...] = ()
+    local_rope_theta: float | None = None
+    # What loaders add to a checkpoint's norm weights: Gemma stores w and computes x * (1 + w).
+    norm_offset: float = 0.0
 
     def __post_init__(self):
         if self.arch not in SUPPORTED_ARCHS:
@@ -49,6 +65,23 @@ class ModelConfig:
         kind = (self.rope_scaling or {}).get("rope_type", (self.rope_scaling or {}).get("type"))
         if kind not in (None, "default", "linear", "llama3"):
             raise ConfigError(f"unsupported rope_scaling type {kind!r}")
+        if self.activation not in ("silu", "gelu_tanh"):
+            raise ConfigError(f"unsupported activation {self.activation!r}; supported: silu, gelu_tanh")
+        self.layer_types = tuple(self.layer_types)
+        if self.layer_types and (len(self.layer_types) != self.n_layers or set(self.layer_types) - set(LAYER_TYPES)):
+            raise ConfigError(f"layer_types must name each of the {self.n_layers} layers one of {LAYER_TYPES}, "
+                              f"not {self.layer_types}")
+
+    def window(self, layer: int) -> int | None:
+        """How far back layer `layer` attends (None: all the way)."""
+        if self.layer_types and self.layer_types[layer] == "full_attention":
+            return None
+        return self.sliding_window
+
+    def local_rope(self, layer: int) -> bool:
+        """Does this layer rotate at the sliding layers' own base (`local_rope_theta`)?"""
+        return self.local_rope_theta is not None and bool(self.layer_types) and \
+            self.layer_types[layer] == "sliding_attention"
 
 
 class RMSNorm(nn.Module):
@@ -66,10 +99,12 @@ class RMSNorm(nn.Module):
         return self.weight * h.to(x.dtype)
 
 
-def rope_frequencies(cfg: ModelConfig) -> torch.Tensor:
-    """Inverse frequencies, with the linear or Llama-3 scaling the config carries."""
-    inv = 1.0 / cfg.rope_theta ** (torch.arange(0, cfg.head_dim, 2, dtype=torch.float64) / cfg.head_dim)
-    scaling = cfg.rope_scaling or {}
+def rope_frequencies(cfg: ModelConfig, local: bool = False) -> torch.Tensor:
+    """Inverse frequencies, with the linear or Llama-3 scaling the config carries (`local`: the
+    sliding layers' own base, unscaled)."""
+    theta = cfg.local_rope_theta if local else cfg.rope_theta
+    inv = 1.0 / theta ** (torch.arange(0, cfg.head_dim, 2, dtype=torch.float64) / cfg.head_dim)
+    scaling = {} if local else cfg.rope_scaling or {}
     kind = scaling.get("rope_type", scaling.get("type"))
     if kind == "linear":
         inv = inv / scaling["factor"]
@@ -84,9 +119,9 @@ def rope_frequencies(cfg: ModelConfig) -> torch.Tensor:
     return inv.float()
 
 
-def rope_cache(cfg: ModelConfig, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+def rope_cache(cfg: ModelConfig, length: int, local: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
     t = torch.arange(length, dtype=torch.float32)
-    freqs = torch.outer(t, rope_frequencies(cfg))
+    freqs = torch.outer(t, rope_frequencies(cfg, local))
     emb = torch.cat([freqs, freqs], dim=-1)
     return emb.cos(), emb.sin()
 
@@ -142,15 +177,18 @@ class PrefixKV:
 
 
 class Attention(nn.Module):
-    def __init__(self, cfg: ModelConfig):
+    def __init__(self, cfg: ModelConfig, window: int | None):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.window = cfg, window
         q_dim, kv_dim = cfg.n_heads * cfg.head_dim, cfg.n_kv_heads * cfg.head_dim
         self.q_proj = nn.Linear(cfg.dim, q_dim, bias=cfg.qkv_bias)
         self.k_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
         self.v_proj = nn.Linear(cfg.dim, kv_dim, bias=cfg.qkv_bias)
         self.o_proj = nn.Linear(q_dim, cfg.dim, bias=False)
         self.qkv: nn.Module | None = None  # q, k and v in one matmul, set by inference packing (quant.py)
+        if cfg.qk_norm:
+            self.q_norm = RMSNorm(cfg.head_dim, cfg.norm_eps)
+            self.k_norm = RMSNorm(cfg.head_dim, cfg.norm_eps)
 
     def project(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Queries and keys side by side (RoPE rotates both, in one go), and the values."""
@@ -163,16 +201,20 @@ class Attention(nn.Module):
         b, t, _ = x.shape
         c = self.cfg
         qk, v = self.project(x)
-        qk = apply_rope(qk.view(b, t, c.n_heads + c.n_kv_heads, c.head_dim).transpose(1, 2), cos, sin)
+        qk = qk.view(b, t, c.n_heads + c.n_kv_heads, c.head_dim)
+        if c.qk_norm:
+            q, k = qk.split([c.n_heads, c.n_kv_heads], 2)
+            qk = torch.cat([self.q_norm(q), self.k_norm(k)], 2)
+        qk = apply_rope(qk.transpose(1, 2), cos, sin)
         q, k = qk.split([c.n_heads, c.n_kv_heads], 1)
         v = v.view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
         if cache is not None:
             k, v = cache.update(start, k, v)
         at = start if isinstance(start, torch.Tensor) else None
-        mask = attention_mask(t, k.shape[2], c.sliding_window, x.device, at)
+        mask = attention_mask(t, k.shape[2], self.window, x.device, at)
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, is_causal=mask is None and t > 1,
-            enable_gqa=c.n_kv_heads != c.n_heads,
+            enable_gqa=c.n_kv_heads != c.n_heads, scale=c.attn_scalar ** -0.5 if c.attn_scalar else None,
         )
         return self.o_proj(y.transpose(1, 2).reshape(b, t, -1))
 
@@ -198,6 +240,10 @@ def attention_mask(t: int, total: int, window: int | None, device,
     return mask
 
 
+def gelu_tanh(x: torch.Tensor) -> torch.Tensor:
+    return F.gelu(x, approximate="tanh")
+
+
 class MLP(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
@@ -205,23 +251,36 @@ class MLP(nn.Module):
         self.up_proj = nn.Linear(cfg.dim, cfg.ffn_dim, bias=False)
         self.down_proj = nn.Linear(cfg.ffn_dim, cfg.dim, bias=False)
         self.gate_up: nn.Module | None = None  # gate and up in one matmul, set by inference packing
+        self.act = F.silu if cfg.activation == "silu" else gelu_tanh
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.gate_up is None:
-            return self.down_proj(F.silu(self.gate_proj(x)) * self.up_proj(x))
+            return self.down_proj(self.act(self.gate_proj(x)) * self.up_proj(x))
         gate, up = self.gate_up(x).chunk(2, -1)
-        return self.down_proj(F.silu(gate) * up)
+        return self.down_proj(self.act(gate) * up)
 
 
 class Block(nn.Module):
-    def __init__(self, cfg: ModelConfig):
+    """Llama: x + attn(norm(x)), then x + mlp(norm(x)). Gemma 3 norms each output as well. The
+    names are Hugging Face's for each, so that checkpoints load as they are: in Llama
+    `post_attention_layernorm` is the MLP's input norm, in Gemma it norms the attention's output
+    and `pre_feedforward_layernorm` is the MLP's input norm."""
+
+    def __init__(self, cfg: ModelConfig, layer: int):
         super().__init__()
         self.input_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
-        self.self_attn = Attention(cfg)
+        self.self_attn = Attention(cfg, cfg.window(layer))
         self.post_attention_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
         self.mlp = MLP(cfg)
+        self.post_norms = cfg.post_norms
+        if cfg.post_norms:
+            self.pre_feedforward_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
+            self.post_feedforward_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
 
     def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | PrefixKV | None) -> torch.Tensor:
+        if self.post_norms:
+            x = x + self.post_attention_layernorm(self.self_attn(self.input_layernorm(x), cos, sin, start, cache))
+            return x + self.post_feedforward_layernorm(self.mlp(self.pre_feedforward_layernorm(x)))
         x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache)
         return x + self.mlp(self.post_attention_layernorm(x))
 
@@ -234,8 +293,14 @@ class Decoder(nn.Module):
         self.embed_tokens = nn.Embedding(cfg.vocab_size, cfg.dim, _weight=weight)
         if self.embed_tokens.weight.device.type != "meta":
             nn.init.normal_(self.embed_tokens.weight)
-        self.layers = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layers))
+        self.layers = nn.ModuleList(Block(cfg, i) for i in range(cfg.n_layers))
         self.norm = RMSNorm(cfg.dim, cfg.norm_eps)
+        self.scale = cfg.dim ** 0.5 if cfg.embed_scale else None
+
+    def embed(self, tokens: torch.Tensor) -> torch.Tensor:
+        x = self.embed_tokens(tokens)
+        # Gemma: times sqrt(dim), rounded to the weights' dtype first, as the reference does.
+        return x if self.scale is None else x * torch.tensor(self.scale, dtype=x.dtype)
 
 
 class Transformer(nn.Module):
@@ -249,9 +314,18 @@ class Transformer(nn.Module):
         self.caches: list[KVCache] | None = None
         # Traces of `step` (generate.step_graph), dropped when modules are replaced (quant.pack_int4).
         self.step_graphs: dict = {}
+        self.set_rope()
+
+    def set_rope(self) -> None:
+        """The RoPE tables, of the global base and (Gemma 3) of the sliding layers' own."""
+        cfg = self.cfg
         cos, sin = rope_cache(cfg, cfg.max_seq_len)
         self.register_buffer("rope_cos", cos, persistent=False)
         self.register_buffer("rope_sin", sin, persistent=False)
+        if cfg.local_rope_theta is not None:
+            cos, sin = rope_cache(cfg, cfg.max_seq_len, local=True)
+            self.register_buffer("rope_cos_local", cos, persistent=False)
+            self.register_buffer("rope_sin_local", sin, persistent=False)
 
     def setup_caches(self, batch: int, max_len: int, dtype: torch.dtype | None = None) -> None:
         if max_len > self.cfg.max_seq_len:
@@ -268,12 +342,12 @@ class Transformer(nn.Module):
         graph and replays it: a decode step is a few hundred small ops, and on a CPU running
         them one by one from Python costs as much as the ops themselves."""
         caches = [KVCache(k, v) for k, v in zip(kv[::2], kv[1::2], strict=True)]
-        x = self.model.embed_tokens(tokens)
+        x = self.model.embed(tokens)
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), pos, caches=caches))[0]
 
     def hidden(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False) -> torch.Tensor:
         """Final-norm hidden states [B, T, dim] for tokens at positions start..start+T-1."""
-        x = self.model.embed_tokens(tokens)
+        x = self.model.embed(tokens)
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
 
     def run_layers(self, x: torch.Tensor, first: int, last: int, start: int | torch.Tensor = 0,
@@ -283,10 +357,13 @@ class Transformer(nn.Module):
         `caches`, one `PrefixKV` per layer, lets samples that share a prefix attend to it."""
         t = x.shape[1]
         at = start if isinstance(start, torch.Tensor) else slice(start, start + t)
-        cos, sin = self.rope_cos[at].to(x.dtype), self.rope_sin[at].to(x.dtype)
+        rope = [(self.rope_cos[at].to(x.dtype), self.rope_sin[at].to(x.dtype))]
+        if self.cfg.local_rope_theta is not None:
+            rope.append((self.rope_cos_local[at].to(x.dtype), self.rope_sin_local[at].to(x.dtype)))
         if caches is None and use_cache:
             caches = self.caches
         for i in range(first, last):
+            cos, sin = rope[1 if self.cfg.local_rope(i) else 0]
             x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None)
         return x
 

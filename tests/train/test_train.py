@@ -256,7 +256,7 @@ def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
     cached = cache_bottom(lm.model, examples, 1, batch=3)
     with torch.no_grad():
         for e, c in zip(examples, cached, strict=True):
-            plain = lm.model.run_layers(lm.model.model.embed_tokens(torch.tensor([e.ids])), 0, 1)[0]
+            plain = lm.model.run_layers(lm.model.model.embed(torch.tensor([e.ids])), 0, 1)[0]
             assert c.bottom.shape == plain.shape and torch.allclose(c.bottom, plain, atol=1e-5)
 
 

@@ -34,14 +34,19 @@ def write_tiny_checkpoint(folder, arch: str = "llama", **overrides) -> None:
                   max_position_embeddings=256, rms_norm_eps=1e-6, rope_theta=10000.0,
                   eos_token_id=2, bos_token_id=1, tie_word_embeddings=False)
     common.update(overrides)
+    if arch == "gemma3":  # six layers: five sliding ones and a global one, as Gemma 3 alternates
+        common.update(num_hidden_layers=6, head_dim=16, query_pre_attn_scalar=24, sliding_window=8,
+                      num_key_value_heads=1)
+        common.update(overrides)
     cls = {"llama": (transformers.LlamaConfig, transformers.LlamaForCausalLM),
            "qwen2": (transformers.Qwen2Config, transformers.Qwen2ForCausalLM),
-           "mistral": (transformers.MistralConfig, transformers.MistralForCausalLM)}[arch]
+           "mistral": (transformers.MistralConfig, transformers.MistralForCausalLM),
+           "gemma3": (transformers.Gemma3TextConfig, transformers.Gemma3ForCausalLM)}[arch]
     torch.manual_seed(0)
     model = cls[1](cls[0](**common)).eval()
-    with torch.no_grad():  # random biases, so that the qkv-bias path is exercised
+    with torch.no_grad():  # random biases and norms, so that the qkv-bias and norm-offset paths run
         for name, p in model.named_parameters():
-            if name.endswith("bias"):
+            if name.endswith("bias") or name.endswith("norm.weight"):
                 p.normal_(0, 0.5)
     model.save_pretrained(folder, safe_serialization=True)
     tk.save(str(folder / "tokenizer.json"))

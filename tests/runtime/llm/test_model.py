@@ -21,6 +21,7 @@ CASES = [
                                 "high_freq_factor": 4.0, "original_max_position_embeddings": 64}}),
     ("qwen2", {}),
     ("mistral", {"sliding_window": 8}),
+    ("gemma3", {}),
 ]
 
 
@@ -36,7 +37,7 @@ def test_logits_match_transformers(tiny_ckpt, arch, overrides):
     assert (got - expected).abs().max() < 1e-4
 
 
-@pytest.mark.parametrize("arch,overrides", [("llama", {}), ("mistral", {"sliding_window": 8})])
+@pytest.mark.parametrize("arch,overrides", [("llama", {}), ("mistral", {"sliding_window": 8}), ("gemma3", {})])
 def test_cached_decoding_equals_full_forward(tiny_ckpt, arch, overrides):
     model = load_model(tiny_ckpt(arch, **overrides)).model
     tokens = list(range(5, 35))
@@ -52,7 +53,7 @@ def test_cached_decoding_equals_full_forward(tiny_ckpt, arch, overrides):
         assert torch.allclose(step, full[i], atol=1e-5), i
 
 
-@pytest.mark.parametrize("arch,overrides", [("qwen2", {}), ("mistral", {"sliding_window": 8})])
+@pytest.mark.parametrize("arch,overrides", [("qwen2", {}), ("mistral", {"sliding_window": 8}), ("gemma3", {})])
 def test_the_captured_step_follows_the_full_forward(tiny_ckpt, arch, overrides):
     """Chunks of 1 to 4 tokens go through the traced Transformer.step, over the whole cache,
     masked (and windowed). One trace serves every chunk size and every cache length."""
