@@ -23,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="report folder: new, empty, or an earlier eval's (else --force)")
     p.add_argument("--force", action="store_true", help="write into a folder eval did not write")
     p.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
-    p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
+    p.add_argument("--base", default=None,
+                   help="a .gguf file, an HF folder, or a name: smollm2-135m (the default), gemma3-270m")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
     add_weights_flag(p)
     p.add_argument("--limit", type=int, default=None, help="samples per split part")

@@ -8,7 +8,8 @@ import sys
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("text", help="the user message")
-    p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
+    p.add_argument("--base", default=None,
+                   help="a .gguf file, an HF folder, or a name: smollm2-135m (the default), gemma3-270m")
     p.add_argument("--adapter", default=None, help="an adapter folder to merge first")
     p.add_argument("--system", default=None, help="an optional system message")
     p.add_argument("--max-new-tokens", type=int, default=128)

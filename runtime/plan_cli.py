@@ -42,7 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--template", default="hsr")
     p.add_argument("--scene", type=Path, default=None,
                    help="a scene file (default: the template's scenes/default.json)")
-    p.add_argument("--base", default=None, help="a .gguf or HF folder (default: embedded SmolLM2)")
+    p.add_argument("--base", default=None,
+                   help="a .gguf file, an HF folder, or a name: smollm2-135m (the default), gemma3-270m")
     p.add_argument("--adapter", default="default", help="adapter folder, 'default' or 'none'")
     p.add_argument("--guidance", action="append", default=[], help="scripted replies of the person")
     p.add_argument("--rounds", type=int, default=3, help="round limit")

@@ -31,7 +31,8 @@ def run(args: argparse.Namespace) -> int:
 
 def add_export_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("adapter", type=Path, help="an adapter folder written by `inteliplan train`")
-    p.add_argument("--base", default=None, help="the base it was trained on (default: embedded SmolLM2)")
+    p.add_argument("--base", default=None,
+                   help="the base it was trained on (default: smollm2-135m; gemma3-270m, a .gguf or an HF folder)")
     p.add_argument("--gguf", type=Path, help="write a llama.cpp LoRA GGUF here")
     p.add_argument("--merged", type=Path, help="write merged safetensors + HF config into this folder")
     p.add_argument("--force", action="store_true",

@@ -104,6 +104,8 @@ def export_merged(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
     merged = merge_state_dict(base, adapter.weights, adapter.scaling)
     if lm.model.cfg.tie_embeddings:
         merged.pop("lm_head.weight", None)
+    if lm.model.cfg.norm_offset:  # back to the checkpoint's convention (Gemma: w for x * (1 + w))
+        merged = {k: v - lm.model.cfg.norm_offset if k.endswith("norm.weight") else v for k, v in merged.items()}
     # Written whole beside the target and swapped in: nothing of an earlier export (a shard
     # index that would win over the new file) survives, and a crash leaves the old folder.
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -25,6 +25,7 @@ from functools import lru_cache
 from itertools import product
 
 import torch
+from tokenizers import pre_tokenizers
 
 from runtime.contract import REPLY_PREFIX, Vocabulary
 from runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
@@ -385,7 +386,9 @@ class ReplyConstraint:
         text, end = self._forced_text()
         if not text:
             return []
-        chunks = self.tokenizer.tk.pre_tokenizer.pre_tokenize_str(text)
+        # A SentencePiece vocabulary has no pre-tokenizer: its pieces start at a space, as
+        # Metaspace splits (a piece spanning a space makes the split merely non-canonical).
+        chunks = (self.tokenizer.tk.pre_tokenizer or _SPACE_SPLIT).pre_tokenize_str(text)
         # The last pre-token chunk could merge with what the model writes next, so leave it;
         # unless the text ends the reply (only the end token can follow, and it merges with nothing).
         safe = text if _message_ends(end) else text[: chunks[-1][1][0]] if len(chunks) > 1 else ""
@@ -417,6 +420,9 @@ class ReplyConstraint:
             state = self.step(state, ch)
             if state[0] == "E":
                 return "".join(out), state
+
+
+_SPACE_SPLIT = pre_tokenizers.Metaspace(prepend_scheme="never")
 
 
 def _node_at(root: Node, text: str) -> Node:

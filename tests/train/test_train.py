@@ -275,3 +275,20 @@ def test_a_merged_export_replaces_an_earlier_one_whole(tiny_base, small_data, tm
     assert not (again / "model.safetensors.index.json").exists()
     assert json.loads((again / "manifest.json").read_text())["kind"] == MERGED_KIND
     load_model(again)
+
+
+def test_a_gemma3_base_trains_and_its_merged_export_reloads(small_data, tmp_path):
+    """Gemma's norms are stored as w for x * (1 + w): the merged export writes them back that
+    way, so the folder reloads (and transformers reads it) as the same model."""
+    from tests.runtime.llm.conftest import write_tiny_checkpoint
+    from train.export import export_merged
+
+    base = tmp_path / "gemma"
+    write_tiny_checkpoint(base, "gemma3", max_position_embeddings=1024)
+    out = train(cfg(base, small_data, tmp_path / "a", max_steps=2, lora_layers=None))
+    applied = load_model(base)
+    apply_adapter(applied, out)
+    merged = load_model(export_merged(out, load_model(base), tmp_path / "merged"))
+    x = torch.randint(0, 200, (1, 12))
+    with torch.no_grad():
+        assert torch.allclose(merged.model(x), applied.model(x), atol=1e-5)
