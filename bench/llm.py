@@ -30,7 +30,7 @@ from runtime.llm import generate as G  # noqa: E402
 from runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
 from runtime.llm.loading import _cache_dir, default_base_path, file_sha256, load_model  # noqa: E402
 from runtime.llm.quant import pack_int4  # noqa: E402
-from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
+from runtime.planner import Planner, PlannerConfig  # noqa: E402
 from runtime.template import load_template  # noqa: E402
 
 
@@ -99,7 +99,7 @@ def planner_latency(template, data: Path, n: int) -> dict:
     """Median and max planner query per configuration; int4 constrained (the default) also
     without the adapter's drafts, on the same loaded planner, and the replies compared."""
     out, inputs = {}, real_inputs(data, n)
-    for weights in WEIGHTS:
+    for weights in ("int4", "fp32"):
         planner = Planner.load(template, cfg=PlannerConfig(weights=weights))
         modes = [("constrained", True, True), ("unconstrained", False, True)]
         modes += [("constrained, no drafts", True, False), ("constrained, full head", True, True)] \

@@ -121,7 +121,7 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco")
     p.add_argument("--plot", type=Path, default=None, help="write a success-by-case bar chart (PNG) here")
-    p.add_argument("--weights", choices=WEIGHTS, default="int4")
+    p.add_argument("--weights", choices=WEIGHTS, default="auto")
     p.add_argument("--lerobot", type=Path, default=None, metavar="DIR",
                    help="record every executed plan as a LeRobotDataset here (MuJoCo); each episode is also "
                         "run once without recording, for the overhead")

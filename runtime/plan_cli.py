@@ -25,8 +25,9 @@ def _seconds(text: str) -> float | None:
 def add_weights_flag(p: argparse.ArgumentParser) -> None:
     """--weights and --search-seconds for plan and eval (the choices are runtime.planner.WEIGHTS,
     which imports torch)."""
-    p.add_argument("--weights", choices=("int4", "fp32"), default="int4",
-                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged")
+    p.add_argument("--weights", choices=("auto", "int4", "fp32"), default="auto",
+                   help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged; "
+                        "auto (default): int4 where the base is 4-bit already (SmolLM2), else fp32")
     p.add_argument("--search-seconds", type=_seconds, default=SHIPPED, metavar="S|off",
                    help="stop the search for a likelier reply this long into a query (default: 1); "
                         "'off': no time limit, so the replies depend only on the inputs")

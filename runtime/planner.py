@@ -7,7 +7,7 @@ against this scene's names, never evaluated.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
@@ -19,11 +19,11 @@ from runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_
 from runtime.llm.constrained import ReplyConstraint, token_table
 from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
 from runtime.llm.loading import LoadedModel, load_model
-from runtime.llm.quant import pack_int4
+from runtime.llm.quant import on_int4_grid, pack_int4
 from runtime.template import Template
 from runtime.threads import usable_cores
 
-WEIGHTS = ("int4", "fp32")
+WEIGHTS = ("auto", "int4", "fp32")
 
 
 @dataclass(frozen=True)
@@ -34,8 +34,10 @@ class PlannerConfig:
     seed: int | None = None
     threads: int | None = None  # None: the cores this process may run on (threads.usable_cores)
     # int4: the decoder's projections packed 4-bit (the default GGUF base is 4-bit already; see
-    # runtime/llm/quant.py); fp32: dense weights, the adapter merged in.
-    weights: str = "int4"
+    # runtime/llm/quant.py); fp32: dense weights, the adapter merged in; auto: int4 where the
+    # base's projections are on the 4-bit grid already (quant.on_int4_grid: SmolLM2), fp32
+    # elsewhere (Gemma 3, whose 5- to 8-bit tensors packing would coarsen).
+    weights: str = "auto"
     # Check the adapter's draft continuations along (greedy only): the same replies, fewer forwards.
     drafts: bool = True
     # Constrained greedy: revisit up to this many passed-over tokens (generate.search); 0: off.
@@ -91,6 +93,8 @@ class Planner:
         torch.set_num_threads(cfg.threads or usable_cores())
         lm = lm or load_model(base)
         folder = default_adapter_dir() if adapter == "default" else adapter
+        if cfg.weights == "auto":  # decided here, and kept in the config, so reports say which
+            cfg = replace(cfg, weights="int4" if on_int4_grid(lm.model) else "fp32")
         applied = None
         if cfg.weights == "fp32" and folder is not None:
             applied = apply_adapter(lm, folder)

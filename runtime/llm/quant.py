@@ -102,6 +102,27 @@ def dequantize(codes: torch.Tensor, scales_zeros: torch.Tensor, group: int = GRO
 
 
 @torch.no_grad()
+def on_int4_grid(model: nn.Module, tol: float = 0.01) -> bool:
+    """Are the decoder's projections 4-bit already (SmolLM2's Q4_1 GGUF), so that packing gives
+    their own codes back? (The first, middle and last layers are checked: a GGUF's quantization
+    types differ by tensor kind more than by layer.) Measured as the relative error of requantizing each: about 1e-3 for
+    Q4_1 (the bf16 scales), about 0.1 for Gemma 3's Q5_0, Q6_K and Q8_0, which packing would
+    coarsen (its perplexity rose 25-29 %; docs/experiments.md)."""
+    layers = model.model.layers
+    for layer in {id(m): m for m in (layers[0], layers[len(layers) // 2], layers[-1])}.values():
+        for owner, names in ((layer.self_attn, ("q_proj", "k_proj", "v_proj", "o_proj")),
+                             (layer.mlp, ("gate_proj", "up_proj", "down_proj"))):
+            for name in names:
+                w = getattr(owner, name).weight
+                if w.shape[1] % GROUP or w.shape[0] % 8:  # no groups to pack into
+                    return False
+                w = w[:64].float()  # groups run along a row: a few rows (of three layers) tell, fast
+                if (dequantize(*quantize(w)) - w).norm() > tol * w.norm():
+                    return False
+    return True
+
+
+@torch.no_grad()
 def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None, dense: bool = True) -> int:
     """Pack every decoder layer's projections 4-bit, in place, fusing q/k/v and gate/up into one
     matmul each (fewer, larger kernel calls); `lora` maps a module name to its delta. The LM head

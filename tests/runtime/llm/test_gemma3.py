@@ -84,6 +84,9 @@ def test_the_real_gemma3_270m_matches_transformers_reading_the_same_gguf(tmp_pat
     monkeypatch.setenv("INTELIPLAN_CACHE", str(tmp_path_factory.mktemp("cache")))
     lm = load_model(path)
     assert lm.model.cfg.layer_types.count("full_attention") == 3 and lm.tokenizer.vocab_size == 262144
+    from runtime.llm.quant import on_int4_grid
+
+    assert not on_int4_grid(lm.model)  # 5- to 8-bit tensors: the planner's "auto" keeps them fp32
     ref = transformers.AutoModelForCausalLM.from_pretrained(path.parent, gguf_file=path.name,
                                                             dtype=torch.float32).eval()
     text = "The capital of France is Paris. Bring me the orange from the dining table, please."

@@ -107,3 +107,20 @@ def test_cli_search_seconds_sets_the_planners_time_budget():
     assert planner_options(p.parse_args(["--search-seconds", "0.5"])) == {"search_seconds": 0.5}
     with pytest.raises(SystemExit):
         p.parse_args(["--search-seconds", "-1"])
+
+
+def test_auto_weights_pack_only_a_base_already_on_the_4bit_grid(tiny_ckpt):
+    """`weights="auto"`: int4 for a base whose projections requantize to themselves, fp32 for
+    one they would coarsen (a random model here; Gemma 3's 5- to 8-bit tensors for real)."""
+    from runtime.llm.loading import load_model
+    from runtime.llm.quant import on_int4_grid
+
+    assert not on_int4_grid(load_model(tiny_ckpt()).model)  # its MLP does not split into groups of 32
+    lm = load_model(tiny_ckpt(intermediate_size=128))
+    assert not on_int4_grid(lm.model)
+    with torch.no_grad():
+        for layer in lm.model.model.layers:
+            for m in (*[getattr(layer.self_attn, n) for n in ("q_proj", "k_proj", "v_proj", "o_proj")],
+                      layer.mlp.gate_proj, layer.mlp.up_proj, layer.mlp.down_proj):
+                m.weight.copy_(q4_grid(m.weight))
+    assert on_int4_grid(lm.model)

@@ -37,6 +37,9 @@ def perplexity(logits: torch.Tensor, ids: torch.Tensor) -> float:
 
 
 def test_metadata_and_identity(ours):
+    from runtime.llm.quant import on_int4_grid
+
+    assert on_int4_grid(ours.model)  # Q4_1: the planner's "auto" weights pack it
     cfg = ours.model.cfg
     assert (cfg.n_layers, cfg.dim, cfg.n_heads, cfg.n_kv_heads, cfg.vocab_size) == (30, 576, 9, 3, 49152)
     assert cfg.tie_embeddings and ours.tokenizer.eos_ids == (2,)
