@@ -8,7 +8,8 @@ ratios, and the latency of real planner queries (prompts from the datagen evalua
 the shipped adapter: constrained and not, constrained without the adapter's drafts, and
 constrained with the LM head over the whole vocabulary (the peer of computing only the allowed
 rows). The queries run without the search's time budget, so each config does the same work.
-llama-cpp-python is measured too when it is installed.
+llama-cpp-python is measured too when it is installed. With `--base NAME --adapter DIR`, only the
+planner's LM head at the allowed rows against the full head, on that base.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from evaluation.evaluate import percentiles  # noqa: E402
 from runtime import contract as C  # noqa: E402
 from runtime.llm import generate as G  # noqa: E402
 from runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
@@ -155,12 +157,36 @@ def eager(fn, *args):
         G.GRAPH_ROWS = saved
 
 
+def head_only(template, data: Path, n: int, base: str, adapter: str | None) -> int:
+    """`--base`: the planner on that base (and its adapter), the LM head at the allowed rows
+    against the full head, on the same queries (a 262k-token head is where it counts)."""
+    planner = Planner.load(template, base, adapter or None, PlannerConfig())
+    planner.cfg = dataclasses.replace(planner.cfg, search_seconds=None)  # the same work each
+    inputs = real_inputs(data, n)
+    queries(planner, inputs[:1], True)  # warm-up
+    rows = {"allowed rows": queries(planner, inputs, True), "full head": full_head(queries, planner, inputs, True)}
+    for name, results in rows.items():
+        q = percentiles([r.timings["planner_s"] for r in results])
+        print(f"planner query on {base} ({planner.cfg.weights}, {name}): p50 {q['p50']:.2f} s, p99 {q['p99']:.2f} s, "
+              f"max {q['max']:.2f} s")
+    same = sum(a.text == b.text for a, b in zip(*rows.values(), strict=True))
+    a, b = ([r.timings["planner_s"] for r in v] for v in rows.values())
+    print(f"ratio head at the allowed rows/full head: median {statistics.median(b) / statistics.median(a):.2f}x "
+          f"faster, max {max(b) / max(a):.2f}x; {same} of {len(inputs)} replies identical")
+    return 0
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--data", type=Path, default=Path("out/data/hsr"))
     p.add_argument("--prompts", type=int, default=20)
     p.add_argument("--new-tokens", type=int, default=32)
+    p.add_argument("--base", default=None, help="only the planner's LM-head comparison, on this base")
+    p.add_argument("--adapter", default=None, help="with --base: its adapter folder")
     args = p.parse_args()
+    if args.base:
+        template = load_template(json.loads((args.data / "manifest.json").read_text())["template"])
+        return head_only(template, args.data, args.prompts, args.base, args.adapter)
     from runtime.torchvision_ops import ensure_torchvision_ops
 
     ensure_torchvision_ops()  # transformers imports torchvision, which needs this beside a CPU torch

@@ -202,12 +202,18 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
             outcome = "done"
         return outcome
     finally:  # a failed or interrupted plan is recorded too
-        if recorder is not None:  # a no-op where no plan started executing
-            failed = next((x for x in trace.results if not x["ok"]), None)
-            recorder.end_round(failed["action"] + " failed" if failed and outcome == "asked" else outcome,
-                               failed["reason"] if failed else "",
-                               [f"user: {t.user} | robot: {t.robot}" + (f" | {t.result}" if t.result else "")
-                                for t in history])
+        if recorder is not None:
+            _end_recording(recorder, trace, outcome, history)
+
+
+def _end_recording(recorder: Recorder, trace: RoundTrace, outcome: str, history: list[C.Turn]) -> None:
+    """The round's outcome for the recorder: success, done, interrupted, or which action failed
+    and why; a no-op there where no plan started executing."""
+    failed = next((x for x in trace.results if not x["ok"]), None)
+    recorder.end_round(failed["action"] + " failed" if failed and outcome == "asked" else outcome,
+                       failed["reason"] if failed else "",
+                       [f"user: {t.user} | robot: {t.robot}" + (f" | {t.result}" if t.result else "")
+                        for t in history])
 
 
 @dataclass
