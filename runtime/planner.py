@@ -92,7 +92,7 @@ class Planner:
         cfg = cfg or PlannerConfig()
         torch.set_num_threads(cfg.threads or usable_cores())
         lm = lm or load_model(base)
-        folder = default_adapter_dir() if adapter == "default" else adapter
+        folder = default_adapter_dir(lm.identity.get("sha256")) if adapter == "default" else adapter
         if cfg.weights == "auto":  # decided here, and kept in the config, so reports say which
             cfg = replace(cfg, weights="int4" if on_int4_grid(lm.model) else "fp32")
         applied = None

@@ -43,9 +43,17 @@ class Adapter:
         return self.alpha / self.rank
 
 
-def default_adapter_dir() -> Path:
-    """The adapter shipped inside the package."""
-    return Path(str(resources.files("runtime"))) / "adapters" / "default"
+def default_adapter_dir(base_sha256: str | None = None) -> Path:
+    """The adapter shipped inside the package for the base with this sha256 (its manifest says
+    which base it was trained on); `default`, the SmolLM2 one, where none is or no base is given."""
+    root = Path(str(resources.files("runtime"))) / "adapters"
+    for manifest in sorted(root.glob("*/manifest.json")) if base_sha256 else ():
+        try:
+            if json.loads(manifest.read_text(encoding="utf-8"))["base"]["sha256"] == base_sha256:
+                return manifest.parent
+        except (OSError, ValueError, KeyError, TypeError):
+            continue  # a broken shipped manifest is reported when that folder is read
+    return root / "default"
 
 
 def tokenizer_identity(tok: TextTokenizer) -> dict:
