@@ -56,7 +56,7 @@ def check_scene(raw: object, template: Template, source: str, line: int | None =
         fail(robot, f"robot to be an object, not {type(robot).__name__}")
     _keys(robot, ROBOT_KEYS, "robot.", fail)
     at = robot.get("at", template.home)
-    if at not in template.locations:
+    if not _named(at, template.locations):
         fail(at, f"robot.at to be a {template.name} location, not {at!r}{closest(at, template.locations)}")
     objects = raw.get("objects", [])
     if not isinstance(objects, list):
@@ -73,7 +73,7 @@ def check_scene(raw: object, template: Template, source: str, line: int | None =
         if name in names:
             fail(name, f"objects[{i}].name used once; {name!r} is listed twice (two of a kind: {name}_1, {name}_2)")
         names.add(name)
-        if where not in template.locations:
+        if not _named(where, template.locations):
             fail(where, f"objects[{i}].at to be a {template.name} location, not {where!r}"
                         f"{closest(where, template.locations)}")
         for flag in ("hidden", "unreachable"):
@@ -104,7 +104,7 @@ def _check_open_and_faults(raw: dict, template: Template, fail) -> None:
     if not isinstance(opened, list):
         fail(opened, f"open to be a list of containers, not {type(opened).__name__}")
     for i, c in enumerate(opened):
-        if c not in template.containers:
+        if not _named(c, template.containers):
             fail(c, f"open[{i}] to be a {template.name} container, not {c!r}{closest(c, template.containers)}")
     faults = raw.get("faults", {})
     if not isinstance(faults, dict):
@@ -115,6 +115,12 @@ def _check_open_and_faults(raw: dict, template: Template, fail) -> None:
                         f"{closest(skill, template.skills)}")
         if not isinstance(reason, str):
             fail(reason, f"faults.{skill} to be a reason (a string), not {reason!r}")
+
+
+def _named(value: object, names) -> bool:
+    """Is `value` one of `names`? A list or an object given for a name is not (and a dict
+    lookup with one would raise TypeError: unhashable)."""
+    return isinstance(value, str) and value in names
 
 
 def _keys(raw: dict, allowed: tuple[str, ...], where: str, fail) -> None:

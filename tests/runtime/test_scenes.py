@@ -47,6 +47,9 @@ def test_a_good_scene_loads(tmp_path):
     ({**GOOD, "faults": {"fly": "no wings"}}, r"faults keys to be skills"),
     ({**GOOD, "robot": {"at": "home", "holding": "unicorn"}}, r"robot.holding to be null or a hsr object"),
     ({**GOOD, "colour": "red"}, r"colour to be one of the keys"),
+    # A list where a name goes (found by the fuzz test: a dict lookup raised TypeError).
+    ({**GOOD, "robot": {"at": ["home"]}}, r"robot.at to be a hsr location, not \['home'\]"),
+    ({**GOOD, "objects": [{"name": "orange", "at": ["shelf"]}]}, r"objects\[0\].at to be a hsr location"),
 ])
 def test_bad_scenes_are_one_line_errors_in_both_worlds(tmp_path, raw, pattern):
     path = write(tmp_path, raw)

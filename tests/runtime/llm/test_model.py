@@ -127,7 +127,7 @@ def test_load_errors_name_the_tensor(tiny_ckpt):
     (folder / "config.json").write_text(json.dumps({**cfg, "model_type": "gpt_neox"}))
     with pytest.raises(ModelLoadError, match="unsupported model_type 'gpt_neox'"):
         load_model(folder)
-    with pytest.raises(ModelLoadError, match="expected a .gguf file or a folder"):
+    with pytest.raises(ModelLoadError, match="expected a .gguf file, a folder"):
         load_model(folder / "nothing.bin")
 
 
