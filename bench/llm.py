@@ -176,14 +176,18 @@ def head_only(template, data: Path, n: int, base: str, adapter: str | None) -> i
     return 0
 
 
-def main() -> int:
+def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser()
     p.add_argument("--data", type=Path, default=Path("out/data/hsr"))
     p.add_argument("--prompts", type=int, default=20)
     p.add_argument("--new-tokens", type=int, default=32)
     p.add_argument("--base", default=None, help="only the planner's LM-head comparison, on this base")
     p.add_argument("--adapter", default=None, help="with --base: its adapter folder")
-    args = p.parse_args()
+    return p.parse_args()
+
+
+def main() -> int:
+    args = parse_args()
     if args.base:
         template = load_template(json.loads((args.data / "manifest.json").read_text())["template"])
         return head_only(template, args.data, args.prompts, args.base, args.adapter)

@@ -172,7 +172,7 @@ def draw(args, template, rng: random.Random, tmp: Path, i: int):
             print(f"redrawn: {e}", file=sys.stderr)
 
 
-def episode(args, template, planner, robot, raw, target, case, at, rng, recorder=None):
+def episode(template, planner, robot, raw, target, case, at, rng, recorder=None):
     """One fetch-me episode: (episode, success, wall s, request, wanted)."""
     wanted = left_twin(robot, target) if case == "twins" else target
     person = GroundTruthPerson(robot, target, case, rng, at)
@@ -197,14 +197,14 @@ def main() -> int:
             robot, raw, target, case, at = draw(args, template, rng, tmp, i)
             if args.lerobot:  # the same episode without recording first: the overhead, paired
                 state = rng.getstate()
-                plain_walls.append(episode(args, template, planner, robot, raw, target, case, at, rng)[2])
+                plain_walls.append(episode(template, planner, robot, raw, target, case, at, rng)[2])
                 robot.close()
                 rng.setstate(state)
                 robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
                 recorder = recorder or Recorder(args.lerobot, robot.spec)
                 recorder.context = {"episode": i, "seed": args.seed + i, "case": case, "scene": raw}
             ep, ok, wall_s, request, (delivered, wanted) = episode(
-                args, template, planner, robot, raw, target, case, at, rng, recorder)
+                template, planner, robot, raw, target, case, at, rng, recorder)
             tally.add(ep, case, ok, wall_s)
             recorded_walls.append(wall_s)
             if not ok:

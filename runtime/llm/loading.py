@@ -151,6 +151,11 @@ GEMMA_GGUF_NAMES = GGUF_NAMES | {
 }
 
 
+def gemma3_layer_types(n_layers: int, every: int = GEMMA3_GLOBAL_EVERY) -> tuple[str, ...]:
+    """Gemma 3's alternation where a checkpoint does not list it: every `every`-th layer global."""
+    return tuple("full_attention" if (i + 1) % every == 0 else "sliding_attention" for i in range(n_layers))
+
+
 def gguf_tensor_name(name: str, arch: str = "llama") -> str:
     names = GEMMA_GGUF_NAMES if arch == "gemma3" else GGUF_NAMES
     if name == "token_embd.weight":
@@ -207,8 +212,7 @@ def gguf_config(fields: dict, path: Path) -> ModelConfig:
         n_layers = int(get("block_count"))
         gemma = dict(qk_norm=True, post_norms=True, activation="gelu_tanh", embed_scale=True,
                      attn_scalar=float(get("attention.key_length")), local_rope_theta=10000.0, norm_offset=1.0,
-                     layer_types=tuple("full_attention" if (i + 1) % GEMMA3_GLOBAL_EVERY == 0 else
-                                       "sliding_attention" for i in range(n_layers)))
+                     layer_types=gemma3_layer_types(n_layers))
     return ModelConfig(
         arch=arch, vocab_size=int(fields.get(f"{arch}.vocab_size", len(fields["tokenizer.ggml.tokens"]))),
         dim=dim, n_layers=int(get("block_count")), n_heads=n_heads,
@@ -350,8 +354,7 @@ def gemma3_hf_config(raw: dict, path: Path) -> ModelConfig:
     try:
         n_layers, n_heads = raw["num_hidden_layers"], raw["num_attention_heads"]
         every = raw.get("_sliding_window_pattern") or raw.get("sliding_window_pattern") or GEMMA3_GLOBAL_EVERY
-        types = raw.get("layer_types") or ["full_attention" if (i + 1) % every == 0 else "sliding_attention"
-                                           for i in range(n_layers)]
+        types = raw.get("layer_types") or gemma3_layer_types(n_layers, every)
         return ModelConfig(
             arch="gemma3", vocab_size=raw["vocab_size"], dim=raw["hidden_size"], n_layers=n_layers,
             n_heads=n_heads, n_kv_heads=raw.get("num_key_value_heads") or n_heads,

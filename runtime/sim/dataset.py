@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -112,6 +113,7 @@ class Recorder:
             h, w = self.image_hw
             self._renderer = mujoco.Renderer(sim.model, h, w)
             self._sim = sim
+            self._index(sim)
         self._task, self._round, self._steps, self._step = task, round_index, list(steps), 0
         self._frames, self._active = 0, True
         every = max(1, round(1.0 / (self.fps * sim.model.opt.timestep)))
@@ -135,15 +137,12 @@ class Recorder:
         self.episodes += 1
 
     def _capture(self, sim) -> None:
-        import time
-
         t0 = time.perf_counter()
         self._renderer.update_scene(sim.data, camera="head_rgbd")
-        state = np.array([sim.qpos(j) for j in self.names], dtype=np.float32)
         self.dataset.add_frame({
             "observation.images.head": self._renderer.render(),
-            "observation.state": state,
-            "action": np.array([self._target(sim, j) for j in self.names], dtype=np.float32),
+            "observation.state": sim.data.qpos[self._qpos].astype(np.float32),
+            "action": (sim.data.ctrl[self._ctrl] * self._ratio).astype(np.float32),
             "plan_step": np.array([self._step], dtype=np.int64),
             "round": np.array([self._round], dtype=np.int64),
             "task": self._task,
@@ -151,13 +150,14 @@ class Recorder:
         self._frames += 1
         self.render_s += time.perf_counter() - t0
 
-    def _target(self, sim, joint: str) -> float:
-        """The commanded position: the actuator's target, or for a joint that follows another
-        (the torso follows the arm lift), its source's target times the ratio."""
-        if joint in self.spec.mimic:
-            source, ratio = self.spec.mimic[joint]
-            return ratio * sim.target(source)
-        return sim.target(joint)
+    def _index(self, sim) -> None:
+        """Where each recorded joint's position and commanded target live, looked up once per
+        scene, not per frame: the actuator's target, or for a joint that follows another (the
+        torso follows the arm lift), its source's target times the ratio."""
+        self._qpos = np.array([sim.model.jnt_qposadr[sim.jid(j)] for j in self.names])
+        sources = [self.spec.mimic.get(j, (j, 1.0)) for j in self.names]
+        self._ctrl = np.array([sim.actuator(source) for source, _ in sources])
+        self._ratio = np.array([ratio for _, ratio in sources])
 
     # --- the end -------------------------------------------------------------------------------
     def close(self) -> None:
