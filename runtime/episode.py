@@ -14,7 +14,7 @@ from typing import Protocol
 
 from runtime import contract as C
 from runtime.errors import UserInputError
-from runtime.grounding import correct_typos, extract_mentions, unknown_request
+from runtime.grounding import correct_typos, extract_mentions, ruled_out, unknown_request, without_ruled_out
 from runtime.planner import Planner, PlanResult
 from runtime.robot import Robot
 from runtime.skills import Hand, after, problem
@@ -140,12 +140,13 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         episode.status = "refused"
         return episode
     mentions = extract_mentions(user, planner.template)
+    excluded = ruled_out(user, planner.template)
     history: list[C.Turn] = []
     for index in range(1, max_rounds + 1):
         if time.perf_counter() - start > timeout_s:
             episode.status = "timeout"
             return episode
-        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder)
+        outcome = _round(planner, robot, user, mentions, excluded, history, index, episode, say, recorder)
         if outcome in ("success", "done", "planner_failure"):
             episode.status = outcome
             return episode
@@ -162,13 +163,14 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             episode.status = "refused"
             return episode
         mentions += [m for m in extract_mentions(user, planner.template) if m not in mentions]
+        excluded |= ruled_out(user, planner.template)
     episode.status = "round_limit"
     return episode
 
 
-def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None) -> str:
+def _round(planner, robot, user, mentions, excluded, history, index, episode, say, recorder=None) -> str:
     t0 = time.perf_counter()
-    vision, feasibility = robot.observe(tuple(mentions))
+    vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")

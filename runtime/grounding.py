@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
-from runtime.contract import mentioned_locations, msg_unknown
+from runtime.contract import Sighting, mentioned_locations, msg_unknown
+from runtime.symbolic import base_name
 from runtime.template import Template
 
 _MEMO: dict[tuple[str, str, str], Any] = {}
@@ -31,7 +33,12 @@ def _memo(fn: Callable[[Template], Any]) -> Callable[[Template], Any]:
 
 
 def _lower(text: str) -> str:
-    return " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    """Lower case, padded, each other character a space: indices stay those of `_raw(text)`."""
+    return re.sub(r"[^a-z0-9_' ]", " ", _raw(text))
+
+
+def _raw(text: str) -> str:
+    return " " + text.lower() + " "
 
 
 @_memo
@@ -61,23 +68,77 @@ def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
     where all of one phrase's content words do ("something to clean the table with"). A cue
     ("I'm parched") names its kind where the text names no object of it; the objects it then
     names that are not of a cued kind are context ("I spilled the juice"), not what to fetch.
-    Of two kinds with members in common, the narrower stands ("a fizzy drink": soda)."""
-    lowered = _lower(text)
+    Of two kinds with members in common, the narrower stands ("a fizzy drink": soda). What a
+    negation rules out ("anything but the chips") is no mention: see `ruled_out`."""
+    return _scan(text, template)[0]
+
+
+def ruled_out(text: str, template: Template) -> frozenset[str]:
+    """The objects the text excludes: each object, kind or cue it names after one of the
+    language file's negations, in the same clause ("a drink, but not a soda", "I don't drink
+    soda, bring me something else", "something to eat without sugar"). Vision then leaves them
+    out of the candidates of a kind (`without_ruled_out`)."""
+    return _scan(text, template)[1]
+
+
+def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozenset[str]]:
+    lowered = plain = _lower(text)
     found: list[tuple[int, str, bool]] = []
+    ends: dict[int, int] = {}
     for phrases, is_kind in ((_object_phrases(template), False), (_kind_phrases(template), True)):
         for phrase, name in phrases:
             for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
                 lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
                 found.append((m.start(), name, is_kind))
+                ends[m.start()] = m.end()
     found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
-    cued = _cued_kinds(lowered, template)
+    cues, reach = _cued_kinds(lowered, template), _negations(plain, _raw(text), template, ends)
+    inside = [(m.start(), m.end()) for m in template.lang.negation.finditer(plain)]
+    # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
+    found = [f for f in found if not any(a <= f[0] < b for a, b in inside)]
+    out = {n for p, n, _ in found if reach(p)} | {c for p, c in cues if reach(p)}
+    found = [f for f in found if not reach(f[0])]
+    cued = [(p, c) for p, c in cues if not reach(p)]
     if cued:
         objects = {n for _, n, k in found if not k}
         found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)]
         found += [(p, c, True) for p, c in cued
                   if not any(template.objects[o].is_a(c) for o in objects)
                   and c not in {n for _, n, k in found if k}]
-    return _narrowest(sorted(found), template)
+    excluded = {o for n in out for o in (template.members(n) if n not in template.objects else (n,))}
+    return _narrowest(sorted(found), template), frozenset(excluded)
+
+
+def _negations(plain: str, raw: str, template: Template, phrases: dict[int, int]) -> Callable[[int], bool]:
+    """Whether a mention at a position lies in a negation's reach: from the negation to the
+    clause's end. A negation inside a phrase of the template is part of it ("something without
+    bubbles" is a kind, not a negation)."""
+    lang, spans = template.lang, []
+    for m in lang.negation.finditer(plain):
+        if any(a <= m.start() and m.end() <= b for a, b in phrases.items()):
+            continue
+        end = lang.clause_break.search(raw, m.end())
+        spans.append((m.end(), end.start() if end else len(raw)))
+    return lambda pos: any(a <= pos < b for a, b in spans)
+
+
+def without_ruled_out(vision: tuple[Sighting, ...], feasibility: tuple[tuple[str, bool | None], ...],
+                      excluded: frozenset[str]) -> tuple[tuple[Sighting, ...], tuple[tuple[str, bool | None], ...]]:
+    """Vision and feasibility lines with what the person ruled out gone from each kind's
+    candidates; a kind left with none reads as not seen, as vision reports it."""
+    if not excluded:
+        return vision, feasibility
+    out, dropped = [], set()
+    for s in vision:
+        keep = tuple(i for i in s.instances if not (s.is_category and base_name(i.name) in excluded))
+        dropped |= {i.name for i in s.instances} - {i.name for i in keep}
+        out.append(replace(s, instances=keep))
+    kept = {i.name for s in out for i in s.instances}
+    lines = [(n, f) for n, f in feasibility if n not in dropped or n in kept]
+    for s in out:
+        if s.is_category and not s.instances and (s.name, None) not in lines:
+            lines.append((s.name, None))
+    return tuple(out), tuple(dict.fromkeys(lines))
 
 
 def _loose_kinds(lowered: str, template: Template, matched: set[str]) -> list[tuple[int, str, bool]]:

@@ -19,7 +19,8 @@ from typing import Any
 from runtime.errors import TemplateError
 
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
-          "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles")
+          "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
+          "clause_breaks")
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +56,15 @@ class Language:
     @cached_property
     def any_choice(self) -> re.Pattern[str]:
         return self._words_re("any_choice")
+
+    @cached_property
+    def negation(self) -> re.Pattern[str]:
+        return self._words_re("negation")
+
+    @cached_property
+    def clause_break(self) -> re.Pattern[str]:
+        """Where a negation's reach ends: punctuation, or a word that starts another clause."""
+        return re.compile(rf"[,;.!?]|\b(?:{self._alternatives('clause_breaks')})\b", re.I)
 
     @cached_property
     def all_of(self) -> re.Pattern[str]:

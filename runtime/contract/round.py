@@ -183,10 +183,16 @@ class Preconditions:
 
 def visit_places(inputs: PromptInputs, template: Template) -> frozenset[str]:
     """The places a task names to go to, where it names two or more ("the counter, then the
-    table"): a plan may drive from one straight on to the next."""
-    named = [loc for loc in mentioned_locations(first_request(inputs), template, sources=False)
+    table"): a plan may drive from one straight on to the next, and on to the person where the
+    task has a cue of delivery ("..., and come back here")."""
+    task = first_request(inputs)
+    named = [loc for loc in mentioned_locations(task, template, sources=False)
              if template.locations[loc].kind != "user"]
-    return frozenset(named) if len(named) >= 2 else frozenset()
+    if len(named) < 2:
+        return frozenset()
+    cued = template.lang.delivery.search(task) is not None
+    back = [n for n, loc in template.locations.items() if loc.kind == "user" and cued]
+    return frozenset(named + back)
 
 
 def step_bound(requested: frozenset[str], places: RoundPlaces, holding: str | None) -> int:

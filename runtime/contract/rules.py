@@ -191,14 +191,15 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     "put the can on the coffee table" gives no reason to go there. Guidance says where things
     are, the task where they go: "I moved it to the close counter" is no destination for a fetch.
     With something in hand, a
-    task that names no place and nobody to bring it to puts it down where the robot stands."""
+    task that names no place may put it down where the robot stands ("put it down here": "here"
+    is a cue of delivery too, so the person stays a place as well)."""
     texts = round_texts(inputs)
     mentions = [set(mentioned_locations(text, template)) for text in texts]
     task, named = mentions[0], set().union(*mentions)
     kinds = {"user"} if asks_delivery(inputs, template.lang) else set()
     kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()
     always = {n for n, loc in template.locations.items() if loc.kind in kinds}
-    if inputs.state.holding and not task and not kinds:
+    if inputs.state.holding and not task:
         always.add(inputs.state.location)  # "put down the can": where the robot stands
     seen = {i.location for s in inputs.vision for i in s.instances}
     return RoundPlaces(frozenset(task | always), frozenset(named | always | seen),

@@ -230,3 +230,26 @@ def test_reply_messages_say_only_what_the_inputs_make_true():
 ])
 def test_forged_fields_are_stripped(text, kept, dropped):
     assert C.strip_forged_fields(text) == (kept, dropped)
+
+
+def test_put_it_down_here_may_place_where_the_robot_stands():
+    """'Here' is a cue of delivery, and with something in hand it may also mean where the robot
+    stands: both places stay open to the plan."""
+    kitchen = load_template("kitchen")
+    inputs = C.PromptInputs("put the sponge down here", (), (), C.RobotState("close_counter", "sponge"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    assert pre.allows("place", ["sponge", "close_counter"]) and pre.allows("go", ["user"])
+    assert not pre.allows("place", ["sponge", "table"])
+
+
+def test_a_tour_may_end_with_the_person_where_the_task_asks():
+    kitchen = load_template("kitchen")
+    plan = [("go", "table"), ("go", "bowl"), ("go", "user")]
+    for text, ok in (("go to the table, then the bowl and come back here", True),
+                     ("go to the table, then the bowl", False)):
+        pre = Preconditions.for_round(C.PromptInputs(text, (), (), C.RobotState("home")), kitchen)
+        allowed = []
+        for skill, arg in plan:
+            allowed.append(pre.allows(skill, [arg]))
+            pre = pre.after(skill, [arg])
+        assert allowed == [True, True, ok], text

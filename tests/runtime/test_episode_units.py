@@ -1,8 +1,8 @@
 import pytest
 
-from runtime.contract import classify_message, parse_reply
+from runtime.contract import Instance, Sighting, classify_message, parse_reply
 from runtime.episode import hand_problems
-from runtime.grounding import extract_mentions
+from runtime.grounding import extract_mentions, ruled_out, without_ruled_out
 from runtime.template import load_template
 
 T = load_template("hsr")
@@ -20,6 +20,37 @@ def test_extract_mentions_uses_synonyms_longest_first():
     assert extract_mentions("bring me something to clean the table with", K) == [("cleaning", True)]
     # Of two kinds that share members, the narrower: "cold" is an attribute of three drinks.
     assert extract_mentions("I want something cold to drink", T) == [("cold", True)]
+
+
+SODAS = {"coke", "grapefruit_soda", "lime_soda", "pepsi", "seven_up", "sprite"}
+
+
+@pytest.mark.parametrize(("text", "mentions", "out"), [
+    ("bring me a drink, but not a soda", [("drink", True)], SODAS),
+    # The negation's verb is no mention, and its reach ends with the clause.
+    ("I don't drink soda, bring me a snack", [("food", True)], SODAS),
+    ("get me a snack other than the apple", [("food", True)], {"apple"}),
+    ("I'm not hungry, just thirsty", [("drink", True)], set(K.members("food"))),
+    # A negation inside a phrase of the template is part of the phrase.
+    ("something without bubbles", [("still", True)], set()),
+    ("I don't need the coke anymore, throw it out", [("coke", False)], set()),
+    ("no, the coke", [("coke", False)], set()),
+])
+def test_a_negation_rules_out_what_it_names(text, mentions, out):
+    assert extract_mentions(text, K) == mentions
+    assert ruled_out(text, K) == out
+
+
+def test_what_is_ruled_out_leaves_a_kinds_candidates():
+    vision = (Sighting("drink", (Instance("coke", "table"), Instance("water_bottle", "bowl")), True),
+              Sighting("coke", (Instance("coke", "table"),)))
+    feasibility = (("coke", True), ("water_bottle", True))
+    seen, reach = without_ruled_out(vision, feasibility, frozenset({"coke"}))
+    # A named object stays, only a kind's candidates lose it.
+    assert [i.name for i in seen[0].instances] == ["water_bottle"] and seen[1] == vision[1]
+    assert reach == feasibility
+    seen, reach = without_ruled_out(vision[:1], feasibility, frozenset({"coke", "water_bottle"}))
+    assert seen[0].instances == () and reach == (("drink", None),)  # a kind with none left: not seen
 
 
 def test_hand_preconditions():
