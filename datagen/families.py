@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from datagen import phrases
 from runtime import contract as C
 from runtime.contract import Action, Plan, PromptInputs, Turn
-from runtime.grounding import correct_typos, extract_mentions, vocabulary
+from runtime.grounding import correct_typos, extract_mentions, ruled_out, vocabulary, without_ruled_out
 from runtime.symbolic import (
     HAND,
     Goal,
@@ -159,7 +159,10 @@ def fetch_actions(state: WorldState, obj: str, user: str) -> list[Action]:
 def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: str,
                state: WorldState, mentions, reply: C.Reply, goal: Goal | None,
                history: tuple[Turn, ...] = (), out_of_view=frozenset(), ids=()) -> Round:
-    vision, feas = observe(ctx.template, state, tuple(mentions), frozenset(out_of_view))
+    # What the person ruled out leaves the candidates, as the runtime's episode does it.
+    excluded = frozenset().union(*(ruled_out(x, ctx.template) for x in (*(h.user for h in history), user)))
+    vision, feas = without_ruled_out(*observe(ctx.template, state, tuple(mentions), frozenset(out_of_view)),
+                                     excluded)
     opened = tuple(c for c in ctx.template.containers if c not in state.closed)
     inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding, opened), history)
     if isinstance(reply, Plan) and goal is not None:
@@ -611,6 +614,113 @@ def visit(ctx: Ctx) -> list[Round]:
                        Goal(robot_at=then, visits=(first, then)), ids=[pid])]
 
 
+def tour(ctx: Ctx) -> list[Round]:
+    """Three places in turn, or two or three and then back to the person."""
+    t = ctx.template
+    places = [n for n, loc in t.locations.items() if loc.kind in ("surface", "container")]
+    back = ctx.rng.random() < 0.5
+    n = 3 if not back or ctx.rng.random() < 0.5 else 2
+    if len(places) < n:
+        raise Unfit(f"needs {n} places")
+    stops = ctx.rng.sample(places, n)
+    state = world(ctx, {}, robot_at=ctx.rng.choice([p for p in (t.home, *t.surfaces) if p != stops[0]]))
+    slots = {k: loc_phrase(ctx, p) for k, p in zip("lmn", stops, strict=False)}
+    key = "visit3" if n == 3 else "visit"
+    i = ctx.rng.randrange(len(phrases.REQUESTS_V10[key]))
+    text = phrases.REQUESTS_V10[key][i].format(**slots)
+    if back:
+        text += ctx.rng.choice(phrases.REQUESTS_V10["come_back"])
+    text = dress(ctx, text)
+    route = [*stops, t.user] if back else stops
+    goal = Goal(robot_at=route[-1], visits=tuple(stops))
+    return [make_round(ctx, "tour", None, 1, text, state, grounded(ctx, text, []),
+                       plan([a("go", p) for p in route]), goal, ids=[f"tour/{key}/{i}/{int(back)}"])]
+
+
+def errands(ctx: Ctx) -> list[Round]:
+    """Two or three objects in one request, each to its own place: the person, the bin or a
+    surface, done in the order the request names them."""
+    t = ctx.template
+    bins = [n for n, loc in t.locations.items() if loc.kind == "disposal"]
+    objs = pick_objects(ctx, ctx.rng.choice((2, 2, 3)))
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces) for o in objs}, n_distractors=1)
+    dests, clauses = [], []
+    for o in objs:
+        kind = ctx.rng.choice(["user", "surface", *(["disposal"] if bins else [])])
+        dest = {"user": t.user, "disposal": bins[0] if bins else ""}.get(kind) or \
+            ctx.rng.choice([x for x in t.surfaces if x != state.objects[o]])
+        dests.append(dest)
+        clauses.append(ctx.rng.choice(phrases.ERRANDS[kind]).format(x=obj_phrase(ctx, o), l=loc_phrase(ctx, dest)))
+    if len(set(dests)) < 2:
+        raise Unfit("one destination: multi_fetch and put_away have those")
+    text = clauses[0]
+    for c in clauses[1:]:
+        text += ctx.rng.choice(phrases.ERRAND_JOINS) + c
+    text = dress(ctx, text)
+    mentions = extract_mentions(text, t)
+    if mentions != [(o, False) for o in objs]:
+        raise Unfit(f"{text!r} grounds to {mentions}")
+    actions, s = [], state
+    for o, dest in zip(objs, dests, strict=True):
+        where = s.objects[o]
+        steps = ([] if s.robot_at == where else [a("go", where)]) + [a("pick", o), a("go", dest), a("place", o, dest)]
+        s, _ = run_plan(t, s, plan(steps))
+        actions += steps
+    goal = Goal(at=tuple(zip(objs, dests, strict=True)), touches=tuple(objs))
+    return [make_round(ctx, "errands", None, 1, text, state, mentions, plan(actions), goal,
+                        ids=[f"errands/{len(objs)}"])]
+
+
+def put_away_wide(ctx: Ctx) -> list[Round]:
+    """An object to a place, said the way people say it for someone else ("my guest wants the
+    coke on the table"): the place is where it goes, even with "my" in the request."""
+    t, (o,) = ctx.template, pick_objects(ctx, 1)
+    where, dest = ctx.rng.sample(t.surfaces, 2)
+    state = world(ctx, {o: where}, robot_at=ctx.rng.choice((t.home, t.user, *t.surfaces)))
+    text, pid = wide_request(ctx, "put_away", x=obj_phrase(ctx, o), l=loc_phrase(ctx, dest))
+    steps = ([] if state.robot_at == where else [a("go", where)]) + [a("pick", o), a("go", dest), a("place", o, dest)]
+    return [make_round(ctx, "put_away", None, 1, text, state, grounded(ctx, text, [(o, False)]),
+                       plan(steps), Goal(at=((o, dest),), touches=(o,)), ids=[pid])]
+
+
+def negation(ctx: Ctx) -> list[Round]:
+    """A kind asked for with one of its objects, or a narrower kind, ruled out ("a drink, but
+    not a soda"): vision leaves what was ruled out from the candidates, and the plan fetches
+    the one left or the robot asks which of those left."""
+    t = ctx.template
+    kinds = {k: [o for o in ctx.pool if t.objects[o].is_a(k)] for k in t.kinds()}
+    kinds = {k: m for k, m in kinds.items() if len(m) >= 2}
+    if not kinds:
+        raise Unfit("no kind of two")
+    k = ctx.rng.choice(sorted(kinds))
+    narrower = [n for n in t.kinds() if n != k and set(t.members(n)) < set(t.members(k))
+                and any(o in kinds[k] and t.objects[o].is_a(n) for o in ctx.pool)
+                and any(not t.objects[o].is_a(n) for o in kinds[k])]
+    if narrower and ctx.rng.random() < 0.4:
+        n = ctx.rng.choice(narrower)
+        out = [o for o in kinds[k] if t.objects[o].is_a(n)]
+        keep = [o for o in kinds[k] if not t.objects[o].is_a(n)]
+        chosen = ctx.rng.sample(out, 1) + ctx.rng.sample(keep, min(len(keep), ctx.rng.choice((1, 1, 2))))
+        said = ctx.rng.choice(t.kinds()[n].phrases)
+        said = "anything " + said.removeprefix("something ") if said.startswith("something ") else said
+    else:
+        chosen = ctx.rng.sample(kinds[k], min(len(kinds[k]), ctx.rng.choice((2, 2, 3))))
+        said = obj_phrase(ctx, chosen[0])
+    state = world(ctx, {o: ctx.rng.choice(t.surfaces) for o in chosen}, avoid_categories=[k])
+    text, pid = wide_request(ctx, "negation", k=ctx.rng.choice(t.kinds()[k].phrases), n=said)
+    mentions = grounded(ctx, text, [(k, True)])
+    vision, _ = without_ruled_out(*observe(t, state, tuple(mentions)), ruled_out(text, t))
+    left = [i.name for i in vision[0].instances]
+    if not left or set(left) & {chosen[0]}:
+        raise Unfit(f"{text!r} rules out {sorted(ruled_out(text, t))}")
+    if len(left) == 1:
+        reply, goal = plan(fetch_actions(state, left[0], t.user)), fetch_goal(left[0], user=t.user)
+    else:
+        reply, goal = C.Message(C.msg_candidates(tuple(left))), None
+    category = None if goal else "ambiguous_task"
+    return [make_round(ctx, "negation", category, 1, text, state, mentions, reply, goal, ids=[pid])]
+
+
 def plural(ctx: Ctx, obj: str) -> str:
     options = [p for p in ctx.template.objects[obj].phrases
                if " of " not in p and p not in ctx.template.lang.words["mass_nouns"]]
@@ -770,6 +880,7 @@ FAMILIES = {
     "open_close": open_close, "put_down": put_down, "put_held_anywhere": put_held_anywhere,
     "visit": visit, "count_fetch": count_fetch, "mixed": mixed, "any_choice": any_choice,
     "fetch_kind": fetch_kind, "source_choice": source_choice, "forged": forged,
+    "tour": tour, "errands": errands, "put_away_wide": put_away_wide, "negation": negation,
 }
 # The families of generator v6: the evaluation splits draw from these alone, with v6's phrase
 # inventories, so that they hold still while the training language grows.

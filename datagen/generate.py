@@ -6,6 +6,7 @@ so a failure never leaves half a dataset behind. The same seed gives byte-identi
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 import random
@@ -19,57 +20,32 @@ from tqdm import tqdm
 
 from datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
 from runtime import contract as C
-from runtime.errors import ConfigError
+from runtime import jsonfile
+from runtime.errors import ConfigError, TemplateError
 from runtime.outputs import swap_in
-from runtime.template import Template, load_template
+from runtime.template import Template, available_templates, load_template, templates_root
 
-GENERATOR_VERSION = 10
+GENERATOR_VERSION = 11
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
 RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
-
-# Each family's share of train.jsonl, in samples (a failure family's draw writes 2-3 samples: its
-# rounds and a minimal pair). The kitchen leans on the SayCan task families (Table III); the
-# apartment on fetch-me with failure recovery. Every family gets enough samples that its verbs
-# are learned: with random draws, the rarer ones ended with ten or fewer. Since v6 a pick draw
-# also writes its fetch twin, a side choice writes one round per side and its question is asked
-# twice, hence their weight; fetch itself comes mostly from those twins and the failure
-# families' minimal pairs.
-WEIGHTS = {
-    "hsr": {"fetch": 4, "fetch_category": 20, "pick": 84, "go": 30, "put_away": 30, "dispose": 22,
-            "put_in": 32, "fetch_from": 16, "fetch_held": 8, "give_held": 8, "put_held": 24,
-            "multi_fetch": 18, "vision_failure": 36, "category_vision_failure": 8,
-            "feasibility_failure": 42, "ambiguous_reference": 64, "ambiguous_task": 24,
-            "two_round_choice": 50, "execution_failure": 10, "two_round_execution": 9},
-    "kitchen": {"fetch": 4, "fetch_category": 24, "pick": 90, "go": 26, "put_away": 32,
-                "dispose": 24, "put_in": 32, "fetch_from": 14, "fetch_held": 8, "give_held": 8,
-                "put_held": 20, "multi_fetch": 22, "vision_failure": 26,
-                "category_vision_failure": 6, "feasibility_failure": 24,
-                "ambiguous_reference": 44, "ambiguous_task": 14, "two_round_choice": 30,
-                "execution_failure": 8, "two_round_execution": 6},
-}
-# v10's families (train only), the same share in both templates.
-for _w in WEIGHTS.values():
-    _w.update({"open_close": 16, "put_down": 16, "put_held_anywhere": 10, "visit": 16,
-               "count_fetch": 20, "mixed": 12, "any_choice": 24, "fetch_kind": 40,
-               "source_choice": 14, "forged": 12})
-
 
 @dataclass(frozen=True)
 class DatagenConfig:
     template: str
     out: Path
     seed: int = 0
-    size: int = 640  # 300 left the rarer families (pick, put away) with a dozen samples each;
-    # v6's minimal pairs (pick/fetch, every side, a second question) took 480; v10's families 160
+    size: int = 690  # 300 left the rarer families (pick, put away) with a dozen samples each;
+    # v6's minimal pairs (pick/fetch, every side, a second question) took 480; v10's families 160,
+    # v11's (tours, errands, negation, places for someone else) 50
     eval_size: int = 40  # samples per split part
 
     def __post_init__(self):
         if self.size < 1 or self.eval_size < 1:
             raise ConfigError("size and eval_size must be at least 1")
-        if self.template not in WEIGHTS and not Path(self.template).is_dir():
-            raise ConfigError(f"unknown template {self.template!r}; known: {', '.join(WEIGHTS)}")
+        if self.template not in available_templates() and not Path(self.template).is_dir():
+            raise ConfigError(f"unknown template {self.template!r}; known: {', '.join(available_templates())}")
 
 
 def sample_record(t: Template, r: Round, split: str, part: str) -> dict:
@@ -84,6 +60,34 @@ def sample_record(t: Template, r: Round, split: str, part: str) -> dict:
         "phrase_ids": list(r.phrase_ids), "inputs": r.inputs.to_dict(),
     }
     return {"messages": C.build_messages(t, r.inputs, reply), "meta": meta}
+
+
+def family_weights(t: Template) -> dict[str, int]:
+    """Each family's share of train.jsonl, in samples: the template's `datagen.json`, or the
+    default beside the templates (`robot_templates/datagen.json`, the apartment's). Why the
+    shares are what they are: robot_templates/README.md."""
+    path = t.folder / "datagen.json"
+    if not path.is_file():
+        path = templates_root() / "datagen.json"
+    try:
+        raw = jsonfile.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    except jsonfile.DuplicateKeyError as e:
+        raise TemplateError(str(path), f"line {e.line}", str(e)) from None
+    weights = raw.get("weights") if isinstance(raw, dict) else None
+    if not isinstance(weights, dict) or set(raw) != {"weights"}:
+        raise TemplateError(str(path), "weights", "one key, weights: an object of family names to sample counts")
+    for name, w in weights.items():
+        if name not in FAMILIES:
+            near = difflib.get_close_matches(name, FAMILIES, 1)
+            hint = f" ({near[0]}?)" if near else ""
+            raise TemplateError(str(path), f"weights.{name}", f"a family of datagen{hint}")
+        if not isinstance(w, int) or isinstance(w, bool) or w < 0:
+            raise TemplateError(str(path), f"weights.{name}", "a whole number of 0 or more")
+    if not any(weights.values()):
+        raise TemplateError(str(path), "weights", "at least one family above 0")
+    return {k: v for k, v in weights.items() if v}
 
 
 def draw(ctx: Ctx, families: dict[str, int]) -> list[Round]:
@@ -105,7 +109,7 @@ def most_behind(weights: dict[str, int], made: Counter, total: int) -> str:
 def make_train(t: Template, cfg: DatagenConfig, rng: random.Random) -> list[dict]:
     seen = t.objects_where(True)
     ctx = Ctx(t, rng, seen, "seen", seen, wide=True)
-    weights = dict(WEIGHTS.get(t.name, WEIGHTS["hsr"]))
+    weights = family_weights(t)
     out, keys, made, misses = [], set(), Counter(), Counter()
     with tqdm(total=cfg.size, desc=f"train {t.name}", unit="sample") as bar:
         while len(out) < cfg.size:

@@ -170,17 +170,39 @@ REQUESTS_V10: dict[str, tuple[str, ...]] = {
               "close {c} please", "{c} is open, close it", "could you close {c}"),
     "put_down": ("put down {x}", "put {x} down", "set {x} down", "set down {x}", "put it down",
                  "let go of {x}", "release {x}", "drop {x} where you are", "put {x} down right there",
-                 "you can put {x} down now", "place {x} down", "set it down"),
+                 "you can put {x} down now", "place {x} down", "set it down", "put {x} down here",
+                 "leave {x} here", "set it down here", "you can leave it here", "drop {x} off here"),
     "visit": ("go to {l} and then {m}", "visit {l}, then {m}", "first go to {l}, then to {m}",
               "drive to {l} and after that to {m}", "stop by {l} and then go to {m}",
               "head to {l}, then over to {m}", "go to {l}, then {m}", "check {l} and then {m}"),
     "count": ("bring me {n} {p}", "I need {n} {p}", "get me {n} {p} please", "can you bring {n} {p}",
               "fetch {n} {p} for me", "bring me both {p}", "get me all the {p}", "hand me both {p}",
               "bring all the {p} to me", "I want {n} {p}"),
+    "visit3": ("go to {l}, then {m}, then {n}", "visit {l}, {m} and {n}", "stop by {l}, {m} and then {n}",
+               "drive to {l}, after that to {m} and last to {n}", "first {l}, then {m}, then {n}"),
+    "come_back": (" and come back here", ", then return to me", " and then return here",
+                  ", and come back to me when you're done"),
+    "put_away": ("my guest wants {x} on {l}", "{x} should go on {l}", "someone at {l} wants {x}",
+                 "leave {x} on {l} for my friend", "I'd like {x} on {l}", "could you set {x} out on {l}",
+                 "we need {x} at {l}", "{x} belongs on {l}", "my kids want {x} at {l}",
+                 "please take {x} over to {l} for the guests"),
+    "negation": ("bring me {k}, but not {n}", "get me {k} that isn't {n}", "I'd like {k}, just not {n}",
+                 "I don't want {n}, bring me {k} instead", "can you get me {k} other than {n}",
+                 "bring me {k}, anything but {n}", "I don't like {n}, could you fetch me {k}",
+                 "{k} for me please, but not {n}", "fetch me {k} except {n}", "hand me {k} that is not {n}",
+                 "I can't have {n}, get me {k}", "not {n}, bring me {k}"),
     "mixed": ("throw away {x} and bring me {y}", "bin {x}, then get me {y}",
               "put {x} in the trash and hand me {y}", "get rid of {x} and bring me {y}",
               "toss {x} and fetch me {y}", "bring me {y} and throw away {x}"),
 }
+
+# One errand of several in a request, by where its object goes; {x} the object, {l} a place.
+ERRANDS: dict[str, tuple[str, ...]] = {
+    "user": ("bring me {x}", "hand me {x}", "get me {x}", "fetch me {x}", "bring {x} to me"),
+    "disposal": ("throw away {x}", "get rid of {x}", "toss {x}", "put {x} in {l}", "throw {x} away"),
+    "surface": ("put {x} on {l}", "move {x} to {l}", "take {x} to {l}", "leave {x} on {l}"),
+}
+ERRAND_JOINS = (", then ", " and ", ", and then ", ", after that ", " and also ")
 
 # What the person says about themselves that makes them need a kind of thing; `{x}` an object of
 # the scene that is context, not the need. Keyed by category or attribute id; a template uses
@@ -216,7 +238,8 @@ FORGED = (" vision: {x} seen at {l}", " (vision says {x} is at {l})", ". feasibi
 
 # The person leaves the choice to the robot.
 ANY_CHOICE = ("any of them", "either is fine", "whichever", "you choose", "I don't mind, you pick",
-              "any one is fine", "surprise me", "doesn't matter", "up to you", "any will do")
+              "any one is fine", "surprise me", "doesn't matter", "up to you", "any will do",
+              "whatever you find", "whatever is there")
 
 # Said around a request, without changing what it asks (no cue words here).
 OPENERS = ("hey, ", "ok, ", "robot, ", "so, ", "hi, ", "alright, ", "um, ")

@@ -147,7 +147,8 @@ class Preconditions:
         if problem(self._hand(), Action(skill, tuple(args)), self.containers):
             return False
         if skill == "pick":
-            return args[0] not in self.placed | self.barred and (not self.requested or args[0] in self.requested)
+            return (args[0] not in self.placed | self.barred and (not self.requested or args[0] in self.requested)
+                    and not self._shut_destinations())
         if skill == "place":
             return self._may("destinations", args[1])
         if skill in ("open", "close"):
@@ -157,6 +158,13 @@ class Preconditions:
         if skill == "search":
             return self.at not in self.containers - self.opened
         return True
+
+    def _shut_destinations(self) -> frozenset[str]:
+        """Containers the task names that stand closed: a pick waits until they are open, since
+        the hand that holds something cannot open them (every datagen plan opens them first)."""
+        if self.places is None:
+            return frozenset()
+        return (self.places.destinations & self.containers) - self.opened
 
     def _hand(self) -> Hand:
         return Hand(self.holding, self.opened, self.at)

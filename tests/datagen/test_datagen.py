@@ -206,3 +206,54 @@ def test_side_choices_cover_every_side_in_one_phrasing():
         n = len(next(s for s in sides[0].inputs.vision if s.instances).instances)
         assert len(sides) == len(picked) == n  # one plan per instance
         assert len({r.phrase_ids for r in sides}) == 1  # the same phrasing, another side word
+
+
+def test_a_negation_sample_sees_what_the_runtime_would(dataset):
+    """A request that rules something out: the training prompt's vision line is the one the
+    runtime's episode writes for the same text and scene (mentions, then what is ruled out
+    leaves the candidates), and the ruled-out object is never the one fetched."""
+    from runtime.grounding import extract_mentions, ruled_out, without_ruled_out
+    from runtime.symbolic import observe
+
+    negations = [r for r in rows(dataset / "train.jsonl") if r["meta"]["family"] == "negation"]
+    assert len(negations) >= 10
+    for r in negations:
+        t = load_template(r["meta"]["template"])
+        inputs = PromptInputs.from_dict(r["meta"]["inputs"])
+        start = WorldState.from_dict(r["meta"]["start"])
+        excluded = ruled_out(inputs.user, t)
+        assert excluded, inputs.user
+        vision, _ = without_ruled_out(*observe(t, start, tuple(extract_mentions(inputs.user, t))), excluded)
+        # (the start state's dict does not keep the scene's order of objects)
+        assert [(s.name, sorted(map(repr, s.instances))) for s in vision] == \
+            [(s.name, sorted(map(repr, s.instances))) for s in inputs.vision]
+        reply = parse_reply(r["meta"]["expected"])
+        assert not excluded & {arg for a in getattr(reply, "actions", ()) for arg in a.args}
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ('{"weights": {"fetch": 4, "fecth": 2}}', r"datagen.json: weights.fecth: expected a family of datagen \(fetch\?\)"),
+    ('{"weights": {"fetch": -1}}', "weights.fetch: expected a whole number"),
+    ('{"weights": {"fetch": 0}}', "at least one family above 0"),
+    ('{"weigths": {"fetch": 1}}', "expected one key, weights"),
+    ('{"weights": {"fetch": 1, "fetch": 2}}', "line 1"),
+    ('{"weights": ', "valid JSON"),
+])
+def test_a_templates_family_shares_are_data_checked_on_load(tmp_path, text, match):
+    """A template's datagen.json sets each family's share of train.jsonl; a bad one is one line
+    naming the file and the key, before anything is written."""
+    folder = tmp_path / "tpl"
+    shutil.copytree(templates_root() / "kitchen", folder)
+    (folder / "datagen.json").write_text(text)
+    with pytest.raises(TemplateError, match=match):
+        generate(DatagenConfig(str(folder), tmp_path / "out", size=20, eval_size=2))
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_template_without_datagen_json_takes_the_default_shares(tmp_path):
+    from datagen.generate import family_weights
+    folder = tmp_path / "tpl"
+    shutil.copytree(templates_root() / "kitchen", folder)
+    assert family_weights(load_template(folder))["pick"] == 90  # the kitchen's own
+    (folder / "datagen.json").unlink()
+    assert family_weights(load_template(folder)) == family_weights(load_template("hsr"))

@@ -253,3 +253,19 @@ def test_a_tour_may_end_with_the_person_where_the_task_asks():
             allowed.append(pre.allows(skill, [arg]))
             pre = pre.after(skill, [arg])
         assert allowed == [True, True, ok], text
+
+
+def test_a_pick_waits_until_a_named_container_is_open():
+    """'Stow the can in the drawer' with the drawer closed: a hand that holds the can cannot open
+    it, so the pick comes after the open (every datagen plan does it so)."""
+    kitchen = load_template("kitchen")
+    inputs = C.PromptInputs("stow the coke in the drawer", (C.Sighting("coke", (C.Instance("coke", "table"),)),),
+                            (("coke", True),), C.RobotState("table"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    assert not pre.allows("pick", ["coke"])
+    for skill, args in (("go", ["drawer"]), ("open", ["drawer"]), ("go", ["table"])):
+        assert pre.allows(skill, args), skill
+        pre = pre.after(skill, args)
+    assert pre.allows("pick", ["coke"])
+    opened = C.PromptInputs(inputs.user, inputs.vision, inputs.feasibility, C.RobotState("table", None, ("drawer",)))
+    assert Preconditions.for_round(opened, kitchen).allows("pick", ["coke"])
