@@ -70,6 +70,10 @@ def _close(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | 
     return _empty_hand(h, "close")
 
 
+def _search(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
+    return f"the hand already holds {args[0]}" if h.holding == args[0] else None
+
+
 def _anything(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
     return None
 
@@ -80,7 +84,7 @@ SKILLS: dict[str, Skill] = {
     "place": Skill(_place, lambda h, a: replace(h, holding=None, at=a[1])),
     "open": Skill(_open, lambda h, a: replace(h, open=h.open | {a[0]}, at=a[0])),
     "close": Skill(_close, lambda h, a: replace(h, open=h.open - {a[0]}, at=a[0])),
-    "search": Skill(_anything, lambda h, a: h),
+    "search": Skill(_search, lambda h, a: h),
     "turn": Skill(_anything, lambda h, a: h),
 }
 

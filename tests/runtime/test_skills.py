@@ -112,3 +112,12 @@ def test_a_new_skill_is_a_table_row_and_template_data(tmp_path, monkeypatch):
     # Pushed twice: the table refuses the second, and so do the world, the decoder and the check.
     twice = C.Plan(plan.actions[:3] + plan.actions[2:3])
     assert _agree(t, start, inputs, twice) == 1
+
+
+def test_no_search_for_what_the_hand_holds():
+    """A search looks for what is not in hand: after pick(x), search(x) is barred in the
+    decoder and fails in the symbolic world alike."""
+    from runtime.skills import Hand, problem
+
+    assert problem(Hand("seven_up", frozenset(), "bowl"), C.Action("search", ("seven_up",)), frozenset())
+    assert problem(Hand(None, frozenset(), "bowl"), C.Action("search", ("seven_up",)), frozenset()) is None
