@@ -20,10 +20,9 @@ from tqdm import tqdm
 
 from datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
 from runtime import contract as C
-from runtime import jsonfile
 from runtime.errors import ConfigError, TemplateError
 from runtime.outputs import swap_in
-from runtime.template import Template, available_templates, load_template, templates_root
+from runtime.template import Template, available_templates, load_template, read_json, templates_root
 
 GENERATOR_VERSION = 11
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
@@ -69,13 +68,8 @@ def family_weights(t: Template) -> dict[str, int]:
     path = t.folder / "datagen.json"
     if not path.is_file():
         path = templates_root() / "datagen.json"
-    try:
-        raw = jsonfile.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
-    except jsonfile.DuplicateKeyError as e:
-        raise TemplateError(str(path), f"line {e.line}", str(e)) from None
-    weights = raw.get("weights") if isinstance(raw, dict) else None
+    raw = read_json(path)
+    weights = raw.get("weights")
     if not isinstance(weights, dict) or set(raw) != {"weights"}:
         raise TemplateError(str(path), "weights", "one key, weights: an object of family names to sample counts")
     for name, w in weights.items():

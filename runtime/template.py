@@ -113,7 +113,7 @@ def load_template(name_or_dir: str | Path) -> Template:
         raise TemplateError(
             str(name_or_dir), "", f"a template folder; known: {', '.join(available_templates())}"
         )
-    raw = {f: _read_json(folder / f) for f in TEMPLATE_FILES}
+    raw = {f: read_json(folder / f) for f in TEMPLATE_FILES}
     skills, directions, robot = _parse_skills(folder / "skills.json", raw["skills.json"])
     locations, home, user = _parse_locations(folder / "locations.json", raw["locations.json"])
     objects, categories, attributes = _parse_objects(folder / "objects.json", raw["objects.json"])
@@ -131,7 +131,9 @@ def load_template(name_or_dir: str | Path) -> Template:
     )
 
 
-def _read_json(path: Path) -> dict[str, Any]:
+def read_json(path: Path) -> dict[str, Any]:
+    """A template file's JSON object; a missing file, bad JSON or a key given twice is a
+    TemplateError naming the file and the line."""
     if not path.is_file():
         raise TemplateError(str(path), "", "this file to exist")
     try:
