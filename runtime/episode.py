@@ -146,7 +146,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if time.perf_counter() - start > timeout_s:
             episode.status = "timeout"
             return episode
-        outcome = _round(planner, robot, user, mentions, excluded, history, index, episode, say, recorder)
+        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded)
         if outcome in ("success", "done", "planner_failure"):
             episode.status = outcome
             return episode
@@ -168,7 +168,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     return episode
 
 
-def _round(planner, robot, user, mentions, excluded, history, index, episode, say, recorder=None) -> str:
+def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,
+           excluded: frozenset[str] = frozenset()) -> str:
     t0 = time.perf_counter()
     vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
     t1 = time.perf_counter()
