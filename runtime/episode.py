@@ -14,7 +14,7 @@ from typing import Protocol
 
 from runtime import contract as C
 from runtime.errors import UserInputError
-from runtime.grounding import correct_typos, extract_mentions, ruled_out, unknown_request, without_ruled_out
+from runtime.grounding import correct_typos, read_request, unknown_request, without_ruled_out
 from runtime.planner import Planner, PlanResult
 from runtime.robot import Robot
 from runtime.skills import Hand, after, problem
@@ -139,8 +139,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     if user is None:
         episode.status = "refused"
         return episode
-    mentions = extract_mentions(user, planner.template)
-    excluded = ruled_out(user, planner.template)
+    mentions, excluded = read_request(user, planner.template)
     history: list[C.Turn] = []
     for index in range(1, max_rounds + 1):
         if time.perf_counter() - start > timeout_s:
@@ -162,8 +161,9 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if user is None:
             episode.status = "refused"
             return episode
-        mentions += [m for m in extract_mentions(user, planner.template) if m not in mentions]
-        excluded |= ruled_out(user, planner.template)
+        more, ruled = read_request(user, planner.template)
+        mentions += [m for m in more if m not in mentions]
+        excluded |= ruled
     episode.status = "round_limit"
     return episode
 

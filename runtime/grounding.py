@@ -73,6 +73,11 @@ def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
     return _scan(text, template)[0]
 
 
+def read_request(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozenset[str]]:
+    """`extract_mentions` and `ruled_out` of one text, from one reading of it."""
+    return _scan(text, template)
+
+
 def ruled_out(text: str, template: Template) -> frozenset[str]:
     """The objects the text excludes: each object, kind or cue it names after one of the
     language file's negations, in the same clause ("a drink, but not a soda", "I don't drink
@@ -92,8 +97,8 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                 found.append((m.start(), name, is_kind))
                 ends[m.start()] = m.end()
     found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
-    cues, reach = _cued_kinds(lowered, template), _negations(plain, _raw(text), template, ends)
     inside = [(m.start(), m.end()) for m in template.lang.negation.finditer(plain)]
+    cues, reach = _cued_kinds(lowered, template), _negations(inside, _raw(text), template, ends)
     # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
     found = [f for f in found if not any(a <= f[0] < b for a, b in inside)]
     out = {n for p, n, _ in found if reach(p)} | {c for p, c in cues if reach(p)}
@@ -109,16 +114,17 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
     return _narrowest(sorted(found), template), frozenset(excluded)
 
 
-def _negations(plain: str, raw: str, template: Template, phrases: dict[int, int]) -> Callable[[int], bool]:
-    """Whether a mention at a position lies in a negation's reach: from the negation to the
-    clause's end. A negation inside a phrase of the template is part of it ("something without
-    bubbles" is a kind, not a negation)."""
-    lang, spans = template.lang, []
-    for m in lang.negation.finditer(plain):
-        if any(a <= m.start() and m.end() <= b for a, b in phrases.items()):
+def _negations(negations: list[tuple[int, int]], raw: str, template: Template,
+               phrases: dict[int, int]) -> Callable[[int], bool]:
+    """Whether a mention at a position lies in a negation's reach (`negations`: where each
+    stands): from the negation to the clause's end. A negation inside a phrase of the template
+    is part of it ("something without bubbles" is a kind, not a negation)."""
+    spans = []
+    for start, stop in negations:
+        if any(a <= start and stop <= b for a, b in phrases.items()):
             continue
-        end = lang.clause_break.search(raw, m.end())
-        spans.append((m.end(), end.start() if end else len(raw)))
+        end = template.lang.clause_break.search(raw, stop)
+        spans.append((stop, end.start() if end else len(raw)))
     return lambda pos: any(a <= pos < b for a, b in spans)
 
 
