@@ -54,6 +54,13 @@ class Region:
     half: tuple[float, float]
     z: float
     part: str | None = None
+    # The free space kept between two objects' footprints: room for the fingers where the robot
+    # grasps things one by one, little in a bowl or a bin, where things lie side by side.
+    gap: float = 0.03
+    # Where a reachable object may stand along the depth, in half-depths from the centre (+1 is
+    # the front edge): the front 60% of a table, the whole floor of a bin (things drop in from
+    # above), the far half of a bowl.
+    depth: tuple[float, float] = (-0.2, 1.0)
 
 
 @dataclass(frozen=True)
@@ -234,7 +241,7 @@ def _bin(w, d, h):
         Box("wall_l", (0, w / 2 - t, h / 2), (d / 2, t, h / 2), STEEL),
         Box("wall_r", (0, -w / 2 + t, h / 2), (d / 2, t, h / 2), STEEL),
     ]
-    return boxes, [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), 2 * t)
+    return boxes, [], Region((0, 0), (d / 2 - 0.06, w / 2 - 0.06), 2 * t, gap=0.005, depth=(-1.0, 1.0))
 
 
 def _user(w, d, h):
@@ -259,7 +266,10 @@ def _bowl(w, d, h):
             ((r, 0, zw), (t, r, 0.03)), ((-r, 0, zw), (t, r, 0.03)),
             ((0, r, zw), (r, t, 0.03)), ((0, -r, zw), (r, t, 0.03))])],
     ]
-    return boxes, [], Region((0, 0), (r - 0.06, r - 0.06), h + 2 * t)
+    # The fingers close across the width: 4 cm to the side walls is room for them; along the depth
+    # an object may reach to the wall. Reaching in level, the hand clears the near rim where the
+    # grasp point is in the far half.
+    return boxes, [], Region((0, 0), (r - 0.015, r - 0.04), h + 2 * t, gap=0.005, depth=(-1.0, -0.15))
 
 
 BUILDERS = {"table": _table, "counter": _counter, "shelf": _shelf, "cupboard": _cupboard, "drawer": _drawer,

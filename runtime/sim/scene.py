@@ -42,6 +42,41 @@ def object_radius(p: Placement) -> float:
     return p.size[0]
 
 
+def footprint(p: Placement) -> list[tuple[float, float, float]]:
+    """The object's footprint on its support as circles (x, y, r): one for a round thing, a row
+    along a long box or a lying capsule, whose one bounding circle would claim twice the room
+    it takes (a granola bar and an apple would not fit in the bowl together)."""
+    if p.shape == "box":
+        wide = p.size[0] >= p.size[1]
+        axis, long, short = p.yaw + (0.0 if wide else math.pi / 2), max(p.size[:2]), min(p.size[:2])
+    elif p.shape == "capsule" and p.lying:  # it lies along its local x
+        axis, long, short = p.yaw, p.size[0] + p.size[1], p.size[0]
+    else:
+        return [(p.pos[0], p.pos[1], object_radius(p))]
+    n = max(1, math.ceil(long / short - 1e-9))
+    seg = 2 * long / n
+    r = math.hypot(short, seg / 2)  # each circle covers its piece of the rectangle
+    c, s = math.cos(axis), math.sin(axis)
+    return [(p.pos[0] + t * c, p.pos[1] + t * s, r) for t in (-long + seg * (i + 0.5) for i in range(n))]
+
+
+def _half_extent(p: Placement, yaw: float) -> tuple[float, float]:
+    """Half the object's extent along the support's depth and width, turned by `yaw` on it."""
+    if p.shape == "box":
+        a, b = p.size[0], p.size[1]
+    elif p.shape == "capsule" and p.lying:
+        a, b = p.size[0] + p.size[1], p.size[0]
+    else:
+        return p.size[0], p.size[0]
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    return c * a + s * b, s * a + c * b
+
+
+def clearance(a: Placement, b: Placement) -> float:
+    """The free space between two footprints (negative where they overlap)."""
+    return min(math.dist(pa[:2], pb[:2]) - pa[2] - pb[2] for pa in footprint(a) for pb in footprint(b))
+
+
 def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: int = 0) -> SceneSetup:
     rng = random.Random(seed)
     robot = raw.get("robot", {})
@@ -150,33 +185,46 @@ def find_spot(template: Template, piece: Furniture, name: str, placed: list[Plac
           back: bool, spread: bool = False) -> Placement | None:
     """A free spot for the object on the piece's region. `spread` takes the freest of many
     candidates instead of the first, so that a small surface (the person's tray) fits several."""
+    spots = free_spots(template, piece, name, placed, rng, back, spread)
+    return spots[0] if spots else None
+
+
+def free_spots(template: Template, piece: Furniture, name: str, placed: list[Placement], rng: random.Random,
+               back: bool, spread: bool = False) -> list[Placement]:
+    """Free spots for the object on the piece's region, the freest first with `spread`: the arm
+    may reach one but not another (the bowl's rim is in the way of its far side)."""
     spec = template.objects[base_name(name)]
     region = piece.region
     probe = Placement(name, spec.shape, spec.size, spec.rgba, (0, 0, 0), lying=spec.shape == "capsule")
     if not fits(probe, piece):
-        return None
-    r = object_radius(probe)
+        return []
+    # Boxes turn their thin side to the gripper, which closes along the surface's width.
+    yaw = piece.pose[2] + (math.pi / 2 if spec.shape == "box" and spec.size[0] > spec.size[1] else 0.0)
+    probe = replace(probe, yaw=yaw)
+    rx, ry = _half_extent(probe, yaw - piece.pose[2])
     (cx, cy), (hx, hy) = region.center, region.half
-    # Reachable objects stand in the front 60% of the surface, "back" ones on the rearmost strip.
-    x_lo, x_hi = (cx - hx, cx - hx + 0.06) if back else (cx - 0.2 * hx, cx + hx - r)
+    # Reachable objects stand in the region's depth band, "back" ones on the rearmost strip.
+    lo, hi = region.depth
+    x_lo, x_hi = (max(cx + lo * hx, cx - hx + rx), min(cx + hi * hx, cx + hx - rx))
+    if back:
+        x_lo, x_hi = cx - hx, cx - hx + 0.06
     part = next((pt for pt in piece.parts if pt.name == region.part), None)
     offset = part.anchor if part else (0.0, 0.0, 0.0)
     free = []
     for _ in range(200):
-        lx, ly = rng.uniform(x_lo, max(x_lo, x_hi)), rng.uniform(cy - hy + r, cy + hy - r)
+        lx, ly = rng.uniform(x_lo, max(x_lo, x_hi)), rng.uniform(cy - hy + ry, cy + hy - ry)
         x, y, _ = piece.to_world((lx + offset[0], ly + offset[1], 0.0))
-        gap = min([math.dist((x, y), q.pos[:2]) - r - object_radius(q) for q in placed] + [1.0])
-        if gap > 0.03:
+        gap = min([clearance(replace(probe, pos=(x, y, 0.0)), q) for q in placed] + [1.0])
+        if gap > region.gap:
             free.append((gap, x, y))
             if not spread:
                 break
-    if not free:
-        return None
-    _, x, y = max(free) if spread else free[0]
     z = region.z + offset[2] + rest_height(probe) + 0.002
-    # Boxes turn their thin side to the gripper, which closes along the surface's width.
-    yaw = piece.pose[2] + (math.pi / 2 if spec.shape == "box" and spec.size[0] > spec.size[1] else 0.0)
-    return replace(probe, pos=(x, y, z), yaw=yaw)
+    spots: list[tuple[float, float]] = []
+    for _, x, y in sorted(free, reverse=True):  # the freest first, each 4 cm from the ones before
+        if all(math.dist((x, y), q) > 0.04 for q in spots):
+            spots.append((x, y))
+    return [replace(probe, pos=(x, y, z)) for x, y in spots]
 
 
 def fits(p: Placement, piece: Furniture) -> bool:

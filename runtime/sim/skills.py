@@ -15,7 +15,7 @@ from runtime.robot import SkillResult
 from runtime.sim.feasibility import approach_waypoints, rz
 from runtime.sim.layout import STANDOFF
 from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
-from runtime.sim.scene import find_spot
+from runtime.sim.scene import free_spots, object_fits
 
 PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
 TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
@@ -145,17 +145,23 @@ def _half_width(robot, obj: str) -> float:
     return min(p.size[:2]) if p.shape == "box" else p.size[0]
 
 
-def _place_target(robot, obj: str, location: str):
-    """A free spot on the location, and the grasp-frame target that puts the object there."""
+PLACE_TRIES = 4  # free spots the arm tries before it says it cannot reach the location
+
+
+def _place_targets(robot, obj: str, location: str):
+    """Free spots on the location, the freest first, each with the grasp-frame target that puts
+    the object there."""
     piece = robot.layout.furniture[location]
     others = [p for n, p in robot.sim.objects.items() if n != obj and robot.locate(robot.sim.body_pos(n)) == location]
     others = [p.__class__(**{**p.__dict__, "pos": tuple(robot.sim.body_pos(p.name))}) for p in others]
-    spot = find_spot(robot.template, piece, obj, others, robot.rng, back=False, spread=True)
-    if spot is None:
-        return None, None
+    spots = free_spots(robot.template, piece, obj, others, robot.rng, back=False, spread=True)
+    return [(spot, _aim(robot, piece, obj, spot)) for spot in spots[:PLACE_TRIES]]
+
+
+def _aim(robot, piece, obj: str, spot) -> list[float]:
     part = next((pt for pt in piece.parts if pt.name == piece.region.part), None)
     if part is not None:  # a drawer: its region moves with the slide
-        dx = robot.sim.qpos(robot.part_joint(location))
+        dx = robot.sim.qpos(robot.part_joint(piece.name))
         yaw = piece.pose[2]
         spot = spot.__class__(**{**spot.__dict__, "pos": (spot.pos[0] + dx * math.cos(yaw),
                                                           spot.pos[1] + dx * math.sin(yaw), spot.pos[2])})
@@ -169,7 +175,7 @@ def _place_target(robot, obj: str, location: str):
         z = spot.pos[2] + 0.05
     if piece.type == "bin":  # drop it from above the rim
         z = piece.height + max(robot.sim.objects[obj].size) + 0.06
-    return spot, [spot.pos[0] + offset[0], spot.pos[1] + offset[1], z + offset[2]]
+    return [spot.pos[0] + offset[0], spot.pos[1] + offset[1], z + offset[2]]
 
 
 def skill_place(robot, obj: str, location: str) -> SkillResult:
@@ -178,11 +184,16 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     piece = robot.layout.furniture[location]
     if piece.parts and not robot.is_open(location):
         return SkillResult(False, f"the {location} is closed", "precondition")
-    spot, target = _place_target(robot, obj, location)
-    if spot is None:
+    if not object_fits(robot.template, robot.layout, obj, location):
+        return SkillResult(False, f"the {obj} does not fit in the {location}", "blocked")
+    targets = _place_targets(robot, obj, location)
+    if not targets:
         return SkillResult(False, f"there is no free space on the {location}", "blocked")
-    reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece,
-                              prefer=robot.grasp_posture)
+    for _, target in targets:
+        reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece,
+                                  prefer=robot.grasp_posture)
+        if reach.ok:
+            break
     if not reach.ok:
         return SkillResult(False, f"cannot reach the {location}: {reach.reason}", "unreachable")
     r = _follow(robot, reach, (robot.at, location))

@@ -71,3 +71,30 @@ def test_recording_writes_frames_and_a_video(tmp_path):
     lines = robot.finish()
     frames = sorted((tmp_path / "rec").glob("frame_*.png"))
     assert len(frames) >= 5 and lines[0].startswith(f"recording: {len(frames)} frames")
+
+
+def test_a_long_box_claims_the_room_it_takes_not_its_bounding_circle():
+    from runtime.sim.build import Placement
+    from runtime.sim.scene import clearance, object_radius
+
+    bar = Placement("granola_bar", "box", (0.06, 0.02, 0.01), (1, 1, 1, 1), (0.0, 0.0, 0.0))
+    apple = Placement("apple", "sphere", (0.04,), (1, 1, 1, 1), (0.0, 0.08, 0.0))  # beside the bar's long side
+    assert 0.08 - object_radius(bar) - 0.04 < 0 < clearance(bar, apple) == pytest.approx(clearance(apple, bar))
+    end_on = Placement("apple", "sphere", (0.04,), (1, 1, 1, 1), (0.08, 0.0, 0.0))  # at its end: they overlap
+    assert clearance(bar, end_on) < 0
+
+
+def test_a_second_object_finds_room_in_the_bowl_within_reach():
+    import random
+
+    from runtime.sim.layout import load_layout
+    from runtime.sim.scene import _reachable, clearance, find_spot, free_spots
+
+    layout = load_layout(KITCHEN.folder, tuple(KITCHEN.locations))
+    bowl = layout.furniture["bowl"]
+    rng = random.Random(0)
+    orange = find_spot(KITCHEN, bowl, "orange", [], rng, back=False)
+    assert orange is not None and _reachable(layout, bowl, orange, None)
+    spots = free_spots(KITCHEN, bowl, "tea", [orange], rng, back=False, spread=True)
+    assert len(spots) >= 2 and all(clearance(s, orange) > bowl.region.gap for s in spots)
+    assert any(_reachable(layout, bowl, s, None) for s in spots[:4])

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from runtime import contract as C
-from tests.runtime.sim.conftest import HSR, hsr_robot
+from tests.runtime.sim.conftest import HSR, KITCHEN, hsr_robot
 
 
 def act(robot, text: str):
@@ -158,3 +158,22 @@ def test_the_search_looks_from_a_new_side_and_the_pick_goes_from_there(scene_fil
     assert math.dist(r.sim.base_pose()[:2], front[:2]) > 0.5  # not the front: that view is blocked
     run(r, f"pick({target})")
     assert r.holding == target
+
+
+def kitchen_robot(scene_file, objects, seed=0):
+    from runtime.sim.robot import load_mujoco_scene
+
+    return load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), KITCHEN, seed)
+
+
+def test_a_second_object_goes_into_the_bowl_beside_the_first(scene_file):
+    r = kitchen_robot(scene_file, [{"name": "orange", "at": "bowl"}, {"name": "granola_bar", "at": "table"}])
+    run(r, "go(table)", "pick(granola_bar)", "go(bowl)", "place(granola_bar, bowl)")
+    assert r.locate(r.sim.body_pos("granola_bar")) == "bowl" and r.locate(r.sim.body_pos("orange")) == "bowl"
+
+
+def test_a_bag_taller_than_the_drawer_is_refused_with_the_reason(scene_file):
+    r = kitchen_robot(scene_file, [{"name": "pretzels", "at": "table"}])
+    run(r, "go(drawer)", "open(drawer)", "go(table)", "pick(pretzels)", "go(drawer)")
+    result = act(r, "place(pretzels, drawer)")
+    assert not result.ok and result.reason == "the pretzels does not fit in the drawer" and r.holding == "pretzels"
