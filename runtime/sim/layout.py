@@ -258,13 +258,16 @@ def _dock(w, d, h):
 
 
 def _bowl(w, d, h):
-    r, t, zw = 0.14, 0.008, h + 0.03
+    # A shallow bowl: its rim stands 2 cm above the bottom, so that what lies in it (a banana, a
+    # granola bar) shows over the rim from across the room; a 4.4 cm rim hid them from the dock.
+    r, t, rim = 0.17, 0.008, 0.036
+    zw, hw = h + rim / 2, rim / 2
     boxes = [
         Box("stand", (0, 0, h / 2), (d / 2, w / 2, h / 2), WHITE),
         Box("bowl_bottom", (0, 0, h + t), (r, r, t), (0.9, 0.9, 0.95, 1.0)),
         *[Box(f"bowl_wall{i}", p, s, (0.9, 0.9, 0.95, 1.0)) for i, (p, s) in enumerate([
-            ((r, 0, zw), (t, r, 0.03)), ((-r, 0, zw), (t, r, 0.03)),
-            ((0, r, zw), (r, t, 0.03)), ((0, -r, zw), (r, t, 0.03))])],
+            ((r, 0, zw), (t, r, hw)), ((-r, 0, zw), (t, r, hw)),
+            ((0, r, zw), (r, t, hw)), ((0, -r, zw), (r, t, hw))])],
     ]
     # The fingers close across the width: 4 cm to the side walls is room for them; along the depth
     # an object may reach to the wall. Reaching in level, the hand clears the near rim where the

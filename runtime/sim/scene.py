@@ -21,6 +21,7 @@ from runtime.symbolic import base_name
 from runtime.template import Template
 
 SCREEN = (0.02, 0.09, 0.16)  # half sizes of the box that hides an object: 18 cm wide, 32 cm tall
+ROOMY = 0.05  # m between two objects beyond which more room does not make a spot better
 
 
 @dataclass
@@ -216,12 +217,14 @@ def free_spots(template: Template, piece: Furniture, name: str, placed: list[Pla
         x, y, _ = piece.to_world((lx + offset[0], ly + offset[1], 0.0))
         gap = min([clearance(replace(probe, pos=(x, y, 0.0)), q) for q in placed] + [1.0])
         if gap > region.gap:
-            free.append((gap, x, y))
+            # Room enough, then the middle of the band: a tall can set down in a corner of the
+            # shallow bowl tipped over its rim.
+            free.append((min(gap, ROOMY), -math.hypot(lx - (x_lo + x_hi) / 2, ly - cy), x, y))
             if not spread:
                 break
     z = region.z + offset[2] + rest_height(probe) + 0.002
     spots: list[tuple[float, float]] = []
-    for _, x, y in sorted(free, reverse=True):  # the freest first, each 4 cm from the ones before
+    for *_, x, y in sorted(free, reverse=True):  # the best first, each 4 cm from the ones before
         if all(math.dist((x, y), q) > 0.04 for q in spots):
             spots.append((x, y))
     return [replace(probe, pos=(x, y, z)) for x, y in spots]

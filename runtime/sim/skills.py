@@ -146,6 +146,7 @@ def _half_width(robot, obj: str) -> float:
 
 
 PLACE_TRIES = 4  # free spots the arm tries before it says it cannot reach the location
+PLACE_DROP = 0.015  # m above the surface where the hand lets go
 
 
 def _place_targets(robot, obj: str, location: str):
@@ -170,12 +171,28 @@ def _aim(robot, piece, obj: str, spot) -> list[float]:
     posture = "down" if piece.type == "drawer" else robot.grasp_posture or "level"
     R = rz(piece.stand_pose()[2]) @ robot.reach.seeds[posture][1][:3, :3]
     offset = -(R @ robot.grasp_offset)
-    z = spot.pos[2] + 0.015  # set it down just above the surface
+    z = spot.pos[2] + PLACE_DROP  # set it down just above the surface
     if piece.type == "drawer":  # from above, with the arm clear of the drawer's front: a short drop
         z = spot.pos[2] + 0.05
     if piece.type == "bin":  # drop it from above the rim
         z = piece.height + max(robot.sim.objects[obj].size) + 0.06
     return [spot.pos[0] + offset[0], spot.pos[1] + offset[1], z + offset[2]]
+
+
+def _place_reach(robot, piece, targets: list[list[float]]):
+    """The first reach that holds the object as it was grasped. Released 1.5 cm up, a tall can
+    grasped level on a counter needs a lift past its limit: the hand tilted 30 degrees (pitched)
+    and the can fell over; released 3 mm up it stays level. A tilted hand is the last resort."""
+    first = None
+    for target in targets:
+        for drop in (0.0, PLACE_DROP - 0.003):
+            aim = [target[0], target[1], target[2] - drop]
+            reach = robot.reach.query(aim, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece,
+                                      prefer=robot.grasp_posture)
+            if reach.ok and (robot.grasp_posture in (None, reach.posture) or piece.type in ("drawer", "bin")):
+                return reach
+            first = first if first is not None and first.ok else reach
+    return first
 
 
 def skill_place(robot, obj: str, location: str) -> SkillResult:
@@ -189,11 +206,7 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     targets = _place_targets(robot, obj, location)
     if not targets:
         return SkillResult(False, f"there is no free space on the {location}", "blocked")
-    for _, target in targets:
-        reach = robot.reach.query(target, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece,
-                                  prefer=robot.grasp_posture)
-        if reach.ok:
-            break
+    reach = _place_reach(robot, piece, [t for _, t in targets])
     if not reach.ok:
         return SkillResult(False, f"cannot reach the {location}: {reach.reason}", "unreachable")
     r = _follow(robot, reach, (robot.at, location))

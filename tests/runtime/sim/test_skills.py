@@ -177,3 +177,12 @@ def test_a_bag_taller_than_the_drawer_is_refused_with_the_reason(scene_file):
     run(r, "go(drawer)", "open(drawer)", "go(table)", "pick(pretzels)", "go(drawer)")
     result = act(r, "place(pretzels, drawer)")
     assert not result.ok and result.reason == "the pretzels does not fit in the drawer" and r.holding == "pretzels"
+
+
+def test_a_tall_can_grasped_level_is_set_down_upright(scene_file):
+    """Released 1.5 cm up, the tea (20 cm tall) needed a lift past the level posture's limit:
+    the hand tilted 30 degrees and the can fell over on the counter, or out of the bowl."""
+    r = kitchen_robot(scene_file, [{"name": "tea", "at": "far_counter"}, {"name": "orange", "at": "bowl"}])
+    run(r, "go(far_counter)", "pick(tea)", "go(bowl)", "place(tea, bowl)")
+    up = r.sim.data.xmat[r.sim.model.body("tea").id].reshape(3, 3)[2, 2]
+    assert r.locate(r.sim.body_pos("tea")) == "bowl" and up > 0.95

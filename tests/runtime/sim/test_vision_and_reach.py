@@ -139,9 +139,9 @@ def test_an_object_the_scene_does_not_hide_stands_in_sight(scene_file):
 
 ON_EVERY_SURFACE = {
     "hsr": [("apple", "living_table"), ("mug", "dining_table"), ("bottle", "kitchen_counter"), ("can", "shelf")],
-    # Not the bowl: its rim hides most of what lies in it from across the room (21 pixels of a
-    # banana from the table, none from the dock 5 m away), which turning round does not change.
-    "kitchen": [("coke", "close_counter"), ("apple", "far_counter"), ("sponge", "table")],
+    # The bowl too: with a 4.4 cm rim, a banana in it showed 21 pixels from the table and none
+    # from the dock 5 m away; its 2 cm rim shows it from everywhere.
+    "kitchen": [("coke", "close_counter"), ("apple", "far_counter"), ("sponge", "table"), ("banana", "bowl")],
 }
 
 
