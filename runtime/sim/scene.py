@@ -43,17 +43,25 @@ def object_radius(p: Placement) -> float:
     return p.size[0]
 
 
+def _halves(p: Placement) -> tuple[float, float] | None:
+    """Half the footprint along the object's own x and y, for a box or a lying capsule (which
+    lies along its x); None for a round thing."""
+    if p.shape == "box":
+        return p.size[0], p.size[1]
+    if p.shape == "capsule" and p.lying:
+        return p.size[0] + p.size[1], p.size[0]
+    return None
+
+
 def footprint(p: Placement) -> list[tuple[float, float, float]]:
     """The object's footprint on its support as circles (x, y, r): one for a round thing, a row
     along a long box or a lying capsule, whose one bounding circle would claim twice the room
     it takes (a granola bar and an apple would not fit in the bowl together)."""
-    if p.shape == "box":
-        wide = p.size[0] >= p.size[1]
-        axis, long, short = p.yaw + (0.0 if wide else math.pi / 2), max(p.size[:2]), min(p.size[:2])
-    elif p.shape == "capsule" and p.lying:  # it lies along its local x
-        axis, long, short = p.yaw, p.size[0] + p.size[1], p.size[0]
-    else:
+    halves = _halves(p)
+    if halves is None:
         return [(p.pos[0], p.pos[1], object_radius(p))]
+    a, b = halves
+    axis, long, short = p.yaw + (0.0 if a >= b else math.pi / 2), max(a, b), min(a, b)
     n = max(1, math.ceil(long / short - 1e-9))
     seg = 2 * long / n
     r = math.hypot(short, seg / 2)  # each circle covers its piece of the rectangle
@@ -63,19 +71,18 @@ def footprint(p: Placement) -> list[tuple[float, float, float]]:
 
 def _half_extent(p: Placement, yaw: float) -> tuple[float, float]:
     """Half the object's extent along the support's depth and width, turned by `yaw` on it."""
-    if p.shape == "box":
-        a, b = p.size[0], p.size[1]
-    elif p.shape == "capsule" and p.lying:
-        a, b = p.size[0] + p.size[1], p.size[0]
-    else:
-        return p.size[0], p.size[0]
+    a, b = _halves(p) or (p.size[0], p.size[0])
     c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
     return c * a + s * b, s * a + c * b
 
 
 def clearance(a: Placement, b: Placement) -> float:
     """The free space between two footprints (negative where they overlap)."""
-    return min(math.dist(pa[:2], pb[:2]) - pa[2] - pb[2] for pa in footprint(a) for pb in footprint(b))
+    return _clearance(footprint(a), footprint(b))
+
+
+def _clearance(fa: list[tuple[float, float, float]], fb: list[tuple[float, float, float]]) -> float:
+    return min(math.dist(pa[:2], pb[:2]) - pa[2] - pb[2] for pa in fa for pb in fb)
 
 
 def setup_scene(raw: dict, template: Template, layout: Layout, path: str, seed: int = 0) -> SceneSetup:
@@ -211,11 +218,13 @@ def free_spots(template: Template, piece: Furniture, name: str, placed: list[Pla
         x_lo, x_hi = cx - hx, cx - hx + 0.06
     part = next((pt for pt in piece.parts if pt.name == region.part), None)
     offset = part.anchor if part else (0.0, 0.0, 0.0)
+    others = [footprint(q) for q in placed]  # once, not for each of the 200 candidates
     free = []
     for _ in range(200):
         lx, ly = rng.uniform(x_lo, max(x_lo, x_hi)), rng.uniform(cy - hy + ry, cy + hy - ry)
         x, y, _ = piece.to_world((lx + offset[0], ly + offset[1], 0.0))
-        gap = min([clearance(replace(probe, pos=(x, y, 0.0)), q) for q in placed] + [1.0])
+        here = footprint(replace(probe, pos=(x, y, 0.0)))
+        gap = min([_clearance(here, f) for f in others] + [1.0])
         if gap > region.gap:
             # Room enough, then the middle of the band: a tall can set down in a corner of the
             # shallow bowl tipped over its rim.

@@ -149,14 +149,14 @@ PLACE_TRIES = 4  # free spots the arm tries before it says it cannot reach the l
 PLACE_DROP = 0.015  # m above the surface where the hand lets go
 
 
-def _place_targets(robot, obj: str, location: str):
-    """Free spots on the location, the freest first, each with the grasp-frame target that puts
-    the object there."""
+def _place_targets(robot, obj: str, location: str) -> list[list[float]]:
+    """The grasp-frame targets that put the object on free spots of the location, the best
+    spot first."""
     piece = robot.layout.furniture[location]
     others = [p for n, p in robot.sim.objects.items() if n != obj and robot.locate(robot.sim.body_pos(n)) == location]
     others = [p.__class__(**{**p.__dict__, "pos": tuple(robot.sim.body_pos(p.name))}) for p in others]
     spots = free_spots(robot.template, piece, obj, others, robot.rng, back=False, spread=True)
-    return [(spot, _aim(robot, piece, obj, spot)) for spot in spots[:PLACE_TRIES]]
+    return [_aim(robot, piece, obj, spot) for spot in spots[:PLACE_TRIES]]
 
 
 def _aim(robot, piece, obj: str, spot) -> list[float]:
@@ -183,16 +183,18 @@ def _place_reach(robot, piece, targets: list[list[float]]):
     """The first reach that holds the object as it was grasped. Released 1.5 cm up, a tall can
     grasped level on a counter needs a lift past its limit: the hand tilted 30 degrees (pitched)
     and the can fell over; released 3 mm up it stays level. A tilted hand is the last resort."""
-    first = None
+    # Into a drawer the hand goes down from above, into a bin the object drops: no posture to keep.
+    keep = piece.type not in ("drawer", "bin") and robot.grasp_posture
+    tilted = reach = None
     for target in targets:
         for drop in (0.0, PLACE_DROP - 0.003):
             aim = [target[0], target[1], target[2] - drop]
             reach = robot.reach.query(aim, piece.stand_pose()[2], robot.part_state(), piece.type == "drawer", piece,
                                       prefer=robot.grasp_posture)
-            if reach.ok and (robot.grasp_posture in (None, reach.posture) or piece.type in ("drawer", "bin")):
+            if reach.ok and (not keep or reach.posture == keep):
                 return reach
-            first = first if first is not None and first.ok else reach
-    return first
+            tilted = tilted or (reach if reach.ok else None)
+    return tilted or reach
 
 
 def skill_place(robot, obj: str, location: str) -> SkillResult:
@@ -206,7 +208,7 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     targets = _place_targets(robot, obj, location)
     if not targets:
         return SkillResult(False, f"there is no free space on the {location}", "blocked")
-    reach = _place_reach(robot, piece, [t for _, t in targets])
+    reach = _place_reach(robot, piece, targets)
     if not reach.ok:
         return SkillResult(False, f"cannot reach the {location}: {reach.reason}", "unreachable")
     r = _follow(robot, reach, (robot.at, location))
