@@ -23,7 +23,7 @@ def _seconds(text: str) -> float | None:
 
 
 def add_weights_flag(p: argparse.ArgumentParser) -> None:
-    """--weights and --search-seconds for plan and eval (the choices are runtime.planner.WEIGHTS,
+    """--weights, --search-seconds and --reply-seconds for plan and eval (the choices are runtime.planner.WEIGHTS,
     which imports torch)."""
     p.add_argument("--weights", choices=("auto", "int4", "fp32"), default="auto",
                    help="int4: packed 4-bit projections (fast on CPU); fp32: dense, adapter merged; "
@@ -31,11 +31,14 @@ def add_weights_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search-seconds", type=_seconds, default=SHIPPED, metavar="S|off",
                    help="stop the search for a likelier reply this long into a query (default: 1); "
                         "'off': no time limit, so the replies depend only on the inputs")
+    p.add_argument("--reply-seconds", type=_seconds, default=SHIPPED, metavar="S|off",
+                   help="give up on a reply not finished this long into a query, and say so "
+                        "(default: 10); 'off': no limit")
 
 
 def planner_options(args: argparse.Namespace) -> dict:
     """The PlannerConfig fields the flags set beyond --weights (none where left out)."""
-    return {} if args.search_seconds is SHIPPED else {"search_seconds": args.search_seconds}
+    return {k: getattr(args, k) for k in ("search_seconds", "reply_seconds") if getattr(args, k) is not SHIPPED}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

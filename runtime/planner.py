@@ -50,6 +50,10 @@ class PlannerConfig:
     # The price: on a slow or busy machine the search is cut sooner, so replies can differ by
     # machine; None gives replies that depend only on the inputs.
     search_seconds: float | None = 1.0
+    # The whole reply's hard budget, the greedy reply included (None: no limit): past it the
+    # query stops unfinished and says so (a planner failure), whatever the load. 10 s is above
+    # every query measured (bench/latency.py: 3.7 s max beside two busy processes).
+    reply_seconds: float | None = 10.0
     # The progress rules of constrained decoding (Preconditions): no wandering plans.
     progress: bool = True
 
@@ -59,7 +63,8 @@ class PlannerConfig:
         if self.max_new_tokens < 16:
             raise ConfigError("max_new_tokens must be >= 16")
         SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours,
-                       search_forwards=self.search_forwards, search_seconds=self.search_seconds)  # validates
+                       search_forwards=self.search_forwards, search_seconds=self.search_seconds,
+                       reply_seconds=self.reply_seconds)  # validates
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"threads: expected at least 1, got {self.threads}")
 
@@ -138,7 +143,7 @@ class Planner:
         cons = ReplyConstraint.for_round(self.lm.tokenizer, rules, self.cfg.max_new_tokens) if constrained else None
         sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
                                   detours=self.cfg.detours, search_forwards=self.cfg.search_forwards,
-                                  search_seconds=self.cfg.search_seconds)
+                                  search_seconds=self.cfg.search_seconds, reply_seconds=self.cfg.reply_seconds)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
         g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix(), drafts)
         reply, error = None, None
@@ -148,6 +153,8 @@ class Planner:
                 C.validate_plan(reply, vocab)
         except (ReplyParseError, PlanValidationError) as e:
             reply, error = None, str(e)
+        if g.stopped == "timeout":  # a cut reply may parse (a plan's first actions): never run it
+            reply, error = None, f"the reply did not end within its time budget ({self.cfg.reply_seconds:g} s)"
         if g.stopped == "length" and error is None and reply is None:
             error = "the reply did not end within the token budget"
         timings = {"planner_s": time.perf_counter() - t0, "prefill_s": g.prefill_s, "decode_s": g.decode_s}

@@ -43,6 +43,10 @@ class SamplingConfig:
     # stands. The greedy reply always finishes. Unlike the forwards budget it depends on the
     # machine: for onboard use, where a reply is due in time whatever the load.
     search_seconds: float | None = None
+    # The most wall-clock seconds the whole reply may take, the greedy one included (None: no
+    # limit). Past it decoding stops where it is and the reply is unfinished (stopped
+    # "timeout"): on a robot a reply that comes too late is a failure to report, not to wait for.
+    reply_seconds: float | None = None
 
     def __post_init__(self):
         if self.temperature < 0:
@@ -53,6 +57,8 @@ class SamplingConfig:
             raise ConfigError("search_forwards must be >= 0 (or None: no limit)")
         if self.search_seconds is not None and self.search_seconds < 0:
             raise ConfigError("search_seconds must be >= 0 (or None: no limit)")
+        if self.reply_seconds is not None and self.reply_seconds <= 0:
+            raise ConfigError("reply_seconds must be > 0 (or None: no limit)")
         if not 0 < self.top_p <= 1:
             raise ConfigError("top_p must be in (0, 1]")
         if self.max_new_tokens < 1:
@@ -80,7 +86,7 @@ class Generation:
     forced: int = 0
     prefill_s: float = 0.0
     decode_s: float = 0.0
-    stopped: str = "end"  # end | length (| pruned, for an alternative only)
+    stopped: str = "end"  # end | length | timeout (| pruned, for an alternative only)
     score: float = 0.0  # summed log-probability of the sampled tokens (under the constraint)
     forwards: int = 0  # decode forwards, alternatives included
     cached: int = 0  # prompt tokens whose keys and values came from the prefix cache
@@ -257,8 +263,8 @@ class Decoding:
     cached: list[int] = field(default_factory=list)  # reply tokens in the KV cache, from `start`
     start: int = 0  # the cache position of the reply's first token
     deadline: float | None = None  # perf_counter time after which the search revisits no more
-    # Where set (the search's revisits), a branch still running at this perf_counter time stops
-    # ("timeout") and is not a finished reply.
+    # Where set (the reply's hard budget; for the search's revisits, `deadline`), a branch still
+    # running at this perf_counter time stops ("timeout") and is not a finished reply.
     cutoff: float | None = None
 
 
@@ -291,9 +297,11 @@ def generate(
     # A reply is one line: unconstrained, a newline ends it (the grammar never allows one).
     stops = line_breaks(tokenizer) if constraint is None else frozenset()
     t0 = time.perf_counter()
+    hard = None if cfg.reply_seconds is None else t0 + cfg.reply_seconds
+    soft = None if cfg.search_seconds is None else t0 + cfg.search_seconds
     d = Decoding(model, tokenizer, cfg, gen, drafts, tokenizer.stream(), on_text,
                  [] if searching else None, stops, start=pos,
-                 deadline=None if cfg.search_seconds is None else t0 + cfg.search_seconds)
+                 deadline=min((x for x in (soft, hard) if x is not None), default=None), cutoff=hard)
     done = _restore_prefix(model, prompt, prefix)
     hidden = forward_hidden(model, prompt[done:] + forced, done)
     result = Generation([], "", len(prompt), forced=len(forced), prefill_s=time.perf_counter() - t0, cached=done)

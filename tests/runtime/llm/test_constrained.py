@@ -573,3 +573,62 @@ def test_the_search_time_budget_is_hard(tiny, seed, seconds):
     assert searched.stopped == "end" and searched.score >= greedy.score - 1e-4
     fresh = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
     assert abs(rescored(tiny, prompt, fresh, searched.tokens) - searched.score) < 1e-3
+
+
+@pytest.mark.parametrize("detours", [0, 8])
+def test_the_reply_time_budget_cuts_the_greedy_reply_too(tiny, detours):
+    """`reply_seconds` bounds the whole reply: on a clock that moves one second per forward, no
+    forward starts after the budget, and a cut reply says so ("timeout") instead of ending."""
+    import runtime.llm.generate as G
+
+    rng = random.Random(3)
+    vocab = random_vocab(rng)
+    messages = random_messages(rng, vocab)
+    prompt = [rng.randrange(3, 200) for _ in range(6)]
+
+    def run(budget: float | None):
+        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, (), messages)
+        cfg = SamplingConfig(0.0, max_new_tokens=160, detours=detours, reply_seconds=budget)
+        return generate(tiny.model, tiny.tokenizer, prompt, cfg, cons)
+
+    free = run(None)
+    assert free.stopped == "end" and free.forwards > 4
+    clock = [0.0]
+    real_feed, real_clock = G.feed, G.time.perf_counter
+
+    def ticking_feed(*args, **kwargs):
+        clock[0] += 1.0
+        return real_feed(*args, **kwargs)
+
+    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
+    try:
+        cut = run(3.0)
+        roomy = run(10_000.0)
+    finally:
+        G.feed, G.time.perf_counter = real_feed, real_clock
+    assert cut.stopped == "timeout" and cut.forwards <= 4
+    assert roomy.stopped == "end" and (detours > 0 or roomy.tokens == free.tokens)
+
+
+def test_a_reply_out_of_time_is_a_planner_failure_never_a_plan(tiny_ckpt):
+    """A cut reply may parse (a plan's first actions): the planner runs none of it and says why."""
+    import runtime.llm.generate as G
+    from runtime.planner import Planner, PlannerConfig
+
+    lm = load_model(tiny_ckpt(max_position_embeddings=1024))  # the hsr prompt is ~400 tokens
+    planner = Planner.load(load_template("hsr"), adapter=None, lm=lm, cfg=PlannerConfig(reply_seconds=2.0))
+    inputs = C.PromptInputs("bring me the cup", (), (), C.RobotState("home"))
+    clock = [0.0]
+    real_feed, real_clock = G.feed, G.time.perf_counter
+
+    def ticking_feed(*args, **kwargs):
+        clock[0] += 1.0
+        return real_feed(*args, **kwargs)
+
+    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
+    try:
+        result = planner.query(inputs)
+    finally:
+        G.feed, G.time.perf_counter = real_feed, real_clock
+    assert result.reply is None and result.error == "the reply did not end within its time budget (2 s)"
+    assert result.tokens["forwards"] <= 3

@@ -107,6 +107,12 @@ def test_cli_search_seconds_sets_the_planners_time_budget():
     assert planner_options(p.parse_args(["--search-seconds", "0.5"])) == {"search_seconds": 0.5}
     with pytest.raises(SystemExit):
         p.parse_args(["--search-seconds", "-1"])
+    assert PlannerConfig(**planner_options(p.parse_args([]))).reply_seconds == PlannerConfig().reply_seconds
+    assert planner_options(p.parse_args(["--reply-seconds", "off"])) == {"reply_seconds": None}
+    assert planner_options(p.parse_args(["--reply-seconds", "4", "--search-seconds", "off"])) == \
+        {"reply_seconds": 4.0, "search_seconds": None}
+    with pytest.raises(ConfigError, match="reply_seconds must be > 0"):
+        PlannerConfig(**planner_options(p.parse_args(["--reply-seconds", "0"])))
 
 
 def test_auto_weights_pack_only_a_base_already_on_the_4bit_grid(tiny_ckpt):
