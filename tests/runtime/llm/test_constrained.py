@@ -1,4 +1,5 @@
 import random
+from contextlib import contextmanager
 from dataclasses import replace
 
 import pytest
@@ -50,6 +51,26 @@ def random_messages(rng: random.Random, vocab: C.Vocabulary) -> tuple[str, ...]:
              C.msg_several(objs[0], (C.Instance(f"{objs[0]}_1", "x", "left"),
                                      C.Instance(f"{objs[0]}_2", "x", "right")))]
     return tuple(rng.sample(forms, rng.randint(0, len(forms))))
+
+
+
+@contextmanager
+def one_second_per_forward():
+    """The decoder's clock moved one second by each forward: a time budget counted in forwards."""
+    import runtime.llm.generate as G
+
+    clock = [0.0]
+    real_feed, real_clock = G.feed, G.time.perf_counter
+
+    def ticking_feed(*args, **kwargs):
+        clock[0] += 1.0
+        return real_feed(*args, **kwargs)
+
+    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
+    try:
+        yield
+    finally:
+        G.feed, G.time.perf_counter = real_feed, real_clock
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -541,8 +562,6 @@ def test_the_search_time_budget_is_hard(tiny, seed, seconds):
     """`search_seconds` bounds the revisits, a running one included. On a clock that moves one
     second per forward, the search spends no forward after the budget (the greedy reply always
     finishes); a budget of 0 leaves the greedy reply; a cut revisit never stands as the reply."""
-    import runtime.llm.generate as G
-
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     required = tuple(rng.sample(vocab.objects, rng.randint(0, min(2, len(vocab.objects)))))
@@ -555,18 +574,8 @@ def test_the_search_time_budget_is_hard(tiny, seed, seconds):
         return generate(tiny.model, tiny.tokenizer, prompt, cfg, cons)
 
     greedy = run(0, None)
-    clock = [0.0]
-    real_feed, real_clock = G.feed, G.time.perf_counter
-
-    def ticking_feed(*args, **kwargs):
-        clock[0] += 1.0
-        return real_feed(*args, **kwargs)
-
-    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
-    try:
+    with one_second_per_forward():
         searched = run(8, seconds)
-    finally:
-        G.feed, G.time.perf_counter = real_feed, real_clock
     assert searched.forwards <= max(greedy.forwards, seconds + 1)
     if seconds == 0:
         assert searched.tokens == greedy.tokens
@@ -579,8 +588,6 @@ def test_the_search_time_budget_is_hard(tiny, seed, seconds):
 def test_the_reply_time_budget_cuts_the_greedy_reply_too(tiny, detours):
     """`reply_seconds` bounds the whole reply: on a clock that moves one second per forward, no
     forward starts after the budget, and a cut reply says so ("timeout") instead of ending."""
-    import runtime.llm.generate as G
-
     rng = random.Random(3)
     vocab = random_vocab(rng)
     messages = random_messages(rng, vocab)
@@ -593,42 +600,21 @@ def test_the_reply_time_budget_cuts_the_greedy_reply_too(tiny, detours):
 
     free = run(None)
     assert free.stopped == "end" and free.forwards > 4
-    clock = [0.0]
-    real_feed, real_clock = G.feed, G.time.perf_counter
-
-    def ticking_feed(*args, **kwargs):
-        clock[0] += 1.0
-        return real_feed(*args, **kwargs)
-
-    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
-    try:
+    with one_second_per_forward():
         cut = run(3.0)
         roomy = run(10_000.0)
-    finally:
-        G.feed, G.time.perf_counter = real_feed, real_clock
     assert cut.stopped == "timeout" and cut.forwards <= 4
     assert roomy.stopped == "end" and (detours > 0 or roomy.tokens == free.tokens)
 
 
 def test_a_reply_out_of_time_is_a_planner_failure_never_a_plan(tiny_ckpt):
     """A cut reply may parse (a plan's first actions): the planner runs none of it and says why."""
-    import runtime.llm.generate as G
     from runtime.planner import Planner, PlannerConfig
 
     lm = load_model(tiny_ckpt(max_position_embeddings=1024))  # the hsr prompt is ~400 tokens
     planner = Planner.load(load_template("hsr"), adapter=None, lm=lm, cfg=PlannerConfig(reply_seconds=2.0))
     inputs = C.PromptInputs("bring me the cup", (), (), C.RobotState("home"))
-    clock = [0.0]
-    real_feed, real_clock = G.feed, G.time.perf_counter
-
-    def ticking_feed(*args, **kwargs):
-        clock[0] += 1.0
-        return real_feed(*args, **kwargs)
-
-    G.feed, G.time.perf_counter = ticking_feed, lambda: clock[0]
-    try:
+    with one_second_per_forward():
         result = planner.query(inputs)
-    finally:
-        G.feed, G.time.perf_counter = real_feed, real_clock
     assert result.reply is None and result.error == "the reply did not end within its time budget (2 s)"
     assert result.tokens["forwards"] <= 3
