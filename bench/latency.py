@@ -4,9 +4,10 @@
 
 Runs every task of the stress set (`bench/stress_tasks.jsonl`) and the real-request dev
 benchmark (`examples/saycan_families_dev.jsonl`) on the symbolic kitchen, under three configs in the
-same process, task by task: as shipped (the progress rules, the search's forward budget and its time budget on),
-without the time budget, and with all three off (`PlannerConfig(progress=False,
-search_forwards=None, search_seconds=None)`, the planner as it was before them). Prints the
+same process, task by task: as shipped (the progress rules, the search's forward budget and the
+time budgets of the search and of the whole reply on), without the time budgets, and with all off
+(`PlannerConfig(progress=False, search_forwards=None, search_seconds=None, reply_seconds=None)`,
+the planner as it was before them). Prints the
 planner time per query (p50 / p90 / p99 / max), the plan rate, and the ratio of the unbounded
 to the shipped planner. `--load N` starts N busy processes of its own beside it (each stops
 after at most `--load-s` seconds, and all are stopped at the end), to show what a shared
@@ -43,7 +44,7 @@ def start_load(n: int, seconds: float) -> list[mp.Process]:
     return procs
 
 
-def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list]:
+def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list, dict[str, int]]:
     """Each task under each planner config in turn, so that warm-up, other work on the machine
     and the clock's drift fall on all configs alike (one config after another favoured the
     later ones: the first run's max came out 1.5x the same config's run later). The first task
@@ -57,12 +58,23 @@ def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list]:
     planner.cfg = configs["bounded (shipped)"]
     score_task(planner, tasks[0], "symbolic")  # warm-up: caches, graphs, page faults
     results: dict[str, list] = {name: [] for name in configs}
+    cut = dict.fromkeys(configs, 0)
     for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False):
         for name, cfg in configs.items():
-            planner.cfg, planner.query = cfg, recorded if name == "unbounded" else query
+            planner.cfg, planner.query = cfg, counted(recorded if name == "unbounded" else query, cut, name)
             results[name].append(score_task(planner, task, "symbolic"))
     planner.query = query
-    return results, seen
+    return results, seen, cut
+
+
+def counted(query, cut: dict, name: str):
+    """`query`, counting in `cut[name]` the replies the reply's time budget cut."""
+    def wrapped(inputs, constrained=None, on_text=None):
+        result = query(inputs, constrained, on_text)
+        cut[name] += result.stopped == "timeout"
+        return result
+
+    return wrapped
 
 
 def watch(query):
@@ -122,6 +134,8 @@ def parse_args() -> argparse.Namespace:
                    help="the bounded planner's search budget (forwards per query; default: the shipped one)")
     p.add_argument("--search-seconds", type=float, default=None,
                    help="the bounded planner's time budget per query (default: the shipped one)")
+    p.add_argument("--reply-seconds", type=float, default=None,
+                   help="the bounded planner's hard budget for the whole reply (default: the shipped one)")
     p.add_argument("--adapter", default=None, help="adapter folder (default: the shipped one)")
     return p.parse_args()
 
@@ -134,10 +148,12 @@ def planner_configs(args) -> dict:
     budget = {} if args.search_forwards is None else {"search_forwards": args.search_forwards}
     if args.search_seconds is not None:
         budget["search_seconds"] = args.search_seconds
+    if args.reply_seconds is not None:
+        budget["reply_seconds"] = args.reply_seconds
+    untimed = {"search_seconds": None, "reply_seconds": None}
     return {"bounded (shipped)": PlannerConfig(threads=args.threads, **budget),
-            "no time budget": PlannerConfig(threads=args.threads, **{**budget, "search_seconds": None}),
-            "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None,
-                                       search_seconds=None)}
+            "no time budget": PlannerConfig(threads=args.threads, **{**budget, **untimed}),
+            "unbounded": PlannerConfig(threads=args.threads, progress=False, search_forwards=None, **untimed)}
 
 
 def report(args, files: dict, results: dict, cuts, plans: int) -> None:
@@ -181,13 +197,15 @@ def main() -> int:
     planner = Planner.load(template, adapter=args.adapter or "default", cfg=configs["bounded (shipped)"])
     load = start_load(args.load, args.load_s)
     try:
-        results, seen = run(planner, tasks, configs)
+        results, seen, cut = run(planner, tasks, configs)
         cuts, plans = progress_cuts(seen, template)
     finally:
         for proc in load:
             proc.terminate()
             proc.join()
     report(args, files, results, cuts, plans)
+    print("replies cut by the reply's time budget (a planner failure each): "
+          + ", ".join(f"{name} {n}" for name, n in cut.items()))
     return 0
 
 

@@ -79,6 +79,7 @@ class PlanResult:
     tokens: dict = field(default_factory=dict)
     # The finished reply of each kind with its log-probability, where both were possible.
     alternatives: list[tuple[str, float]] = field(default_factory=list)
+    stopped: str = "end"  # how decoding stopped: end, length, or timeout (the reply's time budget)
 
 
 @dataclass
@@ -160,5 +161,5 @@ class Planner:
         timings = {"planner_s": time.perf_counter() - t0, "prefill_s": g.prefill_s, "decode_s": g.decode_s}
         tokens = {"prompt": len(ids), "sampled": g.sampled, "forced": g.forced, "forwards": g.forwards,
                   "cached": g.cached}
-        return PlanResult(g.text, reply, error, constrained, timings, tokens, g.alternatives)
+        return PlanResult(g.text, reply, error, constrained, timings, tokens, g.alternatives, g.stopped)
 
