@@ -617,4 +617,5 @@ def test_a_reply_out_of_time_is_a_planner_failure_never_a_plan(tiny_ckpt):
     with one_second_per_forward():
         result = planner.query(inputs)
     assert result.reply is None and result.error == "the reply did not end within its time budget (2 s)"
+    assert result.stopped == "timeout"
     assert result.tokens["forwards"] <= 3
