@@ -59,9 +59,10 @@ def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list, dict[str,
     score_task(planner, tasks[0], "symbolic")  # warm-up: caches, graphs, page faults
     results: dict[str, list] = {name: [] for name in configs}
     cut = dict.fromkeys(configs, 0)
+    queries = {name: counted(recorded if name == "unbounded" else query, cut, name) for name in configs}
     for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr, leave=False):
         for name, cfg in configs.items():
-            planner.cfg, planner.query = cfg, counted(recorded if name == "unbounded" else query, cut, name)
+            planner.cfg, planner.query = cfg, queries[name]
             results[name].append(score_task(planner, task, "symbolic"))
     planner.query = query
     return results, seen, cut

@@ -62,11 +62,14 @@ class PlannerConfig:
             raise ConfigError(f"weights: expected one of {', '.join(WEIGHTS)}, got {self.weights!r}")
         if self.max_new_tokens < 16:
             raise ConfigError("max_new_tokens must be >= 16")
-        SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours,
-                       search_forwards=self.search_forwards, search_seconds=self.search_seconds,
-                       reply_seconds=self.reply_seconds)  # validates
+        self.sampling()  # validates
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"threads: expected at least 1, got {self.threads}")
+
+    def sampling(self) -> SamplingConfig:
+        return SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours,
+                              search_forwards=self.search_forwards, search_seconds=self.search_seconds,
+                              reply_seconds=self.reply_seconds)
 
 
 @dataclass
@@ -142,11 +145,8 @@ class Planner:
         rules = RoundRules.for_round(inputs, self.template, self.cfg.progress)
         vocab = rules.vocab
         cons = ReplyConstraint.for_round(self.lm.tokenizer, rules, self.cfg.max_new_tokens) if constrained else None
-        sampling = SamplingConfig(self.cfg.temperature, 1.0, self.cfg.max_new_tokens, self.cfg.seed,
-                                  detours=self.cfg.detours, search_forwards=self.cfg.search_forwards,
-                                  search_seconds=self.cfg.search_seconds, reply_seconds=self.cfg.reply_seconds)
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
-        g = generate(self.lm.model, self.lm.tokenizer, ids, sampling, cons, on_text, self.prefix(), drafts)
+        g = generate(self.lm.model, self.lm.tokenizer, ids, self.cfg.sampling(), cons, on_text, self.prefix(), drafts)
         reply, error = None, None
         try:
             reply = C.parse_reply(g.text)

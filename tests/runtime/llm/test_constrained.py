@@ -53,7 +53,6 @@ def random_messages(rng: random.Random, vocab: C.Vocabulary) -> tuple[str, ...]:
     return tuple(rng.sample(forms, rng.randint(0, len(forms))))
 
 
-
 @contextmanager
 def one_second_per_forward():
     """The decoder's clock moved one second by each forward: a time budget counted in forwards."""
