@@ -114,10 +114,10 @@ def export_merged(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
         save_file({k: v.contiguous() for k, v in merged.items()}, str(tmp / "model.safetensors"))
         cfg = hf_config_dict(lm.model.cfg, lm.identity["name"] + "+" + adapter_dir.name, lm.tokenizer.eos_ids[0])
         (tmp / "config.json").write_text(json.dumps(cfg, indent=1))
-        lm.tokenizer.tk.save(str(tmp / "tokenizer.json"))
+        lm.tokenizer.save(tmp / "tokenizer.json")
         (tmp / "tokenizer_config.json").write_text(json.dumps(
             {"chat_template": lm.tokenizer.chat_template,
-             "eos_token": lm.tokenizer.tk.id_to_token(lm.tokenizer.eos_ids[0])}))
+             "eos_token": lm.tokenizer.id_to_token(lm.tokenizer.eos_ids[0])}))
         (tmp / "manifest.json").write_text(json.dumps({"kind": MERGED_KIND, "adapter": str(adapter_dir)}) + "\n")
         swap_in(tmp, out)
     except BaseException:

@@ -25,7 +25,6 @@ from functools import lru_cache
 from itertools import product
 
 import torch
-from tokenizers import pre_tokenizers
 
 from runtime.contract import REPLY_PREFIX, Vocabulary
 from runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
@@ -75,7 +74,7 @@ class TokenTable:
 def token_table(tokenizer: TextTokenizer) -> TokenTable:
     n = tokenizer.vocab_size
     special = tokenizer.special_ids()
-    strings = [tokenizer.tk.decode([i], skip_special_tokens=False) for i in range(n)]
+    strings = [tokenizer.decode([i]) for i in range(n)]
     trie = Node()
     message = torch.zeros(n, dtype=torch.bool)
     start = torch.zeros(n, dtype=torch.bool)
@@ -386,12 +385,12 @@ class ReplyConstraint:
         text, end = self._forced_text()
         if not text:
             return []
-        # A SentencePiece vocabulary has no pre-tokenizer: its pieces start at a space, as
-        # Metaspace splits (a piece spanning a space makes the split merely non-canonical).
-        chunks = (self.tokenizer.tk.pre_tokenizer or _SPACE_SPLIT).pre_tokenize_str(text)
-        # The last pre-token chunk could merge with what the model writes next, so leave it;
-        # unless the text ends the reply (only the end token can follow, and it merges with nothing).
-        safe = text if _message_ends(end) else text[: chunks[-1][1][0]] if len(chunks) > 1 else ""
+        # (A SentencePiece vocabulary has no pre-tokenizer: its words start at a space, where a
+        # piece spanning a space makes the split merely non-canonical.)
+        starts = self.tokenizer.word_starts(text)
+        # The last word could merge with what the model writes next, so leave it; unless the
+        # text ends the reply (only the end token can follow, and it merges with nothing).
+        safe = text if _message_ends(end) else text[: starts[-1]] if len(starts) > 1 else ""
         if not safe:
             return []
         ids = self.tokenizer.encode(safe)
@@ -420,9 +419,6 @@ class ReplyConstraint:
             state = self.step(state, ch)
             if state[0] == "E":
                 return "".join(out), state
-
-
-_SPACE_SPLIT = pre_tokenizers.Metaspace(prepend_scheme="never")
 
 
 def _node_at(root: Node, text: str) -> Node:

@@ -20,7 +20,7 @@ import torch
 from runtime.errors import ConfigError
 from runtime.llm.drafts import DraftTable
 from runtime.llm.model import Transformer
-from runtime.llm.tokenizer import TextTokenizer
+from runtime.llm.tokenizer import TextStream, TextTokenizer
 
 
 @dataclass(frozen=True)
@@ -256,7 +256,7 @@ class Decoding:
     cfg: SamplingConfig
     gen: torch.Generator | None = None
     drafts: DraftTable | None = None
-    stream: object = None  # the tokenizer's DecodeStream, where text is streamed
+    stream: TextStream | None = None  # where text is streamed
     on_text: Callable[[str], None] | None = None
     detours: list[Detour] | None = None  # None: not searching
     stops: frozenset[int] = frozenset()  # tokens that end the reply like the end token
@@ -327,7 +327,7 @@ def generate(
 def line_breaks(tokenizer: TextTokenizer) -> frozenset[int]:
     """The tokens whose text holds a line break."""
     return frozenset(i for i in range(tokenizer.vocab_size)
-                     if "\n" in tokenizer.tk.decode([i], skip_special_tokens=False))
+                     if "\n" in tokenizer.decode([i]))
 
 
 @torch.inference_mode()
@@ -531,6 +531,6 @@ def _emit(d: Decoding, tokens: list[int]) -> None:
     if d.on_text is None or d.stream is None:
         return
     for t in tokens:
-        piece = d.stream.step(d.tokenizer.tk, t)
+        piece = d.stream.step(t)
         if piece:
             d.on_text(piece)

@@ -273,10 +273,10 @@ def _convert_gguf(path: Path, dest: Path) -> None:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     save_file(state, str(tmp / "model.safetensors"))
-    tokenizer.tk.save(str(tmp / "tokenizer.json"))
+    tokenizer.save(tmp / "tokenizer.json")
     (tmp / "tokenizer_config.json").write_text(json.dumps(
         {"chat_template": tokenizer.chat_template,
-         "eos_token": tokenizer.tk.id_to_token(tokenizer.eos_ids[0])}))
+         "eos_token": tokenizer.id_to_token(tokenizer.eos_ids[0])}))
     (tmp / "config.json").write_text(json.dumps(hf_config_dict(cfg, fields.get("general.name", path.stem),
                                                                tokenizer.eos_ids[0]), indent=1))
     shutil.rmtree(dest, ignore_errors=True)

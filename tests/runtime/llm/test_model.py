@@ -94,7 +94,7 @@ def test_sampling_is_reproducible_with_a_seed(tiny_ckpt):
     assert a.tokens == b.tokens and len(a.tokens) >= 1
     streamed = []
     generate(lm.model, lm.tokenizer, [5, 6, 7], cfg, on_text=streamed.append)
-    assert "".join(streamed) == lm.tokenizer.tk.decode(a.tokens)
+    assert "".join(streamed) == lm.tokenizer.decode(a.tokens, skip_special=True)
 
 
 def test_bf16_runs(tiny_ckpt):
