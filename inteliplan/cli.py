@@ -55,8 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         if e.name != "torch":
             raise
         # pyproject does not name torch, so that a plain install never pulls a CUDA build
-        print(f"inteliplan {args.job}: error: torch is not installed; install the CPU build "
-              "(scripts/setup.sh does: pip install -c constraints.txt torch)", file=sys.stderr)
+        print(f"inteliplan {args.job}: error: torch is not installed; install a CPU build of torch 2.x "
+              "(scripts/setup.sh installs torch==2.13.0+cpu from requirements/runtime.txt)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"inteliplan {args.job}: interrupted", file=sys.stderr)
