@@ -13,6 +13,10 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.inputs import exit_code  # noqa: E402
+
 
 def rows(path: Path) -> list[dict]:
     with path.open(newline="") as f:
@@ -45,4 +49,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main, "bench/compare_replies.py"))

@@ -25,6 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.inputs import exit_code  # noqa: E402
+
 LISTS = {"delivery": ("delivery",), "delivery_verbs": ("delivery_verbs",), "disposal": ("disposal",),
          "sides": ("sides",), "source_before": ("source_before",), "counts and all": ("all_of", "counts"),
          "any_choice": ("any_choice",), "negation": ("negation",), "stop": ("stop",)}
@@ -102,4 +104,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main, "bench/cues.py"))

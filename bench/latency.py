@@ -25,6 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.inputs import exit_code  # noqa: E402
 from runtime.threads import quiet_openmp  # noqa: E402
 
 DEFAULT_TASKS = [ROOT / "bench" / "stress_tasks.jsonl", ROOT / "examples" / "saycan_families_dev.jsonl"]
@@ -211,4 +212,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main, "bench/latency.py"))

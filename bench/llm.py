@@ -26,6 +26,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.inputs import dataset, exit_code  # noqa: E402
 from evaluation.evaluate import percentiles  # noqa: E402
 from runtime import contract as C  # noqa: E402
 from runtime.llm import generate as G  # noqa: E402
@@ -188,6 +189,7 @@ def parse_args() -> argparse.Namespace:
 
 def main() -> int:
     args = parse_args()
+    args.data = dataset(args.data, "bench/llm.py")
     if args.base:
         template = load_template(json.loads((args.data / "manifest.json").read_text())["template"])
         return head_only(template, args.data, args.prompts, args.base, args.adapter)
@@ -245,4 +247,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main, "bench/llm.py"))

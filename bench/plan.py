@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.inputs import exit_code  # noqa: E402
 from runtime.threads import quiet_openmp  # noqa: E402
 
 quiet_openmp()  # before torch loads, as `inteliplan` does
@@ -285,4 +286,4 @@ def report(args, template, by_case, rounds, times) -> None:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main, "bench/plan.py"))

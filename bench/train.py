@@ -20,6 +20,7 @@ import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.inputs import dataset, exit_code  # noqa: E402
 from runtime.llm.loading import _cache_dir, default_base_path, file_sha256  # noqa: E402
 from train import data as D  # noqa: E402
 from train.config import TrainConfig  # noqa: E402
@@ -86,7 +87,8 @@ def main() -> int:
     p.add_argument("--steps", type=int, default=8)
     p.add_argument("--lora-layers", type=int, default=12)
     args = p.parse_args()
-    cfg = TrainConfig(data=[args.data], out="/tmp/bench_train", lora_layers=args.lora_layers or None,
+    data = str(dataset(args.data, "bench/train.py"))
+    cfg = TrainConfig(data=[data], out="/tmp/bench_train", lora_layers=args.lora_layers or None,
                       max_steps=args.steps, eval_fraction=0.05, base_dtype="fp32")  # as the peer
     rate_ours, loss_ours, run = ours(cfg, args.steps)
     # peft has no frozen-bottom cache; compare on equal footing with the same LoRA layers
@@ -102,4 +104,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(exit_code(main, "bench/train.py"))

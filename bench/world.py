@@ -26,6 +26,9 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.inputs import exit_code  # noqa: E402
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from runtime import contract as C  # noqa: E402
@@ -173,4 +176,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(exit_code(main, "bench/world.py"))

@@ -22,6 +22,7 @@ compile=("$tool/bin/uv" pip compile -q --generate-hashes --find-links "$wheels" 
 "${compile[@]}" pyproject.toml requirements/runtime.in -c constraints.txt -c requirements/dev.txt \
   -o requirements/runtime.txt
 "${compile[@]}" --no-deps requirements/nodeps.in -o requirements/nodeps.txt
+"${compile[@]}" --no-deps requirements/tokenizers1.in -o requirements/tokenizers1.txt
 # The locks name the wheel's folder in their comments only; nothing of this machine goes in.
 sed -i "s#$wheels#\$TORCH_WHEELS#g" requirements/*.txt
 echo "lock: $(grep -c '^[a-z0-9]' requirements/runtime.txt) runtime, $(grep -c '^[a-z0-9]' requirements/dev.txt) dev," \

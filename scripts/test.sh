@@ -1,5 +1,8 @@
 #!/usr/bin/env bash
-# Set up with the dev extra, then run the test suite and the linter.
+# Set up with the dev extra, then run the linter and the test suite; then the tokenizer tests and
+# a planning episode again with tokenizers 1.x (what a plain `pip install -e .` resolves today,
+# while the dev extra's transformers holds it below 1.0), in .venv-tokenizers1: a venv holding
+# only requirements/tokenizers1.txt, laid over .venv's packages.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}  # headless rendering
@@ -7,3 +10,20 @@ bash scripts/setup.sh --dev
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1
 .venv/bin/ruff check .
 .venv/bin/python -m pytest -q "$@"
+
+over=.venv-tokenizers1
+if [ ! -x "$over/bin/python" ] || ! cmp -s requirements/tokenizers1.txt "$over/lock.txt"; then
+  rm -rf "$over"
+  .venv/bin/python -m venv --without-pip "$over"
+  .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps --require-hashes \
+    --target "$("$over/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
+    -r requirements/tokenizers1.txt
+  # .venv's packages after the venv's own, with their .pth files (MuJoCo's and placo's paths)
+  echo "import site; site.addsitedir('$PWD/.venv/lib/python3.11/site-packages')" \
+    > "$("$over/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/zz_inteliplan_venv.pth"
+  cp requirements/tokenizers1.txt "$over/lock.txt"
+fi
+echo "test: tokenizers $("$over/bin/python" -c 'import tokenizers; print(tokenizers.__version__)') in $over"
+"$over/bin/python" -m pytest -q -p no:cacheprovider tests/runtime/llm/test_tokenizer.py \
+  tests/runtime/llm/test_gemma3.py -k "not transformers"
+"$over/bin/python" -m inteliplan plan "bring me an orange" --guidance "it's in the cupboard" --world symbolic

@@ -1,4 +1,4 @@
-"""Where a tokenizer's pre-tokenizer splits a text into words, read from its tokenizer.json.
+r"""Where a tokenizer's pre-tokenizer splits a text into words, read from its tokenizer.json.
 
 Constrained decoding forces the text that the grammar leaves no choice about, and must stop
 before the last word of it: a token never spans two words, but the last one could still merge
