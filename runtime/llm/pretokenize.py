@@ -5,7 +5,7 @@ before the last word of it: a token never spans two words, but the last one coul
 with what the model writes next. `tokenizers` 0.x can say where the words start
 (`pre_tokenize_str`); 1.x no longer can from Python. So this module applies the pre-tokenizer's
 description (the `pre_tokenizer` object of a tokenizer.json) itself, with `regex` for the
-patterns, which reads the Unicode classes (`\\p{L}`) that the library's patterns use.
+patterns, which reads the Unicode classes (`\p{L}`) that the library's patterns use.
 A tokenizer without a pre-tokenizer (SentencePiece) starts a word at each space.
 One known difference: `\w` is the regex module's, which counts other numbers (½, ²) as word
 characters where the library's Rust regex does not; the bases' patterns do not use `\w`.
