@@ -1,4 +1,4 @@
-"""Tokenizers built with `tokenizers` (0.19 to 1.x), from GGUF metadata or from a tokenizer.json.
+"""Tokenizers built with `tokenizers` (0.21.1 to 1.x), from GGUF metadata or from a tokenizer.json.
 
 Every tokenizer is written as a tokenizer.json document, which `tokenizers` 0.x and 1.x both read,
 and loaded from it. The calls whose names changed in 1.0 (an editable `Tokenizer` compiled into
