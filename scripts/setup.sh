@@ -30,7 +30,7 @@ fi
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-inputs_of() { cat pyproject.toml "$1" requirements/nodeps.txt scripts/setup.sh | sha256sum | cut -d' ' -f1; }
+inputs_of() { cat pyproject.toml "$1" requirements/nodeps.txt scripts/setup.sh scripts/locks.py | sha256sum | cut -d' ' -f1; }
 stamp_of() { echo ".venv/.inteliplan-setup-$(basename "$1" .txt)"; }
 current() { [ -f "$(stamp_of "$1")" ] && [ "$(cat "$(stamp_of "$1")")" = "$(inputs_of "$1")" ]; }
 if current "$lock" || { [ "$lock" = requirements/runtime.txt ] && current requirements/dev.txt; }; then
@@ -42,14 +42,7 @@ pip=(.venv/bin/python -m pip install -q --disable-pip-version-check --no-deps)
 "${pip[@]}" --require-hashes -r requirements/nodeps.txt
 "${pip[@]}" --no-build-isolation -e .
 # What no lock names goes (left by an older setup or by hand), so the venv is exactly the lock.
-extra=$(.venv/bin/python - "$lock" requirements/nodeps.txt <<'PY'
-import importlib.metadata, re, sys
-norm = lambda n: re.sub(r"[-_.]+", "-", n).lower()
-keep = {norm(m[1]) for f in sys.argv[1:] for m in re.finditer(r"^([A-Za-z0-9._-]+)==", open(f).read(), re.M)}
-keep |= {"pip", "inteliplan"}
-print(" ".join(sorted({d.metadata["Name"] for d in importlib.metadata.distributions() if norm(d.metadata["Name"]) not in keep})))
-PY
-)
+extra=$(.venv/bin/python scripts/locks.py extra "$lock" requirements/nodeps.txt)
 if [ -n "$extra" ]; then
   echo "setup: removing what the lock does not name: $extra"
   .venv/bin/python -m pip uninstall -q -y $extra

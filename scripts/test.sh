@@ -12,15 +12,14 @@ export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1
 .venv/bin/python -m pytest -q "$@"
 
 over=.venv-tokenizers1
+purelib() { "$1/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])'; }
 if [ ! -x "$over/bin/python" ] || ! cmp -s requirements/tokenizers1.txt "$over/lock.txt"; then
   rm -rf "$over"
   .venv/bin/python -m venv --without-pip "$over"
   .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps --require-hashes \
-    --target "$("$over/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
-    -r requirements/tokenizers1.txt
+    --target "$(purelib "$over")" -r requirements/tokenizers1.txt
   # .venv's packages after the venv's own, with their .pth files (MuJoCo's and placo's paths)
-  echo "import site; site.addsitedir('$PWD/.venv/lib/python3.11/site-packages')" \
-    > "$("$over/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/zz_inteliplan_venv.pth"
+  echo "import site; site.addsitedir('$(purelib .venv)')" > "$(purelib "$over")/zz_inteliplan_venv.pth"
   cp requirements/tokenizers1.txt "$over/lock.txt"
 fi
 echo "test: tokenizers $("$over/bin/python" -c 'import tokenizers; print(tokenizers.__version__)') in $over"

@@ -2,8 +2,7 @@
 pins), and the locks that scripts/setup.sh installs: complete, hashed, inside pyproject's
 ranges, the runtime set the dev set's subset, and what this venv holds equal to them."""
 
-import importlib.metadata
-import re
+import importlib.util
 import sys
 import tomllib
 from pathlib import Path
@@ -18,6 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 LOCKS = ROOT / "requirements"
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 # The libraries whose API the code calls: each range stops before the next major version.
+_spec = importlib.util.spec_from_file_location("locks", ROOT / "scripts" / "locks.py")
+LOCK_READER = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(LOCK_READER)
 BOUNDED = {"numpy", "gguf", "tokenizers", "safetensors", "mujoco", "placo", "opencv-python-headless"}
 
 
@@ -26,19 +28,8 @@ def _names(requirements: list[str]) -> set[str]:
 
 
 def lock(name: str) -> dict[str, tuple[str, list[str]]]:
-    """A lock file as {name: (version, [sha256, ...])}; each entry must be `name==version` with hashes."""
-    entries: dict[str, tuple[str, list[str]]] = {}
-    text = (LOCKS / f"{name}.txt").read_text()
-    for n, block in enumerate(re.split(r"\n(?=\S)", text)):
-        line = block.split("\n", 1)[0]
-        if not line or line.startswith("#"):
-            continue
-        m = re.fullmatch(r"([A-Za-z0-9._-]+)==(\S+) \\", line)
-        assert m, f"requirements/{name}.txt: entry {n}: expected `name==version \\`, got {line!r}"
-        hashes = re.findall(r"--hash=sha256:([0-9a-f]{64})", block)
-        assert hashes, f"requirements/{name}.txt: {line}: expected --hash=sha256 lines"
-        entries[canonicalize_name(m[1])] = (m[2], hashes)
-    return entries
+    """A lock file as {name: (version, [sha256, ...])}, read as setup.sh reads it."""
+    return LOCK_READER.read(LOCKS / f"{name}.txt")
 
 
 def test_pyproject_names_neither_torch_nor_lerobot():
@@ -108,9 +99,9 @@ def test_the_installed_versions_equal_the_lock():
     if name is None:
         pytest.skip(f"{sys.prefix} was not set up by scripts/setup.sh")
     want = {k: v for k, (v, _) in (lock(name) | lock("nodeps")).items()}
-    have = {canonicalize_name(d.metadata["Name"]): d.version for d in importlib.metadata.distributions()}
+    have = {k: version for k, (_, version) in LOCK_READER.installed().items()}
     wrong = {k: (have.get(k), v) for k, v in want.items() if have.get(k) != v}
     assert not wrong, f"installed (have, locked): {wrong}"
-    extra = set(have) - set(want) - {"pip", "inteliplan"}
+    extra = set(have) - set(want) - LOCK_READER.UNLOCKED
     if name == "dev":  # a dev venv holds exactly the dev lock; a runtime one may hold more
         assert not extra, f"installed but in no lock: {sorted(extra)}"
