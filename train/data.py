@@ -15,6 +15,7 @@ import torch
 from runtime import jsonfile
 from runtime.contract import Plan, parse_reply, split_training_text, system_skills, user_turn_problem
 from runtime.errors import DataError, ReplyParseError, closest
+from runtime.llm.model import Packing
 from runtime.llm.tokenizer import TextTokenizer
 
 IGNORE = -100
@@ -111,46 +112,56 @@ def encode(rows: list[dict], tok: TextTokenizer, max_len: int, source: str, grou
 
 @dataclass(frozen=True)
 class Batch:
-    ids: torch.Tensor  # [B, T]
-    labels: torch.Tensor  # [B, T], IGNORE outside the replies
-    bottoms: torch.Tensor | None  # [B, T, dim]: the cached frozen bottom, if any
-    sample_tokens: int = 0  # the samples' own tokens: no padding, a shared prefix counted per sample
-    members: tuple[Example, ...] = ()  # the samples of the rows, in order
+    """Rows of tokens for one forward: the samples padded to one width (`pad`), or all packed into
+    a single row behind their shared prefix (`pack`)."""
 
-
-@dataclass(frozen=True)
-class Shared:
-    """Samples that start with the same tokens (a template's system prompt): the prefix once, then
-    the remainders right-padded, which attend to the prefix's keys and values and their own."""
-
-    prefix: Batch  # [1, P]: no supervised labels
-    rests: tuple[Batch, ...]  # [B_i, R_i] at positions P..P+R_i-1: samples of similar length
+    ids: torch.Tensor  # [rows, T]
+    labels: torch.Tensor  # [rows, T], IGNORE outside the replies
+    bottoms: torch.Tensor | None  # [rows, T, dim]: the cached frozen bottom, if any
+    packing: Packing | None  # None: one sample a row, causal from position 0
+    # Where each sample's tokens lie: (row, columns) of its own tokens after the prefix, and the
+    # prefix's width (0 when padded); sample k is prefix + spans[k].
+    spans: tuple[tuple[int, slice], ...]
+    prefix: int = 0
+    members: tuple[Example, ...] = ()
 
     @property
     def sample_tokens(self) -> int:
-        return sum(r.sample_tokens for r in self.rests)
+        """The samples' own tokens: no padding, a shared prefix counted per sample."""
+        return sum(len(e.ids) for e in self.members)
+
+    @property
+    def supervised(self) -> int:
+        return int((self.labels != IGNORE).sum())
+
+    def per_sample(self, hidden: torch.Tensor) -> list[torch.Tensor]:
+        """Each sample's rows of `hidden` ([rows, T, dim] from this batch): [len(ids), dim]."""
+        return [torch.cat([hidden[row, : self.prefix], hidden[row, cols]]) for row, cols in self.spans]
 
 
-def _padded(batch: list[Example], pad_id: int, a: int) -> Batch:
-    """Tokens a.. of each sample, right-padded, with next-token labels inside the reply only."""
-    width = max(len(e.ids) for e in batch) - a
+def _labels(e: Example, a: int) -> torch.Tensor:
+    """Next-token labels for tokens a.. of `e`: position t predicts token t+1, supervised inside
+    the reply only."""
+    labels = torch.full((len(e.ids) - a,), IGNORE, dtype=torch.long)
+    labels[e.n_prompt - 1 - a: len(e.ids) - 1 - a] = torch.tensor(e.ids[e.n_prompt:])
+    return labels
+
+
+def pad(batch: list[Example], pad_id: int) -> Batch:
+    """One sample a row, right-padded (`--no-packing`, and the reference the packed rows match)."""
+    width = max(len(e.ids) for e in batch)
     ids = torch.full((len(batch), width), pad_id, dtype=torch.long)
     labels = torch.full((len(batch), width), IGNORE, dtype=torch.long)
+    for i, e in enumerate(batch):
+        ids[i, : len(e.ids)] = torch.tensor(e.ids)
+        labels[i, : len(e.ids)] = _labels(e, 0)
     bottoms = None
     if batch[0].bottom is not None:
         bottoms = torch.zeros(len(batch), width, batch[0].bottom.shape[-1], dtype=batch[0].bottom.dtype)
-    for i, e in enumerate(batch):
-        ids[i, : len(e.ids) - a] = torch.tensor(e.ids[a:])
-        # position t predicts token t+1: supervise predictions of reply tokens only
-        labels[i, e.n_prompt - 1 - a: len(e.ids) - 1 - a] = torch.tensor(e.ids[e.n_prompt:])
-        if bottoms is not None:
-            bottoms[i, : len(e.ids) - a] = e.bottom[a:]
-    return Batch(ids, labels, bottoms, sum(len(e.ids) for e in batch), tuple(batch))
-
-
-def collate(batch: list[Example], pad_id: int) -> Batch:
-    """Right-padded inputs, next-token labels (IGNORE outside the reply) and cached bottoms."""
-    return _padded(batch, pad_id, 0)
+        for i, e in enumerate(batch):
+            bottoms[i, : len(e.ids)] = e.bottom
+    spans = tuple((i, slice(0, len(e.ids))) for i, e in enumerate(batch))
+    return Batch(ids, labels, bottoms, None, spans, 0, tuple(batch))
 
 
 def shared_prefix(batch: list[Example]) -> int:
@@ -185,36 +196,24 @@ def prefix_groups(batch: list[Example]) -> list[list[int]]:
     return [members for members, _ in groups]
 
 
-def by_length(batch: list[Example], slack: int = 16) -> list[list[Example]]:
-    """Runs of samples, shortest first, whose lengths are within `slack` tokens of the run's first:
-    padded to the run's longest, they waste little (padding all to the longest wasted 40%)."""
-    runs: list[list[Example]] = []
-    for e in sorted(batch, key=lambda e: len(e.ids)):
-        if runs and len(e.ids) - len(runs[-1][0].ids) <= slack:
-            runs[-1].append(e)
-        else:
-            runs.append([e])
-    return runs
+def _packed(members: list[Example]) -> Batch:
+    """The shared prefix once, then each sample's remainder, in one row. Same loss as `pad`, with
+    no padding and the system prompt (more than half of a planner sample) computed once."""
+    p = shared_prefix(members)
+    ids, labels, spans, o = list(members[0].ids[:p]), [torch.full((p,), IGNORE)], [], p
+    for e in members:
+        n = len(e.ids) - p
+        ids += e.ids[p:]
+        labels.append(_labels(e, p))
+        spans.append((0, slice(o, o + n)))
+        o += n
+    bottoms = None
+    if members[0].bottom is not None:  # the prefix's rows are the same in every member's bottom
+        bottoms = torch.cat([members[0].bottom[:p], *(e.bottom[p:] for e in members)])[None]
+    return Batch(torch.tensor([ids], dtype=torch.long), torch.cat(labels)[None], bottoms,
+                 Packing(p, tuple(len(e.ids) - p for e in members)), tuple(spans), p, tuple(members))
 
 
-def _prefix(e: Example, p: int) -> Batch:
-    """The first p tokens of `e` as a [1, p] batch with no supervised labels."""
-    bottom = None if e.bottom is None else e.bottom[None, :p]
-    return Batch(torch.tensor([e.ids[:p]], dtype=torch.long), torch.full((1, p), IGNORE), bottom)
-
-
-def share(batch: list[Example], pad_id: int) -> list[Shared]:
-    """One `Shared` per prefix group. Same loss as `collate`, fewer tokens and a smaller attention:
-    the system prompt is more than half of a planner sample, and a remainder attends to it and to
-    itself only, not to a whole packed row."""
-    out = []
-    for g in prefix_groups(batch):
-        members = [batch[i] for i in g]
-        p = shared_prefix(members)
-        out.append(Shared(_prefix(members[0], p), tuple(_padded(run, pad_id, p) for run in by_length(members))))
-    return out
-
-
-def unshared(batch: list[Example], pad_id: int) -> list[Shared]:
-    """The whole batch right-padded behind an empty prefix (`--no-packing`)."""
-    return [Shared(_prefix(batch[0], 0), (collate(batch, pad_id),))]
+def pack(batch: list[Example]) -> list[Batch]:
+    """One packed row per group of samples that share a prefix (`prefix_groups`)."""
+    return [_packed([batch[i] for i in g]) for g in prefix_groups(batch)]

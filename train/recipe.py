@@ -121,35 +121,25 @@ def lr_at(cfg: TrainConfig, step: int, total: int) -> float:
     return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * cosine)
 
 
-def loss_sum(model, batch: list[D.Shared], first: int = 0) -> tuple[torch.Tensor, int]:
+def loss_sum(model, batches: list[D.Batch], first: int = 0) -> tuple[torch.Tensor, int]:
     """Summed cross-entropy over supervised positions; the LM head runs only there."""
     hidden, labels = [], []
-    for s in batch:
-        hidden += model.run_shared(_inputs(model, s.prefix), [_inputs(model, r) for r in s.rests],
-                                   _start(s.prefix, first), model.cfg.n_layers)[1]
-        labels += [r.labels for r in s.rests]
-    h = torch.cat([x.flatten(0, 1) for x in hidden])
-    y = torch.cat([y.flatten() for y in labels])
+    for b in batches:
+        x, start = (model.model.embed(b.ids), 0) if b.bottoms is None else (b.bottoms, first)
+        hidden.append(model.run_layers(x, start, model.cfg.n_layers, packing=b.packing).flatten(0, 1))
+        labels.append(b.labels.flatten())
+    h, y = torch.cat(hidden), torch.cat(labels)
     mask = y != D.IGNORE
     logits = model.lm_head(model.model.norm(h[mask])).float()
     return F.cross_entropy(logits, y[mask], reduction="sum"), int(mask.sum())
 
 
-def _inputs(model, b: D.Batch) -> torch.Tensor:
-    return model.model.embed(b.ids) if b.bottoms is None else b.bottoms
+def make_batch(run: Run, examples: list[D.Example]) -> list[D.Batch]:
+    return D.pack(examples) if run.cfg.packing else [D.pad(examples, run.pad_id)]
 
 
-def _start(b: D.Batch, first: int) -> int:
-    """The first layer to run: above the cached bottom, if the batch carries one."""
-    return first if b.bottoms is not None else 0
-
-
-def make_batch(run: Run, examples: list[D.Example]) -> list[D.Shared]:
-    return (D.share if run.cfg.packing else D.unshared)(examples, run.pad_id)
-
-
-def supervised(batch: list[D.Shared]) -> int:
-    return sum(int((r.labels != D.IGNORE).sum()) for s in batch for r in s.rests)
+def supervised(batches: list[D.Batch]) -> int:
+    return sum(b.supervised for b in batches)
 
 
 def train_step(run: Run) -> dict:
@@ -245,20 +235,17 @@ def setup(cfg: TrainConfig):
 @torch.no_grad()
 def cache_bottom(model, examples: list[D.Example], first: int, batch: int = 32) -> list[D.Example]:
     """Run the frozen bottom layers once per sample; training then starts at layer `first`. A
-    batch's shared system prompt is computed once (see `data.share`)."""
+    chunk of samples of similar length is one packed row (its system prompt computed once)."""
     out: list[D.Example | None] = [None] * len(examples)
     order = sorted(range(len(examples)), key=lambda i: (examples[i].group, len(examples[i].ids)))
     for k in tqdm(range(0, len(order), batch), desc=f"cache layers 0-{first - 1}", unit="batch"):
         chunk = order[k:k + batch]
         rows = [examples[i] for i in chunk]
         where = {id(e): i for e, i in zip(rows, chunk, strict=True)}
-        for s in D.share(rows, 0):
-            head, rests = model.run_shared(_inputs(model, s.prefix), [_inputs(model, r) for r in s.rests], 0, first)
-            p = s.prefix.ids.shape[1]
-            for run, x in zip(s.rests, rests, strict=True):
-                for r, e in enumerate(run.members):
-                    out[where[id(e)]] = D.Example(e.ids, e.n_prompt, e.group,
-                                                  torch.cat([head[0], x[r, : len(e.ids) - p]]))  # cat copies
+        for b in D.pack(rows):
+            h = model.run_layers(model.model.embed(b.ids), 0, first, packing=b.packing)
+            for e, bottom in zip(b.members, b.per_sample(h), strict=True):
+                out[where[id(e)]] = D.Example(e.ids, e.n_prompt, e.group, bottom)  # cat copies
     return out
 
 

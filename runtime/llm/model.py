@@ -158,22 +158,35 @@ class KVCache:
         return self.k[:, :, :end], self.v[:, :, :end]
 
 
-class PrefixKV:
-    """A KVCache stand-in for training on samples that share a prefix, without in-place writes (so
-    autograd runs through it): the first call at a layer (the prefix, [1, P]) keeps its keys and
-    values; later calls (the remainders, [B, R] at positions P..) attend to them and to their own."""
+class Packing:
+    """Sequences packed into one row, for training: a prefix they all continue (a template's
+    system prompt, computed once), then each sequence's own tokens. The projections see the whole
+    row, so their matmuls stay large (rows of a hundred tokens ran them at half the CPU's peak);
+    attention runs per sequence, over the prefix and its own tokens, so that it costs what the
+    sequences alone would and not the square of the row."""
 
-    def __init__(self):
-        self.k: torch.Tensor | None = None
-        self.v: torch.Tensor | None = None
+    def __init__(self, prefix: int, lengths: tuple[int, ...]):
+        self.prefix, self.lengths = prefix, lengths
+        self.positions = torch.cat([torch.arange(prefix), *(torch.arange(prefix, prefix + n) for n in lengths)])
+        self._masks: dict = {}
 
-    def update(self, start: int, k: torch.Tensor, v: torch.Tensor):
-        if self.k is None:
-            self.k, self.v = k, v
-            return k, v
-        b = k.shape[0]
-        return (torch.cat([self.k.expand(b, -1, -1, -1), k], 2),
-                torch.cat([self.v.expand(b, -1, -1, -1), v], 2))
+    def attend(self, q, k, v, window: int | None, sdpa) -> torch.Tensor:
+        """`sdpa(q, k, v, mask)` for the prefix and for each sequence; q, k, v: [1, heads, T, D]."""
+        p, out, o = self.prefix, [], self.prefix
+        if p:
+            out.append(sdpa(q[:, :, :p], k[:, :, :p], v[:, :, :p], self._mask(p, p, window, q.device)))
+        for n in self.lengths:
+            keys = torch.cat([k[:, :, :p], k[:, :, o:o + n]], 2)
+            values = torch.cat([v[:, :, :p], v[:, :, o:o + n]], 2)
+            out.append(sdpa(q[:, :, o:o + n], keys, values, self._mask(n, p + n, window, q.device)))
+            o += n
+        return torch.cat(out, 2)
+
+    def _mask(self, t: int, total: int, window: int | None, device) -> torch.Tensor | None:
+        key = (t, total, window)
+        if key not in self._masks:
+            self._masks[key] = attention_mask(t, total, window, device)
+        return self._masks[key]
 
 
 class Attention(nn.Module):
@@ -197,7 +210,8 @@ class Attention(nn.Module):
             return torch.cat([self.q_proj(x), self.k_proj(x)], -1), self.v_proj(x)
         return self.qkv(x).split([self.cfg.n_heads * self.cfg.head_dim + kv_dim, kv_dim], -1)
 
-    def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | PrefixKV | None) -> torch.Tensor:
+    def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | None,
+                packing: Packing | None = None) -> torch.Tensor:
         b, t, _ = x.shape
         c = self.cfg
         qk, v = self.project(x)
@@ -210,13 +224,20 @@ class Attention(nn.Module):
         v = v.view(b, t, c.n_kv_heads, c.head_dim).transpose(1, 2)
         if cache is not None:
             k, v = cache.update(start, k, v)
-        at = start if isinstance(start, torch.Tensor) else None
-        mask = attention_mask(t, k.shape[2], self.window, x.device, at)
-        y = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=mask, is_causal=mask is None and t > 1,
+        if packing is not None:
+            y = packing.attend(q, k, v, self.window, self.sdpa)
+        else:
+            at = start if isinstance(start, torch.Tensor) else None
+            y = self.sdpa(q, k, v, attention_mask(t, k.shape[2], self.window, x.device, at))
+        return self.o_proj(y.transpose(1, 2).reshape(b, t, -1))
+
+    def sdpa(self, q, k, v, mask: torch.Tensor | None) -> torch.Tensor:
+        """Attention of q over k, v; no mask means causal (or one query, which sees everything)."""
+        c = self.cfg
+        return F.scaled_dot_product_attention(
+            q, k, v, attn_mask=mask, is_causal=mask is None and q.shape[2] > 1,
             enable_gqa=c.n_kv_heads != c.n_heads, scale=c.attn_scalar ** -0.5 if c.attn_scalar else None,
         )
-        return self.o_proj(y.transpose(1, 2).reshape(b, t, -1))
 
 
 def attention_mask(t: int, total: int, window: int | None, device,
@@ -277,11 +298,13 @@ class Block(nn.Module):
             self.pre_feedforward_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
             self.post_feedforward_layernorm = RMSNorm(cfg.dim, cfg.norm_eps)
 
-    def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | PrefixKV | None) -> torch.Tensor:
+    def forward(self, x, cos, sin, start: int | torch.Tensor, cache: KVCache | None,
+                packing: Packing | None = None) -> torch.Tensor:
         if self.post_norms:
-            x = x + self.post_attention_layernorm(self.self_attn(self.input_layernorm(x), cos, sin, start, cache))
+            x = x + self.post_attention_layernorm(
+                self.self_attn(self.input_layernorm(x), cos, sin, start, cache, packing))
             return x + self.post_feedforward_layernorm(self.mlp(self.pre_feedforward_layernorm(x)))
-        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache)
+        x = x + self.self_attn(self.input_layernorm(x), cos, sin, start, cache, packing)
         return x + self.mlp(self.post_attention_layernorm(x))
 
 
@@ -351,12 +374,15 @@ class Transformer(nn.Module):
         return self.model.norm(self.run_layers(x, 0, len(self.model.layers), start, use_cache))
 
     def run_layers(self, x: torch.Tensor, first: int, last: int, start: int | torch.Tensor = 0,
-                   use_cache: bool = False, caches: list[KVCache] | list[PrefixKV] | None = None) -> torch.Tensor:
-        """Residual stream through layers first..last-1 (the trainer caches a frozen bottom).
-
-        `caches`, one `PrefixKV` per layer, lets samples that share a prefix attend to it."""
+                   use_cache: bool = False, caches: list[KVCache] | None = None,
+                   packing: Packing | None = None) -> torch.Tensor:
+        """Residual stream through layers first..last-1 (the trainer caches a frozen bottom);
+        `packing` gives each token of a packed training row its position and what it attends to."""
         t = x.shape[1]
-        at = start if isinstance(start, torch.Tensor) else slice(start, start + t)
+        if packing is not None:
+            at = packing.positions
+        else:
+            at = start if isinstance(start, torch.Tensor) else slice(start, start + t)
         rope = [(self.rope_cos[at].to(x.dtype), self.rope_sin[at].to(x.dtype))]
         if self.cfg.local_rope_theta is not None:
             rope.append((self.rope_cos_local[at].to(x.dtype), self.rope_sin_local[at].to(x.dtype)))
@@ -364,18 +390,8 @@ class Transformer(nn.Module):
             caches = self.caches
         for i in range(first, last):
             cos, sin = rope[1 if self.cfg.local_rope(i) else 0]
-            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None)
+            x = self.model.layers[i](x, cos, sin, start, caches[i] if caches else None, packing)
         return x
-
-    def run_shared(self, prefix: torch.Tensor, rests: list[torch.Tensor], first: int,
-                   last: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """Layers first..last-1 for a shared prefix [1, P, dim] and batches of remainders after it
-        ([B_i, R_i, dim] each), which attend to the prefix's keys and values."""
-        if prefix.shape[1] == 0:
-            return prefix, [self.run_layers(r, first, last) for r in rests]
-        caches = [PrefixKV() for _ in self.model.layers]
-        head = self.run_layers(prefix, first, last, 0, caches=caches)
-        return head, [self.run_layers(r, first, last, prefix.shape[1], caches=caches) for r in rests]
 
     def forward(self, tokens: torch.Tensor, start: int = 0, use_cache: bool = False,
                 last_only: bool = False) -> torch.Tensor:

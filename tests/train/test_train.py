@@ -221,7 +221,7 @@ def test_export_gguf_and_merged(tiny_base, small_data, tmp_path):
 
 
 @pytest.mark.parametrize("cached_bottom", [False, True])
-def test_shared_prefix_batch_has_the_padded_batch_loss(tiny_base, small_data, tmp_path, cached_bottom):
+def test_packed_rows_have_the_padded_batch_loss(tiny_base, small_data, tmp_path, cached_bottom):
     from datagen.generate import DatagenConfig, generate
     from train import data as D
     from train.recipe import cache_bottom, loss_sum
@@ -239,12 +239,21 @@ def test_shared_prefix_batch_has_the_padded_batch_loss(tiny_base, small_data, tm
     for m in lm.model.modules():
         if isinstance(m, LoRALinear):
             torch.nn.init.normal_(m.lora_B.weight)  # a non-zero adapter, so the LoRA path matters
-    padded = D.unshared(examples, lm.tokenizer.eos_ids[0])
-    shared = D.share(examples, lm.tokenizer.eos_ids[0])
-    assert len(shared) == 2 and all(s.prefix.ids.shape[1] > 20 for s in shared)  # each system prompt once
+    params = mark_only_lora_trainable(lm.model)
+    padded = [D.pad(examples, lm.tokenizer.eos_ids[0])]
+    packed = D.pack(examples)
+    assert len(packed) == 2 and all(b.prefix > 20 and b.ids.shape[0] == 1 for b in packed)  # each prompt once
+    assert sum(b.ids.shape[1] for b in packed) == sum(len(e.ids) for e in examples) - sum(
+        b.prefix * (len(b.members) - 1) for b in packed)  # no padding
     a, n = loss_sum(lm.model, padded, first)
-    b, m = loss_sum(lm.model, shared, first)
+    b, m = loss_sum(lm.model, packed, first)
     assert n == m and torch.allclose(a, b, rtol=1e-5)
+    a.backward()
+    grads = [p.grad.clone() for p in params]
+    lm.model.zero_grad()
+    b.backward()
+    for g, p in zip(grads, params, strict=True):
+        assert torch.allclose(g, p.grad, rtol=1e-4, atol=1e-6)  # the same update, not only the loss
 
 
 def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
