@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from train.config import add_arguments as add_train_arguments
@@ -11,6 +12,8 @@ from train.config import from_args
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_train_arguments(p)
+    p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="N",
+                   help="train once per seed, one after the other, into OUT-seedN each (for the spread)")
     p.add_argument("--force", action="store_true", help="write into --out even if this toolkit did not write it")
 
 
@@ -18,14 +21,18 @@ def run(args: argparse.Namespace) -> int:
     from runtime.outputs import prepare_output
     from train.recipe import CHECKPOINT, train
 
-    cfg = from_args(args)
-    # Before any work: a folder of the user's is never written into, and a read-only one fails now.
-    prepare_output(cfg.out, "inteliplan-adapter", args.force, own=(CHECKPOINT,))
-    out = train(cfg)
-    if out is None:
-        print("stopped early; a checkpoint was saved (continue with --resume)")
-        return 1
-    print(f"wrote adapter {out}")
+    first = from_args(args)
+    runs = [first] if args.seeds is None else \
+        [dataclasses.replace(first, seed=s, out=f"{first.out}-seed{s}") for s in dict.fromkeys(args.seeds)]
+    for cfg in runs:
+        # Before any work: a folder of the user's is never written into, and a read-only one fails now.
+        prepare_output(cfg.out, "inteliplan-adapter", args.force, own=(CHECKPOINT,))
+    for cfg in runs:
+        out = train(cfg)
+        if out is None:
+            print(f"stopped early; a checkpoint was saved in {cfg.out} (continue with --resume)")
+            return 1
+        print(f"wrote adapter {out}")
     return 0
 
 

@@ -33,6 +33,9 @@ class TrainConfig:
     data: list[str] = field(default_factory=list)  # dataset folders (with train.jsonl) or JSONL files
     out: str = "out/adapter"
     base: str | None = None  # None: the embedded SmolLM2 GGUF
+    # An adapter folder to start from (warm start on a changed dataset) instead of LoRA's zero
+    # init: it must have been trained on this base with the same rank, targets and layers.
+    init: str | None = None
     rank: int = 16
     alpha: float = 32.0
     dropout: float = 0.0

@@ -65,6 +65,8 @@ def write_adapter(run, lm: LoadedModel, datasets: list[dict], wall_s: float) -> 
                     "train_samples": len(run.train), "eval_samples": len(run.eval)},
         "files": {name: hashlib.sha256((out / name).read_bytes()).hexdigest() for name in (ADAPTER_WEIGHTS, DRAFTS)},
     }
+    if run.init:
+        manifest["init"] = run.init
     _atomic_write(out / MANIFEST, _json(manifest))
     return out
 

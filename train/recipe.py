@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +26,13 @@ from tqdm import tqdm
 
 from runtime.errors import ConfigError
 from runtime.llm.loading import load_model
-from runtime.llm.lora import inject_lora, load_lora_state_dict, lora_state_dict, mark_only_lora_trainable
+from runtime.llm.lora import (
+    inject_lora,
+    load_lora_state_dict,
+    lora_modules,
+    lora_state_dict,
+    mark_only_lora_trainable,
+)
 from train import data as D
 from train.config import TrainConfig, defining, resolve_dtype
 from train.export import write_adapter
@@ -68,6 +75,7 @@ class Run:
     steps_per_epoch: int = 1
     step: int = 0
     metrics: list[dict] = field(default_factory=list)
+    init: dict | None = None  # the adapter it started from (`--init`), as the manifest records it
 
 
 # --- data ---------------------------------------------------------------------------------------
@@ -142,10 +150,33 @@ def supervised(batches: list[D.Batch]) -> int:
     return sum(b.supervised for b in batches)
 
 
-def train_step(run: Run) -> dict:
+class Clock:
+    """Seconds per phase of a step, summed (bench/train.py reads it); `NO_CLOCK` keeps none."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, phase: str):
+        t = time.perf_counter()
+        yield
+        self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - t
+
+
+class _NoClock(Clock):
+    @contextmanager
+    def __call__(self, phase: str):
+        yield
+
+
+NO_CLOCK = _NoClock()
+
+
+def train_step(run: Run, clock: Clock = NO_CLOCK) -> dict:
     t0 = time.perf_counter()
-    batches = [make_batch(run, b) for b in step_batches(run, run.step)]
-    n_tokens = run.world.all_sum(torch.tensor(float(sum(supervised(b) for b in batches))))
+    with clock("data"):
+        batches = [make_batch(run, b) for b in step_batches(run, run.step)]
+        n_tokens = run.world.all_sum(torch.tensor(float(sum(supervised(b) for b in batches))))
     lr = lr_at(run.cfg, run.step, run.total_steps)
     for g in run.opt.param_groups:
         g["lr"] = lr
@@ -153,16 +184,19 @@ def train_step(run: Run) -> dict:
     total = torch.zeros(())
     seen = 0
     for b in batches:
-        loss, _ = loss_sum(run.model, b, run.first)
-        (loss / n_tokens).backward()
+        with clock("forward"):
+            loss, _ = loss_sum(run.model, b, run.first)
+        with clock("backward"):
+            (loss / n_tokens).backward()
         total += loss.detach()
         seen += sum(s.sample_tokens for s in b)
-    for p in run.params:
-        if p.grad is None:
-            p.grad = torch.zeros_like(p)
-        run.world.all_sum(p.grad)
-    torch.nn.utils.clip_grad_norm_(run.params, run.cfg.max_grad_norm)
-    run.opt.step()
+    with clock("optimizer"):
+        for p in run.params:
+            if p.grad is None:
+                p.grad = torch.zeros_like(p)
+            run.world.all_sum(p.grad)
+        torch.nn.utils.clip_grad_norm_(run.params, run.cfg.max_grad_norm)
+        run.opt.step()
     run.step += 1
     dt = time.perf_counter() - t0
     mean = float(run.world.all_sum(total) / n_tokens)
@@ -224,12 +258,38 @@ def setup(cfg: TrainConfig):
         train, held = cache_bottom(lm.model, train, first), cache_bottom(lm.model, held, first)
     torch.manual_seed(cfg.seed)
     inject_lora(lm.model, cfg.rank, cfg.alpha, cfg.dropout, tuple(cfg.targets), tuple(range(first, n)))
+    init = warm_start(lm, cfg.init) if cfg.init else None
     params = mark_only_lora_trainable(lm.model)
-    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # fused: one kernel over all LoRA tensors, not a dozen small ops for each of 168
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     spe = steps_per_epoch(cfg, train, world.size)
     total = min(cfg.epochs * spe, cfg.max_steps) if cfg.max_steps else cfg.epochs * spe
-    run = Run(cfg, world, lm.model.train(), params, opt, train, held, lm.tokenizer.eos_ids[0], total, first, spe)
+    run = Run(cfg, world, lm.model.train(), params, opt, train, held, lm.tokenizer.eos_ids[0], total, first, spe,
+              init=init)
     return run, lm, datasets
+
+
+def warm_start(lm, folder: str) -> dict:
+    """Load an adapter's weights into the freshly injected LoRA modules (`--init`); returns what
+    the manifest records of it. The adapter must fit this run's LoRA exactly: a rank, a target or
+    a layer that differs is an error naming it, never a partial load."""
+    from runtime.llm.adapter import ADAPTER_WEIGHTS, read_adapter
+
+    adapter = read_adapter(folder, lm)  # refuses another base or tokenizer
+    expected = lora_state_dict(lm.model)
+    for key in sorted(set(expected) | set(adapter.weights)):
+        if key not in adapter.weights or key not in expected:
+            where = "this run's LoRA" if key not in expected else f"{folder}"
+            raise ConfigError(f"--init {folder}: {key[len('base_model.model.'):]} is not in {where}; "
+                              f"give the --rank, --targets and --lora-layers it was trained with "
+                              f"(its manifest's train_config)")
+        if adapter.weights[key].shape != expected[key].shape:
+            raise ConfigError(f"--init {folder}: {key} has shape {tuple(adapter.weights[key].shape)}, this run's "
+                              f"{tuple(expected[key].shape)}; give --rank {adapter.rank}")
+    if adapter.alpha != next(m for _, m in lora_modules(lm.model)).alpha:
+        raise ConfigError(f"--init {folder}: trained with alpha {adapter.alpha:g}; give --alpha {adapter.alpha:g}")
+    load_lora_state_dict(lm.model, adapter.weights)
+    return {"path": str(folder), "adapter_model_sha256": adapter.manifest["files"][ADAPTER_WEIGHTS]}
 
 
 @torch.no_grad()

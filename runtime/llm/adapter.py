@@ -66,11 +66,12 @@ FORMAT_VERSION = 1  # what train/export writes and this reader knows
 # The manifest's schema: key -> type, every key required but the optional ones. The nested
 # objects of MANIFEST_PARTS are checked key by key too.
 MANIFEST_KEYS: dict[str, type] = {"kind": str, "format_version": int, "base": dict, "tokenizer": dict, "files": dict,
-                                  "datasets": list, "train_config": dict, "metrics": dict}
-MANIFEST_OPTIONAL = ("datasets", "train_config", "metrics")
+                                  "datasets": list, "train_config": dict, "metrics": dict, "init": dict}
+MANIFEST_OPTIONAL = ("datasets", "train_config", "metrics", "init")
 MANIFEST_PARTS: dict[str, dict[str, type]] = {
     "base": {"name": str, "format": str, "file": str, "sha256": str},
     "tokenizer": {"vocab_size": int, "eos_ids": list, "chat_template_sha256": str},
+    "init": {"path": str, "adapter_model_sha256": str},  # the adapter training started from
 }
 
 
@@ -97,7 +98,8 @@ def read_manifest(folder: Path) -> dict:
         raise ModelLoadError(f"{path}: format_version: expected {FORMAT_VERSION}, the version this "
                              f"toolkit reads, not {manifest['format_version']!r}")
     for part, keys in MANIFEST_PARTS.items():
-        _check_keys(path, f"{part}.", manifest[part], keys, required=list(keys))
+        if part in manifest:
+            _check_keys(path, f"{part}.", manifest[part], keys, required=list(keys))
     if not all(isinstance(v, str) for v in manifest["files"].values()):
         raise ModelLoadError(f"{path}: files: expected an object of file name -> sha256 string")
     if not all(isinstance(i, int) and not isinstance(i, bool) for i in manifest["tokenizer"]["eos_ids"]):

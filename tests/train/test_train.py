@@ -301,3 +301,36 @@ def test_a_gemma3_base_trains_and_its_merged_export_reloads(small_data, tmp_path
     x = torch.randint(0, 200, (1, 12))
     with torch.no_grad():
         assert torch.allclose(merged.model(x), applied.model(x), atol=1e-5)
+
+
+def test_init_starts_from_the_adapter_and_the_manifest_says_so(tiny_base, small_data, tmp_path):
+    from runtime.llm.adapter import read_manifest
+    from train.recipe import setup
+
+    first = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=3))
+    weights = load_file(str(first / "adapter_model.safetensors"))
+    run, _, _ = setup(cfg(tiny_base, small_data, tmp_path / "b", init=str(first)))
+    assert all(torch.equal(v, weights[k]) for k, v in lora_state_dict(run.model).items())  # not LoRA's zero B
+    warm = train(cfg(tiny_base, small_data, tmp_path / "b", init=str(first), max_steps=1))
+    manifest = read_manifest(warm)
+    assert manifest["init"] == {"path": str(first), "adapter_model_sha256": read_manifest(first)["files"][
+        "adapter_model.safetensors"]}
+    with pytest.raises(ConfigError, match="--rank 4"):
+        setup(cfg(tiny_base, small_data, tmp_path / "c", init=str(first), rank=8))
+    with pytest.raises(ConfigError, match="--lora-layers"):
+        setup(cfg(tiny_base, small_data, tmp_path / "c", init=str(first), lora_layers=1))
+    with pytest.raises(ConfigError, match="--alpha 8"):
+        setup(cfg(tiny_base, small_data, tmp_path / "c", init=str(first), alpha=16))
+
+
+def test_seeds_train_one_adapter_each(tiny_base, small_data, tmp_path):
+    from inteliplan.cli import main
+    from runtime.llm.adapter import read_manifest
+
+    out = tmp_path / "ad"
+    assert main(["train", "--data", str(small_data), "--out", str(out), "--base", str(tiny_base), "--rank", "4",
+                 "--alpha", "8", "--max-steps", "2", "--max-len", "2048", "--seeds", "0", "1"]) == 0
+    seeds = [read_manifest(tmp_path / f"ad-seed{s}")["train_config"]["seed"] for s in (0, 1)]
+    assert seeds == [0, 1] and not out.exists()
+    a, b = (load_file(str(tmp_path / f"ad-seed{s}" / "adapter_model.safetensors")) for s in (0, 1))
+    assert any(not torch.equal(a[k], b[k]) for k in a)
