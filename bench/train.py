@@ -32,6 +32,7 @@ from train.config import TrainConfig  # noqa: E402
 from train.recipe import Clock, eval_loss, lr_at, make_batch, setup, step_batches, train_step  # noqa: E402
 
 PHASES = ("data", "forward", "backward", "optimizer")
+PROFILED = 3  # steps under the profiler
 
 
 # --- 1. the machine's peak ------------------------------------------------------------------------
@@ -115,7 +116,7 @@ def profile_steps(run, steps: int, head: tuple[int, int]) -> dict[str, tuple[flo
     """Matmul FLOPs and seconds over `steps` steps: the projections, the LM head, all."""
     from torch.profiler import ProfilerActivity, profile
 
-    pairs = {(k, n) for _, k, n in projection_shapes(run.model)} | {(n, k) for _, k, n in projection_shapes(run.model)}
+    pairs = {pair for _, k, n in projection_shapes(run.model) for pair in ((k, n), (n, k))}
     with profile(activities=[ProfilerActivity.CPU], with_flops=True, record_shapes=True) as prof:
         for _ in range(steps):
             train_step(run)
@@ -153,9 +154,6 @@ def print_recipe(cfg: TrainConfig, run, result: dict, matmuls: dict, peak: float
         print(f"  {kind:12s} {f / PROFILED / 1e9:7.1f} {rate:7.1f} {100 * rate / peak:5.1f}%")
     whole = flops_step / step / 1e9
     print(f"the whole step: {whole:.1f} GFLOP/s of matmuls over its wall time, {100 * whole / peak:.1f}% of peak")
-
-
-PROFILED = 3
 
 
 # --- 3. the peer ----------------------------------------------------------------------------------

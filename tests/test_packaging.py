@@ -16,10 +16,10 @@ from packaging.version import Version
 ROOT = Path(__file__).resolve().parents[1]
 LOCKS = ROOT / "requirements"
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
-# The libraries whose API the code calls: each range stops before the next major version.
 _spec = importlib.util.spec_from_file_location("locks", ROOT / "scripts" / "locks.py")
 LOCK_READER = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(LOCK_READER)
+# The libraries whose API the code calls: each range stops before the next major version.
 BOUNDED = {"numpy", "gguf", "tokenizers", "safetensors", "mujoco", "placo", "opencv-python-headless"}
 
 

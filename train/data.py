@@ -119,11 +119,23 @@ class Batch:
     labels: torch.Tensor  # [rows, T], IGNORE outside the replies
     bottoms: torch.Tensor | None  # [rows, T, dim]: the cached frozen bottom, if any
     packing: Packing | None  # None: one sample a row, causal from position 0
-    # Where each sample's tokens lie: (row, columns) of its own tokens after the prefix, and the
-    # prefix's width (0 when padded); sample k is prefix + spans[k].
-    spans: tuple[tuple[int, slice], ...]
-    prefix: int = 0
-    members: tuple[Example, ...] = ()
+    members: tuple[Example, ...] = ()  # the samples, in row (padded) or packing (packed) order
+
+    @property
+    def prefix(self) -> int:
+        """The shared prefix's width: 0 when padded."""
+        return 0 if self.packing is None else self.packing.prefix
+
+    @property
+    def spans(self) -> list[tuple[int, slice]]:
+        """Where each sample's own tokens after the prefix lie: (row, columns)."""
+        if self.packing is None:
+            return [(i, slice(0, len(e.ids))) for i, e in enumerate(self.members)]
+        spans, o = [], self.prefix
+        for n in self.packing.lengths:
+            spans.append((0, slice(o, o + n)))
+            o += n
+        return spans
 
     @property
     def sample_tokens(self) -> int:
@@ -160,8 +172,7 @@ def pad(batch: list[Example], pad_id: int) -> Batch:
         bottoms = torch.zeros(len(batch), width, batch[0].bottom.shape[-1], dtype=batch[0].bottom.dtype)
         for i, e in enumerate(batch):
             bottoms[i, : len(e.ids)] = e.bottom
-    spans = tuple((i, slice(0, len(e.ids))) for i, e in enumerate(batch))
-    return Batch(ids, labels, bottoms, None, spans, 0, tuple(batch))
+    return Batch(ids, labels, bottoms, None, tuple(batch))
 
 
 def shared_prefix(batch: list[Example]) -> int:
@@ -200,18 +211,15 @@ def _packed(members: list[Example]) -> Batch:
     """The shared prefix once, then each sample's remainder, in one row. Same loss as `pad`, with
     no padding and the system prompt (more than half of a planner sample) computed once."""
     p = shared_prefix(members)
-    ids, labels, spans, o = list(members[0].ids[:p]), [torch.full((p,), IGNORE)], [], p
+    ids, labels = list(members[0].ids[:p]), [torch.full((p,), IGNORE)]
     for e in members:
-        n = len(e.ids) - p
         ids += e.ids[p:]
         labels.append(_labels(e, p))
-        spans.append((0, slice(o, o + n)))
-        o += n
     bottoms = None
     if members[0].bottom is not None:  # the prefix's rows are the same in every member's bottom
         bottoms = torch.cat([members[0].bottom[:p], *(e.bottom[p:] for e in members)])[None]
     return Batch(torch.tensor([ids], dtype=torch.long), torch.cat(labels)[None], bottoms,
-                 Packing(p, tuple(len(e.ids) - p for e in members)), tuple(spans), p, tuple(members))
+                 Packing(p, tuple(len(e.ids) - p for e in members)), tuple(members))
 
 
 def pack(batch: list[Example]) -> list[Batch]:

@@ -27,9 +27,9 @@ from tqdm import tqdm
 from runtime.errors import ConfigError
 from runtime.llm.loading import load_model
 from runtime.llm.lora import (
+    PEFT_PREFIX,
     inject_lora,
     load_lora_state_dict,
-    lora_modules,
     lora_state_dict,
     mark_only_lora_trainable,
 )
@@ -254,11 +254,12 @@ def setup(cfg: TrainConfig):
     train, held, datasets = load_examples(cfg, lm.tokenizer)
     n = lm.model.cfg.n_layers
     first = max(0, n - cfg.lora_layers) if cfg.lora_layers else 0
-    if first:
-        train, held = cache_bottom(lm.model, train, first), cache_bottom(lm.model, held, first)
     torch.manual_seed(cfg.seed)
     inject_lora(lm.model, cfg.rank, cfg.alpha, cfg.dropout, tuple(cfg.targets), tuple(range(first, n)))
-    init = warm_start(lm, cfg.init) if cfg.init else None
+    # before the cache: an --init that does not fit fails in seconds, not after minutes of caching
+    init = warm_start(lm, cfg.init, cfg.alpha) if cfg.init else None
+    if first:  # layers 0..first-1 hold no LoRA, so caching them after the injection changes nothing
+        train, held = cache_bottom(lm.model, train, first), cache_bottom(lm.model, held, first)
     params = mark_only_lora_trainable(lm.model)
     # fused: one kernel over all LoRA tensors, not a dozen small ops for each of 168
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
@@ -269,7 +270,7 @@ def setup(cfg: TrainConfig):
     return run, lm, datasets
 
 
-def warm_start(lm, folder: str) -> dict:
+def warm_start(lm, folder: str, alpha: float) -> dict:
     """Load an adapter's weights into the freshly injected LoRA modules (`--init`); returns what
     the manifest records of it. The adapter must fit this run's LoRA exactly: a rank, a target or
     a layer that differs is an error naming it, never a partial load."""
@@ -280,13 +281,13 @@ def warm_start(lm, folder: str) -> dict:
     for key in sorted(set(expected) | set(adapter.weights)):
         if key not in adapter.weights or key not in expected:
             where = "this run's LoRA" if key not in expected else f"{folder}"
-            raise ConfigError(f"--init {folder}: {key[len('base_model.model.'):]} is not in {where}; "
+            raise ConfigError(f"--init {folder}: {key.removeprefix(PEFT_PREFIX)} is not in {where}; "
                               f"give the --rank, --targets and --lora-layers it was trained with "
                               f"(its manifest's train_config)")
         if adapter.weights[key].shape != expected[key].shape:
             raise ConfigError(f"--init {folder}: {key} has shape {tuple(adapter.weights[key].shape)}, this run's "
                               f"{tuple(expected[key].shape)}; give --rank {adapter.rank}")
-    if adapter.alpha != next(m for _, m in lora_modules(lm.model)).alpha:
+    if adapter.alpha != alpha:
         raise ConfigError(f"--init {folder}: trained with alpha {adapter.alpha:g}; give --alpha {adapter.alpha:g}")
     load_lora_state_dict(lm.model, adapter.weights)
     return {"path": str(folder), "adapter_model_sha256": adapter.manifest["files"][ADAPTER_WEIGHTS]}
