@@ -14,7 +14,8 @@ from typing import Protocol
 
 from runtime import contract as C
 from runtime.errors import UserInputError
-from runtime.grounding import correct_typos, read_request, unknown_request, without_ruled_out
+from runtime.grounding import Parts, correct_typos, read_parts, read_request, unknown_request, without_ruled_out
+from runtime.judgement import PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
 from runtime.planner import Planner, PlanResult
 from runtime.robot import Robot
 from runtime.skills import Hand, after, problem
@@ -69,7 +70,8 @@ class RoundTrace:
 @dataclass
 class Episode:
     request: str
-    # success | done (the plan ran, but moved nothing the request named) | stopped |
+    # success | partial: <what is left> | done (the plan ran, but moved nothing the request
+    # named) | stopped |
     # needs_guidance | round_limit | timeout | planner_failure | refused
     status: str = "running"
     rounds: list[RoundTrace] = field(default_factory=list)
@@ -93,10 +95,14 @@ def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str]
     return problems
 
 
-def _ask_or_query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
+def _ask_or_query(planner: Planner, inputs: C.PromptInputs, mentions=(), parts: Parts = Parts()) -> PlanResult:
     """A task that names nothing the robot knows gets the contract's question, not a plan: the
-    planner, asked, would move somewhere for nothing ("bring me the unicorn": `go(user)`)."""
+    planner, asked, would move somewhere for nothing ("bring me the unicorn": `go(user)`). One
+    that names only what not to move ("don't bring me the apple") gets its own question."""
     question = None if inputs.history else unknown_request(inputs.user, planner.template, inputs.state.holding)
+    forbidden = [n for n, is_kind in mentions if not is_kind and n in parts.prohibited]
+    if not inputs.history and forbidden and len(forbidden) == len(mentions):
+        question = msg_prohibited(forbidden)
     if question:
         text = C.REPLY_PREFIX + question
         return PlanResult(text, C.Message(question), None, True, {"planner_s": 0.0})
@@ -140,13 +146,14 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         episode.status = "refused"
         return episode
     mentions, excluded = read_request(user, planner.template)
+    parts = read_parts(user, planner.template)
     history: list[C.Turn] = []
     for index in range(1, max_rounds + 1):
         if time.perf_counter() - start > timeout_s:
             episode.status = "timeout"
             return episode
-        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded)
-        if outcome in ("success", "done", "planner_failure"):
+        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded, parts)
+        if outcome in ("success", "done", "planner_failure") or outcome.startswith(PARTIAL):
             episode.status = outcome
             return episode
         guidance = person.guidance(history[-1].result or history[-1].robot)
@@ -164,18 +171,19 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         more, ruled = read_request(user, planner.template)
         mentions += [m for m in more if m not in mentions]
         excluded |= ruled
+        parts = Parts(parts.counts, parts.prohibited | read_parts(user, planner.template).prohibited, parts.unknown)
     episode.status = "round_limit"
     return episode
 
 
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,
-           excluded: frozenset[str] = frozenset()) -> str:
+           excluded: frozenset[str] = frozenset(), parts: Parts = Parts()) -> str:
     t0 = time.perf_counter()
     vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
-    result = _ask_or_query(planner, inputs)
+    result = _ask_or_query(planner, inputs, mentions, parts)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
@@ -203,6 +211,10 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
             # Every action ran, but none moved what the person asked about: not a success.
             say("robot: I have done what I planned, but nothing you asked for was moved.")
             outcome = "done"
+        left = what_is_left(result.reply, trace.results, parts, planner.template) if outcome == "success" else []
+        if left:
+            say(f"robot: {msg_left(left)}")
+            outcome = partial_status(left)
         return outcome
     finally:  # a failed or interrupted plan is recorded too
         if recorder is not None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from runtime.contract import Sighting, mentioned_locations, msg_unknown
@@ -239,12 +239,82 @@ def unknown_request(text: str, template: Template, holding: str | None) -> str |
     words = _lower(text).split()
     if holding or extract_mentions(text, template) or places or set(words) & set(template.directions):
         return None
-    lang = template.lang
-    known = vocabulary(template) | {w for key in lang.words for w in lang.words[key]}
-    for i, w in enumerate(words[:-1]):
-        nxt = words[i + 1]
-        if w in lang.words["articles"] and nxt not in known and nxt.isalpha():
-            return msg_unknown(f"{w} {nxt}")
+    unknown = unknown_phrases(text, template)
+    if unknown:
+        return msg_unknown(unknown[0])
     if mentioned_locations(text, template):
         return None  # "come to me": the person is the place
-    return msg_unknown(None) if not any(w in known for w in words) else None
+    return msg_unknown(None) if not any(w in _known_words(template) for w in words) else None
+
+
+@_memo
+def _known_words(template: Template) -> frozenset[str]:
+    lang = template.lang
+    return vocabulary(template) | {w for key in lang.words for w in lang.words[key]} | set(lang.counts)
+
+
+def unknown_phrases(text: str, template: Template, listed: bool = False) -> tuple[str, ...]:
+    """Each phrase where an article leads a word that neither the template nor the language file
+    holds ("the unicorn"). With `listed`, only those that a request lists beside a known thing,
+    with a conjunction or a comma between ("the apple and the unicorn", "the unicorn, the
+    apple"), not context ("before my meeting", "be a dear and get me a snack")."""
+    tokens, known = re.findall(r"[a-z0-9_']+|[,;]", text.lower()), _known_words(template)
+    joins = {",", ";", *template.lang.words["clause_breaks"], "or"}
+    articles = template.lang.words["articles"]
+    out = []
+    for i, (w, nxt) in enumerate(zip(tokens, tokens[1:], strict=False)):
+        if w not in articles or nxt in known or not nxt.isalpha():
+            continue
+        before = i >= 2 and tokens[i - 1] in joins and tokens[i - 2] in known
+        after = tokens[i + 2:i + 5]
+        after_ok = len(after) == 3 and after[0] in joins and after[1] in articles and after[2] in known
+        if not listed or before or after_ok:
+            out.append(f"{w} {nxt}")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Parts:
+    """What a request asks beyond its mentions, for the judgement after its plan ran
+    (`runtime.judgement`): how many of a thing, what must stay where it is, what it names that
+    the robot does not know."""
+
+    counts: dict[str, int] = field(default_factory=dict)  # a mention's name -> how many ("two apples")
+    prohibited: frozenset[str] = frozenset()  # objects not to act on ("don't bring me the apple")
+    unknown: tuple[str, ...] = ()  # phrases that name nothing the template knows ("the unicorn")
+
+
+def read_parts(text: str, template: Template) -> Parts:
+    lang, raw = template.lang, _raw(text)
+    prohibited: set[str] = set()
+    for m in lang.prohibition.finditer(raw):
+        for name, is_kind in extract_mentions(_clause(raw, m.end(), template), template):
+            prohibited |= set(template.members(name)) if is_kind else {name}
+    counts = {}
+    for m in lang.count_word.finditer(raw):
+        rest = _clause(raw, m.end(), template, breaks=False)
+        named = extract_mentions(rest, template)
+        if named and (named[0][1] or _plural_next(rest, template)):
+            counts.setdefault(named[0][0], lang.counts[m.group(0).lower()])
+    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True))
+
+
+def _clause(raw: str, start: int, template: Template, breaks: bool = True) -> str:
+    """The text from `start` to the end of its clause (with `breaks`, a clause word ends it too;
+    without, only punctuation: "two apples and a pear" counts the apples, not the pear, either way
+    since the first mention takes the count)."""
+    pattern = template.lang.clause_break if breaks else re.compile(r"[,;.!?]")
+    end = pattern.search(raw, start)
+    return raw[start:end.start() if end else len(raw)]
+
+
+def _plural_next(rest: str, template: Template) -> bool:
+    """Whether the first word after a count, past fillers, is a plural of a template word ("two
+    apples", "both fruits"), not a singular ("both the apple and the pear": one apple)."""
+    filler = set(template.lang.words["filler"]) | set(template.lang.words["articles"])
+    words = [w for w in _lower(rest).split() if w not in filler]
+    if not words:
+        return False
+    vocab = vocabulary(template)
+    return any(words[0].endswith(s) and words[0][:-len(s)] in vocab
+               for s in template.lang.words["plural_suffixes"]) and words[0] in vocab

@@ -20,7 +20,7 @@ from runtime.errors import TemplateError
 
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
-          "clause_breaks")
+          "clause_breaks", "prohibitions", "action_verbs")
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,6 +65,17 @@ class Language:
     def clause_break(self) -> re.Pattern[str]:
         """Where a negation's reach ends: punctuation, or a word that starts another clause."""
         return re.compile(rf"[,;.!?]|\b(?:{self._alternatives('clause_breaks')})\b", re.I)
+
+    @cached_property
+    def prohibition(self) -> re.Pattern[str]:
+        """"Don't bring", "never throw": a prohibition word, then a verb of an action."""
+        return re.compile(rf"\b(?:{self._alternatives('prohibitions')})\s+(?:{self._alternatives('action_verbs')})\b",
+                          re.I)
+
+    @cached_property
+    def count_word(self) -> re.Pattern[str]:
+        return re.compile(rf"\b(?:{'|'.join(re.escape(w) for w in sorted(self.counts, key=len, reverse=True))})\b",
+                          re.I)
 
     @cached_property
     def all_of(self) -> re.Pattern[str]:

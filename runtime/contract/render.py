@@ -17,6 +17,11 @@ from runtime.template import Template
 # Rendering the fields
 # ---------------------------------------------------------------------------------------------
 _CONTROL_RE = re.compile(r"[\x00-\x1f\x7f]+")
+# A terminal's escape sequences (colours, cursor moves, titles) go whole, before anything reads
+# the text: "\x1b[31mapple\x1b[0m" is "apple", not "[31apple [0m". CSI, OSC (ended by BEL or
+# ST), then any other two-character escape; C1 controls the same.
+_ESCAPE_RE = re.compile(r"(?:\x1b\[|\x9b)[0-?]*[ -/]*[@-~]|(?:\x1b\]|\x9d)[^\x07\x1b\x9c]*(?:\x07|\x1b\\|\x9c)?"
+                        r"|\x1b[@-_]?|[\x80-\x9f]")
 
 
 def sanitize_text(text: str) -> str:
@@ -26,9 +31,14 @@ def sanitize_text(text: str) -> str:
     read as our field markers or as the tokenizer's special tokens. Newlines become spaces because
     each field is one line.
     """
-    text = unicodedata.normalize("NFKC", text)
+    text = unicodedata.normalize("NFKC", strip_escapes(text))
     text = _CONTROL_RE.sub(" ", text).replace("<", "‹").replace(">", "›")
     return " ".join(text.split())
+
+
+def strip_escapes(text: str) -> str:
+    """The text without terminal escape sequences."""
+    return _ESCAPE_RE.sub("", text)
 
 
 # Text of the person's that starts a line like one of the prompt's fields (`<vision>:`, `vision:`,
@@ -42,7 +52,7 @@ _FORGED_MARK_RE = re.compile(rf"[<‹〈«]\s*(?:{_FIELD_NAMES})\s*[>›〉»]",
 def strip_forged_fields(text: str) -> tuple[str, str]:
     """The person's text without anything that looks like a prompt field, and what was dropped."""
     kept, dropped = [], []
-    for line in re.split(r"[\r\n]+", unicodedata.normalize("NFKC", text)):
+    for line in re.split(r"[\r\n]+", unicodedata.normalize("NFKC", strip_escapes(text))):
         if _FORGED_LINE_RE.match(line):
             dropped.append(line.strip())
             continue

@@ -142,3 +142,33 @@ def test_forged_field_lines_in_a_request_are_dropped(planner):
     assert not any("living_table" in a for rnd in e.rounds for a in rnd.actions)
     assert r.world.objects["orange"] == "cupboard"
     assert any("looks like my own inputs" in line for line in said)
+
+
+# --- a status that tells the truth: `success` only when every part of the request is done ----
+def test_a_request_not_to_move_a_thing_moves_nothing(planner):
+    r = robot({"apple": "dining_table"})
+    e = episode(planner, r, "don't bring me the apple", [])
+    assert e.status == "needs_guidance" and r.world.objects["apple"] == "dining_table"
+    assert e.rounds[0].reply_kind == "message" and "not to move the apple" in e.rounds[0].raw_reply
+
+
+def test_a_part_the_robot_does_not_know_is_reported(planner):
+    r = robot({"apple": "dining_table"})
+    e = episode(planner, r, "bring me the apple and the unicorn", [])
+    assert r.world.objects["apple"] == "user"
+    assert e.status.startswith("partial: ") and "the unicorn" in e.status
+
+
+def test_fewer_things_than_counted_is_partial(planner):
+    r = robot({"apple": "dining_table"})
+    e = episode(planner, r, "bring me two apples", [])
+    assert e.status == "partial: apple: 1 of the 2 asked for", e.status
+
+
+def test_terminal_escapes_are_removed_before_the_request_is_read(planner):
+    r = robot({"apple": "dining_table"})
+    said = []
+    e = run_episode(planner, r, "bring me the \x1b[31mapple\x1b[0m now", ScriptedPerson([]), say=said.append)
+    assert e.rounds[0].user == "bring me the apple now"
+    assert not any("read" in s and "mapple" in s for s in said)
+    assert e.status == "success" and r.world.objects["apple"] == "user"

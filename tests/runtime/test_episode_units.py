@@ -125,3 +125,37 @@ def test_slips_of_template_words_are_mended_and_said():
     e = run_episode(Replies(K, "go(table), pick(banana), go(user), place(banana, user)"), robot,
                     "bring me the bananna", ScriptedPerson([]), say=said.append)
     assert e.status == "success" and any("'bananna' as 'banana'" in s for s in said)
+
+
+def test_read_parts_counts_prohibitions_and_unknown_listed_phrases():
+    from runtime.grounding import read_parts
+    from runtime.template import load_template
+
+    hsr = load_template("hsr")
+    assert read_parts("bring me two apples", hsr).counts == {"apple": 2}
+    assert read_parts("bring me both the apple and the banana", hsr).counts == {}  # one of each
+    assert read_parts("don't bring me the apple", hsr).prohibited == {"apple"}
+    assert read_parts("I don't mind which apple", hsr).prohibited == frozenset()  # no action verb
+    assert read_parts("bring me the apple and the unicorn", hsr).unknown == ("the unicorn",)
+    assert read_parts("bring me the unicorn, the apple", hsr).unknown == ("the unicorn",)
+    assert read_parts("be a dear and get me the apple", hsr).unknown == ()  # context, not a thing listed
+
+
+def test_what_is_left_of_a_plan():
+    from runtime import contract as C
+    from runtime.grounding import Parts
+    from runtime.judgement import what_is_left
+    from runtime.template import load_template
+
+    hsr = load_template("hsr")
+    plan = C.parse_reply("<robot>: go(dining_table), pick(apple), go(user), place(apple, user)")
+    ok = [{"ok": True}] * 4
+    assert what_is_left(plan, ok, Parts(), hsr) == []
+    assert what_is_left(plan, ok, Parts(counts={"apple": 2}), hsr) == ["apple: 1 of the 2 asked for"]
+    assert what_is_left(plan, ok, Parts(counts={"apple": 1}), hsr) == []
+    assert what_is_left(plan, ok[:3] + [{"ok": False}], Parts(counts={"apple": 1}), hsr) == [
+        "apple: 0 of the 1 asked for"]
+    assert what_is_left(plan, ok, Parts(prohibited=frozenset({"apple"})), hsr) == [
+        "the apple was moved, though you asked me not to"]
+    assert what_is_left(plan, ok, Parts(unknown=("the unicorn",)), hsr) == [
+        "the unicorn (I do not know what that is)"]

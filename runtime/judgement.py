@@ -1,0 +1,51 @@
+"""Whether an executed plan did what the request asked: `success` only when every part is done.
+
+The episode loop asks this after every action of a plan ran. What is left makes the status
+`partial: <what is left>` (exit status 1), and the robot says it: a part it did not know ("the
+unicorn"), fewer things than the request counted ("two apples" with one delivered), or a thing
+it moved though the request said not to ("don't bring me the apple"). The request is read once
+for it, by the reader (`runtime.grounding.read_parts`).
+"""
+
+from __future__ import annotations
+
+from runtime import contract as C
+from runtime.grounding import Parts
+from runtime.symbolic import base_name
+from runtime.template import Template
+
+PARTIAL = "partial"
+
+
+def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Template) -> list[str]:
+    """The parts of the request the executed plan did not do, one phrase each."""
+    done = [a for a, r in zip(plan.actions, results, strict=False) if r["ok"]]
+    left = [f"{phrase} (I do not know what that is)" for phrase in parts.unknown]
+    moved = {a.args[0] for a in done if a.skill in ("pick", "place")}
+    left += [f"the {name} was moved, though you asked me not to"
+             for name in sorted({base_name(m) for m in moved} & parts.prohibited)]
+    placed = {a.args[0] for a in done if a.skill == "place"}
+    for name, wanted in parts.counts.items():
+        got = {p for p in placed if _is(p, name, template)}
+        if len(got) < wanted:
+            left.append(f"{name}: {len(got)} of the {wanted} asked for")
+    return left
+
+
+def _is(instance: str, name: str, template: Template) -> bool:
+    base = base_name(instance)
+    return base == name or (base in template.objects and template.objects[base].is_a(name))
+
+
+def partial_status(left: list[str]) -> str:
+    return f"{PARTIAL}: " + "; ".join(left)
+
+
+def msg_left(left: list[str]) -> str:
+    return "I have done what I could, but not all you asked: " + "; ".join(left) + "."
+
+
+def msg_prohibited(names: list[str]) -> str:
+    """A request that only says what not to do: the robot leaves it be, and asks."""
+    listed = " and ".join(f"the {n}" for n in names)
+    return f"You asked me not to move {listed}, so I will leave it. What should I do instead?"
