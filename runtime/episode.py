@@ -15,7 +15,7 @@ from typing import Protocol
 from runtime import contract as C
 from runtime.errors import UserInputError
 from runtime.grounding import Parts, correct_typos, read_parts, read_request, unknown_request, without_ruled_out
-from runtime.judgement import PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
+from runtime.judgement import NO_PARTS, PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
 from runtime.planner import Planner, PlanResult
 from runtime.robot import Robot
 from runtime.skills import Hand, after, problem
@@ -95,7 +95,7 @@ def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str]
     return problems
 
 
-def _ask_or_query(planner: Planner, inputs: C.PromptInputs, mentions=(), parts: Parts = Parts()) -> PlanResult:
+def _ask_or_query(planner: Planner, inputs: C.PromptInputs, mentions=(), parts: Parts = NO_PARTS) -> PlanResult:
     """A task that names nothing the robot knows gets the contract's question, not a plan: the
     planner, asked, would move somewhere for nothing ("bring me the unicorn": `go(user)`). One
     that names only what not to move ("don't bring me the apple") gets its own question."""
@@ -177,7 +177,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
 
 
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,
-           excluded: frozenset[str] = frozenset(), parts: Parts = Parts()) -> str:
+           excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS) -> str:
     t0 = time.perf_counter()
     vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
     t1 = time.perf_counter()

@@ -15,6 +15,7 @@ from runtime.symbolic import base_name
 from runtime.template import Template
 
 PARTIAL = "partial"
+NO_PARTS = Parts()  # a request read as asking nothing beyond its mentions
 
 
 def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Template) -> list[str]:
