@@ -25,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from runtime.outputs import prepare_output
 
-    out = prepare_output(args.out, "inteliplan-dataset", args.force)
+    out = prepare_output(args.out, "inteliplan-dataset", args.force, also=("dataset_card.md",))
     cfg = DatagenConfig(args.template, out, args.seed, args.size, args.eval_size)
     out = generate(cfg)
     print((out / "dataset_card.md").read_text(encoding="utf-8"))

@@ -56,7 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--unconstrained", action="store_true", help="switch constrained decoding off")
     p.add_argument("--fault", action="append", default=[], metavar="SKILL=REASON",
                    help="inject an execution failure the first time SKILL runs")
-    p.add_argument("--json", type=Path, default=None, help="write the full trace here")
+    p.add_argument("--json", type=Path, default=None, help="write the full trace here (a new file, or --force)")
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",
                    help="mujoco: the simulated HSR (camera vision, placo reach, physics skills); "
                         "symbolic: the skills' preconditions and effects only")
@@ -67,27 +67,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="save PNG frames of the episode (MuJoCo world) and an mp4 when OpenCV can write one")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer (needs a display)")
     p.add_argument("--lerobot", type=Path, default=None, metavar="DIR",
-                   help="record each executed plan as a LeRobotDataset episode here (MuJoCo world; "
+                   help="add each executed plan as a LeRobotDataset episode here (MuJoCo world; "
                         "a folder this toolkit did not write is refused); see `inteliplan episodes DIR`")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --json file, or a --record / --lerobot folder this toolkit did not write")
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.errors import ConfigError
     from runtime.template import load_template
     from runtime.world import load_robot
 
-    if args.json:  # before the episode, so that a bad path does not lose its trace
-        from runtime.outputs import check_writable
-
-        if args.json.is_dir():
-            raise ConfigError(f"--json {args.json}: is a folder; give a file name")
-        check_writable(args.json.parent.resolve())
+    _check_outputs(args)  # before the episode: a bad path must not lose its trace or its frames
     template = load_template(args.template)
     scene = args.scene or template.folder / "scenes" / "default.json"
     if args.scene is None and args.seed is not None:
         scene = _generated_scene(template, args.seed)
-    if args.lerobot and args.world != "mujoco":
-        raise ConfigError("--lerobot records the MuJoCo world's camera and joints: use --world mujoco")
     robot = load_robot(args.world, scene, template, args.seed or 0, record=args.record, viewer=args.viewer)
     for f in args.fault:
         skill, _, reason = f.partition("=")
@@ -106,10 +100,29 @@ def run(args: argparse.Namespace) -> int:
               + (f", execution {t['execution_s']:.2f} s" if "execution_s" in t else ""))
     print(f"final status: {episode.status}")
     if args.json:
-        args.json.write_text(json.dumps(episode.to_dict(), indent=2))
+        from runtime.outputs import write_atomic
+
+        write_atomic(args.json, json.dumps(episode.to_dict(), indent=2))
     for line in robot.finish():
         print(line)
-    return 0 if episode.status == "success" else 1  # "done" too: nothing asked for was moved
+    return 0 if episode.status == "success" else 1  # "done" and "partial: ..." too
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every output the run writes, checked before it starts: what it would replace, and that it
+    can write there. Recording needs the MuJoCo world's camera."""
+    from runtime.errors import ConfigError
+    from runtime.outputs import prepare_output, prepare_output_file
+
+    if args.json:
+        args.json = prepare_output_file(args.json, args.force, "--json")
+    for flag, path in (("--record", args.record), ("--lerobot", args.lerobot)):
+        if path is not None and args.world != "mujoco":
+            raise ConfigError(f"{flag} records the MuJoCo world's camera: use --world mujoco (the default)")
+    if args.record:
+        from runtime.sim.record import KIND
+
+        args.record = prepare_output(args.record, KIND, args.force, flag="--record")
 
 
 def _run(args, template, robot, scene, recorder):
@@ -130,7 +143,8 @@ def _recorder(args, robot, scene):
         return None
     from runtime.sim.dataset import Recorder
 
-    return Recorder(args.lerobot, robot.spec, context={"scene": str(scene), "seed": args.seed or 0})
+    return Recorder(args.lerobot, robot.spec, context={"scene": str(scene), "seed": args.seed or 0},
+                    force=args.force)
 
 
 def _generated_scene(template, seed: int) -> Path:

@@ -62,7 +62,7 @@ def run_export(args: argparse.Namespace) -> int:
             raise OutputError(f"{args.gguf}: exists; choose a new file, or pass --force to replace it")
         check_writable(args.gguf.parent)
     if args.merged:
-        args.merged = prepare_output(args.merged, MERGED_KIND, args.force)
+        args.merged = prepare_output(args.merged, MERGED_KIND, args.force, flag="--merged")
     lm = load_model(args.base)
     if args.gguf:
         print(f"wrote {export_gguf(args.adapter, lm, args.gguf)}")

@@ -120,7 +120,9 @@ def export_merged(adapter_dir: Path, lm: LoadedModel, out: Path) -> Path:
         (tmp / "tokenizer_config.json").write_text(json.dumps(
             {"chat_template": lm.tokenizer.chat_template,
              "eos_token": lm.tokenizer.id_to_token(lm.tokenizer.eos_ids[0])}))
-        (tmp / "manifest.json").write_text(json.dumps({"kind": MERGED_KIND, "adapter": str(adapter_dir)}) + "\n")
+        files = sorted(p.name for p in tmp.iterdir())  # listed, so that a file of the user's put here is not deleted
+        (tmp / "manifest.json").write_text(json.dumps({"kind": MERGED_KIND, "adapter": str(adapter_dir),
+                                                       "files": files}) + "\n")
         swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -9,13 +9,20 @@ round that executes a plan is one episode; `episodes.jsonl` beside the data hold
 steps, outcome, dialogue and scene.
 
 lerobot is imported here only, and only when a recorder is made: the runtime works without it.
-`finalize()` always runs (`close()`, also on Ctrl-C or a failed episode), since an unfinalised
-LeRobotDataset cannot be reopened.
+
+Nothing recorded before is lost. A dataset grows by appending: the recorder copies the folder to a
+staging folder beside it, adds the run's episodes there, finalises it (`close()`, also on Ctrl-C
+or a failed episode: an unfinalised LeRobotDataset cannot be reopened), checks that it reads back
+with every episode, and only then swaps it in. A run cut short keeps its interrupted episode,
+marked `interrupted`; one cut inside lerobot's own writing leaves the folder as it was. One writer
+at a time: a second is refused in one line (a lock file beside the folder).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -24,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from runtime.errors import InteLiPlanError
-from runtime.outputs import prepare_output
+from runtime.outputs import prepare_output, swap_in, written_by_us
 
 KIND = "lerobot-episodes"  # the manifest kind: runtime/outputs.py replaces only folders of this kind
 SIDE_FILE = "episodes.jsonl"
@@ -77,11 +84,25 @@ class Recorder:
     def __post_init__(self):
         if self.fps <= 0 or min(self.image_hw) <= 0:
             raise RecorderError(f"fps and the image size must be positive, not {self.fps}, {self.image_hw}")
-        self.root = prepare_output(self.root, KIND, self.force)
+        self.root = prepare_output(self.root, KIND, self.force, flag="--lerobot")
         LeRobotDataset = import_lerobot()
-        if self.root.exists():  # empty, or a dataset this recorder wrote: replaced
-            shutil.rmtree(self.root)
+        self._lock = _lock(self.root)
+        self._stage = self.root.with_name(f".{self.root.name}.staging-{os.getpid()}")
+        for stale in self.root.parent.glob(f".{self.root.name}.staging-*"):  # a killed run's: we hold the lock
+            shutil.rmtree(stale, ignore_errors=True)
         self.names = joint_names(self.spec)
+        try:
+            self.dataset, self.before = self._open_stage(LeRobotDataset)
+        except BaseException:
+            self._release()
+            raise
+        self._sim = self._renderer = None
+        self._open, self._active = True, False
+        self.episodes = 0  # added by this run
+        self.render_s = 0.0  # wall time spent rendering and adding frames
+
+    def _open_stage(self, LeRobotDataset):
+        """The staging copy to add to: the existing dataset's, or a new one; and its episode count."""
         h, w = self.image_hw
         features = {
             "observation.images.head": {"dtype": "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]},
@@ -90,16 +111,21 @@ class Recorder:
             "plan_step": {"dtype": "int64", "shape": (1,), "names": None},
             "round": {"dtype": "int64", "shape": (1,), "names": None},
         }
+        if written_by_us(self.root, KIND):  # ours: appended to, --force or not
+            shutil.copytree(self.root, self._stage)
+            dataset = LeRobotDataset(REPO_ID, root=self._stage)
+            if dataset.fps != self.fps or dataset.meta.features["action"]["names"] != self.names:
+                raise RecorderError(f"{self.root}: a dataset of another robot or rate ({dataset.fps} fps, joints "
+                                    f"{dataset.meta.features['action']['names']}); choose another folder for --lerobot")
+            dataset.start_image_writer(num_threads=1)
+            return dataset, dataset.meta.total_episodes
         # PNG encoding in a writer thread: a frame then costs the render alone (4.5 ms, not 7).
-        self.dataset = LeRobotDataset.create(REPO_ID, root=self.root, fps=self.fps, features=features,
-                                             use_videos=False, image_writer_threads=1)
-        (self.root / "manifest.json").write_text(json.dumps(
+        dataset = LeRobotDataset.create(REPO_ID, root=self._stage, fps=self.fps, features=features,
+                                        use_videos=False, image_writer_threads=1)
+        (self._stage / "manifest.json").write_text(json.dumps(
             {"kind": KIND, "repo_id": REPO_ID, "fps": self.fps, "robot": self.spec.name, "joints": self.names},
             indent=2) + "\n")
-        self._sim = self._renderer = None
-        self._open, self._active = True, False
-        self.episodes = 0
-        self.render_s = 0.0  # wall time spent rendering and adding frames
+        return dataset, 0
 
     # --- one executed plan -------------------------------------------------------------------
     def start_round(self, robot, task: str, round_index: int, steps: list[str]) -> None:
@@ -129,10 +155,10 @@ class Recorder:
         self._active = False
         self._sim.taps[:] = [t for t in self._sim.taps if t[1] != self._capture]
         self.dataset.save_episode()
-        line = {"episode_index": self.episodes, "task": self._task, "round": self._round, "steps": self._steps,
-                "outcome": outcome, "reason": reason, "frames": self._frames, "dialogue": dialogue or [],
-                **self.context}
-        with open(self.root / SIDE_FILE, "a", encoding="utf-8") as f:
+        line = {"episode_index": self.before + self.episodes, "task": self._task, "round": self._round,
+                "steps": self._steps, "outcome": outcome, "reason": reason, "frames": self._frames,
+                "dialogue": dialogue or [], **self.context}
+        with open(self._stage / SIDE_FILE, "a", encoding="utf-8") as f:
             f.write(json.dumps(line) + "\n")
         self.episodes += 1
 
@@ -161,12 +187,24 @@ class Recorder:
 
     # --- the end -------------------------------------------------------------------------------
     def close(self) -> None:
-        """Finalise the dataset (idempotent): without it the episodes' metadata is not written."""
+        """Finalise the staging copy and swap it in where it reads back whole (idempotent)."""
         if not self._open:
             return
         self._open = False
-        self._close_renderer()
-        self.dataset.finalize()
+        try:
+            self._close_renderer()
+            self.dataset.finalize()
+            if self.episodes and _reads_back(self._stage, self.before + self.episodes):
+                swap_in(self._stage, self.root)
+            elif self.episodes:
+                self.episodes = 0  # cut inside lerobot's writing: the folder stays as it was
+        finally:
+            shutil.rmtree(self._stage, ignore_errors=True)
+            self._release()
+
+    def _release(self) -> None:
+        fcntl.flock(self._lock, fcntl.LOCK_UN)
+        os.close(self._lock)
 
     def _close_renderer(self) -> None:
         if self._renderer is not None:
@@ -178,3 +216,27 @@ class Recorder:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _lock(root: Path) -> int:
+    """An exclusive lock on the dataset, held while this recorder lives; another writer's is refused."""
+    fd = os.open(root.with_name(f".{root.name}.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise RecorderError(f"{root}: another run is recording into this dataset; wait for it to end, "
+                            "or choose another folder for --lerobot") from None
+    return fd
+
+
+def _reads_back(root: Path, episodes: int) -> bool:
+    """Whether lerobot reads the folder with this many episodes, each with its line in the side file."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    try:
+        meta = LeRobotDatasetMetadata(REPO_ID, root=root)
+        lines = (root / SIDE_FILE).read_text(encoding="utf-8").splitlines()
+    except Exception:  # noqa: BLE001 - any failure to read back means: do not swap it in
+        return False
+    return meta.total_episodes == episodes and len(lines) == episodes

@@ -1,19 +1,46 @@
-"""Write an episode's frames as PNGs and, when OpenCV has an mp4 encoder, as one video."""
+"""Write an episode's frames as PNGs and, when OpenCV has an mp4 encoder, as one video.
+
+The folder is written whole beside its target and swapped in (`runtime.outputs.swap_in`): a
+second recording replaces the first entirely, never frame by frame, and a crash leaves the old
+one. Its `manifest.json` (kind `inteliplan-recording`) lists the files, so that a later
+recording replaces only a folder this toolkit wrote.
+"""
 
 from __future__ import annotations
 
+import json
+import shutil
+import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from runtime.outputs import OutputError, swap_in
+
 FPS = 10
+KIND = "inteliplan-recording"
 
 
 def write_recording(frames: list[np.ndarray], folder: Path) -> list[str]:
-    folder.mkdir(parents=True, exist_ok=True)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        lines = _write(frames, tmp)
+        (tmp / "manifest.json").write_text(json.dumps(
+            {"kind": KIND, "frames": len(frames), "files": sorted(p.name for p in tmp.iterdir())}, indent=2) + "\n")
+        swap_in(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return [line.replace(str(tmp), str(folder)) for line in lines]
+
+
+def _write(frames: list[np.ndarray], folder: Path) -> list[str]:
     for i, f in enumerate(frames):
-        cv2.imwrite(str(folder / f"frame_{i:05d}.png"), f[:, :, ::-1])
+        path = folder / f"frame_{i:05d}.png"
+        if not cv2.imwrite(str(path), f[:, :, ::-1]):  # OpenCV reports a failed write by its result only
+            raise OutputError(f"{path}: could not write the frame (disk full or not writable?)")
     lines = [f"recording: {len(frames)} frames in {folder}"]
     h, w = frames[0].shape[:2]
     video = folder / "episode.mp4"

@@ -310,8 +310,7 @@ class MujocoRobot(Robot):
 
     # --- watching ----------------------------------------------------------------------------
     def start_recording(self, folder: Path, every_s: float = 0.5) -> None:
-        self.record_dir = folder
-        folder.mkdir(parents=True, exist_ok=True)
+        self.record_dir = folder  # checked by the caller (`runtime.outputs.prepare_output`); written at the end
         self.sim.record_every = max(1, round(every_s / self.sim.model.opt.timestep))
 
     def open_viewer(self) -> None:

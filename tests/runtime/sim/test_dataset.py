@@ -197,3 +197,45 @@ except RecorderError as err:
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.splitlines()[0] == "success"
     assert "refused: --lerobot needs lerobot" in out.stdout
+
+
+def test_a_dataset_grows_by_appending_and_an_interrupted_run_replaces_nothing(tmp_path, scene_file):
+    """The Ctrl-C case: a finished dataset of two episodes, then a run cut short. The earlier
+    episodes stay, the interrupted one is added and marked; the side file and lerobot agree."""
+    record(tmp_path, scene_file)
+    with pytest.raises(KeyboardInterrupt):
+        record(tmp_path, scene_file, interrupt_at=2)
+    rec, _ = record(tmp_path, scene_file)
+    ds = reopen(rec)
+    lines = [json.loads(x) for x in (rec.root / "episodes.jsonl").read_text().splitlines()]
+    assert ds.meta.total_episodes == 5 == len(lines)
+    assert [x["episode_index"] for x in lines] == [0, 1, 2, 3, 4]
+    assert [x["outcome"] for x in lines] == ["pick(apple) failed", "success", "interrupted",
+                                              "pick(apple) failed", "success"]
+    assert not list(tmp_path.glob(".episodes.staging-*"))
+
+
+def test_a_second_writer_is_refused_and_a_cut_inside_lerobot_keeps_the_folder(tmp_path, scene_file, monkeypatch):
+    from runtime.sim.dataset import Recorder, RecorderError
+
+    rec, _ = record(tmp_path, scene_file)
+    before = sorted(p.relative_to(rec.root) for p in rec.root.rglob("*"))
+    with Recorder(rec.root, HSR_SPEC(scene_file)) as first:
+        with pytest.raises(RecorderError, match="another run is recording"):
+            Recorder(rec.root, first.spec)
+    # a Ctrl-C inside lerobot's own save: the folder is as it was, and the next run appends
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    def cut(self, *a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(LeRobotDataset, "save_episode", cut)
+    with pytest.raises(KeyboardInterrupt):
+        record(tmp_path, scene_file)
+    assert sorted(p.relative_to(rec.root) for p in rec.root.rglob("*")) == before
+    monkeypatch.undo()
+    assert reopen(rec).meta.total_episodes == 2
+
+
+def HSR_SPEC(scene_file):  # noqa: N802 - the robot's spec, as the recorder takes it
+    return hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}]).spec
