@@ -31,7 +31,12 @@ def run(args: argparse.Namespace) -> int:
     if args.frames < 1 or args.max_episodes < 1:
         raise ConfigError("--frames and --max-episodes must be at least 1")
     os.environ["HF_HUB_OFFLINE"] = "1"  # never the Hub: the folder is the dataset
-    dataset = import_lerobot()(manifest["repo_id"], root=args.folder)
+    LeRobotDataset = import_lerobot()
+    try:
+        dataset = LeRobotDataset(manifest["repo_id"], root=args.folder)
+    except Exception as e:  # noqa: BLE001 - lerobot's errors vary (a Hub lookup offline, a missing file)
+        raise ConfigError(f"{args.folder}: the dataset does not read back ({type(e).__name__}: "
+                          f"{str(e).splitlines()[0] if str(e) else ''}); record it again into a new folder") from None
     side = [json.loads(line) for line in (args.folder / SIDE_FILE).read_text(encoding="utf-8").splitlines()
             if line.strip()] if (args.folder / SIDE_FILE).exists() else []
     for line in summary(dataset, side):

@@ -100,6 +100,9 @@ def scene_world(raw: dict, template: Template) -> tuple[WorldState, frozenset[st
 
 
 def _check_open_and_faults(raw: dict, template: Template, fail) -> None:
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        fail(seed, f"seed to be a whole number from 0 to 2^32 - 1, not {seed!r}")
     opened = raw.get("open", [])
     if not isinstance(opened, list):
         fail(opened, f"open to be a list of containers, not {type(opened).__name__}")

@@ -32,3 +32,27 @@ def dataset(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(f"data_{request.param}") / "ds"
     generate(DatagenConfig(request.param, out, seed=0))
     return out
+
+
+def _mount_tmpfs(target, options: str) -> bool:
+    import subprocess
+
+    return subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(target)],
+                          capture_output=True).returncode == 0
+
+
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A folder nobody can write into, root included (CI runs as root, for whom mode bits do not
+    count): a read-only tmpfs mount, or, where mounting is not allowed, a path under /proc, where
+    nothing can be created."""
+    import subprocess
+    from pathlib import Path
+
+    target = tmp_path / "read-only"
+    target.mkdir()
+    if _mount_tmpfs(target, "ro,size=64k"):
+        yield target
+        subprocess.run(["umount", str(target)], check=False)
+    else:
+        yield Path("/proc/self/inteliplan-read-only")

@@ -15,7 +15,7 @@ import torch
 from runtime import jsonfile
 from runtime.errors import ModelLoadError, closest
 from runtime.llm.drafts import DraftTable, read_drafts
-from runtime.llm.loading import LoadedModel
+from runtime.llm.loading import LoadedModel, read_safetensors
 from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
 from runtime.llm.tokenizer import TextTokenizer
 
@@ -123,8 +123,6 @@ def _check_keys(path: Path, where: str, obj: dict, types: dict, required: list[s
 
 def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
     """Read and check an adapter against the loaded base; raises AdapterMismatchError."""
-    from safetensors.torch import load_file
-
     folder = Path(folder)
     manifest = read_manifest(folder)
     base = manifest["base"]
@@ -136,7 +134,7 @@ def read_adapter(folder: str | Path, lm: LoadedModel) -> Adapter:
         raise AdapterMismatchError(f"{folder}: trained with a different tokenizer or chat template")
     cfg = _read_config(folder / ADAPTER_CONFIG)
     _check_file(folder, manifest, ADAPTER_WEIGHTS)  # before loading: a damaged file is refused whole
-    weights = load_file(str(folder / ADAPTER_WEIGHTS))
+    weights = read_safetensors(folder / ADAPTER_WEIGHTS)
     drafts = None
     if DRAFTS in manifest["files"]:
         _check_file(folder, manifest, DRAFTS)

@@ -389,11 +389,21 @@ def folder_sha256(folder: Path) -> str:
     return h.hexdigest()
 
 
+def read_safetensors(path: Path) -> dict[str, torch.Tensor]:
+    """A safetensors file's tensors, or a ModelLoadError naming the file: a damaged header or a
+    file cut short is the user's to fix, not a traceback from inside the reader."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise ModelLoadError(f"{path}: expected a whole safetensors file ({e}); write or copy it again") from None
+
+
 def load_hf_folder(
     folder: Path, dtype: torch.dtype = torch.float32, source: str | None = None
 ) -> LoadedModel:
-    from safetensors.torch import load_file
-
     config_file = folder / "config.json"
     if not config_file.is_file():
         raise ModelLoadError(f"{config_file}: expected config.json in the model folder")
@@ -403,7 +413,7 @@ def load_hf_folder(
     for shard in safetensor_files(folder):
         if not shard.is_file():
             raise ModelLoadError(f"{shard}: shard listed in the index is missing")
-        for k, v in load_file(str(shard)).items():
+        for k, v in read_safetensors(shard).items():
             if not k.endswith("rotary_emb.inv_freq"):
                 state[k] = v.to(dtype)
     model = build_model(cfg, state, source or str(folder))

@@ -43,9 +43,14 @@ def load_robot_spec(path: Path) -> RobotSpec:
         raw = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise TemplateError(str(path), "", f"a readable robot.json ({e})") from None
+    if not isinstance(raw, dict):
+        raise TemplateError(str(path), "", "a JSON object at the top level")
     for key in ("urdf", "base_joints", "arm_joints", "head_joints", "gripper", "grasp_frame", "camera", "gains"):
         if key not in raw:
             raise TemplateError(str(path), key, "this key (see robot_templates/hsr/README.md)")
+    if not isinstance(raw["urdf"], str) or not (path.parent / raw["urdf"]).is_file():
+        raise TemplateError(str(path), "urdf", f"the path of a URDF file beside it, not {raw['urdf']!r} "
+                                               "(no such file)")
     return RobotSpec(path.parent, raw)
 
 

@@ -135,35 +135,53 @@ def load_layout(folder: Path, locations: tuple[str, ...]) -> Layout:
         raw = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise TemplateError(str(path), f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    if not isinstance(raw, dict) or not isinstance(raw.get("furniture", {}), dict):
+        raise TemplateError(str(path), "furniture", "an object of furniture pieces by location name")
+    robot = raw.get("robot", "robot.json")
+    if not isinstance(robot, str):
+        raise TemplateError(str(path), "robot", f"the name of the robot's JSON file, not {robot!r}")
     pieces = {}
     for name, spec in raw.get("furniture", {}).items():
         pieces[name] = _furniture(path, name, spec)
     missing = [loc for loc in locations if loc not in pieces]
     if missing:
         raise TemplateError(str(path), "furniture", f"an entry for every location; missing {missing}")
-    try:
-        room = tuple(float(v) for v in raw["room"])
-        start = tuple(float(v) for v in raw["start"])
-        hub = tuple(float(v) for v in raw["hub"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise TemplateError(str(path), str(e), "room [x0,y0,x1,y1], start [x,y,yaw] and hub [x,y]") from None
-    return Layout(folder, (folder / raw.get("robot", "robot.json")).resolve(), room, start, hub, pieces)
+    room = _numbers(path, "room", raw.get("room"), 4, "[x0, y0, x1, y1]", -COORD_LIMIT, COORD_LIMIT)
+    start = _numbers(path, "start", raw.get("start"), 3, "[x, y, yaw]", -COORD_LIMIT, COORD_LIMIT)
+    hub = _numbers(path, "hub", raw.get("hub"), 2, "[x, y]", -COORD_LIMIT, COORD_LIMIT)
+    return Layout(folder, (folder / robot).resolve(), room, start, hub, pieces)
+
+
+# Furniture sizes in metres (0 for a marker such as `home`): a negative size, NaN or 1e300 is a
+# typo, and it would reach the physics.
+SIZE_RANGE = (0.0, 20.0)
+COORD_LIMIT = 100.0
 
 
 def _furniture(path: Path, name: str, spec: dict) -> Furniture:
+    if not isinstance(spec, dict):
+        raise TemplateError(str(path), f"furniture.{name}", f"an object, not {type(spec).__name__}")
     kind = spec.get("type")
     if kind not in TYPES:
         raise TemplateError(str(path), f"furniture.{name}.type", f"one of {', '.join(TYPES)}, not {kind!r}")
-    try:
-        pose = tuple(float(v) for v in spec["pose"])
-        size = tuple(float(v) for v in spec["size"])
-        assert len(pose) == 3 and len(size) == 3
-    except (KeyError, TypeError, ValueError, AssertionError):
-        expected = "pose [x, y, yaw] and size [width, depth, height]"
-        raise TemplateError(str(path), f"furniture.{name}", expected) from None
-    stand = tuple(float(v) for v in spec["stand"]) if "stand" in spec else None
+    pose = _numbers(path, f"furniture.{name}.pose", spec.get("pose"), 3, "[x, y, yaw]", -COORD_LIMIT, COORD_LIMIT)
+    size = _numbers(path, f"furniture.{name}.size", spec.get("size"), 3, "[width, depth, height] in metres",
+                    *SIZE_RANGE)
+    stand = None
+    if "stand" in spec:
+        stand = _numbers(path, f"furniture.{name}.stand", spec["stand"], 3, "[x, y, yaw]", -COORD_LIMIT, COORD_LIMIT)
     boxes, parts, region = BUILDERS[kind](*size)
     return Furniture(name, kind, pose, size, tuple(boxes), tuple(parts), region, stand)
+
+
+def _numbers(path: Path, key: str, value, n: int, form: str, low: float, high: float) -> tuple[float, ...]:
+    """`n` finite numbers within [low, high], or a TemplateError naming the file and the key."""
+    ok = isinstance(value, list) and len(value) == n and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and low <= v <= high
+        for v in value)
+    if not ok:
+        raise TemplateError(str(path), key, f"{n} numbers {form}, each from {low:g} to {high:g}, not {value!r}")
+    return tuple(float(v) for v in value)
 
 
 def _table(w, d, h):

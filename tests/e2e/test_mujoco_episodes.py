@@ -3,6 +3,7 @@ HSR sees with its head camera, checks reach with placo and executes in physics. 
 asserts where the object physically ends up."""
 
 import json
+import time
 
 import pytest
 
@@ -40,11 +41,15 @@ def episode(planner, r, request, replies):
 
 def test_fetch_without_failure(planner, robot):
     r = robot([{"name": "apple", "at": "dining_table"}, {"name": "mug", "at": "kitchen_counter"}])
+    t0 = time.perf_counter()
     e = episode(planner, r, "bring me the apple", [])
+    wall = time.perf_counter() - t0
     assert e.status == "success" and where(r, "apple") == "user"
     assert where(r, "mug") == "kitchen_counter"
+    # The round's parts are timed apart, each within the episode's wall time, not summed twice.
     t = e.rounds[0].timings
-    assert t["vision_s"] > 0 and t["feasibility_s"] > 0 and t["execution_s"] > 0
+    parts = [t["vision_s"], t["feasibility_s"], t["planner_s"], t["execution_s"]]
+    assert all(x > 0 for x in parts) and sum(parts) <= wall
 
 
 def test_vision_failure_then_cupboard_guidance(planner, robot):

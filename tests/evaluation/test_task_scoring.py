@@ -68,7 +68,11 @@ def test_the_report_has_both_ways_per_family_and_the_latency_figures(tmp_path):
     text = tasks_markdown(tmp_path / "t.jsonl", "kitchen", "cmd", "symbolic", "int4", summary, {"ours": rows},
                           {"ours": 1.0})
     assert "| noun_synonyms | 1 | 0 | 0 | 100 | 100 |" in text
-    assert "p99" in text and "83" in text and "84 / 74" in text
+    assert "83" in text and "84 / 74" in text
+    # the latency row: ours, its two queries, and their p50 / p90 / p99 / max
+    q = rows[0].queries_s
+    assert len(q) == 2
+    assert f"| ours | 2 | {sorted(q)[0]:.2f} | {max(q):.2f} | {max(q):.2f} | {max(q):.2f} |" in text
 
 
 def test_percentiles_are_nearest_rank():

@@ -18,6 +18,7 @@ PLAN = st.lists(ACTION, min_size=1, max_size=8).map(lambda xs: C.Plan(tuple(xs))
 
 
 @given(PLAN)
+@settings(deadline=None)  # no timed tests: a slow CI machine is no failure
 def test_plan_round_trip(plan):
     text = C.render_reply(plan)
     assert C.parse_reply(text) == plan
@@ -25,7 +26,7 @@ def test_plan_round_trip(plan):
 
 
 @given(st.text(max_size=80))
-@settings(max_examples=400)
+@settings(max_examples=400, deadline=None)
 def test_parser_never_crashes_on_garbage(text):
     try:
         reply = C.parse_reply(text)
@@ -36,6 +37,7 @@ def test_parser_never_crashes_on_garbage(text):
 
 
 @given(st.text(alphabet="abcgopick(), _\n", max_size=40))
+@settings(deadline=None)
 def test_parser_on_near_grammar_text(body):
     text = C.REPLY_PREFIX + body
     try:

@@ -1,5 +1,4 @@
 import json
-import os
 
 import pytest
 
@@ -30,7 +29,7 @@ def test_new_empty_and_own_folders_are_taken(tmp_path):
     assert prepare_output(ours, "inteliplan-adapter", own=("checkpoint.pt",))
 
 
-def test_a_file_dot_and_a_read_only_parent(tmp_path, monkeypatch):
+def test_a_file_dot_and_a_read_only_parent(tmp_path, monkeypatch, read_only_dir):
     f = tmp_path / "f"
     f.write_text("keep me")
     with pytest.raises(OutputError, match="is a file, not a folder"):
@@ -39,12 +38,8 @@ def test_a_file_dot_and_a_read_only_parent(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(OutputError, match="did not write"):  # `--out .`: the working folder, resolved
         prepare_output(".", "inteliplan-dataset")
-    if os.geteuid() != 0:  # root writes anywhere
-        ro = tmp_path / "ro"
-        ro.mkdir()
-        ro.chmod(0o500)
-        with pytest.raises(OutputError, match="cannot write there"):
-            prepare_output(ro / "out", "inteliplan-dataset")
+    with pytest.raises(OutputError, match="cannot write there"):
+        prepare_output(read_only_dir / "out", "inteliplan-dataset")
 
 
 def test_datagen_cli_refuses_in_one_line_with_rc_2(tmp_path, capsys):

@@ -37,9 +37,13 @@ def _broken(plan: C.Plan, rng: random.Random) -> list[C.Plan]:
     return out
 
 
+RAN, REFUSED, WORLD_STOPPED = 0, 1, 2
+
+
 def _agree(template, start: WorldState, inputs: C.PromptInputs, plan: C.Plan) -> int:
     """Walk the plan; where the table finds a problem, the other two layers must refuse the same
-    step. Returns the number of steps the table refused (0 or 1: the walk stops there)."""
+    step. Returns RAN (every step ran), REFUSED (the table refused a step, and so did the
+    others) or WORLD_STOPPED (a reason only the world knows stopped it part-way)."""
     containers = frozenset(template.containers)
     hand = skills.Hand(inputs.state.holding, frozenset(inputs.state.open), inputs.state.location)
     pre = Preconditions.for_round(inputs, template, progress=False)
@@ -52,15 +56,15 @@ def _agree(template, start: WorldState, inputs: C.PromptInputs, plan: C.Plan) ->
                 step(template, world, action)
             assert not pre.keeps_preconditions(action.skill, list(action.args)), (plan.render(), i)
             assert any(r.startswith(f"action {i} ") and reason in r for r in reported), (plan.render(), reported)
-            return 1
+            return REFUSED
         try:
             world = step(template, world, action)
         except StepError:
-            return 0  # a reason only the world knows (not in the scene, out of reach): stop here
+            return WORLD_STOPPED  # a reason only the world knows (not in the scene, out of reach)
         pre, hand = pre.after(action.skill, list(action.args)), skills.after(hand, action)
         assert world.holding == hand.holding and containers - world.closed == hand.open
     assert reported == [], (plan.render(), reported)  # the whole plan ran: nothing to report
-    return 0
+    return RAN
 
 
 @pytest.mark.parametrize("template_name", ["hsr", "kitchen"])
@@ -77,9 +81,9 @@ def test_the_three_layers_agree_on_every_datagen_plan_and_its_broken_variants(te
             if not isinstance(reply, C.Plan):
                 continue
             inputs, start = C.PromptInputs.from_dict(meta["inputs"]), WorldState.from_dict(meta["start"])
-            assert _agree(template, start, inputs, reply) == 0, reply.render()  # datagen's plans run
+            assert _agree(template, start, inputs, reply) == RAN, reply.render()  # datagen's plans run whole
             plans += 1
-            refused += sum(_agree(template, start, inputs, p) for p in _broken(reply, rng))
+            refused += sum(_agree(template, start, inputs, p) == REFUSED for p in _broken(reply, rng))
     assert plans > 150 and refused > 50  # the broken variants did break the hand or a container
 
 
@@ -104,14 +108,14 @@ def test_a_new_skill_is_a_table_row_and_template_data(tmp_path, monkeypatch):
     seen = (C.Sighting("apple", (C.Instance("apple", "table"),)),)
     inputs = C.PromptInputs("bring me the apple and shut the drawer", seen, (("apple", True),),
                             C.RobotState("table", None, ("drawer",)))
-    assert _agree(t, start, inputs, plan) == 0
+    assert _agree(t, start, inputs, plan) == RAN
     world = start
     for action in plan.actions:
         world = step(t, world, action)
     assert "drawer" in world.closed and world.objects["apple"] == "user"
     # Pushed twice: the table refuses the second, and so do the world, the decoder and the check.
     twice = C.Plan(plan.actions[:3] + plan.actions[2:3])
-    assert _agree(t, start, inputs, twice) == 1
+    assert _agree(t, start, inputs, twice) == REFUSED
 
 
 def test_no_search_for_what_the_hand_holds():

@@ -273,22 +273,29 @@ def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
 def test_a_merged_export_replaces_an_earlier_one_whole(tiny_base, small_data, tmp_path):
     """Exported twice into one folder: the second is the whole folder (a stale file from the
     first, such as a shard index, would win over the new weights), with its manifest."""
-    from runtime.outputs import prepare_output
+    from runtime.outputs import OutputError, prepare_output
     from train.export import MERGED_KIND, export_merged
 
     out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=1))
     lm = load_model(tiny_base)
     merged = export_merged(out, lm, tmp_path / "merged")
-    (merged / "model.safetensors.index.json").write_text("{}")
+    manifest = json.loads((merged / "manifest.json").read_text())
+    (merged / "model.safetensors.index.json").write_text("{}")  # as an earlier export that listed it
+    (merged / "manifest.json").write_text(json.dumps({**manifest, "files": [*manifest["files"],
+                                                                             "model.safetensors.index.json"]}))
     again = export_merged(out, lm, prepare_output(merged, MERGED_KIND))
     assert not (again / "model.safetensors.index.json").exists()
     assert json.loads((again / "manifest.json").read_text())["kind"] == MERGED_KIND
     load_model(again)
+    (again / "notes.txt").write_text("mine")  # a file the export did not write: refused, kept
+    with pytest.raises(OutputError, match="notes.txt, which this toolkit did not write"):
+        prepare_output(again, MERGED_KIND)
+    assert (again / "notes.txt").read_text() == "mine"
 
 
 def test_a_gemma3_base_trains_and_its_merged_export_reloads(small_data, tmp_path):
     """Gemma's norms are stored as w for x * (1 + w): the merged export writes them back that
-    way, so the folder reloads (and transformers reads it) as the same model."""
+    way, so the folder reloads as the same model."""
     from tests.runtime.llm.conftest import write_tiny_checkpoint
     from train.export import export_merged
 

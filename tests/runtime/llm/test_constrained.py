@@ -330,9 +330,11 @@ def test_real_tokenizer_masks(tmp_path):
         cons = ReplyConstraint(lm.tokenizer, vocab, 96)
         g = generate(lm.model, lm.tokenizer, lm.tokenizer.encode(prompt),
                      SamplingConfig(temperature=temperature, max_new_tokens=96, seed=1), cons)
-        reply = C.parse_reply(g.text)
+        reply = C.parse_reply(g.text)  # raises where the mask let a token off the grammar through
+        assert isinstance(reply, C.Plan | C.Message), g.text
         if isinstance(reply, C.Plan):
-            C.validate_plan(reply, vocab)
+            assert C.validate_plan(reply, vocab) == reply  # only the scene's objects and places
+            assert {a.args[0] for a in reply.actions if a.skill == "pick"} <= {"apple", "wine_bottle"}
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -220,9 +220,9 @@ def test_a_second_writer_is_refused_and_a_cut_inside_lerobot_keeps_the_folder(tm
 
     rec, _ = record(tmp_path, scene_file)
     before = sorted(p.relative_to(rec.root) for p in rec.root.rglob("*"))
-    with Recorder(rec.root, HSR_SPEC(scene_file)) as first:
-        with pytest.raises(RecorderError, match="another run is recording"):
-            Recorder(rec.root, first.spec)
+    spec = HSR_SPEC(scene_file)
+    with Recorder(rec.root, spec), pytest.raises(RecorderError, match="another run is recording"):
+        Recorder(rec.root, spec)
     # a Ctrl-C inside lerobot's own save: the folder is as it was, and the next run appends
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

@@ -1,6 +1,7 @@
 """Vision sees what the camera sees; placo says what the arm can reach."""
 
 import math
+import time
 
 import pytest
 
@@ -31,14 +32,17 @@ def test_opening_the_cupboard_reveals_what_is_inside(scene_file):
 
 def test_observe_reports_twins_left_and_right_of_the_robot(scene_file):
     r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}, {"name": "apple_2", "at": "kitchen_counter"}])
+    t0 = time.perf_counter()
     (sighting,), feasibility = r.observe((("apple", False),))
+    wall = time.perf_counter() - t0
     # From the dock the kitchen counter is ahead-left and the dining table is to the right.
     # Perception names the instances left to right, as the training data does.
     assert [(i.name, i.side, i.location) for i in sighting.instances] == [
         ("apple_1", "left", "kitchen_counter"), ("apple_2", "right", "dining_table")]
     assert dict(feasibility) == {"apple_1": True, "apple_2": True}
     assert r.scene_name("apple_1") == "apple_2" and r.shown("apple") == "apple_2"
-    assert r.last_timings["vision_s"] > 0 and r.last_timings["feasibility_s"] > 0
+    vision_s, feasibility_s = r.last_timings["vision_s"], r.last_timings["feasibility_s"]
+    assert vision_s > 0 and feasibility_s > 0 and vision_s + feasibility_s <= wall  # this call's, apart
 
 
 def test_a_custom_detector_plugs_in(scene_file):
