@@ -7,6 +7,7 @@ loads the runtime alone and never the data generator or the trainer.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -27,6 +28,9 @@ JOBS = {
     "eval": ("evaluation.cli", "score planners on the evaluation splits (the paper's tables)"),
     "chat": ("runtime.chat_cli", "talk to the base model, for debugging"),
 }
+
+
+WRITE_FAILURES = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO)
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
@@ -61,3 +65,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"inteliplan {args.job}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        if e.errno not in WRITE_FAILURES:
+            raise
+        # A full disk or a folder gone read-only mid-run: the outputs are written beside and
+        # swapped in, so what was there before is still whole; say so in one line.
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"inteliplan {args.job}: error: could not write{where}: {e.strerror}; "
+              "earlier outputs are kept as they were", file=sys.stderr)
+        return 2

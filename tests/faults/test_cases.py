@@ -111,7 +111,7 @@ def test_a_furniture_size_out_of_range_names_world_json_and_the_key(tmp_path, ca
 @pytest.mark.parametrize("seed", ['"abc"', "1e400", "true", "-1"])
 def test_the_scene_seed_is_a_whole_number(tmp_path, capsys, seed):
     scene = tmp_path / "s.json"
-    scene.write_text('{"objects": [{"name": "apple", "at": "dining_table"}], "seed": %s}' % seed)
+    scene.write_text('{"objects": [{"name": "apple", "at": "dining_table"}], "seed": ' + seed + "}")
     err = one_line_error(capsys, "plan", "bring me the apple", "--world", "symbolic", "--scene", str(scene))
     assert "s.json" in err and "seed" in err
 
