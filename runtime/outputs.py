@@ -9,6 +9,8 @@ mean it. Writability is checked here, before any work starts.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import shutil
@@ -111,15 +113,29 @@ def _aside(target: Path) -> Path:
 def swap_in(new: Path, target: Path) -> None:
     """Put the folder `new` (written whole beside `target`) in `target`'s place: the old one is
     renamed aside first and removed last, so a crash leaves one of the two whole, and
-    `recover_swap` puts the old one back where a crash fell between the two renames."""
-    if target.exists():
-        old = _aside(target)
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-        os.replace(new, target)
-        shutil.rmtree(old)
-    else:
-        os.replace(new, target)
+    `recover_swap` puts the old one back where a crash fell between the two renames. Two
+    writers of one output swap one after the other (a lock beside it), so the last one wins
+    whole."""
+    with _swap_lock(target):
+        recover_swap(target)
+        if target.exists():
+            old = _aside(target)
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(target, old)
+            os.replace(new, target)
+            shutil.rmtree(old)
+        else:
+            os.replace(new, target)
+
+
+@contextlib.contextmanager
+def _swap_lock(target: Path):
+    fd = os.open(target.with_name(f".{target.name}.swap-lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 def recover_swap(target: Path) -> None:

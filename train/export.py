@@ -35,10 +35,39 @@ def _json(obj) -> bytes:
 
 
 def write_adapter(run, lm: LoadedModel, datasets: list[dict], wall_s: float) -> Path:
+    target = Path(run.cfg.out)
+    # Written whole into a folder beside, then swapped in: a Ctrl-C or a full disk mid-write
+    # leaves the earlier adapter (and the checkpoint) as they were, never new weights under an
+    # old manifest.
+    target.parent.mkdir(parents=True, exist_ok=True)
+    out = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        _write_adapter_files(run, lm, datasets, wall_s, out)
+        _keep_the_rest(target, out)
+        swap_in(out, target)
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    return target
+
+
+def _keep_the_rest(old: Path, new: Path) -> None:
+    """The files of the old folder the new one does not rewrite (the checkpoint): linked, since
+    they are only ever replaced by rename, never written in place."""
+    if not old.is_dir():
+        return
+    for p in old.iterdir():
+        if p.is_file() and not p.name.startswith(".") and not (new / p.name).exists():
+            try:
+                os.link(p, new / p.name)
+            except OSError:
+                shutil.copy2(p, new / p.name)
+
+
+def _write_adapter_files(run, lm: LoadedModel, datasets: list[dict], wall_s: float, out: Path) -> None:
     from safetensors.torch import save
 
-    cfg, out = run.cfg, Path(run.cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    cfg = run.cfg
     weights = {k: v.contiguous() for k, v in lora_state_dict(run.model).items()}
     _atomic_write(out / ADAPTER_WEIGHTS, save(weights))
     _atomic_write(out / DRAFTS, drafts_json(train_drafts(run.train)))
@@ -68,7 +97,6 @@ def write_adapter(run, lm: LoadedModel, datasets: list[dict], wall_s: float) -> 
     if run.init:
         manifest["init"] = run.init
     _atomic_write(out / MANIFEST, _json(manifest))
-    return out
 
 
 def train_drafts(examples, context: int = 4, horizon: int = 4):
