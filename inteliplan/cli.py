@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
+import signal
 import sys
 
 from runtime.threads import quiet_openmp
@@ -48,8 +49,20 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    args = build_parser(argv).parse_args(argv)
+    if argv is None:  # the program itself, not a caller in the same process
+        try:
+            return _main(sys.argv[1:])
+        finally:  # the job is over: a Ctrl-C while the interpreter shuts down is no crash
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return _main(argv)
+
+
+def _main(argv: list[str]) -> int:
+    try:  # a Ctrl-C while the job's module is imported is an interruption too, not a traceback
+        args = build_parser(argv).parse_args(argv)
+    except KeyboardInterrupt:
+        print("inteliplan: interrupted", file=sys.stderr)
+        return 130
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except InteLiPlanError as e:

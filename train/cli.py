@@ -19,6 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from runtime.outputs import prepare_output
+    from train.export import ADAPTER_EXTRAS
     from train.recipe import CHECKPOINT, train
 
     first = from_args(args)
@@ -26,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
         [dataclasses.replace(first, seed=s, out=f"{first.out}-seed{s}") for s in dict.fromkeys(args.seeds)]
     for cfg in runs:
         # Before any work: a folder of the user's is never written into, and a read-only one fails now.
-        prepare_output(cfg.out, "inteliplan-adapter", args.force, own=(CHECKPOINT,))
+        prepare_output(cfg.out, "inteliplan-adapter", args.force, own=(CHECKPOINT,), also=ADAPTER_EXTRAS)
     for cfg in runs:
         out = train(cfg)
         if out is None:

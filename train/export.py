@@ -23,6 +23,11 @@ from runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
 from runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
 from runtime.outputs import swap_in
 
+# What an adapter folder holds beside the files its manifest lists (the runtime checks those):
+# the peft config, the metrics, the loss plot and the checkpoint for --resume.
+CHECKPOINT = "checkpoint.pt"
+ADAPTER_EXTRAS = (ADAPTER_CONFIG, "metrics.jsonl", "loss.png", CHECKPOINT)
+
 
 def _atomic_write(path: Path, data: bytes) -> None:
     tmp = path.with_name(f".{path.name}.tmp")

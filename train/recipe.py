@@ -35,9 +35,7 @@ from runtime.llm.lora import (
 )
 from train import data as D
 from train.config import TrainConfig, defining, resolve_dtype
-from train.export import write_adapter
-
-CHECKPOINT = "checkpoint.pt"
+from train.export import CHECKPOINT, write_adapter
 
 
 @dataclass
