@@ -26,7 +26,7 @@ def write_recording(frames: list[np.ndarray], folder: Path) -> list[str]:
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
     try:
-        lines = _write(frames, tmp)
+        lines = _write(frames, tmp, folder)
         (tmp / "manifest.json").write_text(json.dumps(
             {"kind": KIND, "frames": len(frames), "files": sorted(p.name for p in tmp.iterdir())}, indent=2) + "\n")
         swap_in(tmp, folder)
@@ -36,11 +36,12 @@ def write_recording(frames: list[np.ndarray], folder: Path) -> list[str]:
     return [line.replace(str(tmp), str(folder)) for line in lines]
 
 
-def _write(frames: list[np.ndarray], folder: Path) -> list[str]:
+def _write(frames: list[np.ndarray], folder: Path, target: Path) -> list[str]:
     for i, f in enumerate(frames):
         path = folder / f"frame_{i:05d}.png"
         if not cv2.imwrite(str(path), f[:, :, ::-1]):  # OpenCV reports a failed write by its result only
-            raise OutputError(f"{path}: could not write the frame (disk full or not writable?)")
+            raise OutputError(f"{target}: could not write frame {i} of {len(frames)} (disk full or not "
+                              "writable?); what was there before is kept")
     lines = [f"recording: {len(frames)} frames in {folder}"]
     h, w = frames[0].shape[:2]
     video = folder / "episode.mp4"

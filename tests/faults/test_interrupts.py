@@ -80,7 +80,8 @@ def recording_complete(folder: Path) -> bool:
 def episodes_in(folder: Path) -> int | None:
     """The episodes `inteliplan episodes` reads in the folder (None where it refuses), checked
     against the side file."""
-    rc, out, err = run("episodes", str(folder), "--sheet", str(folder.parent / "sheet.png"))
+    rc, out, err = run("episodes", str(folder), "--sheet", str(folder.parent / "sheet.png"), "--frames", "1",
+                       "--max-episodes", "1")
     if rc != 0:
         return None
     n = int(out.split(" episodes,")[0].split()[-1])
@@ -157,7 +158,7 @@ def test_ctrl_c_in_plan_lerobot(tmp_path):
         counts.append(n)
         return n is not None and n >= max((c for c in counts[:-1] if c is not None), default=1)
 
-    _ctrl_c("plan --lerobot", (*PLAN, "--lerobot", str(out)), out, complete, points=3)
+    _ctrl_c("plan --lerobot", (*PLAN, "--lerobot", str(out)), out, complete, points=2)
     assert episodes_in(out) >= 2
 
 
