@@ -26,6 +26,7 @@ WALL_RGBA = (0.93, 0.92, 0.88, 1.0)
 class RobotSpec:
     folder: Path
     raw: dict
+    file: str = "robot.json"
 
     @property
     def urdf(self) -> Path:
@@ -38,20 +39,104 @@ class RobotSpec:
             raise AttributeError(key) from None
 
 
+def _names(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, str) and x for x in v)
+
+
+def _number(v, low: float = -math.inf, high: float = math.inf) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and low <= v <= high
+
+
+def _positive(v) -> bool:
+    return _number(v) and v > 0
+
+
+def _mimic(v) -> bool:
+    return isinstance(v, dict) and all(isinstance(k, str) and isinstance(s, list) and len(s) == 2
+                                       and isinstance(s[0], str) and _number(s[1]) for k, s in v.items())
+
+
+def _gripper(v) -> bool:
+    return isinstance(v, dict) and isinstance(v.get("joint"), str) and _number(v.get("open")) \
+        and _number(v.get("closed")) and _names(v.get("finger_bodies"))
+
+
+def _camera(v) -> bool:
+    return isinstance(v, dict) and isinstance(v.get("body"), str) and isinstance(v.get("quat"), list) \
+        and len(v["quat"]) == 4 and all(_number(q) for q in v["quat"]) and any(v["quat"]) \
+        and _number(v.get("fovy_deg"), 1, 179) and all(isinstance(v.get(k), int) and not isinstance(v.get(k), bool)
+                                                       and 16 <= v[k] <= 4096 for k in ("width", "height")) \
+        and _number(v.get("near", 0.1), 1e-4, 10) and v.get("near", 0.1) > 0
+
+
+def _postures(v) -> bool:
+    return isinstance(v, dict) and {"carry", "look", "reach"} <= set(v) and all(
+        isinstance(p, dict) and all(isinstance(j, str) and _number(q) for j, q in p.items()) for p in v.values())
+
+
+# robot.json's keys: what each must hold, checked when the file is read (a wrong type would
+# otherwise surface deep inside MuJoCo or placo).
+ROBOT_KEYS = {
+    "urdf": (lambda v: isinstance(v, str) and bool(v), "the URDF's file name"),
+    "base_joints": (_names, "a list of joint names"),
+    "arm_joints": (_names, "a list of joint names"),
+    "head_joints": (_names, "a list of joint names"),
+    "gripper": (_gripper, 'an object {"joint", "open", "closed", "finger_bodies"}'),
+    "grasp_frame": (lambda v: isinstance(v, str) and bool(v), "a frame name of the URDF"),
+    "camera": (_camera, 'an object {"body", "quat": 4 numbers, "fovy_deg": 1-179, "width", "height": 16-4096}'),
+    "gains": (lambda v: isinstance(v, dict) and bool(v) and all(isinstance(k, str) and _positive(g)
+                                                                for k, g in v.items()),
+              "an object of joint names to positive gains"),
+}
+OPTIONAL_KEYS = {
+    "name": (lambda v: isinstance(v, str), "a name"),
+    "mimic": (_mimic, 'an object of joint names to ["source joint", ratio]'),
+    "hand_body": (lambda v: isinstance(v, str) and bool(v), "a body name of the URDF"),
+    "collision_links": (_names, "a list of link names"),
+    "postures": (_postures, 'an object with "carry", "look" and "reach", each of joint names to positions'),
+    "base_radius": (_positive, "a positive number (metres)"),
+    "base_speed": (_positive, "a positive number (metres a second)"),
+    "yaw_speed": (_positive, "a positive number (radians a second)"),
+}
+
+
 def load_robot_spec(path: Path) -> RobotSpec:
     try:
         raw = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as e:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise TemplateError(str(path), "", f"a readable robot.json ({e})") from None
     if not isinstance(raw, dict):
         raise TemplateError(str(path), "", "a JSON object at the top level")
-    for key in ("urdf", "base_joints", "arm_joints", "head_joints", "gripper", "grasp_frame", "camera", "gains"):
+    for key in ROBOT_KEYS:
         if key not in raw:
             raise TemplateError(str(path), key, "this key (see robot_templates/hsr/README.md)")
-    if not isinstance(raw["urdf"], str) or not (path.parent / raw["urdf"]).is_file():
+    for key, (ok, expected) in {**ROBOT_KEYS, **OPTIONAL_KEYS}.items():
+        if key in raw and not ok(raw[key]):
+            raise TemplateError(str(path), key, f"{expected}, not {raw[key]!r}"[:300])
+    if not (path.parent / raw["urdf"]).is_file():
         raise TemplateError(str(path), "urdf", f"the path of a URDF file beside it, not {raw['urdf']!r} "
                                                "(no such file)")
-    return RobotSpec(path.parent, raw)
+    return RobotSpec(path.parent, raw, path.name)
+
+
+def check_names(spec: mujoco.MjSpec, robot: RobotSpec) -> None:
+    """Every joint and body robot.json names is one of the URDF's, or a TemplateError naming the key."""
+    joints = {j.name for j in spec.joints}
+    bodies = {b.name for b in spec.bodies}
+    named = [("base_joints", robot.base_joints, joints), ("arm_joints", robot.arm_joints, joints),
+             ("head_joints", robot.head_joints, joints), ("gripper.joint", [robot.gripper["joint"]], joints),
+             ("gains", list(robot.gains), joints), ("mimic", [*robot.raw.get("mimic", {})], joints),
+             ("mimic", [src for src, _ in robot.raw.get("mimic", {}).values()], joints),
+             ("postures", [j for p in robot.raw.get("postures", {}).values() for j in p], joints),
+             ("camera.body", [robot.camera["body"]], bodies),
+             ("gripper.finger_bodies", robot.gripper["finger_bodies"], bodies),
+             ("hand_body", [robot.raw["hand_body"]] if "hand_body" in robot.raw else [], bodies)]
+    for key, names, known in named:
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise TemplateError(str(robot.folder / robot.file), key,
+                                f"names of the URDF's {'joints' if known is joints else 'bodies'}; "
+                                f"{robot.urdf.name} has no {missing[0]!r}")
 
 
 @dataclass(frozen=True)
@@ -70,12 +155,30 @@ def yaw_quat(yaw: float) -> list[float]:
 
 
 def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjModel:
-    return build_spec(layout, robot, objects, fast_render).compile()
+    spec = build_spec(layout, robot, objects, fast_render)
+    try:
+        return spec.compile()
+    except ValueError as e:  # what the URDF holds that MuJoCo cannot build (a zero mass, a bad joint)
+        raise TemplateError(str(robot.urdf), "", f"a robot MuJoCo can build ({_first_line(e)})") from None
+
+
+def urdf_spec(robot: RobotSpec) -> mujoco.MjSpec:
+    """The robot's URDF as MuJoCo reads it, or a TemplateError naming the file."""
+    try:
+        spec = mujoco.MjSpec.from_file(str(robot.urdf))
+    except ValueError as e:
+        raise TemplateError(str(robot.urdf), "", f"a URDF MuJoCo can read ({_first_line(e)})") from None
+    check_names(spec, robot)
+    return spec
+
+
+def _first_line(e: Exception) -> str:
+    return " ".join(str(e).split())[:200]
 
 
 def build_spec(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjSpec:
     """The whole scene as an MjSpec: the URDF robot plus what MuJoCo's URDF import leaves out."""
-    spec = mujoco.MjSpec.from_file(str(robot.urdf))
+    spec = urdf_spec(robot)
     spec.option.timestep = 0.004
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     if fast_render:  # shadows and multisampling off: about 5 ms a frame instead of 75

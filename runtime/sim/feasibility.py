@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import placo
 
+from runtime.errors import TemplateError
 from runtime.sim.build import RobotSpec
 from runtime.sim.layout import Furniture, Layout
 
@@ -66,7 +67,10 @@ def grasp_target(piece: Furniture, position) -> tuple[list[float], bool]:
 
 def scene_urdf(layout: Layout, robot: RobotSpec) -> tuple[str, list[str], list[str]]:
     """The robot URDF plus one link per furniture box; returns (urdf, furniture links, part joints)."""
-    root = ET.parse(robot.urdf).getroot()
+    try:
+        root = ET.parse(robot.urdf).getroot()
+    except ET.ParseError as e:
+        raise TemplateError(str(robot.urdf), "", f"well-formed URDF XML ({e})") from None
     for child in list(root):
         if child.tag == "mujoco":
             root.remove(child)
