@@ -142,3 +142,10 @@ def test_episodes_on_a_folder_cut_before_its_first_episode(tmp_path, capsys):
     (cut / "meta" / "info.json").write_text("{}")
     pytest.importorskip("lerobot")
     assert "does not read back" in one_line_error(capsys, "episodes", str(cut))
+
+
+def test_export_merged_names_its_own_flag(tmp_path, capsys):
+    f = tmp_path / "f"
+    f.write_text("mine")
+    err = one_line_error(capsys, "export", str(default_adapter_dir()), "--merged", str(f))
+    assert "give a folder for --merged" in err and f.read_text() == "mine"
