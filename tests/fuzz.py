@@ -47,3 +47,14 @@ def mutate(raw, op, path, value, cut, noise) -> str:
     if op == "bytes":
         return text[:cut] + noise.decode("latin-1")
     return text
+
+
+def json_paths(node, path=()):
+    """Every key path in a JSON value, the root (an empty path) first."""
+    yield path
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from json_paths(v, (*path, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from json_paths(v, (*path, i))

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from runtime.errors import InteLiPlanError
 from runtime.template import load_template, templates_root
-from tests.fuzz import mutate
+from tests.fuzz import json_paths, mutate
 
 TEMPLATE = "hsr"  # the one with a URDF, a robot.json and scenes of its own
 FILES = sorted(str(p.relative_to(templates_root() / TEMPLATE)) for p in (templates_root() / TEMPLATE).rglob("*")
@@ -22,16 +22,6 @@ FILES = sorted(str(p.relative_to(templates_root() / TEMPLATE)) for p in (templat
 VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
                    st.text(max_size=6), st.lists(st.integers(-3, 3), max_size=4),
                    st.dictionaries(st.text(max_size=4), st.none(), max_size=2))
-
-
-def _paths(node, path=()):
-    yield path
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _paths(v, (*path, k))
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            yield from _paths(v, (*path, i))
 
 
 def load_everything(folder):
@@ -58,7 +48,8 @@ def load_everything(folder):
 def _mutated_json(text: str, data) -> str:
     raw = json.loads(text)
     op = data.draw(st.sampled_from(["drop", "set", "dup", "dupkey", "truncate", "bytes"]))
-    path = list(data.draw(st.sampled_from([p for p in _paths(raw) if p]))) if op not in ("truncate", "bytes") else [0]
+    whole = op in ("truncate", "bytes")  # of the text, not at a key
+    path = [0] if whole else list(data.draw(st.sampled_from([p for p in json_paths(raw) if p])))
     return mutate(raw, op, path, data.draw(VALUES), data.draw(st.integers(0, len(text))),
                   data.draw(st.binary(max_size=24)))
 

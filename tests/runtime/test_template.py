@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from runtime.errors import TemplateError
 from runtime.template import available_templates, load_template, templates_root
+from tests.fuzz import json_paths
 
 
 def test_shipped_templates_load_with_required_content():
@@ -106,16 +107,6 @@ _VALUES = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.floats(-1, 
                     st.dictionaries(st.text(max_size=3), st.integers(), max_size=1))
 
 
-def _paths(node, path=()):
-    yield path
-    if isinstance(node, dict):
-        for k, v in node.items():
-            yield from _paths(v, (*path, k))
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            yield from _paths(v, (*path, i))
-
-
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(["skills.json", "locations.json", "objects.json"]), st.data())
 def test_mutated_templates_load_or_give_a_template_error(tmp_path_factory, file, data):
@@ -129,7 +120,7 @@ def test_mutated_templates_load_or_give_a_template_error(tmp_path_factory, file,
         text = json.dumps(raw)
         (folder / file).write_text(text[: data.draw(st.integers(0, len(text) - 1))])
     else:
-        path = data.draw(st.sampled_from([p for p in _paths(raw) if p]))
+        path = data.draw(st.sampled_from([p for p in json_paths(raw) if p]))
         parent = raw
         for k in path[:-1]:
             parent = parent[k]
