@@ -4,6 +4,7 @@ Pure text, no tokens: the token layer (`runtime/llm/constrained.py`) walks this 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import product
 
 from runtime.contract.inputs import IDENT_RE, REPLY_PREFIX
 from runtime.errors import PlanValidationError, ReplyParseError
@@ -126,6 +127,18 @@ class Vocabulary:
             if name in self.names(kind):
                 return kind
         return None
+
+
+def action_calls(vocab: Vocabulary, max_len: int = 64) -> dict[str, tuple[str, tuple[str, ...]]]:
+    """Every legal action call in this scene by its text: `place(apple, drawer)` ->
+    ("place", ("apple", "drawer")), so the rules never parse what this module wrote."""
+    out = {}
+    for skill, kinds in vocab.skills.items():
+        for args in product(*(vocab.names(k) for k in kinds)):
+            text = f"{skill}({', '.join(args)})"
+            if len(text) <= max_len:
+                out[text] = (skill, args)
+    return out
 
 
 def plan_problems(plan: Plan, vocab: Vocabulary) -> list[str]:

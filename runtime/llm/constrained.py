@@ -22,11 +22,11 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from itertools import product
 
 import torch
 
 from runtime.contract import REPLY_PREFIX, Vocabulary
+from runtime.contract.grammar import action_calls
 from runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
 from runtime.errors import ConfigError
 from runtime.llm.tokenizer import TextTokenizer
@@ -89,18 +89,6 @@ def token_table(tokenizer: TextTokenizer) -> TokenTable:
             start[i] = s[0].isupper()
             spaced[i] = len(s) > 1 and s[0] == " " and s[1].isupper()
     return TokenTable(strings, trie, message, start, spaced)
-
-
-def action_calls(vocab: Vocabulary, max_len: int = 64) -> dict[str, tuple[str, tuple[str, ...]]]:
-    """Every legal action call in this scene by its text: `place(apple, drawer)` ->
-    ("place", ("apple", "drawer")), so the rules never parse what this module wrote."""
-    out = {}
-    for skill, kinds in vocab.skills.items():
-        for args in product(*(vocab.names(k) for k in kinds)):
-            text = f"{skill}({', '.join(args)})"
-            if len(text) <= max_len:
-                out[text] = (skill, args)
-    return out
 
 
 def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:

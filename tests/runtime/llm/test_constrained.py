@@ -1,3 +1,4 @@
+import json
 import random
 from contextlib import contextmanager
 from dataclasses import replace
@@ -7,6 +8,9 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from runtime import contract as C
+from runtime.contract.gbnf import accepts as accepts_gbnf
+from runtime.contract.gbnf import round_gbnf
+from runtime.contract.round import RoundRules
 from runtime.errors import ReplyParseError
 from runtime.llm.constrained import Preconditions, ReplyConstraint, action_strings
 from runtime.llm.generate import SamplingConfig, generate
@@ -620,3 +624,19 @@ def test_a_reply_out_of_time_is_a_planner_failure_never_a_plan(tiny_ckpt):
     assert result.reply is None and result.error == "the reply did not end within its time budget (2 s)"
     assert result.stopped == "timeout"
     assert result.tokens["forwards"] <= 3
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_rounds_gbnf_accepts_every_complete_reply_of_the_decoder(tiny, dataset, seed):
+    """llama.cpp under the exported grammar (runtime/contract/gbnf.py) may write whatever this
+    decoder writes: a random model sampling hot, on datagen's rounds. Only a plan the decoder had
+    to end incomplete (a dead end or the budget: INCOMPLETE_END) is outside the grammar."""
+    rng = random.Random(seed)
+    template = load_template(json.loads((dataset / "manifest.json").read_text())["template"])
+    lines = (dataset / "train.jsonl").read_text().splitlines()
+    rules = RoundRules.for_round(C.PromptInputs.from_dict(json.loads(rng.choice(lines))["meta"]["inputs"]), template)
+    cons = ReplyConstraint.for_round(tiny.tokenizer, rules, 160)
+    g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(1.0, max_new_tokens=160, seed=seed), cons)
+    incomplete = cons.state[0] == "E" and bool(cons.missing or not cons.pre.may_end())
+    assert accepts_gbnf(round_gbnf(rules), g.text) or incomplete, g.text

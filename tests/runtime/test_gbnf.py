@@ -1,0 +1,81 @@
+"""The round's GBNF grammar (runtime/contract/gbnf.py): it accepts every reply datagen trains on
+and refuses what breaks the grammar, the scene or the preconditions it follows."""
+
+import json
+import re
+
+import pytest
+
+from runtime import contract as C
+from runtime.contract.gbnf import accepts, round_gbnf
+from runtime.contract.round import RoundRules
+from runtime.template import load_template
+
+
+def rows(dataset):
+    files = [dataset / "train.jsonl", *sorted((dataset / "eval").glob("*/*.jsonl"))]
+    for f in files:
+        for line in f.read_text().splitlines():
+            yield json.loads(line)
+
+
+def test_every_datagen_reply_is_accepted_by_its_rounds_grammar(dataset):
+    template = load_template(json.loads((dataset / "manifest.json").read_text())["template"])
+    seen = 0
+    for row in rows(dataset):
+        inputs = C.PromptInputs.from_dict(row["meta"]["inputs"])
+        target = row["messages"][-1]["content"]
+        assert accepts(round_gbnf(RoundRules.for_round(inputs, template)), target), (inputs.user, target)
+        seen += 1
+    assert seen > 500
+
+
+APPLE = (C.Sighting("apple", (C.Instance("apple", "table"),)),)
+
+
+def kitchen_round(user="bring me the apple", vision=APPLE, reach=(("apple", True),)):
+    t = load_template("kitchen")
+    inputs = C.PromptInputs(user, vision, reach, C.RobotState(t.home))
+    return round_gbnf(RoundRules.for_round(inputs, t))
+
+
+def test_the_grammar_follows_the_hand_and_the_required_objects():
+    g = kitchen_round()
+    assert accepts(g, "<robot>: go(table), pick(apple), go(user), place(apple, user)")
+    assert not accepts(g, "<robot>: pick(apple), pick(apple)")  # the hand is full
+    assert not accepts(g, "<robot>: place(apple, user)")  # nothing held
+    assert not accepts(g, "<robot>: go(table)")  # ends before acting on the apple
+    assert not accepts(g, "<robot>: go(table), pick(apple)")  # a delivery ends holding it
+    assert not accepts(g, "<robot>: go(table), pick(banana)")  # not in the scene
+    assert not accepts(g, "<robot>: go(table),pick(apple)")  # the contract's separator is ", "
+    assert not accepts(g, "<robot> go(table)")
+
+
+def test_messages_are_the_rounds_and_free_text_only_where_nothing_else_fits():
+    g = kitchen_round("bring me the apple", vision=(C.Sighting("apple"),), reach=())
+    not_seen = C.msg_not_seen("apple")
+    assert accepts(g, f"<robot>: {not_seen}")
+    assert not accepts(g, "<robot>: Hello there.")
+    assert not g.free
+    # Nothing in view and no request the rules can act on: no plan starts, no message is listed.
+    empty = round_gbnf(RoundRules(C.Vocabulary({}, (), (), (), ()), (), (), RoundRules.for_round(
+        C.PromptInputs("hi", (), (), C.RobotState("home")), load_template("kitchen")).preconditions))
+    assert empty.free and accepts(empty, "<robot>: Hello there.")
+    assert not accepts(empty, "<robot>: hello") and not accepts(empty, "<robot>: Two\nlines")
+
+
+def test_the_text_is_gbnf_with_every_rule_defined():
+    g = kitchen_round()
+    text = g.text()
+    assert text.startswith('root ::= "<robot>: " body\n')
+    defined = {line.split(" ::= ")[0] for line in text.splitlines()}
+    bare = [re.sub(r'"(\\.|[^"\\])*"', " ", line.split(" ::= ")[1]) for line in text.splitlines()]
+    used = {w for rhs in bare for w in rhs.replace("|", " ").split()} - {"[A-Z]", "[^\\n\\r<>]*"}
+    assert used <= defined, used - defined
+
+
+@pytest.mark.parametrize("quote", ['say "hi"', "back\\slash"])
+def test_literals_are_escaped(quote):
+    from runtime.contract.gbnf import _literal
+
+    assert _literal(quote) == '"' + quote.replace("\\", "\\\\").replace('"', '\\"') + '"'
