@@ -77,25 +77,14 @@ def time_hf(model, prompts: list[list[int]], new: int) -> tuple[float, float]:
 
 
 def time_llama_cpp(path: Path, prompts: list[list[int]], new: int) -> tuple[float, float] | None:
+    """llama.cpp on the base GGUF alone (bench/llama_peer.py compares it with the adapter)."""
     try:
-        import llama_cpp
+        import llama_cpp  # noqa: F401
     except ImportError:
         return None
-    params = llama_cpp.llama_model_default_params()
-    if hasattr(params, "use_extra_bufts"):
-        params.use_extra_bufts = False  # the AMX path segfaults on this VM (environment notes)
-    llm = llama_cpp.Llama(str(path), n_ctx=1024, verbose=False, n_threads=torch.get_num_threads())
-    pre_tok, pre_s, dec_tok, dec_s = 0, 0.0, 0, 0.0
-    for ids in prompts:
-        llm.reset()
-        t = time.perf_counter()
-        llm.eval(ids)
-        pre_s, pre_tok = pre_s + time.perf_counter() - t, pre_tok + len(ids)
-        t = time.perf_counter()
-        for _ in range(new):
-            llm.eval([int(llm.sample(temp=0.0))])
-        dec_s, dec_tok = dec_s + time.perf_counter() - t, dec_tok + new
-    return pre_tok / pre_s, dec_tok / dec_s
+    from bench.llama_peer import load_llama, time_llama
+
+    return time_llama(load_llama(path, None, torch.get_num_threads()), prompts, new)
 
 
 def planner_latency(template, data: Path, n: int) -> dict:
@@ -232,7 +221,7 @@ def main() -> int:
         if cpp:
             print(f"ratio {name}/llama.cpp: prefill {ours[0] / cpp[0]:.2f}x, decode {ours[1] / cpp[1]:.2f}x")
     if not cpp:
-        print("llama.cpp: llama-cpp-python is not installed; not measured")
+        print("llama.cpp: llama-cpp-python is not installed (scripts/setup.sh --dev builds it); not measured")
     latency = planner_latency(template, args.data, args.prompts)
     for mode, (median, worst, forwards) in latency.items():
         print(f"planner query ({mode}, shipped adapter): median {median:.2f} s, max {worst:.2f} s, "

@@ -23,6 +23,7 @@ compile=("$tool/bin/uv" pip compile -q --generate-hashes --find-links "$wheels" 
   -o requirements/runtime.txt
 "${compile[@]}" --no-deps requirements/nodeps.in -o requirements/nodeps.txt
 "${compile[@]}" --no-deps requirements/tokenizers1.in -o requirements/tokenizers1.txt
+"${compile[@]}" --no-deps requirements/llama-cpp.in -o requirements/llama-cpp.txt
 # The locks name the wheel's folder in their comments only; nothing of this machine goes in.
 sed -i "s#$wheels#\$TORCH_WHEELS#g" requirements/*.txt
 echo "lock: $(grep -c '^[a-z0-9]' requirements/runtime.txt) runtime, $(grep -c '^[a-z0-9]' requirements/dev.txt) dev," \

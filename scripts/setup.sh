@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Create and fill ./.venv from the lock files, idempotently. Usage: scripts/setup.sh [--dev]
 #   --dev  installs requirements/dev.txt (the runtime set plus pytest, hypothesis, ruff and the
-#          reference libraries the tests compare against) instead of requirements/runtime.txt.
+#          reference libraries the tests compare against) instead of requirements/runtime.txt,
+#          and llama-cpp-python, compiled for this CPU once and then cached (scripts/llama_cpp.sh).
 # Every package comes from a lock (exact versions with their sha256, transitive ones included,
 # written by scripts/lock.sh), so a fresh machine gets what CI tested. The locks are installed
 # with --no-deps: they are complete, and requirements/nodeps.txt holds the three packages whose
@@ -12,7 +13,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 lock=requirements/runtime.txt
-[ "${1:-}" = "--dev" ] && lock=requirements/dev.txt
+locks=(requirements/nodeps.txt)
+if [ "${1:-}" = "--dev" ]; then
+  lock=requirements/dev.txt
+  locks+=(requirements/llama-cpp.txt)
+fi
 
 # MuJoCo renders headless through EGL (Mesa). Install the system libraries when we can.
 egl_pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri"
@@ -30,7 +35,10 @@ fi
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-inputs_of() { cat pyproject.toml "$1" requirements/nodeps.txt scripts/setup.sh scripts/locks.py | sha256sum | cut -d' ' -f1; }
+inputs_of() {
+  cat pyproject.toml "$1" requirements/nodeps.txt requirements/llama-cpp.txt scripts/setup.sh scripts/locks.py \
+    scripts/llama_cpp.sh | sha256sum | cut -d' ' -f1
+}
 stamp_of() { echo ".venv/.inteliplan-setup-$(basename "$1" .txt)"; }
 current() { [ -f "$(stamp_of "$1")" ] && [ "$(cat "$(stamp_of "$1")")" = "$(inputs_of "$1")" ]; }
 if current "$lock" || { [ "$lock" = requirements/runtime.txt ] && current requirements/dev.txt; }; then
@@ -41,8 +49,9 @@ pip=(.venv/bin/python -m pip install -q --disable-pip-version-check --no-deps)
 "${pip[@]}" --require-hashes -r "$lock"
 "${pip[@]}" --require-hashes -r requirements/nodeps.txt
 "${pip[@]}" --no-build-isolation -e .
+if [ "$lock" = requirements/dev.txt ]; then bash scripts/llama_cpp.sh; fi
 # What no lock names goes (left by an older setup or by hand), so the venv is exactly the lock.
-extra=$(.venv/bin/python scripts/locks.py extra "$lock" requirements/nodeps.txt)
+extra=$(.venv/bin/python scripts/locks.py extra "$lock" "${locks[@]}")
 if [ -n "$extra" ]; then
   echo "setup: removing what the lock does not name: $extra"
   .venv/bin/python -m pip uninstall -q -y $extra

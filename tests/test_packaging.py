@@ -86,6 +86,16 @@ def test_setup_installs_the_locks_with_hashes_and_without_dependencies():
     assert len(installs) == 3
 
 
+def test_the_dev_setup_compiles_llama_cpp_from_its_hashed_sdist_with_the_locked_build_tools():
+    assert set(lock("llama-cpp")) == {"llama-cpp-python"} and not set(lock("llama-cpp")) & set(lock("dev"))
+    assert {"scikit-build-core", "diskcache"} <= set(lock("dev"))  # its build and its import
+    setup = (ROOT / "scripts" / "setup.sh").read_text()
+    assert "bash scripts/llama_cpp.sh" in setup and "locks+=(requirements/llama-cpp.txt)" in setup
+    build = (ROOT / "scripts" / "llama_cpp.sh").read_text()
+    assert "--no-deps --no-build-isolation --require-hashes -r \"$lock\"" in build
+    assert "lock=requirements/llama-cpp.txt" in build
+
+
 def _setup_lock() -> str | None:
     """Which lock scripts/setup.sh filled this venv from (None: not a venv it made)."""
     for name in ("dev", "runtime"):
@@ -98,7 +108,7 @@ def test_the_installed_versions_equal_the_lock():
     name = _setup_lock()
     if name is None:
         pytest.skip(f"{sys.prefix} was not set up by scripts/setup.sh")
-    want = {k: v for k, (v, _) in (lock(name) | lock("nodeps")).items()}
+    want = {k: v for k, (v, _) in (lock(name) | lock("nodeps") | (lock("llama-cpp") if name == "dev" else {})).items()}
     have = {k: version for k, (_, version) in LOCK_READER.installed().items()}
     wrong = {k: (have.get(k), v) for k, v in want.items() if have.get(k) != v}
     assert not wrong, f"installed (have, locked): {wrong}"

@@ -188,7 +188,25 @@ def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
 def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Tensor:
     """Like forward_hidden, but the last position's full logits."""
     with torch.inference_mode():
-        return model.lm_head(forward_hidden(model, tokens, start)).float()
+        return full_logits(model, forward_hidden(model, tokens, start))
+
+
+# Where the head's int8 copy gave the logits, the rows within this many logits of its best are
+# computed again in fp32. The copy's error is below 1 logit on SmolLM2 (max 0.65 over a prompt's
+# positions, tests/runtime/llm/test_quant.py), so the token the fp32 head would rank first is
+# among them, and greedy decoding picks the token the fp32 head picks.
+EXACT_MARGIN = 3.0
+
+
+def full_logits(model: Transformer, hidden: torch.Tensor) -> torch.Tensor:
+    """Every next-token logit for one position's hidden state [dim], in fp32: from the head's int8
+    copy where there is one (quant.Int8Head), with its best rows exact."""
+    if model.lm_head_int8 is None:
+        return model.lm_head(hidden).float()
+    logits = model.lm_head_int8(hidden)
+    best = (logits >= logits.max() - EXACT_MARGIN).nonzero().squeeze(-1)
+    logits[best] = (model.lm_head.weight[best] @ hidden).float()
+    return logits
 
 
 Scored = tuple[torch.Tensor, torch.Tensor, torch.Tensor]  # allowed ids, their logits, the normaliser
@@ -216,7 +234,7 @@ def next_token(model: Transformer, hidden: torch.Tensor, cfg: SamplingConfig, ge
         ids, logits, norm = scored
         k = sample(logits, cfg, gen)
         return int(ids[k]), float(logits[k] - norm)
-    logits = model.lm_head(hidden).float()
+    logits = full_logits(model, hidden)
     if constraint:
         logits = constraint.mask(logits)
     token = sample(logits, cfg, gen)

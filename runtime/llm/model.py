@@ -334,6 +334,8 @@ class Transformer(nn.Module):
         self.lm_head = nn.Linear(cfg.dim, cfg.vocab_size, bias=False)
         if cfg.tie_embeddings:
             self.lm_head.weight = self.model.embed_tokens.weight
+        # An int8 copy of the head for full-vocabulary steps, set by quant.pack_int4.
+        self.lm_head_int8: nn.Module | None = None
         self.caches: list[KVCache] | None = None
         # Traces of `step` (generate.step_graph), dropped when modules are replaced (quant.pack_int4).
         self.step_graphs: dict = {}

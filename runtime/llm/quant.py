@@ -78,6 +78,32 @@ class Int4Linear(nn.Module):
         return y.view(*x.shape[:-1], self.out_features)
 
 
+class Int8Head(nn.Module):
+    """An int8 copy of the LM head (one scale per row) for the steps that need every logit
+    (unconstrained decoding, free text). Why: a full fp32 head reads 113 MB a token for SmolLM2's
+    49k rows, a third of an int4 decode step; int8 reads a quarter of that, and torch's int8 kernel
+    takes bf16 activations (bench/llama_peer.py measures the decode). The dense fp32 head stays:
+    the constrained decoder computes its allowed rows from it, and `generate.full_logits` computes
+    the best rows again from it, so that greedy decoding picks the tokens the fp32 head picks."""
+
+    def __init__(self, codes: torch.Tensor, scales: torch.Tensor):
+        super().__init__()
+        self.register_buffer("codes", codes)
+        self.register_buffer("scales", scales)
+
+    @classmethod
+    @torch.no_grad()
+    def from_weight(cls, weight: torch.Tensor) -> Int8Head:
+        w = weight.detach().float()
+        scales = (w.abs().amax(1) / 127).clamp_min(torch.finfo(torch.float32).tiny)
+        codes = (w / scales[:, None]).round().clamp(-127, 127).to(torch.int8)
+        return cls(codes.contiguous(), scales.to(torch.bfloat16))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        flat = x.reshape(-1, x.shape[-1]).to(torch.bfloat16)
+        return torch._weight_int8pack_mm(flat, self.codes, self.scales).float().view(*x.shape[:-1], -1)
+
+
 def quantize(w: torch.Tensor, group: int = GROUP) -> tuple[torch.Tensor, torch.Tensor]:
     """Asymmetric 4-bit codes [N, K] (int32, 0..15) and the kernel's scales and zeros
     [K / group, N, 2] (bf16), where w ≈ (code - 8) * scale + zero."""
@@ -126,8 +152,9 @@ def on_int4_grid(model: nn.Module, tol: float = 0.01) -> bool:
 def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None, dense: bool = True) -> int:
     """Pack every decoder layer's projections 4-bit, in place, fusing q/k/v and gate/up into one
     matmul each (fewer, larger kernel calls); `lora` maps a module name to its delta. The LM head
-    stays dense: the constrained decoder reads only a few of its rows. `dense` keeps a dequantized
-    copy for prefill chunks (DENSE_ROWS). Returns the layers packed."""
+    stays dense (the constrained decoder reads only a few of its rows) and gets an int8 copy for
+    the full vocabulary (Int8Head). `dense` keeps a dequantized copy for prefill chunks
+    (DENSE_ROWS). Returns the layers packed."""
     if model.lm_head.weight.device.type != "cpu":
         raise ConfigError("int4 weights run on the CPU kernel only; use fp32 or bf16 weights on a GPU")
     lora = dict(lora or {})
@@ -147,6 +174,7 @@ def pack_int4(model: nn.Module, lora: dict[str, Delta] | None = None, dense: boo
             setattr(owner, name, Int4Linear.from_weight(base.weight, base.bias, delta, dense))
     if lora:
         raise ConfigError(f"int4 weights: the adapter adapts {sorted(lora)[0]}, which is not a decoder projection")
+    model.lm_head_int8 = Int8Head.from_weight(model.lm_head.weight)
     return len(model.model.layers)
 
 

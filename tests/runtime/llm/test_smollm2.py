@@ -87,3 +87,25 @@ def test_packed_int4_follows_the_dense_model(ours):
     agree = (got.argmax(-1) == dense.argmax(-1)).float().mean().item()
     assert agree >= 0.95
     assert abs(perplexity(got, ids) / perplexity(dense, ids) - 1) < 0.02
+
+
+def test_the_heads_int8_copy_errs_below_a_logit_and_greedy_keeps_the_fp32_token(ours):
+    """generate.full_logits reads the head's int8 copy (quant.Int8Head) and computes again the rows
+    within EXACT_MARGIN of its best: sound while the copy errs by less than half the margin."""
+    from runtime.llm.generate import EXACT_MARGIN, full_logits
+    from runtime.llm.quant import Int8Head
+
+    model = ours.model
+    ids = torch.tensor([ours.tokenizer.encode(TEXT + " " + " ".join(VARIED))])
+    with torch.no_grad():
+        hidden = model.hidden(ids)[0]
+        exact = model.lm_head(hidden).float()
+        model.lm_head_int8 = Int8Head.from_weight(model.lm_head.weight)
+        try:
+            assert (model.lm_head_int8(hidden) - exact).abs().max() < min(1.0, EXACT_MARGIN / 2)
+            for h, e in zip(hidden, exact, strict=True):
+                got = full_logits(model, h)
+                assert got.argmax() == e.argmax()
+                assert abs(got[e.argmax()] - e[e.argmax()]) < 1e-4  # the best row in fp32, not int8
+        finally:
+            model.lm_head_int8 = None
