@@ -186,20 +186,25 @@ def run(args) -> int:
     reasons = count(why(q, g) for q, g in zip(qs, got, strict=True) if g["llama grammar"] != g["ours"])
     for reason, n in reasons.items():
         print(f"  llama grammar != ours: {n}: {reason}")
+    for q, g in zip(qs, got, strict=True):
+        if g["llama grammar"] != g["ours"]:
+            print(f"    {q.name}, {q.inputs.user!r}: llama.cpp {g['llama grammar']!r}, ours {g['ours']!r}")
     print("\nplanner query, prompt in, reply out (s):")
     print(f"  {'system':34s} {'p50':>6s} {'p99':>6s} {'max':>6s}")
     table = {k: percentiles(v) for k, v in secs.items()}
     for name, q in table.items():
         print(f"  {name:34s} {q['p50']:6.2f} {q['p99']:6.2f} {q['max']:6.2f}")
-    for mine, peer in (("ours", "llama grammar"), ("ours plain", "llama plain")):
+    # Ours as shipped (greedy, then the search for a likelier reply) and ours greedy (what
+    # llama.cpp does: greedy under the grammar), each against llama.cpp with the grammar.
+    for mine, peer in (("ours", "llama grammar"), ("ours greedy", "llama grammar"), ("ours plain", "llama plain")):
         a, b = table[mine], table[peer]
         print(f"ratio {peer}/{mine}: p50 {b['p50'] / a['p50']:.2f}x, p99 {b['p99'] / a['p99']:.2f}x, "
               f"max {b['max'] / a['max']:.2f}x")
-    same = [i for i, g in enumerate(got) if g["llama grammar"] == g["ours"]]
-    if same:
-        a, b = (percentiles([secs[k][i] for i in same]) for k in ("ours", "llama grammar"))
-        print(f"ratio llama grammar/ours on the {len(same)} queries with the same reply: "
-              f"p50 {b['p50'] / a['p50']:.2f}x, p99 {b['p99'] / a['p99']:.2f}x")
+        same = [i for i, g in enumerate(got) if g[peer] == g[mine]]
+        if same:
+            a, b = (percentiles([secs[k][i] for i in same]) for k in (mine, peer))
+            print(f"  on the {len(same)} queries where the replies are equal: p50 {b['p50'] / a['p50']:.2f}x, "
+                  f"p99 {b['p99'] / a['p99']:.2f}x")
     print(f"\n{'system':34s} {'prefill tok/s':>14s} {'decode tok/s':>13s}")
     for name, (pre, dec) in speed.items():
         print(f"{name:34s} {pre:14.1f} {dec:13.1f}")

@@ -2,14 +2,16 @@
 exported adapter in llama.cpp passes as `grammar=`, so that its replies keep to the contract.
 
 The grammar is a finite automaton written out as rules. Its states follow what the skills'
-preconditions need through a plan (`round.Preconditions` with the progress rules off): what the
-hand holds, which containers stand open, whether the hand holds what this plan picked, and which
-of the round's required objects the plan has not acted on yet. From each state, the actions the
-preconditions allow lead on to the state after them; a plan may end where the round lets it
-(every required object acted on, nothing held that must be released). Where the robot stands and
-what the plan has placed are left out, and so are the progress rules: they would multiply the
+preconditions need through a plan (`round.Preconditions`): what the hand holds, which containers
+stand open, whether the hand holds what this plan picked, which of the round's required objects
+the plan has not acted on yet, and, of the progress rules, those that look one action back: no
+`go` to where the last `go` went, no two `go` in a row but between the places the task names in
+turn, and a `turn` followed by a `search` (without them a greedy reply can repeat `go(user)` to
+the token budget). From each state, the actions the rules allow lead on to the state after them;
+a plan may end where the round lets it. Where the robot stands after other actions, what the plan
+has placed, the repeats further back and the length bound are left out: they would multiply the
 states by every place and every set of placed objects. So the grammar is a superset of what
-`runtime/llm/constrained.py` allows, and every reply that decoder can write, it accepts.
+`runtime/llm/constrained.py` allows, and every complete reply that decoder can write, it accepts.
 
 The same structure is rendered to GBNF text and read by `accepts`, a small matcher that the tests
 use to check the grammar against datagen's replies without llama.cpp.
@@ -66,8 +68,10 @@ def round_gbnf(rules: RoundRules) -> Gbnf:
 
 @dataclass(frozen=True)
 class _State:
-    pre: Preconditions
+    pre: Preconditions  # the progress rules off: this grammar keeps the ones below itself
     missing: frozenset[str]
+    went: str | None = None  # where the plan's last action drove, if it was a `go`
+    turned: bool = False  # the last action was a `turn`
 
 
 def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
@@ -82,7 +86,8 @@ def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
         state = todo.pop()
         if state in edges:
             continue
-        edges[state] = [(text, _next(state, call)) for text, call in calls.items() if state.pre.allows(*call)]
+        edges[state] = [(text, _next(state, call)) for text, call in calls.items()
+                        if state.pre.allows(*call) and _one_back(state, call, rules.preconditions.visits)]
         todo += [s for _, s in edges[state] if s not in edges]
     live = _live(edges)
     if not _may_go_on(edges[start], live):
@@ -99,13 +104,25 @@ def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
     return out
 
 
+def _one_back(state: _State, call: tuple[str, tuple[str, ...]], visits: frozenset[str]) -> bool:
+    """The progress rules that look at the last action only (Preconditions.progress_problem)."""
+    skill, args = call
+    if state.turned:
+        return skill == "search"
+    if skill == "go" and state.went is not None:
+        return args[0] != state.went and {state.went, args[0]} <= visits
+    return True
+
+
 def _next(state: _State, call: tuple[str, tuple[str, ...]]) -> _State:
-    after = state.pre.after(*call)
-    return _State(replace(after, at=None, placed=frozenset()), state.missing - set(call[1]))
+    skill, args = call
+    after = state.pre.after(skill, args)
+    return _State(replace(after, at=None, placed=frozenset()), state.missing - set(args),
+                  args[0] if skill == "go" else None, skill == "turn")
 
 
 def _may_end(state: _State) -> bool:
-    return not state.missing and state.pre.may_end()
+    return not state.missing and state.pre.may_end() and not state.turned
 
 
 def _may_go_on(edges: list[tuple[str, _State]], live: set[_State]) -> bool:

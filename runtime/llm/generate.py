@@ -193,7 +193,7 @@ def forward_chunk(model: Transformer, tokens: list[int], start: int) -> torch.Te
 
 # Where the head's int8 copy gave the logits, the rows within this many logits of its best are
 # computed again in fp32. The copy's error is below 1 logit on SmolLM2 (max 0.65 over a prompt's
-# positions, tests/runtime/llm/test_quant.py), so the token the fp32 head would rank first is
+# positions, tests/runtime/llm/test_smollm2.py), so the token the fp32 head would rank first is
 # among them, and greedy decoding picks the token the fp32 head picks.
 EXACT_MARGIN = 3.0
 

@@ -51,6 +51,17 @@ def test_the_grammar_follows_the_hand_and_the_required_objects():
     assert not accepts(g, "<robot> go(table)")
 
 
+def test_the_grammar_keeps_the_progress_rules_that_look_one_action_back():
+    g = kitchen_round()
+    assert not accepts(g, "<robot>: go(table), go(table), pick(apple), go(user), place(apple, user)")
+    assert not accepts(g, "<robot>: go(table), go(user), go(table), pick(apple), go(user), place(apple, user)")
+    assert accepts(g, "<robot>: turn(left), search(apple), go(table), pick(apple), go(user), place(apple, user)")
+    assert not accepts(g, "<robot>: turn(left), go(table), pick(apple), go(user), place(apple, user)")
+    # Between the places a task names in turn, one go may follow another.
+    visits = kitchen_round("go to the table, then the far_counter", vision=(), reach=())
+    assert accepts(visits, "<robot>: go(table), go(far_counter)")
+
+
 def test_messages_are_the_rounds_and_free_text_only_where_nothing_else_fits():
     g = kitchen_round("bring me the apple", vision=(C.Sighting("apple"),), reach=())
     not_seen = C.msg_not_seen("apple")
