@@ -95,8 +95,9 @@ def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
     names = {s: i for i, s in enumerate(sorted(live, key=lambda s: s != start))}  # the start is s0
     out: dict[str, tuple[Alternative, ...]] = {}
     for state, i in names.items():
-        out[f"s{i}"] = tuple((text, Ref(f"m{names[to]}")) for text, to in edges[state] if to in live)
         more = _may_go_on(edges[state], live)
+        if more:  # a state with no action on is only ever ended in (its m rule is "")
+            out[f"s{i}"] = tuple((text, Ref(f"m{names[to]}")) for text, to in edges[state] if to in live)
         if _may_end(state):
             out[f"m{i}"] = ((", ", Ref(f"s{i}")), ()) if more else ((),)
         else:

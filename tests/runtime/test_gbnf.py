@@ -7,7 +7,7 @@ import re
 import pytest
 
 from runtime import contract as C
-from runtime.contract.gbnf import accepts, round_gbnf
+from runtime.contract.gbnf import Ref, accepts, round_gbnf
 from runtime.contract.round import RoundRules
 from runtime.template import load_template
 
@@ -25,12 +25,22 @@ def test_every_datagen_reply_is_accepted_by_its_rounds_grammar(dataset):
     for row in rows(dataset):
         inputs = C.PromptInputs.from_dict(row["meta"]["inputs"])
         target = row["messages"][-1]["content"]
-        assert accepts(round_gbnf(RoundRules.for_round(inputs, template)), target), (inputs.user, target)
+        grammar = round_gbnf(RoundRules.for_round(inputs, template))
+        assert accepts(grammar, target), (inputs.user, target)
+        assert_well_formed(grammar)
         seen += 1
     assert seen > 500
 
 
 APPLE = (C.Sighting("apple", (C.Instance("apple", "table"),)),)
+
+
+def assert_well_formed(grammar):
+    """Every rule has an alternative and every name used is a rule (llama.cpp refuses the text
+    otherwise, and llama-cpp-python then crashes on the grammar it could not make)."""
+    used = {i.name for alts in grammar.rules.values() for alt in alts for i in alt if isinstance(i, Ref)}
+    assert used <= set(grammar.rules) | ({"free"} if grammar.free else set()), used - set(grammar.rules)
+    assert all(grammar.rules.values()), [k for k, v in grammar.rules.items() if not v]
 
 
 def kitchen_round(user="bring me the apple", vision=APPLE, reach=(("apple", True),)):
