@@ -121,11 +121,11 @@ def queries(args) -> list[Query]:
 
 
 # --- the run ---------------------------------------------------------------------------------
-def ours(q: Query, constrained: bool, detours: int | None = None) -> tuple[str, float]:
+def ours(q: Query, constrained: bool, **change) -> tuple[str, float]:
+    """Our planner query, with `change` made to its config for this query."""
     planner = q.planner
     shipped = planner.cfg
-    if detours is not None:
-        planner.cfg = dataclasses.replace(shipped, detours=detours)
+    planner.cfg = dataclasses.replace(shipped, **change)
     planner.prefix()  # built once per template, outside the timing (as at start-up)
     try:
         r = planner.query(q.inputs, constrained=constrained)
@@ -196,7 +196,8 @@ def run(args) -> int:
         print(f"  {name:34s} {q['p50']:6.2f} {q['p99']:6.2f} {q['max']:6.2f}")
     # Ours as shipped (greedy, then the search for a likelier reply) and ours greedy (what
     # llama.cpp does: greedy under the grammar), each against llama.cpp with the grammar.
-    for mine, peer in (("ours", "llama grammar"), ("ours greedy", "llama grammar"), ("ours plain", "llama plain")):
+    for mine, peer in (("ours", "llama grammar"), ("ours, 1 s search budget", "llama grammar"),
+                       ("ours greedy", "llama grammar"), ("ours plain", "llama plain")):
         a, b = table[mine], table[peer]
         print(f"ratio {peer}/{mine}: p50 {b['p50'] / a['p50']:.2f}x, p99 {b['p99'] / a['p99']:.2f}x, "
               f"max {b['max'] / a['max']:.2f}x")
@@ -217,7 +218,10 @@ def run_all(qs: list[Query], llm) -> tuple[list[dict[str, str]], dict[str, list[
     """Each query under each system in turn, so that the machine's drift falls on all alike."""
     got, secs = [], {}
     for q in qs:
-        row = {"ours": ours(q, True), "ours greedy": ours(q, True, detours=0), "ours plain": ours(q, False),
+        # "ours": the search without its time budget (the same work on any machine); "ours, 1 s
+        # search budget": as `inteliplan plan` runs it (PlannerConfig's default).
+        row = {"ours": ours(q, True), "ours, 1 s search budget": ours(q, True, search_seconds=1.0),
+               "ours greedy": ours(q, True, detours=0), "ours plain": ours(q, False),
                "llama grammar": llama_reply(llm, q.ids, q.gbnf), "llama plain": llama_reply(llm, q.ids, None)}
         got.append({k: text.strip() for k, (text, _) in row.items()})
         for k, (_, s) in row.items():
