@@ -121,6 +121,7 @@ class Recorder:
             return dataset, dataset.meta.total_episodes
         # PNG encoding in a writer thread: a frame then costs the render alone (4.5 ms, not 7).
         dataset = LeRobotDataset.create(REPO_ID, root=self._stage, fps=self.fps, features=features,
+                                        robot_type=self.spec.folder.name,  # the robot's folder: hsr
                                         use_videos=False, image_writer_threads=1)
         (self._stage / "manifest.json").write_text(json.dumps(
             {"kind": KIND, "repo_id": REPO_ID, "fps": self.fps, "robot": self.spec.name, "joints": self.names},

@@ -75,6 +75,7 @@ def test_executed_plans_reopen_as_a_lerobot_dataset_and_batch(tmp_path, scene_fi
     assert episode.status == "success" and rec.episodes == 2
     ds = reopen(rec)
     assert ds.meta.total_episodes == 2 and ds.fps == 10 and ds.num_frames > 100  # 10 Hz of simulated motion
+    assert ds.meta.robot_type == "hsr"  # info.json names the robot (its template folder)
     names = joint_names(rec.spec)
     assert ds.meta.features["observation.state"]["names"] == names == ds.meta.features["action"]["names"]
     assert "torso_lift_joint" in names and "base_x_joint" in names and "head_pan_joint" in names
