@@ -40,9 +40,32 @@ REPLY_TOKENS = 160  # PlannerConfig.max_new_tokens
 def load_llama(base: Path, lora: Path | None, threads: int):
     """`Llama` on the base GGUF, with a LoRA GGUF applied, greedy, on `threads` cores."""
     import llama_cpp
+    import llama_cpp.llama_cpp as low
 
-    return llama_cpp.Llama(str(base), lora_path=str(lora) if lora else None, n_ctx=2048, n_threads=threads,
-                           n_threads_batch=threads, verbose=False)
+    default = low.llama_model_default_params
+
+    def params():
+        p = default()
+        # On a CPU with AMX, llama.cpp's extra buffer types (its AMX path) segfault on the first
+        # decode on these VMs; the plain CPU path runs instead (../shared/reference/environment.md).
+        if amx():
+            p.use_extra_bufts = False
+        return p
+
+    low.llama_model_default_params = params  # Llama() has no argument for it
+    try:
+        return llama_cpp.Llama(str(base), lora_path=str(lora) if lora else None, n_ctx=2048, n_threads=threads,
+                               n_threads_batch=threads, verbose=False)
+    finally:
+        low.llama_model_default_params = default
+
+
+def amx() -> bool:
+    try:
+        flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
+    except (OSError, StopIteration):
+        return False
+    return "amx_tile" in flags.split()
 
 
 def llama_reply(llm, ids: list[int], gbnf: str | None) -> tuple[str, float]:
