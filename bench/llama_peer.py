@@ -10,8 +10,8 @@ Prints:
 - interop: llama.cpp's greedy replies beside ours, unconstrained, and under the round's GBNF beside
   our constrained greedy reply (the search off) and our shipped constrained reply, with why each
   differing reply differs;
-- speed: prefill and decode tokens/s (ours int4 with the adapter merged; llama.cpp's Q4_1 base
-  with the LoRA GGUF, and the base alone), and the planner query, prompt in and reply out, as
+- speed: prefill and decode tokens/s (ours int4 with the adapter beside the packed weights;
+  llama.cpp's Q4_1 base with the LoRA GGUF, and the base alone), and the planner query, prompt in and reply out, as
   p50 / p99 / max for ours (constrained as shipped, and unconstrained) and llama.cpp (with the
   grammar, and without), with the ratios. Both reuse the shared start of the prompt across
   queries (our prefix cache; llama.cpp's KV cache keeps the longest matching prefix).
@@ -25,6 +25,7 @@ import dataclasses
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,6 +42,7 @@ def load_llama(base: Path, lora: Path | None, threads: int):
     """`Llama` on the base GGUF, with a LoRA GGUF applied, greedy, on `threads` cores."""
     import llama_cpp
     import llama_cpp.llama_cpp as low
+    import torch
 
     default = low.llama_model_default_params
 
@@ -48,7 +50,7 @@ def load_llama(base: Path, lora: Path | None, threads: int):
         p = default()
         # On a CPU with AMX, llama.cpp's extra buffer types (its AMX path) segfault on the first
         # decode on these VMs; the plain CPU path runs instead (../shared/reference/environment.md).
-        if amx():
+        if torch.cpu._is_amx_tile_supported():  # as quant.DENSE_ROWS asks
             p.use_extra_bufts = False
         return p
 
@@ -58,14 +60,6 @@ def load_llama(base: Path, lora: Path | None, threads: int):
                                n_threads_batch=threads, verbose=False)
     finally:
         low.llama_model_default_params = default
-
-
-def amx() -> bool:
-    try:
-        flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
-    except (OSError, StopIteration):
-        return False
-    return "amx_tile" in flags.split()
 
 
 def llama_reply(llm, ids: list[int], gbnf: str | None) -> tuple[str, float]:
@@ -199,14 +193,14 @@ def run(args) -> int:
         run_all(qs[:1], llm)  # warm-up: the first calls pay for lazy set-up
         got, secs = run_all(qs, llm)
         speed = throughput(qs, llm, bare, args.new_tokens)
-    print(f"{len(qs)} planner queries ({', '.join(f'{n} {k}' for k, n in count(q.name for q in qs).items())}); "
+    print(f"{len(qs)} planner queries ({', '.join(f'{n} {k}' for k, n in Counter(q.name for q in qs).items())}); "
           f"threads {threads}; replies of up to {REPLY_TOKENS} tokens")
     print("\ninterop (greedy replies equal):")
     pairs = [("llama plain", "ours plain"), ("llama grammar", "ours greedy"), ("llama grammar", "ours")]
     for a, b in pairs:
         same = sum(g[a] == g[b] for g in got)
         print(f"  {a} = {b}: {same} of {len(got)} ({100 * same / len(got):.0f}%)")
-    reasons = count(why(q, g) for q, g in zip(qs, got, strict=True) if g["llama grammar"] != g["ours"])
+    reasons = Counter(why(q, g) for q, g in zip(qs, got, strict=True) if g["llama grammar"] != g["ours"])
     for reason, n in reasons.items():
         print(f"  llama grammar != ours: {n}: {reason}")
     for q, g in zip(qs, got, strict=True):
@@ -270,13 +264,6 @@ def export_gguf(path: Path) -> None:
 
     subprocess.run([sys.executable, "-m", "inteliplan", "export", str(default_adapter_dir()), "--gguf", str(path)],
                    check=True, stdout=subprocess.DEVNULL)
-
-
-def count(items) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for x in items:
-        out[x] = out.get(x, 0) + 1
-    return out
 
 
 def parse_args() -> argparse.Namespace:

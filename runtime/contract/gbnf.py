@@ -77,9 +77,7 @@ class _State:
 def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
     """`sN ::= call more | ...` per state that can reach an end; `mN ::= (", " sN)?` or `", " sN`."""
     calls = action_calls(rules.vocab)
-    pre = replace(rules.preconditions, progress=False, at=None, placed=frozenset(), steps=0, last=None,
-                  tried=frozenset())
-    start = _State(pre, frozenset(rules.required))
+    start = _State(replace(rules.preconditions, progress=False, at=None), frozenset(rules.required))
     edges: dict[_State, list[tuple[str, _State]]] = {}
     todo = [start]
     while todo:
