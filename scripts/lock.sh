@@ -21,10 +21,12 @@ compile=("$tool/bin/uv" pip compile -q --generate-hashes --find-links "$wheels" 
   -o requirements/dev.txt
 "${compile[@]}" pyproject.toml requirements/runtime.in -c constraints.txt -c requirements/dev.txt \
   -o requirements/runtime.txt
+# lerobot's training venv (.venv-lerobot): its own pins, so neither constraints.txt nor the dev lock.
+"${compile[@]}" pyproject.toml requirements/lerobot.in -o requirements/lerobot.txt
 "${compile[@]}" --no-deps requirements/nodeps.in -o requirements/nodeps.txt
 "${compile[@]}" --no-deps requirements/tokenizers1.in -o requirements/tokenizers1.txt
 "${compile[@]}" --no-deps requirements/llama-cpp.in -o requirements/llama-cpp.txt
 # The locks name the wheel's folder in their comments only; nothing of this machine goes in.
 sed -i "s#$wheels#\$TORCH_WHEELS#g" requirements/*.txt
 echo "lock: $(grep -c '^[a-z0-9]' requirements/runtime.txt) runtime, $(grep -c '^[a-z0-9]' requirements/dev.txt) dev," \
-  "$(grep -c '^[a-z0-9]' requirements/nodeps.txt) --no-deps packages"
+  "$(grep -c '^[a-z0-9]' requirements/lerobot.txt) lerobot, $(grep -c '^[a-z0-9]' requirements/nodeps.txt) --no-deps packages"
