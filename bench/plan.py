@@ -203,7 +203,7 @@ def main() -> int:
                 rng.setstate(state)
                 robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
                 recorder = recorder or Recorder(args.lerobot, robot.spec)
-                recorder.context = {"episode": i, "seed": args.seed + i, "case": case, "scene": raw}
+                recorder.context = {"episode": i, "case": case}  # the recorder adds scene and seed
             ep, ok, wall_s, request, (delivered, wanted) = episode(
                 template, planner, robot, raw, target, case, at, rng, recorder)
             tally.add(ep, case, ok, wall_s)

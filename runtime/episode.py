@@ -206,7 +206,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     outcome = "interrupted"
     try:
         outcome = _execute(robot, result.reply, user, history, trace, say, unreachable,
-                           _Steps(recorder, robot, episode.request, index))
+                           _Steps(recorder, robot, recorded_task(episode.request, history, user), index))
         if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template):
             # Every action ran, but none moved what the person asked about: not a success.
             say("robot: I have done what I planned, but nothing you asked for was moved.")
@@ -219,6 +219,15 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     finally:  # a failed or interrupted plan is recorded too
         if recorder is not None:
             _end_recording(recorder, trace, outcome, history)
+
+
+def recorded_task(request: str, history: list[C.Turn], user: str) -> str:
+    """A recorded episode's task: the request and the person's guidance since, which led to this
+    round's plan ("bring me an orange. it's in the cupboard"); a policy learns from both."""
+    text = request.strip()
+    for said in [t.user for t in history[1:]] + ([user] if history else []):
+        text += (" " if text[-1:] in ".!?" else ". ") + said
+    return text
 
 
 def _end_recording(recorder: Recorder, trace: RoundTrace, outcome: str, history: list[C.Turn]) -> None:

@@ -2,7 +2,9 @@
 
 It reopens the folder with lerobot's own `LeRobotDataset` (offline), prints the episodes, frames,
 tasks and outcomes (success by case where the recorder was told the case), and writes a PNG with
-a row of evenly spaced head-camera frames per episode.
+a row of evenly spaced head-camera frames per episode. `--replay N` instead drives the MuJoCo HSR
+through episode N's recorded actions and says how far the objects end from where the recording
+left them (runtime/sim/replay.py).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sheet", type=Path, default=None, help="the contact sheet PNG (default: FOLDER/contact_sheet.png)")
     p.add_argument("--frames", type=int, default=6, help="frames per episode on the sheet")
     p.add_argument("--max-episodes", type=int, default=12, help="episodes on the sheet (the first ones)")
+    p.add_argument("--replay", type=int, default=None, metavar="N",
+                   help="drive the MuJoCo robot through episode N's recorded actions and compare where the objects end")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,11 +43,24 @@ def run(args: argparse.Namespace) -> int:
                           f"{str(e).splitlines()[0] if str(e) else ''}); record it again into a new folder") from None
     side = [json.loads(line) for line in (args.folder / SIDE_FILE).read_text(encoding="utf-8").splitlines()
             if line.strip()] if (args.folder / SIDE_FILE).exists() else []
+    if args.replay is not None:
+        return _replay(args.folder, side, args.replay, manifest)
     for line in summary(dataset, side):
         print(line)
     sheet = args.sheet or args.folder / "contact_sheet.png"
     contact_sheet(dataset, side, sheet, args.frames, args.max_episodes)
     print(f"contact sheet: {sheet}")
+    return 0
+
+
+def _replay(folder: Path, side: list[dict], n: int, manifest: dict) -> int:
+    from runtime.sim.replay import replay
+
+    line = next((e for e in side if e.get("episode_index") == n), None)
+    if line is None:
+        raise ConfigError(f"{folder}: no episode {n} in episodes.jsonl (it holds {len(side)}: 0 to {len(side) - 1})")
+    for text in replay(folder, line, manifest["joints"]).lines():
+        print(text)
     return 0
 
 

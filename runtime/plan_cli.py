@@ -143,8 +143,7 @@ def _recorder(args, robot, scene):
         return None
     from runtime.sim.dataset import Recorder
 
-    return Recorder(args.lerobot, robot.spec, context={"scene": str(scene), "seed": args.seed or 0},
-                    force=args.force)
+    return Recorder(args.lerobot, robot.spec, context={"scene_file": str(scene)}, force=args.force)
 
 
 def _generated_scene(template, seed: int) -> Path:

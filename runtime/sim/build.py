@@ -157,9 +157,13 @@ def yaw_quat(yaw: float) -> list[float]:
 def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjModel:
     spec = build_spec(layout, robot, objects, fast_render)
     try:
-        return spec.compile()
+        model = spec.compile()
     except ValueError as e:  # what the URDF holds that MuJoCo cannot build (a zero mass, a bad joint)
         raise TemplateError(str(robot.urdf), "", f"a robot MuJoCo can build ({_first_line(e)})") from None
+    # MuJoCo's near plane is a fraction of the scene's extent (1% of ~15 m here, so 15 cm), which
+    # cuts away an object carried in front of the head camera; robot.json's `near` is in metres.
+    model.vis.map.znear = robot.camera.get("near", 0.1) / model.stat.extent
+    return model
 
 
 def urdf_spec(robot: RobotSpec) -> mujoco.MjSpec:

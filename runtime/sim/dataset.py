@@ -4,9 +4,13 @@ While a plan runs in MuJoCo, a frame is taken every 1/fps s of simulated time: t
 RGB (`observation.images.head`, rendered at a lower resolution than vision's camera), the joint
 positions (`observation.state`) and the position targets the skill controller commands
 (`action`), both named as the robot template names its joints; the person's request is the
-frame's `task`, and `plan_step` and `round` say which action of which round it belongs to. Each
-round that executes a plan is one episode; `episodes.jsonl` beside the data holds each episode's
-steps, outcome, dialogue and scene.
+frame's `task` (with the person's guidance that led to the plan), and `plan_step` and `round` say
+which action of which round it belongs to. Each round that executes a plan is one episode; its
+outcome and success are columns of `meta/episodes/` (runtime/sim/dataset_meta.py, which also puts
+right lerobot 0.4.4's image statistics), and `episodes.jsonl` beside the data holds its steps,
+outcome, dialogue, and what a replay needs (`inteliplan episodes DIR --replay N`): the template,
+scene and seed, the simulation's state at the start, when the hand's weld took or let go of an
+object, each frame's time, and where the objects ended.
 
 lerobot is imported here only, and only when a recorder is made: the runtime works without it.
 
@@ -32,6 +36,7 @@ import numpy as np
 
 from runtime.errors import InteLiPlanError
 from runtime.outputs import prepare_output, swap_in, written_by_us
+from runtime.sim.dataset_meta import mend
 
 KIND = "lerobot-episodes"  # the manifest kind: runtime/outputs.py replaces only folders of this kind
 SIDE_FILE = "episodes.jsonl"
@@ -143,8 +148,14 @@ class Recorder:
             self._index(sim)
         self._task, self._round, self._steps, self._step = task, round_index, list(steps), 0
         self._frames, self._active = 0, True
+        self._robot, self._t0, self._times, self._events = robot, sim.time, [], []
+        self._welded = sim.data.eq_active[self._welds].copy()
+        self._start = {"qpos": sim.data.qpos.tolist(), "qvel": sim.data.qvel.tolist(),
+                       "welds": {o: sim.model.eq_data[e].tolist() for o, e, on in
+                                 zip(self._weld_objects, self._welds, self._welded, strict=True) if on}}
         every = max(1, round(1.0 / (self.fps * sim.model.opt.timestep)))
         sim.taps.append((every, self._capture))
+        sim.taps.append((1, self._watch_welds))
         self._capture(sim)  # the frame the plan starts from
 
     def step(self, index: int) -> None:
@@ -154,17 +165,35 @@ class Recorder:
         if not self._active:  # no plan started executing this round
             return
         self._active = False
-        self._sim.taps[:] = [t for t in self._sim.taps if t[1] != self._capture]
+        sim = self._sim
+        sim.taps[:] = [t for t in sim.taps if t[1] not in (self._capture, self._watch_welds)]
         self.dataset.save_episode()
+        robot = self._robot
         line = {"episode_index": self.before + self.episodes, "task": self._task, "round": self._round,
                 "steps": self._steps, "outcome": outcome, "reason": reason, "frames": self._frames,
-                "dialogue": dialogue or [], **self.context}
+                "dialogue": dialogue or [], **self.context,
+                "template": str(robot.template.folder), "scene": robot.scene, "seed": robot.seed,
+                "start": self._start, "welds": self._events, "frame_times": self._times,
+                "duration": round(sim.time - self._t0, 6),
+                "end": {o: sim.body_pos(o).tolist() for o in self._weld_objects}}
         with open(self._stage / SIDE_FILE, "a", encoding="utf-8") as f:
             f.write(json.dumps(line) + "\n")
         self.episodes += 1
 
+    def _watch_welds(self, sim) -> None:
+        """Each physics step: the hand's weld taking or letting go of an object is a command the
+        joint targets do not hold (the grasp is a weld), so a replay needs when it happened."""
+        now = sim.data.eq_active[self._welds]
+        if not np.array_equal(now, self._welded):
+            for k in np.flatnonzero(now != self._welded):
+                e = self._welds[k]
+                self._events.append([round(sim.time - self._t0, 6), self._weld_objects[k], bool(now[k]),
+                                     sim.model.eq_data[e].tolist()])
+            self._welded = now.copy()
+
     def _capture(self, sim) -> None:
         t0 = time.perf_counter()
+        self._times.append(round(sim.time - self._t0, 6))
         self._renderer.update_scene(sim.data, camera="head_rgbd")
         self.dataset.add_frame({
             "observation.images.head": self._renderer.render(),
@@ -185,6 +214,10 @@ class Recorder:
         sources = [self.spec.mimic.get(j, (j, 1.0)) for j in self.names]
         self._ctrl = np.array([sim.actuator(source) for source, _ in sources])
         self._ratio = np.array([ratio for _, ratio in sources])
+        from runtime.sim.motion import weld_id
+
+        self._weld_objects = list(sim.objects)
+        self._welds = np.array([weld_id(sim, o) for o in self._weld_objects], dtype=np.int64)
 
     # --- the end -------------------------------------------------------------------------------
     def close(self) -> None:
@@ -195,6 +228,8 @@ class Recorder:
         try:
             self._close_renderer()
             self.dataset.finalize()
+            if self.episodes:
+                mend(self._stage, _side_lines(self._stage), self.before)
             if self.episodes and _reads_back(self._stage, self.before + self.episodes):
                 swap_in(self._stage, self.root)
             elif self.episodes:
@@ -229,6 +264,12 @@ def _lock(root: Path) -> int:
         raise RecorderError(f"{root}: another run is recording into this dataset; wait for it to end, "
                             "or choose another folder for --lerobot") from None
     return fd
+
+
+def _side_lines(root: Path) -> list[dict]:
+    path = root / SIDE_FILE
+    text = path.read_text(encoding="utf-8") if path.exists() else ""
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
 
 
 def _reads_back(root: Path, episodes: int) -> bool:

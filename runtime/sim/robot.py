@@ -66,6 +66,7 @@ class MujocoRobot(Robot):
     fault_rate: float = 0.0
     detector: Detector | None = None
     last_timings: dict[str, float] = field(default_factory=dict)
+    scene: dict = field(default_factory=dict)  # the scene dict it was built from: a recording's replay rebuilds it
 
     def __post_init__(self):
         self.rng = random.Random(self.seed)
@@ -344,4 +345,4 @@ def mujoco_robot(raw: dict, template: Template, seed: int = 0, source: str = "<s
     it); `source` names it in errors."""
     check_scene(raw, template, source)
     layout = load_layout(template.folder, tuple(template.locations))
-    return MujocoRobot(template, setup_scene(raw, template, layout, source, seed), seed)
+    return MujocoRobot(template, setup_scene(raw, template, layout, source, seed), seed, scene=raw)
