@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up with the dev extra, then run the linter and the test suite; then the tokenizer tests and
+# Set up with the dev extra (and .venv-lerobot, lerobot's training venv), then run the linter and the test suite; then the tokenizer tests and
 # a planning episode again with tokenizers 1.x (what a plain `pip install -e .` resolves today,
 # while the dev extra's transformers holds it below 1.0), in .venv-tokenizers1: a venv holding
 # only requirements/tokenizers1.txt, laid over .venv's packages.
@@ -7,6 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}  # headless rendering
 bash scripts/setup.sh --dev
+bash scripts/setup.sh --lerobot  # lerobot's own commands, for tests/runtime/sim/test_lerobot_chain.py
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1
 .venv/bin/ruff check .
 .venv/bin/python -m pytest -q "$@"

@@ -79,7 +79,7 @@ def test_the_runtime_lock_is_the_dev_locks_subset_at_the_same_versions():
 def test_setup_installs_the_locks_with_hashes_and_without_dependencies():
     setup = (ROOT / "scripts" / "setup.sh").read_text()
     installs = [line for line in setup.splitlines() if line.startswith('"${pip[@]}"')]
-    assert 'pip=(.venv/bin/python -m pip install -q --disable-pip-version-check --no-deps)' in setup
+    assert 'pip=("$venv/bin/python" -m pip install -q --disable-pip-version-check --no-deps)' in setup
     assert [i.split()[1:] for i in installs[:2]] == [["--require-hashes", "-r", '"$lock"'],
                                                      ["--require-hashes", "-r", "requirements/nodeps.txt"]]
     assert installs[2].split()[1:] == ["--no-build-isolation", "-e", "."]  # built by the locked setuptools
@@ -94,6 +94,52 @@ def test_the_dev_setup_compiles_llama_cpp_from_its_hashed_sdist_with_the_locked_
     build = (ROOT / "scripts" / "llama_cpp.sh").read_text()
     assert "--no-deps --no-build-isolation --require-hashes -r \"$lock\"" in build
     assert "lock=requirements/llama-cpp.txt" in build
+
+
+# lerobot 0.4.4's own requirements that .venv-lerobot does not meet, and why
+LEROBOT_OVERRIDES = {
+    "torch": "the CPU build 2.13.0 (lerobot asks for <2.11: a multi-GB CUDA build)",
+    "torchvision": "0.28.0, the release that pairs with torch 2.13.0",
+}
+LEROBOT_LEFT_OUT = {
+    "torchcodec": "PyPI's Linux wheels are CUDA builds that do not load beside a CPU torch",
+    "wandb": "only with --wandb.enable=true; training here logs locally",
+    "rerun-sdk": "lerobot-dataset-viz only",
+    "pynput": "keyboard teleoperation of real robots",
+    "cmake": "building robot SDKs",
+}
+
+
+def test_the_lerobot_lock_keeps_lerobots_pins_but_torch_and_leaves_out_what_training_does_not_use():
+    from importlib.metadata import requires
+
+    locked = lock("lerobot") | lock("nodeps")
+    assert locked["draccus"][0] == "0.10.0" and locked["torch"][0] == "2.13.0+cpu"
+    for line in requires("lerobot"):
+        r = Requirement(line)
+        if r.marker is not None and "extra" in str(r.marker):
+            continue
+        name = canonicalize_name(r.name)
+        if name in LEROBOT_OVERRIDES:
+            assert not r.specifier.contains(locked[name][0].split("+")[0])  # the override is still needed
+        elif name in LEROBOT_LEFT_OUT:
+            assert name not in locked
+        else:
+            assert name in locked and r.specifier.contains(locked[name][0]), f"lerobot needs {r}: {locked.get(name)}"
+    setup = (ROOT / "scripts" / "setup.sh").read_text()
+    assert "--lerobot) venv=.venv-lerobot; lock=requirements/lerobot.txt" in setup
+    assert "bash scripts/setup.sh --lerobot" in (ROOT / "scripts" / "test.sh").read_text()
+
+
+def test_the_lerobot_venv_holds_its_lock():
+    import subprocess
+
+    python = ROOT / ".venv-lerobot" / "bin" / "python"
+    if not (ROOT / ".venv-lerobot" / ".inteliplan-setup-lerobot").is_file():
+        pytest.skip("no .venv-lerobot made by scripts/setup.sh --lerobot")
+    out = subprocess.run([python, ROOT / "scripts" / "locks.py", "differs", LOCKS / "lerobot.txt",
+                          LOCKS / "nodeps.txt"], capture_output=True, text=True, check=True)
+    assert out.stdout == "", out.stdout
 
 
 def _setup_lock() -> str | None:

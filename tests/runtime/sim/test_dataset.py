@@ -96,6 +96,69 @@ def test_executed_plans_reopen_as_a_lerobot_dataset_and_batch(tmp_path, scene_fi
     assert batch["observation.state"].shape == (8, len(names)) and len(batch["task"]) == 8
 
 
+def test_image_statistics_are_the_pixels_and_each_episode_says_how_it_ended(tmp_path, scene_file):
+    """lerobot 0.4.4's image stats overflow uint8 (std ~0.02, per episode 0); ours are the
+    pixels' own, within 1% of numpy's over every frame lerobot loads back."""
+    import numpy as np
+    import pyarrow.parquet as pq
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    from runtime.sim.dataset import REPO_ID
+
+    rec, _ = record(tmp_path, scene_file)
+    ds = reopen(rec)
+    pixels = np.stack([ds[i]["observation.images.head"].numpy() for i in range(ds.num_frames)])  # N, 3, H, W
+    key = "observation.images.head"
+    stats = ds.meta.stats[key]
+    for stat, want in (("mean", pixels.mean(axis=(0, 2, 3))), ("std", pixels.std(axis=(0, 2, 3)))):
+        got = np.asarray(stats[stat]).reshape(3)
+        assert np.all(np.abs(got - want) <= 0.01 * want), (stat, got, want)
+    assert np.allclose(np.asarray(stats["min"]).reshape(3), pixels.min(axis=(0, 2, 3)))
+    assert float(np.asarray(stats["std"]).min()) > 0.1  # not lerobot's ~0.02
+    table = pq.read_table(next(rec.root.glob("meta/episodes/*/*.parquet")))
+    ends = [ds.meta.episodes[i]["dataset_to_index"] for i in range(2)]
+    first = pixels[: ends[0]]
+    got = np.asarray(table.column(f"stats/{key}/std")[0].as_py()).reshape(3)
+    assert np.allclose(got, first.std(axis=(0, 2, 3)), rtol=0.01)
+    meta = LeRobotDatasetMetadata(REPO_ID, root=rec.root)
+    assert [meta.episodes[i]["success"] for i in range(2)] == [False, True]
+    assert [meta.episodes[i]["outcome"] for i in range(2)] == ["pick(apple) failed", "success"]
+    # the second round's plan came from the person's "try again": its task says so
+    assert ds[ends[0]]["task"] == "bring me the apple. try again" and ds[0]["task"] == "bring me the apple"
+
+
+def test_a_replay_of_the_recorded_actions_ends_where_the_recording_did(tmp_path, scene_file, capsys):
+    """The actions (joint targets and the hand's weld) made the motion: replayed alone, in a
+    rebuilt scene, the apple ends within a millimetre of where it did; without the welds it stays."""
+    from inteliplan.cli import main
+    from runtime.sim.replay import replay
+
+    rec, _ = record(tmp_path, scene_file)
+    assert main(["episodes", str(rec.root), "--replay", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "apple: moved" in out and "largest end error" in out
+    lines = [json.loads(x) for x in (rec.root / "episodes.jsonl").read_text().splitlines()]
+    joints = json.loads((rec.root / "manifest.json").read_text())["joints"]
+    # the pick's weld and the place's release (the slip let go before a physics step: no weld acted)
+    assert [(obj, on) for _, obj, on, _ in lines[1]["welds"]] == [("apple", True), ("apple", False)]
+    for line in lines:
+        assert replay(rec.root, line, joints).largest < 0.001
+    assert "apple" in replay(rec.root, lines[1], joints).moved  # the delivery
+    assert replay(rec.root, {**lines[1], "welds": []}, joints).error["apple"] > 0.1  # the weld is a command
+    assert main(["episodes", str(rec.root), "--replay", "7"]) == 2
+    assert "no episode 7" in capsys.readouterr().err
+
+
+def test_the_head_cameras_near_plane_is_robot_jsons(scene_file):
+    """MuJoCo's default near plane is 1% of the scene's extent (~15 cm), inside which a carried
+    object is cut away; robot.json's `near` (metres) sets it."""
+    robot = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
+    model = robot.sim.model
+    assert abs(model.vis.map.znear * model.stat.extent - robot.spec.camera["near"]) < 1e-6
+    assert robot.spec.camera["near"] <= 0.05
+    robot.close()
+
+
 def test_an_act_policy_takes_a_training_step_on_the_recorded_features(tmp_path, scene_file):
     """lerobot's ACT, made tiny, built from the dataset's own features: one forward and backward
     on a batch of action chunks. `lerobot.policies`' __init__ imports every policy, and GR00T's
