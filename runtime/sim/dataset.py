@@ -172,7 +172,7 @@ class Recorder:
         line = {"episode_index": self.before + self.episodes, "task": self._task, "round": self._round,
                 "steps": self._steps, "outcome": outcome, "reason": reason, "frames": self._frames,
                 "dialogue": dialogue or [], **self.context,
-                "template": str(robot.template.folder), "scene": robot.scene, "seed": robot.seed,
+                "template": template_ref(robot.template), "scene": robot.scene, "seed": robot.seed,
                 "start": self._start, "welds": self._events, "frame_times": self._times,
                 "duration": round(sim.time - self._t0, 6),
                 "end": {o: sim.body_pos(o).tolist() for o in self._weld_objects}}
@@ -264,6 +264,15 @@ def _lock(root: Path) -> int:
         raise RecorderError(f"{root}: another run is recording into this dataset; wait for it to end, "
                             "or choose another folder for --lerobot") from None
     return fd
+
+
+def template_ref(template) -> str:
+    """How a replay finds the template again: a packaged one by name (the dataset may move to
+    another machine), any other by its folder."""
+    from runtime.template import templates_root
+
+    folder = Path(template.folder).resolve()
+    return folder.name if folder.parent == Path(templates_root()).resolve() else str(folder)
 
 
 def _side_lines(root: Path) -> list[dict]:

@@ -59,3 +59,16 @@ def test_record_train_with_lerobot_train_reload_and_replay(tmp_path, scene_file,
     assert reload.stdout.split()[-3:] == ["ACTPolicy", "(1,", f"{len(rec.names)})"]
     assert main(["episodes", str(rec.root), "--replay", "1"]) == 0
     assert "largest end error: 0." in capsys.readouterr().out  # under a millimetre
+
+
+def test_the_policy_loop_runs_closed_loop_in_mujoco(tmp_path):
+    """bench/policy.py end to end, as small as it goes: one demonstration, a few steps of a tiny
+    ACT, the policy driving the robot; the report says how many picks it made (likely 0)."""
+    import re
+
+    run = lerobot(VENV / "bin" / "python", ROOT / "bench" / "policy.py", "--episodes", "1", "--minutes", "0.05",
+                  "--small", "--batch", "2", "--out", tmp_path)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-3000:]
+    assert re.search(r"demonstrations: 1 picks of the apple on the dining_table, the skill succeeded in 1;", run.stdout)
+    assert re.search(r"policy closed-loop: [01] of 1 picks", run.stdout), run.stdout[-2000:]
+    assert re.search(r"select_action: p50 [\d.]+ ms, p99 [\d.]+ ms, max [\d.]+ ms over \d+ calls", run.stdout)
