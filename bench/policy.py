@@ -59,6 +59,8 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--chunk", type=int, default=10, help="ACT's action chunk (and steps run per chunk)")
     p.add_argument("--small", action="store_true", help="a tiny ACT: the loop runs, the policy learns little")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "policy")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="run this trained policy on --out's demonstrations instead of recording and training")
     args = p.parse_args()
     if args.episodes < 1 or args.minutes <= 0 or args.batch < 1 or args.chunk < 1:
         p.error("--episodes, --minutes, --batch and --chunk must be positive")
@@ -119,20 +121,49 @@ def train(args, data: Path) -> tuple[Path, int, float, float]:
     return args.out / "act" / "checkpoints" / "last" / "pretrained_model", steps, wall, losses[-1]
 
 
+def load_policy(model: Path):
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    policy = ACTPolicy.from_pretrained(str(model))
+    policy.eval()
+    return (policy, *make_pre_post_processors(policy.config, pretrained_path=str(model)))
+
+
+def open_loop(args, model: Path, episodes: int = 3) -> tuple[float, float]:
+    """The policy fed the demonstrations' own frames: the mean absolute error of its action
+    against the recorded one, over joints and frames, beside holding still (the target = the
+    joints' positions): what it learned, apart from where its own actions take it. (A median is
+    0 for holding still: most joints are still in most frames.)"""
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    policy, pre, post = load_policy(model)
+    data = LeRobotDataset("inteliplan/episodes", root=args.out / "demos")
+    errors, still = [], []
+    for e in range(min(episodes, data.meta.total_episodes)):
+        policy.reset()
+        first, last = data.meta.episodes[e]["dataset_from_index"], data.meta.episodes[e]["dataset_to_index"]
+        for i in range(first, last):
+            frame = data[i]
+            with torch.no_grad():
+                action = post(policy.select_action(pre({k: frame[k] for k in ("observation.images.head",
+                                                                               "observation.state", "task")})))
+            errors.append((action.reshape(-1) - frame["action"]).abs().numpy())
+            still.append((frame["observation.state"] - frame["action"]).abs().numpy())
+    return float(np.mean(np.concatenate(errors))), float(np.mean(np.concatenate(still)))
+
+
 def rollout(args, template, model: Path, demos: list[dict]) -> list[dict]:
     """Each scene once, closed-loop (see the module's text)."""
     import mujoco
     import torch
-    from lerobot.policies.act.modeling_act import ACTPolicy
-    from lerobot.policies.factory import make_pre_post_processors
 
     from runtime.sim.dataset import joint_names
     from runtime.sim.motion import attach, detach, in_grasp
     from runtime.sim.robot import mujoco_robot
 
-    policy = ACTPolicy.from_pretrained(str(model))
-    policy.eval()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model))
+    policy, pre, post = load_policy(model)
     info = json.loads((args.out / "demos" / "meta" / "info.json").read_text())
     fps, (h, w, _) = info["fps"], info["features"]["observation.images.head"]["shape"]
     results = []
@@ -186,13 +217,22 @@ def main() -> int:
         raise SystemExit("bench/policy.py: run it with .venv-lerobot/bin/python (scripts/setup.sh --lerobot)")
     template = load_template(args.template)
     t0 = time.perf_counter()
-    data, demos = record(args, template)
+    if args.checkpoint is None:
+        data, demos = record(args, template)
+    else:
+        demos = [json.loads(x) for x in (args.out / "demos" / "episodes.jsonl").read_text().splitlines()]
     skill = sum(d["outcome"] == "success" for d in demos)
     frames = [d["frames"] for d in demos]
     print(f"demonstrations: {len(demos)} picks of the {args.object} on the {args.at}, the skill succeeded in "
           f"{skill}; {sum(frames)} frames (per episode {min(frames)}-{max(frames)}), {time.perf_counter() - t0:.0f} s")
-    model, steps, wall, loss = train(args, data)
-    print(f"lerobot-train: {steps} steps in {wall / 60:.1f} min, last logged loss {loss:.3f}; checkpoint {model}")
+    if args.checkpoint is None:
+        model, steps, wall, loss = train(args, data)
+        print(f"lerobot-train: {steps} steps in {wall / 60:.1f} min, last logged loss {loss:.3f}; checkpoint {model}")
+    else:
+        model = args.checkpoint
+    err, still = open_loop(args, model)
+    print(f"open loop on 3 demonstrations' own frames: the action's mean absolute error {err:.4f} (rad or m), "
+          f"holding still's {still:.4f} (ratio {still / err if err else float('inf'):.2f})")
     results = rollout(args, template, model, demos)
     ok = sum(r["success"] for r in results)
     lat = sorted(x for r in results for x in r["latencies"])
