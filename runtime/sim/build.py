@@ -83,7 +83,8 @@ ROBOT_KEYS = {
     "head_joints": (_names, "a list of joint names"),
     "gripper": (_gripper, 'an object {"joint", "open", "closed", "finger_bodies"}'),
     "grasp_frame": (lambda v: isinstance(v, str) and bool(v), "a frame name of the URDF"),
-    "camera": (_camera, 'an object {"body", "quat": 4 numbers, "fovy_deg": 1-179, "width", "height": 16-4096}'),
+    "camera": (_camera, 'an object {"body", "quat": 4 numbers, "fovy_deg": 1-179, "width", "height": 16-4096, '
+                        '"near": metres (optional, 0.1)}'),
     "gains": (lambda v: isinstance(v, dict) and bool(v) and all(isinstance(k, str) and _positive(g)
                                                                 for k, g in v.items()),
               "an object of joint names to positive gains"),
