@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
+import os
 import signal
 import sys
 
@@ -78,6 +79,9 @@ def _main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         print(f"inteliplan {args.job}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`inteliplan episodes DIR | head`): stop quietly
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the interpreter's final flush goes here, not to the pipe
+        return 141
     except OSError as e:
         if e.errno not in WRITE_FAILURES:
             raise

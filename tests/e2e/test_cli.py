@@ -29,3 +29,18 @@ def test_plan_without_guidance_and_without_a_tty_stops(capsys):
 def test_chat_answers(capsys):
     assert main(["chat", "What is the capital of France?", "--max-new-tokens", "16"]) == 0
     assert "Paris" in capsys.readouterr().out
+
+
+def test_a_reader_that_goes_away_ends_the_job_quietly(monkeypatch, capsys):
+    """`inteliplan episodes DIR | head`: the pipe closes mid-print; exit 141 (SIGPIPE's), no traceback."""
+    import sys
+
+    import runtime.episodes_cli
+
+    def cut(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", sys.stdout)  # restored after: main points it at /dev/null
+    monkeypatch.setattr(runtime.episodes_cli, "run", cut)
+    assert main(["episodes", "somewhere"]) == 141
+    assert "Traceback" not in capsys.readouterr().err
