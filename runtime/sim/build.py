@@ -84,7 +84,7 @@ ROBOT_KEYS = {
     "gripper": (_gripper, 'an object {"joint", "open", "closed", "finger_bodies"}'),
     "grasp_frame": (lambda v: isinstance(v, str) and bool(v), "a frame name of the URDF"),
     "camera": (_camera, 'an object {"body", "quat": 4 numbers, "fovy_deg": 1-179, "width", "height": 16-4096, '
-                        '"near": metres (optional, 0.1)}'),
+                        '"near": metres, the recorded frames\' near plane (optional, 0.1)}'),
     "gains": (lambda v: isinstance(v, dict) and bool(v) and all(isinstance(k, str) and _positive(g)
                                                                 for k, g in v.items()),
               "an object of joint names to positive gains"),
@@ -158,13 +158,9 @@ def yaw_quat(yaw: float) -> list[float]:
 def build_model(layout: Layout, robot: RobotSpec, objects: list[Placement], fast_render: bool = True) -> mujoco.MjModel:
     spec = build_spec(layout, robot, objects, fast_render)
     try:
-        model = spec.compile()
+        return spec.compile()
     except ValueError as e:  # what the URDF holds that MuJoCo cannot build (a zero mass, a bad joint)
         raise TemplateError(str(robot.urdf), "", f"a robot MuJoCo can build ({_first_line(e)})") from None
-    # MuJoCo's near plane is a fraction of the scene's extent (1% of ~15 m here, so 15 cm), which
-    # cuts away an object carried in front of the head camera; robot.json's `near` is in metres.
-    model.vis.map.znear = robot.camera.get("near", 0.1) / model.stat.extent
-    return model
 
 
 def urdf_spec(robot: RobotSpec) -> mujoco.MjSpec:

@@ -194,9 +194,8 @@ class Recorder:
     def _capture(self, sim) -> None:
         t0 = time.perf_counter()
         self._times.append(round(sim.time - self._t0, 6))
-        self._renderer.update_scene(sim.data, camera="head_rgbd")
         self.dataset.add_frame({
-            "observation.images.head": self._renderer.render(),
+            "observation.images.head": render_frame(self._renderer, sim, self.spec.camera.get("near", 0.1)),
             "observation.state": sim.data.qpos[self._qpos].astype(np.float32),
             "action": (sim.data.ctrl[self._ctrl] * self._ratio).astype(np.float32),
             "plan_step": np.array([self._step], dtype=np.int64),
@@ -264,6 +263,22 @@ def _lock(root: Path) -> int:
         raise RecorderError(f"{root}: another run is recording into this dataset; wait for it to end, "
                             "or choose another folder for --lerobot") from None
     return fd
+
+
+def render_frame(renderer, sim, near: float):
+    """The head camera's RGB frame with its near plane at `near` metres. MuJoCo's own is 1% of the
+    scene's extent (14.8 cm in the hsr apartment), which cuts away much of an object carried in
+    front of the camera (its nearest point is about 10 cm away). Vision keeps MuJoCo's plane: at 5
+    cm the robot's view changed and a fetch-me episode in 100 failed (docs/experiments.md). The
+    plane is the model's, so it is set for this render and put back."""
+    planes = sim.model.vis.map
+    default = planes.znear
+    planes.znear = near / sim.model.stat.extent
+    try:
+        renderer.update_scene(sim.data, camera="head_rgbd")
+        return renderer.render()
+    finally:
+        planes.znear = default
 
 
 def template_ref(template) -> str:

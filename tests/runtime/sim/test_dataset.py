@@ -149,13 +149,24 @@ def test_a_replay_of_the_recorded_actions_ends_where_the_recording_did(tmp_path,
     assert "no episode 7" in capsys.readouterr().err
 
 
-def test_the_head_cameras_near_plane_is_robot_jsons(scene_file):
-    """MuJoCo's default near plane is 1% of the scene's extent (~15 cm), inside which a carried
-    object is cut away; robot.json's `near` (metres) sets it."""
-    robot = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}])
-    model = robot.sim.model
-    assert abs(model.vis.map.znear * model.stat.extent - robot.spec.camera["near"]) < 1e-6
-    assert robot.spec.camera["near"] <= 0.05
+def test_a_carried_object_renders_whole_in_the_recorded_frames(scene_file):
+    """MuJoCo's near plane is 1% of the scene's extent (~15 cm), inside which the carried apple is
+    cut away; the recorder renders with robot.json's `near` (5 cm) and leaves vision's plane as it was."""
+    import mujoco
+    import numpy as np
+
+    from runtime.sim.dataset import render_frame
+
+    robot = hsr_robot(scene_file, [], start={"holding": "apple"})
+    sim = robot.sim
+    default = sim.model.vis.map.znear
+    assert default * sim.model.stat.extent > 0.1 > robot.spec.camera["near"] == 0.05
+    renderer = mujoco.Renderer(sim.model, 120, 160)
+    near = render_frame(renderer, sim, robot.spec.camera["near"])
+    assert sim.model.vis.map.znear == default  # vision's plane is put back
+    cut = render_frame(renderer, sim, default * sim.model.stat.extent)
+    assert np.abs(near.astype(int) - cut.astype(int)).sum(axis=2).astype(bool).mean() > 0.01  # > 1% of pixels differ
+    renderer.close()
     robot.close()
 
 
