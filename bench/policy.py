@@ -159,7 +159,7 @@ def rollout(args, template, model: Path, demos: list[dict]) -> list[dict]:
     import mujoco
     import torch
 
-    from runtime.sim.dataset import joint_names
+    from runtime.sim.dataset import joint_names, render_frame
     from runtime.sim.motion import attach, detach, in_grasp
     from runtime.sim.robot import mujoco_robot
 
@@ -179,8 +179,8 @@ def rollout(args, template, model: Path, demos: list[dict]) -> list[dict]:
         start_z, held, closest, latencies = float(sim.body_pos(obj)[2]), False, float("inf"), []
         policy.reset()
         for _ in range(int(1.5 * demo["frames"])):
-            renderer.update_scene(sim.data, camera="head_rgbd")
-            image = torch.from_numpy(renderer.render().copy()).permute(2, 0, 1).float() / 255.0
+            frame = render_frame(renderer, sim, spec.camera.get("near", 0.1))  # as the recorder renders
+            image = torch.from_numpy(frame.copy()).permute(2, 0, 1).float() / 255.0
             state = torch.from_numpy(sim.data.qpos[qpos].astype(np.float32))
             t0 = time.perf_counter()
             with torch.no_grad():
