@@ -67,14 +67,14 @@ def parse_args() -> argparse.Namespace:
     return args
 
 
-def scene(args, i: int) -> dict:
+def scene(args) -> dict:  # the object's place on the surface comes from the robot's seed
     return {"robot": {"at": args.at, "holding": None}, "objects": [{"name": args.object, "at": args.at}]}
 
 
 def record(args, template) -> tuple[Path, list[dict]]:
     """One pick demonstration per scene; returns the dataset and its episodes.jsonl lines."""
     from runtime.contract import Action
-    from runtime.sim.dataset import Recorder
+    from runtime.sim.dataset import Recorder, read_side
     from runtime.sim.robot import mujoco_robot
 
     root = args.out / "demos"
@@ -82,7 +82,7 @@ def record(args, template) -> tuple[Path, list[dict]]:
     recorder = None
     try:
         for i in tqdm(range(args.episodes), desc="demonstrations"):
-            robot = mujoco_robot(scene(args, i), template, args.seed + i)
+            robot = mujoco_robot(scene(args), template, args.seed + i)
             recorder = recorder or Recorder(root, robot.spec, force=True, context={"case": "pick"})
             recorder.context = {"case": "pick", "scene_index": i}
             recorder.start_round(robot, f"pick up the {args.object}", 1, [f"pick({args.object})"])
@@ -92,8 +92,7 @@ def record(args, template) -> tuple[Path, list[dict]]:
     finally:
         if recorder is not None:
             recorder.close()
-    lines = [json.loads(x) for x in (root / "episodes.jsonl").read_text().splitlines()]
-    return root, lines[-args.episodes:]
+    return root, read_side(root)
 
 
 def train(args, data: Path) -> tuple[Path, int, float, float]:
@@ -168,7 +167,7 @@ def rollout(args, template, model: Path, demos: list[dict]) -> list[dict]:
     fps, (h, w, _) = info["fps"], info["features"]["observation.images.head"]["shape"]
     results = []
     for i, demo in enumerate(tqdm(demos, desc="policy episodes")):
-        robot = mujoco_robot(scene(args, i), template, args.seed + i)
+        robot = mujoco_robot(scene(args), template, args.seed + i)
         sim, spec, obj = robot.sim, robot.spec, args.object
         names = joint_names(spec)
         qpos = [sim.model.jnt_qposadr[sim.jid(j)] for j in names]
@@ -220,7 +219,9 @@ def main() -> int:
     if args.checkpoint is None:
         data, demos = record(args, template)
     else:
-        demos = [json.loads(x) for x in (args.out / "demos" / "episodes.jsonl").read_text().splitlines()]
+        from runtime.sim.dataset import read_side
+
+        demos = read_side(args.out / "demos")
     skill = sum(d["outcome"] == "success" for d in demos)
     frames = [d["frames"] for d in demos]
     print(f"demonstrations: {len(demos)} picks of the {args.object} on the {args.at}, the skill succeeded in "

@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.sim.dataset import KIND, SIDE_FILE, import_lerobot
+    from runtime.sim.dataset import KIND, import_lerobot, read_side
 
     manifest = _manifest(args.folder, KIND)
     if args.frames < 1 or args.max_episodes < 1:
@@ -41,8 +41,7 @@ def run(args: argparse.Namespace) -> int:
     except Exception as e:  # noqa: BLE001 - lerobot's errors vary (a Hub lookup offline, a missing file)
         raise ConfigError(f"{args.folder}: the dataset does not read back ({type(e).__name__}: "
                           f"{str(e).splitlines()[0] if str(e) else ''}); record it again into a new folder") from None
-    side = [json.loads(line) for line in (args.folder / SIDE_FILE).read_text(encoding="utf-8").splitlines()
-            if line.strip()] if (args.folder / SIDE_FILE).exists() else []
+    side = read_side(args.folder)
     if args.replay is not None:
         return _replay(args.folder, side, args.replay, manifest)
     for line in summary(dataset, side):

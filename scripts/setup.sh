@@ -46,7 +46,7 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 inputs_of() {
   cat pyproject.toml "$1" requirements/nodeps.txt requirements/llama-cpp.txt scripts/setup.sh scripts/locks.py \
-    scripts/llama_cpp.sh runtime/torchvision_ops.py | sha256sum | cut -d' ' -f1
+    scripts/llama_cpp.sh | sha256sum | cut -d' ' -f1
 }
 stamp_of() { echo "$venv/.inteliplan-setup-$(basename "$1" .txt)"; }
 current() { [ -f "$(stamp_of "$1")" ] && [ "$(cat "$(stamp_of "$1")")" = "$(inputs_of "$1")" ]; }

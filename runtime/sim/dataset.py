@@ -228,7 +228,7 @@ class Recorder:
             self._close_renderer()
             self.dataset.finalize()
             if self.episodes:
-                mend(self._stage, _side_lines(self._stage), self.before)
+                mend(self._stage, read_side(self._stage), self.before)
             if self.episodes and _reads_back(self._stage, self.before + self.episodes):
                 swap_in(self._stage, self.root)
             elif self.episodes:
@@ -290,7 +290,8 @@ def template_ref(template) -> str:
     return folder.name if folder.parent == Path(templates_root()).resolve() else str(folder)
 
 
-def _side_lines(root: Path) -> list[dict]:
+def read_side(root: Path) -> list[dict]:
+    """The dataset's episodes.jsonl, a dict per episode (none where it has no such file)."""
     path = root / SIDE_FILE
     text = path.read_text(encoding="utf-8") if path.exists() else ""
     return [json.loads(line) for line in text.splitlines() if line.strip()]

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}  # lerobot's keys
+STATS = ("min", "max", "mean", "std", "count", *QUANTILES)
 
 
 def channel_histograms(pngs) -> tuple[np.ndarray, int]:
@@ -56,17 +57,22 @@ def stats_of(hist: np.ndarray, frames: int) -> dict[str, np.ndarray]:
     return out
 
 
-def episode_images(root: Path, key: str) -> dict[int, list[bytes]]:
-    """{episode index: [PNG bytes per frame, in order]} of an image feature, from `data/`."""
+def episode_column(root: Path, key: str, episodes) -> dict[int, list]:
+    """{episode index: [the feature's value per frame, in frame order]} for these episodes, read
+    from `data/` (only their rows leave parquet)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    out: dict[int, list[bytes]] = {}
+    wanted = pa.array(sorted(episodes), type=pa.int64())
+    out: dict[int, list] = {}
     for path in sorted(root.glob("data/*/*.parquet")):
         table = pq.read_table(path, columns=[key, "episode_index", "frame_index"])
+        table = table.filter(pc.is_in(table.column("episode_index"), value_set=wanted))
         rows = zip(table.column("episode_index").to_pylist(), table.column("frame_index").to_pylist(),
                    table.column(key).to_pylist(), strict=True)
-        for e, _, image in sorted(rows, key=lambda r: (r[0], r[1])):
-            out.setdefault(e, []).append(image["bytes"])
+        for e, _, value in sorted(rows, key=lambda r: (r[0], r[1])):
+            out.setdefault(e, []).append(value)
     return out
 
 
@@ -81,34 +87,29 @@ def mend(root: Path, side: list[dict], new_from: int) -> None:
     info = json.loads((root / "meta" / "info.json").read_text(encoding="utf-8"))
     keys = [k for k, f in info["features"].items() if f["dtype"] == "image"]
     outcome = {line["episode_index"]: line["outcome"] for line in side}
-    images = None  # read only if some episode needs its statistics
+    files = [(path, pq.read_table(path)) for path in sorted(root.glob("meta/episodes/*/*.parquet"))]
+    redo = {e for _, table in files for e in table.column("episode_index").to_pylist()
+            if "success" not in table.column_names or e >= new_from}  # new, or from a file before this module
+    fresh = {key: {e: stats_of(*channel_histograms(image["bytes"] for image in frames))
+                   for e, frames in episode_column(root, key, redo).items()} for key in keys}
     per_episode: list[dict[str, dict[str, np.ndarray]]] = []
-    for path in sorted(root.glob("meta/episodes/*/*.parquet")):
-        table = pq.read_table(path)
+    for path, table in files:
         episodes = table.column("episode_index").to_pylist()
-        old = "success" not in table.column_names
-        redo = [old or e >= new_from for e in episodes]
-        if any(redo) and images is None:
-            images = {k: episode_images(root, k) for k in keys}
         for key in keys:
-            fresh = {e: stats_of(*channel_histograms(images[key].get(e, ())))
-                     for e, r in zip(episodes, redo, strict=True) if r}
-            for stat in ("min", "max", "mean", "std", "count", *QUANTILES):
+            for stat in STATS:
                 name = f"stats/{key}/{stat}"
-                column = table.column(name).to_pylist()
-                column = [fresh[e][stat].tolist() if e in fresh else v for e, v in zip(episodes, column, strict=True)]
+                column = [fresh[key][e][stat].tolist() if e in fresh[key] else v
+                          for e, v in zip(episodes, table.column(name).to_pylist(), strict=True)]
                 table = table.set_column(table.schema.get_field_index(name), name,
                                          pa.array(column, type=table.schema.field(name).type))
-        for name, values in (("outcome", [outcome.get(e, "") for e in episodes]),
-                             ("success", [outcome.get(e) == "success" for e in episodes])):
-            column = pa.array(values, type=pa.string() if name == "outcome" else pa.bool_())
+        for name, column in (("outcome", pa.array([outcome.get(e, "") for e in episodes], type=pa.string())),
+                             ("success", pa.array([outcome.get(e) == "success" for e in episodes], type=pa.bool_()))):
             at = table.schema.get_field_index(name)
             table = table.append_column(name, column) if at < 0 else table.set_column(at, name, column)
         pq.write_table(table, path)
         for row in range(len(episodes)):
             per_episode.append({key: {stat: np.asarray(table.column(f"stats/{key}/{stat}")[row].as_py())
-                                      for stat in ("min", "max", "mean", "std", "count", *QUANTILES)}
-                                for key in keys})
+                                      for stat in STATS} for key in keys})
     stats_path = root / "meta" / "stats.json"
     stats = json.loads(stats_path.read_text(encoding="utf-8"))
     for key, value in aggregate_stats(per_episode).items():

@@ -48,16 +48,10 @@ class Replay:
 
 
 def episode_actions(root: Path, episode: int) -> np.ndarray:
-    """(frames, joints) of the episode's `action`, in frame order, read from `data/`."""
-    import pyarrow.compute as pc
-    import pyarrow.parquet as pq
+    """(frames, joints) of the episode's `action`, in frame order."""
+    from runtime.sim.dataset_meta import episode_column
 
-    rows = []
-    for path in sorted(root.glob("data/*/*.parquet")):
-        table = pq.read_table(path, columns=["action", "episode_index", "frame_index"])
-        table = table.filter(pc.equal(table.column("episode_index"), episode))
-        rows += zip(table.column("frame_index").to_pylist(), table.column("action").to_pylist(), strict=True)
-    return np.array([a for _, a in sorted(rows)], dtype=np.float64)
+    return np.array(episode_column(root, "action", [episode]).get(episode, []), dtype=np.float64)
 
 
 def replay(root: Path, line: dict, joints: list[str], moved_at_least: float = 0.01) -> Replay:
@@ -99,8 +93,6 @@ def replay(root: Path, line: dict, joints: list[str], moved_at_least: float = 0.
 
 
 def _set_start(sim, start: dict) -> None:
-    import mujoco
-
     from runtime.sim.motion import weld_id
 
     if len(start["qpos"]) != sim.model.nq or len(start["qvel"]) != sim.model.nv:
@@ -112,8 +104,7 @@ def _set_start(sim, start: dict) -> None:
         sim.data.eq_active[weld_id(sim, obj)] = 0
     for obj, data in start["welds"].items():
         _weld(sim, obj, True, data)
-    mujoco.mj_forward(sim.model, sim.data)
-    sim.hold_posture()
+    sim.hold_posture()  # targets at the start's positions, and mj_forward
 
 
 def _weld(sim, obj: str, on: bool, data: list[float]) -> None:
