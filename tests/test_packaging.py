@@ -3,6 +3,7 @@ pins), and the locks that scripts/setup.sh installs: complete, hashed, inside py
 ranges, the runtime set the dev set's subset, and what this venv holds equal to them."""
 
 import importlib.util
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -136,6 +137,8 @@ def test_the_lerobot_venv_holds_its_lock():
 
     python = ROOT / ".venv-lerobot" / "bin" / "python"
     if not (ROOT / ".venv-lerobot" / ".inteliplan-setup-lerobot").is_file():
+        if os.environ.get("CI"):  # scripts/test.sh makes it: in CI its absence is a failure
+            pytest.fail("no .venv-lerobot: scripts/test.sh runs scripts/setup.sh --lerobot")
         pytest.skip("no .venv-lerobot made by scripts/setup.sh --lerobot")
     out = subprocess.run([python, ROOT / "scripts" / "locks.py", "differs", LOCKS / "lerobot.txt",
                           LOCKS / "nodeps.txt"], capture_output=True, text=True, check=True)
