@@ -35,7 +35,7 @@ NEVER = "\x00"  # check_user_text refuses control characters, so no request hold
 
 def without(template, keys: tuple[str, ...]):
     """The template with the given lists of its language emptied."""
-    from runtime.language import Language
+    from inteliplan.runtime.language import Language
 
     lang = template.lang
     words = {k: (NEVER,) if k in keys else v for k, v in lang.words.items()}
@@ -47,7 +47,7 @@ def run(planner, tasks, templates: dict) -> dict[str, list]:
     """Each task under each language in turn, so that the machine's state falls on all alike."""
     from tqdm import tqdm
 
-    from evaluation.evaluate import score_task
+    from inteliplan.evaluation.evaluate import score_task
 
     results: dict[str, list] = {name: [] for name in templates}
     for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr):
@@ -58,7 +58,7 @@ def run(planner, tasks, templates: dict) -> dict[str, list]:
 
 
 def row(name: str, scores: list, full: list | None) -> str:
-    from evaluation.evaluate import percentiles
+    from inteliplan.evaluation.evaluate import percentiles
 
     q = percentiles([x for s in scores for x in s.queries_s])
     solo = 100 * sum(s.solo_plan_ok for s in scores) / len(scores)
@@ -84,9 +84,9 @@ def parse_args() -> argparse.Namespace:
 
 def main() -> int:
     args = parse_args()
-    from evaluation.tasks import load_tasks
-    from runtime.planner import Planner, PlannerConfig
-    from runtime.template import load_template
+    from inteliplan.evaluation.tasks import load_tasks
+    from inteliplan.runtime.planner import Planner, PlannerConfig
+    from inteliplan.runtime.template import load_template
 
     template = load_template("kitchen")
     tasks = load_tasks(args.tasks, template)

@@ -12,8 +12,8 @@ DATA_ROOT = Path("out/data")  # where the README's datagen commands write
 
 def dataset(path: Path | str, script: str) -> Path:
     """A datagen folder; the README's default ones (out/data/<template>) are made when missing."""
-    from datagen.generate import DatagenConfig, generate
-    from runtime.template import available_templates
+    from inteliplan.datagen.generate import DatagenConfig, generate
+    from inteliplan.runtime.template import available_templates
 
     path = Path(path)
     if (path / "manifest.json").is_file():
@@ -29,7 +29,7 @@ def dataset(path: Path | str, script: str) -> Path:
 
 def exit_code(main: Callable[[], int | None], script: str) -> int:
     """`main`, with the toolkit's typed errors and a missing file said in one line (exit 2)."""
-    from runtime.errors import InteLiPlanError
+    from inteliplan.runtime.errors import InteLiPlanError
 
     try:
         return int(main() or 0)

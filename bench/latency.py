@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.inputs import exit_code  # noqa: E402
-from runtime.threads import quiet_openmp  # noqa: E402
+from inteliplan.runtime.threads import quiet_openmp  # noqa: E402
 
 DEFAULT_TASKS = [ROOT / "bench" / "stress_tasks.jsonl", ROOT / "examples" / "saycan_families_dev.jsonl"]
 
@@ -52,7 +52,7 @@ def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list, dict[str,
     runs once unrecorded first. Returns the scores per config and the unbounded one's queries."""
     from tqdm import tqdm
 
-    from evaluation.evaluate import score_task
+    from inteliplan.evaluation.evaluate import score_task
 
     query = planner.query
     seen, recorded = watch(query)
@@ -95,8 +95,8 @@ def progress_cuts(seen: list, template):
     """For each plan, the first progress rule it breaks (`Preconditions.progress_problem`)."""
     from collections import Counter
 
-    from runtime import contract as C
-    from runtime.contract.round import Preconditions
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.contract.round import Preconditions
 
     cuts, plans = Counter(), 0
     for inputs, reply in seen:
@@ -117,7 +117,7 @@ def progress_cuts(seen: list, template):
 
 
 def row(name: str, scores: list) -> str:
-    from evaluation.evaluate import percentiles
+    from inteliplan.evaluation.evaluate import percentiles
 
     q = percentiles([x for s in scores for x in s.queries_s])
     plans = 100 * sum(s.solo_plan_ok for s in scores) / len(scores)
@@ -145,7 +145,7 @@ def parse_args() -> argparse.Namespace:
 def planner_configs(args) -> dict:
     """The shipped planner (with any budget the flags set), it without the time budget, and the
     unbounded one."""
-    from runtime.planner import PlannerConfig
+    from inteliplan.runtime.planner import PlannerConfig
 
     budget = {} if args.search_forwards is None else {"search_forwards": args.search_forwards}
     if args.search_seconds is not None:
@@ -161,8 +161,8 @@ def planner_configs(args) -> dict:
 def report(args, files: dict, results: dict, cuts, plans: int) -> None:
     import torch
 
-    from evaluation.evaluate import percentiles
-    from runtime.threads import usable_cores
+    from inteliplan.evaluation.evaluate import percentiles
+    from inteliplan.runtime.threads import usable_cores
 
     tasks = sum(len(ts) for ts in files.values())
     print(f"{tasks} tasks ({', '.join(str(f.relative_to(ROOT)) for f in args.tasks)}), symbolic kitchen; "
@@ -188,9 +188,9 @@ def main() -> int:
     args = parse_args()
     quiet_openmp(args.omp_wait)  # before torch loads
 
-    from evaluation.tasks import load_tasks
-    from runtime.planner import Planner
-    from runtime.template import load_template
+    from inteliplan.evaluation.tasks import load_tasks
+    from inteliplan.runtime.planner import Planner
+    from inteliplan.runtime.template import load_template
 
     template = load_template("kitchen")
     files = {f.name: load_tasks(f, template) for f in args.tasks}

@@ -91,8 +91,8 @@ def time_llama(llm, prompts: list[list[int]], new: int) -> tuple[float, float]:
 # --- the prompts -----------------------------------------------------------------------------
 def dev_inputs(planner, n: int) -> list:
     """The inputs of the planner queries that the dev file's first `n` tasks make."""
-    from evaluation.evaluate import score_task
-    from evaluation.tasks import load_tasks
+    from inteliplan.evaluation.evaluate import score_task
+    from inteliplan.evaluation.tasks import load_tasks
 
     seen, query = [], planner.query
 
@@ -120,10 +120,10 @@ class Query:
 
 def queries(args) -> list[Query]:
     from bench.llm import real_inputs
-    from runtime.contract.gbnf import round_gbnf
-    from runtime.contract.round import RoundRules
-    from runtime.planner import Planner, PlannerConfig
-    from runtime.template import load_template
+    from inteliplan.runtime.contract.gbnf import round_gbnf
+    from inteliplan.runtime.contract.round import RoundRules
+    from inteliplan.runtime.planner import Planner, PlannerConfig
+    from inteliplan.runtime.template import load_template
 
     # The search without its time budget: the same work on any machine (as bench/llm.py).
     hsr = Planner.load(load_template("hsr"), cfg=PlannerConfig(search_seconds=None))
@@ -153,8 +153,8 @@ def ours(q: Query, constrained: bool, **change) -> tuple[str, float]:
 
 def our_rules_allow(q: Query, text: str) -> bool:
     """Whether our constrained decoder could write `text` (its preconditions and progress rules)."""
-    from runtime.contract.round import RoundRules
-    from runtime.llm.constrained import ReplyConstraint
+    from inteliplan.runtime.contract.round import RoundRules
+    from inteliplan.runtime.llm.constrained import ReplyConstraint
 
     p = q.planner
     cons = ReplyConstraint.for_round(p.lm.tokenizer, RoundRules.for_round(q.inputs, p.template, p.cfg.progress),
@@ -179,9 +179,9 @@ def why(q: Query, got: dict[str, str]) -> str:
 
 
 def run(args) -> int:
-    from evaluation.evaluate import percentiles
-    from runtime.llm.loading import default_base_path
-    from runtime.threads import usable_cores
+    from inteliplan.evaluation.evaluate import percentiles
+    from inteliplan.runtime.llm.loading import default_base_path
+    from inteliplan.runtime.threads import usable_cores
 
     threads = usable_cores()
     qs = queries(args)
@@ -260,7 +260,7 @@ def export_gguf(path: Path) -> None:
     """The shipped adapter as a LoRA GGUF, by the command a user runs."""
     import subprocess
 
-    from runtime.llm.adapter import default_adapter_dir
+    from inteliplan.runtime.llm.adapter import default_adapter_dir
 
     subprocess.run([sys.executable, "-m", "inteliplan", "export", str(default_adapter_dir()), "--gguf", str(path)],
                    check=True, stdout=subprocess.DEVNULL)
@@ -275,7 +275,7 @@ def parse_args() -> argparse.Namespace:
 
 
 def main() -> int:
-    from runtime.threads import quiet_openmp
+    from inteliplan.runtime.threads import quiet_openmp
 
     quiet_openmp("passive")  # what `inteliplan` sets, before torch loads
     args = parse_args()

@@ -27,14 +27,14 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.inputs import dataset, exit_code  # noqa: E402
-from evaluation.evaluate import percentiles  # noqa: E402
-from runtime import contract as C  # noqa: E402
-from runtime.llm import generate as G  # noqa: E402
-from runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
-from runtime.llm.loading import _cache_dir, default_base_path, file_sha256, load_model  # noqa: E402
-from runtime.llm.quant import pack_int4  # noqa: E402
-from runtime.planner import Planner, PlannerConfig  # noqa: E402
-from runtime.template import load_template  # noqa: E402
+from inteliplan.evaluation.evaluate import percentiles  # noqa: E402
+from inteliplan.runtime import contract as C  # noqa: E402
+from inteliplan.runtime.llm import generate as G  # noqa: E402
+from inteliplan.runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402
+from inteliplan.runtime.llm.loading import _cache_dir, default_base_path, file_sha256, load_model  # noqa: E402
+from inteliplan.runtime.llm.quant import pack_int4  # noqa: E402
+from inteliplan.runtime.planner import Planner, PlannerConfig  # noqa: E402
+from inteliplan.runtime.template import load_template  # noqa: E402
 
 
 def real_inputs(data: Path, n: int) -> list[C.PromptInputs]:
@@ -182,7 +182,7 @@ def main() -> int:
     if args.base:
         template = load_template(json.loads((args.data / "manifest.json").read_text())["template"])
         return head_only(template, args.data, args.prompts, args.base, args.adapter)
-    from runtime.torchvision_ops import ensure_torchvision_ops
+    from inteliplan.runtime.torchvision_ops import ensure_torchvision_ops
 
     ensure_torchvision_ops()  # transformers imports torchvision, which needs this beside a CPU torch
     import transformers

@@ -29,23 +29,23 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.inputs import exit_code  # noqa: E402
-from runtime.threads import quiet_openmp  # noqa: E402
+from inteliplan.runtime.threads import quiet_openmp  # noqa: E402
 
 quiet_openmp()  # before torch loads, as `inteliplan` does
 
-from evaluation.evaluate import percentiles  # noqa: E402
-from runtime.episode import ScriptedPerson, run_episode  # noqa: E402
-from runtime.errors import DataError  # noqa: E402
-from runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
-from runtime.sim.dataset import Recorder  # noqa: E402
-from runtime.sim.layout import load_layout  # noqa: E402
-from runtime.sim.scene import object_fits  # noqa: E402
-from runtime.template import load_template  # noqa: E402
+from inteliplan.evaluation.evaluate import percentiles  # noqa: E402
+from inteliplan.runtime.episode import ScriptedPerson, run_episode  # noqa: E402
+from inteliplan.runtime.errors import DataError  # noqa: E402
+from inteliplan.runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
+from inteliplan.runtime.sim.dataset import Recorder  # noqa: E402
+from inteliplan.runtime.sim.layout import load_layout  # noqa: E402
+from inteliplan.runtime.sim.scene_setup import object_fits  # noqa: E402
+from inteliplan.runtime.template import load_template  # noqa: E402
 
 # Surfaces whose front is seen at an angle from the start pose, so that a screen on the line of
 # sight does not stand in the arm's way (measured: scene setup finds no such spot on the others).
 HIDEABLE = {"hsr": ("dining_table", "living_table")}
-from runtime.world import load_robot, with_object_moved  # noqa: E402
+from inteliplan.runtime.symbolic_robot import load_robot, with_object_moved  # noqa: E402
 
 
 def where(robot, obj: str) -> str | None:

@@ -73,9 +73,9 @@ def scene(args) -> dict:  # the object's place on the surface comes from the rob
 
 def record(args, template) -> tuple[Path, list[dict]]:
     """One pick demonstration per scene; returns the dataset and its episodes.jsonl lines."""
-    from runtime.contract import Action
-    from runtime.sim.dataset import Recorder, read_side
-    from runtime.sim.robot import mujoco_robot
+    from inteliplan.runtime.contract import Action
+    from inteliplan.runtime.sim.dataset import Recorder, read_side
+    from inteliplan.runtime.sim.mujoco_robot import mujoco_robot
 
     root = args.out / "demos"
     shutil.rmtree(root, ignore_errors=True)  # this bench's own folder: its demonstrations only
@@ -158,9 +158,9 @@ def rollout(args, template, model: Path, demos: list[dict]) -> list[dict]:
     import mujoco
     import torch
 
-    from runtime.sim.dataset import joint_names, render_frame
-    from runtime.sim.motion import attach, detach, in_grasp
-    from runtime.sim.robot import mujoco_robot
+    from inteliplan.runtime.sim.dataset import joint_names, render_frame
+    from inteliplan.runtime.sim.motion import attach, detach, in_grasp
+    from inteliplan.runtime.sim.mujoco_robot import mujoco_robot
 
     policy, pre, post = load_policy(model)
     info = json.loads((args.out / "demos" / "meta" / "info.json").read_text())
@@ -209,7 +209,7 @@ def rollout(args, template, model: Path, demos: list[dict]) -> list[dict]:
 
 
 def main() -> int:
-    from runtime.template import load_template
+    from inteliplan.runtime.template import load_template
 
     args = parse_args()
     if not (Path(sys.prefix) / "bin" / "lerobot-train").exists():
@@ -219,7 +219,7 @@ def main() -> int:
     if args.checkpoint is None:
         data, demos = record(args, template)
     else:
-        from runtime.sim.dataset import read_side
+        from inteliplan.runtime.sim.dataset import read_side
 
         demos = read_side(args.out / "demos")
     skill = sum(d["outcome"] == "success" for d in demos)

@@ -26,10 +26,10 @@ import torch.nn.functional as F
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.inputs import dataset, exit_code  # noqa: E402
-from runtime.llm.loading import _cache_dir, default_base_path, file_sha256  # noqa: E402
-from train import data as D  # noqa: E402
-from train.config import TrainConfig  # noqa: E402
-from train.recipe import Clock, eval_loss, lr_at, make_batch, setup, step_batches, train_step  # noqa: E402
+from inteliplan.runtime.llm.loading import _cache_dir, default_base_path, file_sha256  # noqa: E402
+from inteliplan.train import data as D  # noqa: E402
+from inteliplan.train.config import TrainConfig  # noqa: E402
+from inteliplan.train.recipe import Clock, eval_loss, lr_at, make_batch, setup, step_batches, train_step  # noqa: E402
 
 PHASES = ("data", "forward", "backward", "optimizer")
 PROFILED = 3  # steps under the profiler
@@ -158,7 +158,7 @@ def print_recipe(cfg: TrainConfig, run, result: dict, matmuls: dict, peak: float
 
 # --- 3. the peer ----------------------------------------------------------------------------------
 def reference(cfg: TrainConfig, run, steps: int):
-    from runtime.torchvision_ops import ensure_torchvision_ops
+    from inteliplan.runtime.torchvision_ops import ensure_torchvision_ops
 
     ensure_torchvision_ops()  # transformers (and so peft) imports torchvision: needs this beside a CPU torch
     import peft

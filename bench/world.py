@@ -31,12 +31,12 @@ from bench.inputs import exit_code  # noqa: E402
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from runtime import contract as C  # noqa: E402
-from runtime.sim.robot import MujocoRobot, load_mujoco_scene  # noqa: E402
-from runtime.sim.scene import generate_scene  # noqa: E402
-from runtime.sim.sim import Sim  # noqa: E402
-from runtime.sim.vision import Detection, capture  # noqa: E402
-from runtime.template import load_template  # noqa: E402
+from inteliplan.runtime import contract as C  # noqa: E402
+from inteliplan.runtime.sim.mujoco_robot import MujocoRobot, load_mujoco_scene  # noqa: E402
+from inteliplan.runtime.sim.scene_setup import generate_scene  # noqa: E402
+from inteliplan.runtime.sim.sim import Sim  # noqa: E402
+from inteliplan.runtime.sim.vision import Detection, capture  # noqa: E402
+from inteliplan.runtime.template import load_template  # noqa: E402
 
 
 def pct(xs, q):

@@ -6,7 +6,7 @@ import argparse
 from dataclasses import fields
 from pathlib import Path
 
-from datagen.generate import DatagenConfig, generate
+from inteliplan.datagen.generate import DatagenConfig, generate
 
 # The flags' defaults are the config's, so that the two cannot drift apart.
 DEFAULTS = {f.name: f.default for f in fields(DatagenConfig)}
@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.outputs import prepare_output
+    from inteliplan.runtime.outputs import prepare_output
 
     out = prepare_output(args.out, "inteliplan-dataset", args.force, also=("dataset_card.md",))
     cfg = DatagenConfig(args.template, out, args.seed, args.size, args.eval_size)

@@ -11,11 +11,11 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass, field, replace
 
-from datagen import phrases
-from runtime import contract as C
-from runtime.contract import Action, Plan, PromptInputs, Turn
-from runtime.grounding import correct_typos, extract_mentions, ruled_out, vocabulary, without_ruled_out
-from runtime.symbolic import (
+from inteliplan.datagen import phrases
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.contract import Action, Plan, PromptInputs, Turn
+from inteliplan.runtime.grounding import correct_typos, extract_mentions, ruled_out, vocabulary, without_ruled_out
+from inteliplan.runtime.symbolic_world import (
     HAND,
     Goal,
     WorldState,
@@ -24,7 +24,7 @@ from runtime.symbolic import (
     observe,
     run_plan,
 )
-from runtime.template import Template
+from inteliplan.runtime.template import Template
 
 
 class Unfit(Exception):

@@ -18,11 +18,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
-from runtime import contract as C
-from runtime.errors import ConfigError, TemplateError
-from runtime.outputs import swap_in
-from runtime.template import Template, available_templates, load_template, read_json, templates_root
+from inteliplan.datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.errors import ConfigError, TemplateError
+from inteliplan.runtime.outputs import swap_in
+from inteliplan.runtime.template import Template, available_templates, load_template, read_json, templates_root
 
 GENERATOR_VERSION = 11
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))

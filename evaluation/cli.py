@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from runtime.plan_cli import add_weights_flag, planner_options
+from inteliplan.runtime.plan_cli import add_weights_flag, planner_options
 
 SYSTEMS = ("ours", "ours-unconstrained", "prompt")
 EVAL_KIND = "inteliplan-eval"
@@ -34,11 +34,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from evaluation.evaluate import SPLITS, evaluate, evaluate_tasks
-    from runtime.errors import ConfigError
+    from inteliplan.evaluation.evaluate import SPLITS, evaluate, evaluate_tasks
+    from inteliplan.runtime.errors import ConfigError
 
     command = "inteliplan " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    from runtime.outputs import prepare_output
+    from inteliplan.runtime.outputs import prepare_output
 
     if (args.data is None) == (args.tasks is None):
         raise ConfigError("eval: give exactly one of --data DIR or --tasks FILE")

@@ -21,11 +21,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from runtime import contract as C
-from runtime.errors import DataError
-from runtime.planner import Planner, PlannerConfig, PlanResult
-from runtime.symbolic import Goal, WorldState, evaluate_plan, goal_problems, visited_places
-from runtime.template import load_template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.errors import DataError
+from inteliplan.runtime.planner import Planner, PlannerConfig, PlanResult
+from inteliplan.runtime.symbolic_world import Goal, WorldState, evaluate_plan, goal_problems, visited_places
+from inteliplan.runtime.template import load_template
 
 SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
 PARTS = ("planning", "explanation", "recovery")
@@ -276,7 +276,7 @@ def _renamed(goal: Goal, names: dict[str, str]) -> Goal:
 
 
 def _task_robot(template, task, world: str):
-    from runtime.world import SymbolicRobot, scene_from_state
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot, scene_from_state
 
     if world == "symbolic":
         class Recording(SymbolicRobot):
@@ -287,9 +287,9 @@ def _task_robot(template, task, world: str):
         robot = Recording(template, task.start, set(task.hidden))
         snapshots = _Snapshots(lambda: robot.world)
         return robot, snapshots
-    from runtime.sim.layout import load_layout
-    from runtime.sim.robot import MujocoRobot
-    from runtime.sim.scene import setup_scene
+    from inteliplan.runtime.sim.layout import load_layout
+    from inteliplan.runtime.sim.mujoco_robot import MujocoRobot
+    from inteliplan.runtime.sim.scene_setup import setup_scene
 
     class Watched(MujocoRobot):
         def observe(self, mentions):
@@ -364,7 +364,7 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
     A plan is scored by goal from the state it was planned in (read back from the physics in
     MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
     Without a person the first round decides; with one, the last plan."""
-    from runtime.episode import ScriptedPerson, run_episode
+    from inteliplan.runtime.episode import ScriptedPerson, run_episode
 
     robot, snapshots = _task_robot(planner.template, task, world)
     episode = run_episode(planner, robot, task.instruction, ScriptedPerson(list(task.guidance)),
@@ -463,7 +463,7 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
                    command: str, world: str = "mujoco", weights: str = "int4", options: dict | None = None) -> dict:
     """`options`: PlannerConfig fields beyond `weights` (the search's time budget)."""
-    from evaluation.tasks import load_tasks
+    from inteliplan.evaluation.tasks import load_tasks
 
     template = load_template(template_name)
     tasks = load_tasks(tasks_file, template)

@@ -22,12 +22,12 @@ import difflib
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime import jsonfile
-from runtime.contract import FAILURE_CATEGORIES
-from runtime.errors import DataError
-from runtime.scenes import check_scene, scene_world
-from runtime.symbolic import Goal, WorldState
-from runtime.template import Template
+from inteliplan.runtime import jsonfile
+from inteliplan.runtime.contract import FAILURE_CATEGORIES
+from inteliplan.runtime.errors import DataError
+from inteliplan.runtime.scene_files import check_scene, scene_world
+from inteliplan.runtime.symbolic_world import Goal, WorldState
+from inteliplan.runtime.template import Template
 
 TASK_KEYS = {"id", "family", "instruction", "start", "goal", "guidance", "expect"}
 START_KEYS = ("robot", "objects", "open")

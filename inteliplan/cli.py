@@ -13,22 +13,22 @@ import os
 import signal
 import sys
 
-from runtime.threads import quiet_openmp
+from inteliplan.runtime.threads import quiet_openmp
 
 quiet_openmp()  # before any job imports torch: see runtime/threads.py
 
-from runtime.errors import InteLiPlanError  # noqa: E402
+from inteliplan.runtime.errors import InteLiPlanError  # noqa: E402
 
 # subcommand -> (module with `add_arguments(parser)` and `run(args)`, one-line help)
 JOBS = {
-    "plan": ("runtime.plan_cli", "plan and execute a request, asking the person when blocked"),
-    "episodes": ("runtime.episodes_cli", "summarise a recorded LeRobot dataset and write its contact sheet"),
-    "scene": ("runtime.scene_cli", "write a seeded MuJoCo scene file (objects, distractors, hidden, twins)"),
-    "datagen": ("datagen.cli", "generate the fine-tuning set and the evaluation splits"),
-    "train": ("train.cli", "LoRA fine-tune the base model on datagen's train.jsonl"),
-    "export": ("train.export_cli", "export an adapter as a llama.cpp GGUF or merged safetensors"),
-    "eval": ("evaluation.cli", "score planners on the evaluation splits (the paper's tables)"),
-    "chat": ("runtime.chat_cli", "talk to the base model, for debugging"),
+    "plan": ("inteliplan.runtime.plan_cli", "plan and execute a request, asking the person when blocked"),
+    "episodes": ("inteliplan.runtime.episodes_cli", "summarise a recorded LeRobot dataset and write its contact sheet"),
+    "scene": ("inteliplan.runtime.scene_cli", "write a seeded MuJoCo scene file (objects, distractors, hidden, twins)"),
+    "datagen": ("inteliplan.datagen.cli", "generate the fine-tuning set and the evaluation splits"),
+    "train": ("inteliplan.train.cli", "LoRA fine-tune the base model on datagen's train.jsonl"),
+    "export": ("inteliplan.train.export_cli", "export an adapter as a llama.cpp GGUF or merged safetensors"),
+    "eval": ("inteliplan.evaluation.cli", "score planners on the evaluation splits (the paper's tables)"),
+    "chat": ("inteliplan.runtime.chat_cli", "talk to the base model, for debugging"),
 }
 
 

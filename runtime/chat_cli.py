@@ -18,10 +18,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.contract import render_chat
-    from runtime.llm.adapter import apply_adapter
-    from runtime.llm.generate import SamplingConfig, generate
-    from runtime.llm.loading import load_model
+    from inteliplan.runtime.contract import render_chat
+    from inteliplan.runtime.llm.adapter import apply_adapter
+    from inteliplan.runtime.llm.generate import SamplingConfig, generate
+    from inteliplan.runtime.llm.loading import load_model
 
     lm = load_model(args.base)
     if args.adapter:

@@ -12,15 +12,22 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Protocol
 
-from runtime import contract as C
-from runtime.errors import UserInputError
-from runtime.grounding import Parts, correct_typos, read_parts, read_request, unknown_request, without_ruled_out
-from runtime.judgement import NO_PARTS, PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
-from runtime.planner import Planner, PlanResult
-from runtime.robot import Robot
-from runtime.skills import Hand, after, problem
-from runtime.symbolic import base_name
-from runtime.template import Template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.errors import UserInputError
+from inteliplan.runtime.grounding import (
+    Parts,
+    correct_typos,
+    read_parts,
+    read_request,
+    unknown_request,
+    without_ruled_out,
+)
+from inteliplan.runtime.judgement import NO_PARTS, PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
+from inteliplan.runtime.planner import Planner, PlanResult
+from inteliplan.runtime.robot_interface import Robot
+from inteliplan.runtime.skills import Hand, after, problem
+from inteliplan.runtime.symbolic_world import base_name
+from inteliplan.runtime.template import Template
 
 
 class Person(Protocol):

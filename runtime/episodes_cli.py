@@ -16,7 +16,7 @@ import os
 import statistics
 from pathlib import Path
 
-from runtime.errors import ConfigError
+from inteliplan.runtime.errors import ConfigError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.sim.dataset import KIND, import_lerobot, read_side
+    from inteliplan.runtime.sim.dataset import KIND, import_lerobot, read_side
 
     manifest = _manifest(args.folder, KIND)
     if args.frames < 1 or args.max_episodes < 1:
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _replay(folder: Path, side: list[dict], n: int, manifest: dict) -> int:
-    from runtime.sim.replay import replay
+    from inteliplan.runtime.sim.replay import replay
 
     line = next((e for e in side if e.get("episode_index") == n), None)
     if line is None:

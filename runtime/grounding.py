@@ -15,9 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from runtime.contract import Sighting, mentioned_locations, msg_unknown
-from runtime.symbolic import base_name
-from runtime.template import Template
+from inteliplan.runtime.contract import Sighting, mentioned_locations, msg_unknown
+from inteliplan.runtime.symbolic_world import base_name
+from inteliplan.runtime.template import Template
 
 _MEMO: dict[tuple[str, str, str], Any] = {}
 

@@ -11,7 +11,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from runtime.errors import DataError
+from inteliplan.runtime.errors import DataError
 
 
 class DuplicateKeyError(ValueError):

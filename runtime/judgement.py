@@ -9,10 +9,10 @@ for it, by the reader (`runtime.grounding.read_parts`).
 
 from __future__ import annotations
 
-from runtime import contract as C
-from runtime.grounding import Parts
-from runtime.symbolic import base_name
-from runtime.template import Template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.grounding import Parts
+from inteliplan.runtime.symbolic_world import base_name
+from inteliplan.runtime.template import Template
 
 PARTIAL = "partial"
 NO_PARTS = Parts()  # a request read as asking nothing beyond its mentions

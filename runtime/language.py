@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from runtime.errors import TemplateError
+from inteliplan.runtime.errors import TemplateError
 
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
@@ -104,7 +104,7 @@ class Language:
 
 
 def lang_root() -> Path:
-    return Path(str(resources.files("robot_templates"))) / "lang"
+    return Path(str(resources.files("inteliplan.robot_templates"))) / "lang"
 
 
 @cache

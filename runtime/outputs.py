@@ -17,7 +17,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from runtime.errors import InteLiPlanError
+from inteliplan.runtime.errors import InteLiPlanError
 
 
 class OutputError(InteLiPlanError):

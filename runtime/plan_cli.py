@@ -74,8 +74,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.template import load_template
-    from runtime.world import load_robot
+    from inteliplan.runtime.symbolic_robot import load_robot
+    from inteliplan.runtime.template import load_template
 
     _check_outputs(args)  # before the episode: a bad path must not lose its trace or its frames
     template = load_template(args.template)
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
               + (f", execution {t['execution_s']:.2f} s" if "execution_s" in t else ""))
     print(f"final status: {episode.status}")
     if args.json:
-        from runtime.outputs import write_atomic
+        from inteliplan.runtime.outputs import write_atomic
 
         write_atomic(args.json, json.dumps(episode.to_dict(), indent=2))
     for line in robot.finish():
@@ -111,8 +111,8 @@ def run(args: argparse.Namespace) -> int:
 def _check_outputs(args: argparse.Namespace) -> None:
     """Every output the run writes, checked before it starts: what it would replace, and that it
     can write there. Recording needs the MuJoCo world's camera."""
-    from runtime.errors import ConfigError
-    from runtime.outputs import prepare_output, prepare_output_file
+    from inteliplan.runtime.errors import ConfigError
+    from inteliplan.runtime.outputs import prepare_output, prepare_output_file
 
     if args.json:
         args.json = prepare_output_file(args.json, args.force, "--json")
@@ -120,14 +120,14 @@ def _check_outputs(args: argparse.Namespace) -> None:
         if path is not None and args.world != "mujoco":
             raise ConfigError(f"{flag} records the MuJoCo world's camera: use --world mujoco (the default)")
     if args.record:
-        from runtime.sim.record import KIND
+        from inteliplan.runtime.sim.record import KIND
 
         args.record = prepare_output(args.record, KIND, args.force, flag="--record")
 
 
 def _run(args, template, robot, scene, recorder):
-    from runtime.episode import ScriptedPerson, TerminalPerson, run_episode
-    from runtime.planner import Planner, PlannerConfig
+    from inteliplan.runtime.episode import ScriptedPerson, TerminalPerson, run_episode
+    from inteliplan.runtime.planner import Planner, PlannerConfig
 
     adapter = None if args.adapter == "none" else args.adapter
     cfg = PlannerConfig(constrained=not args.unconstrained, weights=args.weights, **planner_options(args))
@@ -141,7 +141,7 @@ def _run(args, template, robot, scene, recorder):
 def _recorder(args, robot, scene):
     if args.lerobot is None:
         return None
-    from runtime.sim.dataset import Recorder
+    from inteliplan.runtime.sim.dataset import Recorder
 
     return Recorder(args.lerobot, robot.spec, context={"scene_file": str(scene)}, force=args.force)
 
@@ -149,7 +149,7 @@ def _recorder(args, robot, scene):
 def _generated_scene(template, seed: int) -> Path:
     import tempfile
 
-    from runtime.sim.scene import generate_scene
+    from inteliplan.runtime.sim.scene_setup import generate_scene
 
     path = Path(tempfile.mkdtemp(prefix="inteliplan-scene-")) / f"{template.name}_seed{seed}.json"
     path.write_text(json.dumps(generate_scene(template, seed), indent=2) + "\n")

@@ -12,16 +12,16 @@ from pathlib import Path
 
 import torch
 
-from runtime import contract as C
-from runtime.contract.round import RoundRules
-from runtime.errors import ConfigError, PlanValidationError, ReplyParseError
-from runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
-from runtime.llm.constrained import ReplyConstraint, token_table
-from runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
-from runtime.llm.loading import LoadedModel, load_model
-from runtime.llm.quant import on_int4_grid, pack_int4
-from runtime.template import Template
-from runtime.threads import usable_cores
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.errors import ConfigError, PlanValidationError, ReplyParseError
+from inteliplan.runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
+from inteliplan.runtime.llm.constrained import ReplyConstraint, token_table
+from inteliplan.runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
+from inteliplan.runtime.llm.loading import LoadedModel, load_model
+from inteliplan.runtime.llm.quant import on_int4_grid, pack_int4
+from inteliplan.runtime.template import Template
+from inteliplan.runtime.threads import usable_cores
 
 WEIGHTS = ("auto", "int4", "fp32")
 

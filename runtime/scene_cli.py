@@ -18,8 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.sim.scene import generate_scene
-    from runtime.template import load_template
+    from inteliplan.runtime.sim.scene_setup import generate_scene
+    from inteliplan.runtime.template import load_template
 
     template = load_template(args.template)
     scene = generate_scene(template, args.seed, args.objects, args.distractors)
@@ -27,8 +27,8 @@ def run(args: argparse.Namespace) -> int:
     args.out.write_text(json.dumps(scene, indent=2) + "\n")
     print(f"scene: {args.out} ({len(scene['objects'])} objects)")
     if args.mjcf:
-        from runtime.sim.build import build_spec
-        from runtime.sim.robot import load_mujoco_scene
+        from inteliplan.runtime.sim.build import build_spec
+        from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
         robot = load_mujoco_scene(args.out, template, args.seed)
         spec = build_spec(robot.layout, robot.spec, robot.setup.placements)
@@ -39,8 +39,8 @@ def run(args: argparse.Namespace) -> int:
         import cv2
         import numpy as np
 
-        from runtime.sim.robot import load_mujoco_scene
-        from runtime.sim.vision import capture
+        from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
+        from inteliplan.runtime.sim.vision import capture
 
         robot = load_mujoco_scene(args.out, template, args.seed)
         head = capture(robot.sim, rgb=True).rgb

@@ -14,10 +14,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from runtime import jsonfile
-from runtime.errors import TemplateError
-from runtime.language import Language, load_language
-from runtime.skills import SKILLS
+from inteliplan.runtime import jsonfile
+from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.language import Language, load_language
+from inteliplan.runtime.skills import SKILLS
 
 ARG_KINDS = ("object", "location", "container", "direction")
 LOCATION_KINDS = ("place", "user", "surface", "container", "disposal")
@@ -96,7 +96,7 @@ class Template:
 
 
 def templates_root() -> Path:
-    return Path(str(resources.files("robot_templates")))
+    return Path(str(resources.files("inteliplan.robot_templates")))
 
 
 def available_templates() -> list[str]:

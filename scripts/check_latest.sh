@@ -41,8 +41,8 @@ round() {  # N, description, command...
 
 runtime_round() {
   "$venv/bin/python" -m pytest -q -p no:cacheprovider tests/runtime/llm/test_tokenizer.py \
-    tests/runtime/llm/test_gemma3.py tests/runtime/test_contract.py tests/runtime/test_scenes.py \
-    tests/runtime/test_symbolic.py tests/runtime/sim -k "not transformers" &&
+    tests/runtime/llm/test_gemma3.py tests/runtime/test_contract.py tests/runtime/test_scene_files.py \
+    tests/runtime/test_symbolic_world.py tests/runtime/sim -k "not transformers" &&
   "$venv/bin/inteliplan" plan "bring me an orange" --guidance "it's in the cupboard" --world symbolic
 }
 

@@ -67,6 +67,6 @@ if [ -n "$extra" ]; then
 fi
 if [ "$lock" = requirements/lerobot.txt ]; then  # lerobot's console scripts import torchvision first thing
   site=$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-  echo "import runtime.torchvision_ops as m; m.install_import_hook()" > "$site/inteliplan_torchvision.pth"
+  echo "import inteliplan.runtime.torchvision_ops as m; m.install_import_hook()" > "$site/inteliplan_torchvision.pth"
 fi
 inputs_of "$lock" > "$(stamp_of "$lock")"

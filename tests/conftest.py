@@ -6,11 +6,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; read when mujoc
 
 import pytest  # noqa: E402
 
-from runtime.torchvision_ops import ensure_torchvision_ops  # noqa: E402
+from inteliplan.runtime.torchvision_ops import ensure_torchvision_ops  # noqa: E402
 
 ensure_torchvision_ops()  # transformers imports torchvision where it is installed (setup installs it)
 
-from datagen.generate import DatagenConfig, generate  # noqa: E402
+from inteliplan.datagen.generate import DatagenConfig, generate  # noqa: E402
 
 # SmolLM2's ChatML template, as the GGUF carries it; the LLM tests read the real one.
 CHATML = (

@@ -6,15 +6,39 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def imported_modules(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    names = set()
-    for node in ast.walk(tree):
+FOLDERS = ("runtime", "datagen", "train", "evaluation", "robot_templates")  # installed as inteliplan.<folder>
+
+
+def _imports(path: Path) -> list[str]:
+    names = []
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            names |= {a.name.split(".")[0] for a in node.names}
+            names += [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module.split(".")[0])
+            names.append(node.module)
     return names
+
+
+def imported_modules(path: Path) -> set[str]:
+    """The top-level packages a file imports; for the project's own, the folder
+    (`inteliplan.runtime.x` -> `runtime`)."""
+    names = set()
+    for dotted in _imports(path):
+        parts = dotted.split(".")
+        names.add(parts[1] if parts[0] == "inteliplan" and len(parts) > 1 and parts[1] in FOLDERS else parts[0])
+    return names
+
+
+def test_the_folders_are_imported_as_inteliplan_subpackages():
+    """`import runtime` would find the folder from the repository root only, and then a second
+    copy of every module beside the installed `inteliplan.runtime` one."""
+    offenders = {}
+    for p in [*ROOT.glob("*.py"), *(f for d in (*FOLDERS, "inteliplan", "tests", "bench", "scripts")
+                                    for f in (ROOT / d).rglob("*.py"))]:
+        bare = [m for m in _imports(p) if m.split(".")[0] in FOLDERS]
+        if bare:
+            offenders[str(p.relative_to(ROOT))] = bare
+    assert not offenders
 
 
 def test_runtime_never_imports_datagen_train_or_evaluation():
@@ -45,7 +69,8 @@ def _module_graph() -> dict[str, set[str]]:
     """Each product module's imports of other product modules, function-level ones included."""
     def name(p: Path) -> str:
         parts = list(p.relative_to(ROOT).with_suffix("").parts)
-        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        parts = parts[:-1] if parts[-1] == "__init__" else parts
+        return ".".join(parts if parts[0] == "inteliplan" else ["inteliplan", *parts])
 
     mods = {name(p): p for pkg in ("runtime", "datagen", "train", "evaluation", "inteliplan")
             for p in (ROOT / pkg).rglob("*.py")}

@@ -164,3 +164,41 @@ def test_the_installed_versions_equal_the_lock():
     extra = set(have) - set(want) - LOCK_READER.UNLOCKED
     if name == "dev":  # a dev venv holds exactly the dev lock; a runtime one may hold more
         assert not extra, f"installed but in no lock: {sorted(extra)}"
+
+
+def test_the_wheel_installs_every_folder_under_inteliplan(tmp_path):
+    """Built in a temp folder and installed into another: the folders are `inteliplan.runtime`,
+    `inteliplan.train`, ... (no top-level `runtime` or `train` to collide with another project's),
+    every module and data file is inside, and it runs from there."""
+    import shutil
+    import subprocess
+    import zipfile
+
+    source = tmp_path / "source"  # a copy: setuptools writes build/ and egg-info into the tree it builds
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(".*", "out", "build", "*.egg-info", "__pycache__"))
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path / "dist"), str(source)],
+                   check=True, capture_output=True, cwd=tmp_path)
+    (wheel,) = (tmp_path / "dist").glob("inteliplan-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    folders = dict(PROJECT["tool"]["setuptools"]["package-dir"])
+    assert sorted(p for p in folders) == sorted(p for p in PROJECT["tool"]["setuptools"]["packages"]
+                                                 if p.count(".") == 1)
+    for package, folder in [("inteliplan", "inteliplan"), *folders.items()]:
+        for f in (ROOT / folder).rglob("*.py"):
+            inside = f"{package.replace('.', '/')}/{f.relative_to(ROOT / folder).as_posix()}"
+            assert inside in names, f"{f.relative_to(ROOT)} is not in the wheel (pyproject's packages?)"
+    assert {n.split("/")[0] for n in names} == {"inteliplan", wheel.name.split("-py3")[0] + ".dist-info"}
+    target = tmp_path / "site"
+    subprocess.run([*pip, "install", "--no-deps", "--target", str(target), str(wheel)], check=True,
+                   capture_output=True)
+    code = ("import inteliplan.runtime.planner as p, inteliplan.train.recipe, inteliplan.datagen.generate; "
+            "from inteliplan.runtime.template import load_template; "
+            "from inteliplan.runtime.llm.adapter import default_adapter_dir, read_manifest; "
+            "print(p.__file__); print(len(load_template('kitchen').objects)); "
+            "print(read_manifest(default_adapter_dir())['kind'])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": str(target)})
+    assert out.returncode == 0, out.stderr
+    where, objects, kind = out.stdout.split()
+    assert Path(where).is_relative_to(target) and int(objects) > 10 and kind == "inteliplan-adapter"

@@ -6,8 +6,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from train.config import add_arguments as add_train_arguments
-from train.config import from_args
+from inteliplan.train.config import add_arguments as add_train_arguments
+from inteliplan.train.config import from_args
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,9 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from runtime.outputs import prepare_output
-    from train.export import ADAPTER_EXTRAS
-    from train.recipe import CHECKPOINT, train
+    from inteliplan.runtime.outputs import prepare_output
+    from inteliplan.train.export import ADAPTER_EXTRAS
+    from inteliplan.train.recipe import CHECKPOINT, train
 
     first = from_args(args)
     runs = [first] if args.seeds is None else \
@@ -48,10 +48,10 @@ def add_export_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from runtime.errors import ConfigError
-    from runtime.llm.loading import load_model
-    from runtime.outputs import OutputError, check_writable, prepare_output
-    from train.export import MERGED_KIND, export_gguf, export_merged
+    from inteliplan.runtime.errors import ConfigError
+    from inteliplan.runtime.llm.loading import load_model
+    from inteliplan.runtime.outputs import OutputError, check_writable, prepare_output
+    from inteliplan.train.export import MERGED_KIND, export_gguf, export_merged
 
     if not args.gguf and not args.merged:
         raise ConfigError("export: give --gguf FILE and/or --merged DIR")

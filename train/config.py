@@ -9,8 +9,8 @@ from typing import Any, get_type_hints
 
 import torch
 
-from runtime.errors import ConfigError
-from runtime.llm.lora import DEFAULT_TARGETS
+from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.llm.lora import DEFAULT_TARGETS
 
 BASE_DTYPES = ("auto", "fp32", "bf16")
 

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import torch
 
-from runtime import jsonfile
-from runtime.contract import Plan, parse_reply, split_training_text, system_skills, user_turn_problem
-from runtime.errors import DataError, ReplyParseError, closest
-from runtime.llm.model import Packing
-from runtime.llm.tokenizer import TextTokenizer
+from inteliplan.runtime import jsonfile
+from inteliplan.runtime.contract import Plan, parse_reply, split_training_text, system_skills, user_turn_problem
+from inteliplan.runtime.errors import DataError, ReplyParseError, closest
+from inteliplan.runtime.llm.model import Packing
+from inteliplan.runtime.llm.tokenizer import TextTokenizer
 
 IGNORE = -100
 

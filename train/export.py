@@ -9,7 +9,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from runtime.llm.adapter import (
+from inteliplan.runtime.llm.adapter import (
     ADAPTER_CONFIG,
     ADAPTER_WEIGHTS,
     DRAFTS,
@@ -18,10 +18,10 @@ from runtime.llm.adapter import (
     read_adapter,
     tokenizer_identity,
 )
-from runtime.llm.drafts import build_drafts, drafts_json
-from runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
-from runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
-from runtime.outputs import swap_in
+from inteliplan.runtime.llm.drafts import build_drafts, drafts_json
+from inteliplan.runtime.llm.loading import LoadedModel, hf_config_dict, permute_qk
+from inteliplan.runtime.llm.lora import PEFT_PREFIX, lora_state_dict, merge_state_dict
+from inteliplan.runtime.outputs import swap_in
 
 # What an adapter folder holds beside the files its manifest lists (the runtime checks those):
 # the peft config, the metrics, the loss plot and the checkpoint for --resume.
@@ -87,7 +87,7 @@ def _write_adapter_files(run, lm: LoadedModel, datasets: list[dict], wall_s: flo
     plot_losses(run.metrics, out / "loss.png")
     last = run.metrics[-1] if run.metrics else {}
     evals = [m["eval_loss"] for m in run.metrics if m.get("eval_loss") is not None]
-    from train.config import defining
+    from inteliplan.train.config import defining
 
     manifest = {
         "kind": "inteliplan-adapter", "format_version": FORMAT_VERSION,

@@ -24,18 +24,18 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from runtime.errors import ConfigError
-from runtime.llm.loading import load_model
-from runtime.llm.lora import (
+from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.llm.loading import load_model
+from inteliplan.runtime.llm.lora import (
     PEFT_PREFIX,
     inject_lora,
     load_lora_state_dict,
     lora_state_dict,
     mark_only_lora_trainable,
 )
-from train import data as D
-from train.config import TrainConfig, defining, resolve_dtype
-from train.export import CHECKPOINT, write_adapter
+from inteliplan.train import data as D
+from inteliplan.train.config import TrainConfig, defining, resolve_dtype
+from inteliplan.train.export import CHECKPOINT, write_adapter
 
 
 @dataclass
@@ -272,7 +272,7 @@ def warm_start(lm, folder: str, alpha: float) -> dict:
     """Load an adapter's weights into the freshly injected LoRA modules (`--init`); returns what
     the manifest records of it. The adapter must fit this run's LoRA exactly: a rank, a target or
     a layer that differs is an error naming it, never a partial load."""
-    from runtime.llm.adapter import ADAPTER_WEIGHTS, read_adapter
+    from inteliplan.runtime.llm.adapter import ADAPTER_WEIGHTS, read_adapter
 
     adapter = read_adapter(folder, lm)  # refuses another base or tokenizer
     expected = lora_state_dict(lm.model)
@@ -349,9 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry for `torchrun --nproc_per_node=N -m train.recipe --data ... --out ...`."""
     import argparse
 
-    from train.config import add_arguments, from_args
+    from inteliplan.train.config import add_arguments, from_args
 
-    p = argparse.ArgumentParser(prog="train.recipe")
+    p = argparse.ArgumentParser(prog="inteliplan.train.recipe")
     add_arguments(p)
     train(from_args(p.parse_args(argv)))
     if dist.is_initialized():

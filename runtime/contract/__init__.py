@@ -9,7 +9,7 @@ same bytes by construction), `grammar` (the reply, parsed and checked against a 
 object for the decoder). Everything is re-exported here: `from runtime import contract as C`.
 """
 
-from runtime.contract.grammar import (  # noqa: F401
+from inteliplan.runtime.contract.grammar import (  # noqa: F401
     Action,
     Message,
     Plan,
@@ -20,7 +20,7 @@ from runtime.contract.grammar import (  # noqa: F401
     render_reply,
     validate_plan,
 )
-from runtime.contract.inputs import (  # noqa: F401
+from inteliplan.runtime.contract.inputs import (  # noqa: F401
     FIELDS,
     IDENT_RE,
     MAX_USER_CHARS,
@@ -31,7 +31,7 @@ from runtime.contract.inputs import (  # noqa: F401
     Sighting,
     Turn,
 )
-from runtime.contract.messages import (  # noqa: F401
+from inteliplan.runtime.contract.messages import (  # noqa: F401
     FAILURE_CATEGORIES,
     FailureReport,
     classify_message,
@@ -44,7 +44,7 @@ from runtime.contract.messages import (  # noqa: F401
     msg_unreachable,
     reply_messages,
 )
-from runtime.contract.render import (  # noqa: F401
+from inteliplan.runtime.contract.render import (  # noqa: F401
     build_messages,
     check_user_text,
     render_chat,
@@ -61,7 +61,7 @@ from runtime.contract.render import (  # noqa: F401
     system_skills,
     user_turn_problem,
 )
-from runtime.contract.rules import (  # noqa: F401
+from inteliplan.runtime.contract.rules import (  # noqa: F401
     RoundPlaces,
     asks_delivery,
     asks_disposal,

@@ -22,9 +22,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
-from runtime.contract.grammar import action_calls
-from runtime.contract.inputs import REPLY_PREFIX
-from runtime.contract.round import Preconditions, RoundRules
+from inteliplan.runtime.contract.grammar import action_calls
+from inteliplan.runtime.contract.inputs import REPLY_PREFIX
+from inteliplan.runtime.contract.round import Preconditions, RoundRules
 
 # A free-text message, where the round lists none and no plan can start: one line that starts
 # with an upper-case letter (the contract's messages; `grammar.parse_reply`).

@@ -6,9 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from itertools import product
 
-from runtime.contract.inputs import IDENT_RE, REPLY_PREFIX
-from runtime.errors import PlanValidationError, ReplyParseError
-from runtime.template import Template
+from inteliplan.runtime.contract.inputs import IDENT_RE, REPLY_PREFIX
+from inteliplan.runtime.errors import PlanValidationError, ReplyParseError
+from inteliplan.runtime.template import Template
 
 
 # ---------------------------------------------------------------------------------------------

@@ -6,10 +6,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from runtime.contract.grammar import Action
-from runtime.contract.inputs import IDENT_RE, Instance, PromptInputs
-from runtime.contract.rules import chosen_instances, unreachable_objects
-from runtime.template import Template
+from inteliplan.runtime.contract.grammar import Action
+from inteliplan.runtime.contract.inputs import IDENT_RE, Instance, PromptInputs
+from inteliplan.runtime.contract.rules import chosen_instances, unreachable_objects
+from inteliplan.runtime.template import Template
 
 # ---------------------------------------------------------------------------------------------
 # Messages to the person, and the classifier that recovers the failure category from them

@@ -9,9 +9,9 @@ import unicodedata
 import jinja2
 import jinja2.sandbox
 
-from runtime.contract.inputs import FIELDS, MAX_USER_CHARS, PromptInputs, RobotState, Sighting, Turn
-from runtime.errors import UserInputError
-from runtime.template import Template
+from inteliplan.runtime.contract.inputs import FIELDS, MAX_USER_CHARS, PromptInputs, RobotState, Sighting, Turn
+from inteliplan.runtime.errors import UserInputError
+from inteliplan.runtime.template import Template
 
 # ---------------------------------------------------------------------------------------------
 # Rendering the fields

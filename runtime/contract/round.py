@@ -7,10 +7,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from runtime.contract.grammar import Action, Vocabulary
-from runtime.contract.inputs import PromptInputs
-from runtime.contract.messages import reply_messages
-from runtime.contract.rules import (
+from inteliplan.runtime.contract.grammar import Action, Vocabulary
+from inteliplan.runtime.contract.inputs import PromptInputs
+from inteliplan.runtime.contract.messages import reply_messages
+from inteliplan.runtime.contract.rules import (
     RoundPlaces,
     asks_disposal,
     first_request,
@@ -23,8 +23,8 @@ from runtime.contract.rules import (
     undecided_candidates,
     unreachable_objects,
 )
-from runtime.skills import Hand, after, problem
-from runtime.template import Template
+from inteliplan.runtime.skills import Hand, after, problem
+from inteliplan.runtime.template import Template
 
 MAX_ACTIONS = 16
 

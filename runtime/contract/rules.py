@@ -7,9 +7,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from runtime.contract.inputs import PromptInputs
-from runtime.language import Language, load_language
-from runtime.template import Template
+from inteliplan.runtime.contract.inputs import PromptInputs
+from inteliplan.runtime.language import Language, load_language
+from inteliplan.runtime.template import Template
 
 
 def plan_objects(inputs: PromptInputs) -> tuple[str, ...]:

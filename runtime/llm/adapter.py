@@ -12,12 +12,12 @@ from pathlib import Path
 
 import torch
 
-from runtime import jsonfile
-from runtime.errors import ModelLoadError, closest
-from runtime.llm.drafts import DraftTable, read_drafts
-from runtime.llm.loading import LoadedModel, read_safetensors
-from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
-from runtime.llm.tokenizer import TextTokenizer
+from inteliplan.runtime import jsonfile
+from inteliplan.runtime.errors import ModelLoadError, closest
+from inteliplan.runtime.llm.drafts import DraftTable, read_drafts
+from inteliplan.runtime.llm.loading import LoadedModel, read_safetensors
+from inteliplan.runtime.llm.lora import PEFT_PREFIX, merge_state_dict
+from inteliplan.runtime.llm.tokenizer import TextTokenizer
 
 MANIFEST = "manifest.json"
 ADAPTER_WEIGHTS = "adapter_model.safetensors"
@@ -46,7 +46,7 @@ class Adapter:
 def default_adapter_dir(base_sha256: str | None = None) -> Path:
     """The adapter shipped inside the package for the base with this sha256 (its manifest says
     which base it was trained on); `default`, the SmolLM2 one, where none is or no base is given."""
-    root = Path(str(resources.files("runtime"))) / "adapters"
+    root = Path(str(resources.files("inteliplan.runtime"))) / "adapters"
     for manifest in sorted(root.glob("*/manifest.json")) if base_sha256 else ():
         try:
             if json.loads(manifest.read_text(encoding="utf-8"))["base"]["sha256"] == base_sha256:

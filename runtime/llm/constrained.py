@@ -25,11 +25,11 @@ from functools import lru_cache
 
 import torch
 
-from runtime.contract import REPLY_PREFIX, Vocabulary
-from runtime.contract.grammar import action_calls
-from runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
-from runtime.errors import ConfigError
-from runtime.llm.tokenizer import TextTokenizer
+from inteliplan.runtime.contract import REPLY_PREFIX, Vocabulary
+from inteliplan.runtime.contract.grammar import action_calls
+from inteliplan.runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
+from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.llm.tokenizer import TextTokenizer
 
 PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
 # The contract's message forms add capitals and sentence punctuation.

@@ -19,7 +19,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime.errors import ConfigError, ModelLoadError
+from inteliplan.runtime.errors import ConfigError, ModelLoadError
 
 KIND = "inteliplan-drafts"
 

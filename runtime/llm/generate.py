@@ -17,10 +17,10 @@ from typing import Protocol
 
 import torch
 
-from runtime.errors import ConfigError
-from runtime.llm.drafts import DraftTable
-from runtime.llm.model import Transformer
-from runtime.llm.tokenizer import TextStream, TextTokenizer
+from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.llm.drafts import DraftTable
+from inteliplan.runtime.llm.model import Transformer
+from inteliplan.runtime.llm.tokenizer import TextStream, TextTokenizer
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,7 @@ def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
     key = (args[2].dtype, args[2].device)
     graphs = model.step_graphs
     if key not in graphs:
-        from runtime.llm.quant import DENSE_ROWS
+        from inteliplan.runtime.llm.quant import DENSE_ROWS
 
         if GRAPH_ROWS >= DENSE_ROWS:
             raise ConfigError(f"GRAPH_ROWS ({GRAPH_ROWS}) must be below quant.DENSE_ROWS ({DENSE_ROWS})")

@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from runtime.errors import ConfigError
+from inteliplan.runtime.errors import ConfigError
 
 SUPPORTED_ARCHS = ("llama", "mistral", "qwen2", "gemma3")
 LAYER_TYPES = ("sliding_attention", "full_attention")  # Hugging Face's names

@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import regex
 
-from runtime.errors import ModelLoadError
+from inteliplan.runtime.errors import ModelLoadError
 
 Span = tuple[int, int]
 Splitter = Callable[[str], list[int]]  # text -> the offsets where its words start

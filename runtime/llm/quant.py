@@ -19,7 +19,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from runtime.errors import ConfigError
+from inteliplan.runtime.errors import ConfigError
 
 GROUP = 32
 # Chunks of at least this many rows (a prompt's prefill) take a dense fp32 copy of the same 4-bit

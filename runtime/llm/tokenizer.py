@@ -16,8 +16,8 @@ from typing import Any
 
 import tokenizers
 
-from runtime.errors import ModelLoadError
-from runtime.llm.pretokenize import Splitter, splitter
+from inteliplan.runtime.errors import ModelLoadError
+from inteliplan.runtime.llm.pretokenize import Splitter, splitter
 
 CONTROL_TOKEN = 3  # llama.cpp's token_type for control tokens (<|im_start|> ...)
 BYTE_LEVEL = {"type": "ByteLevel", "add_prefix_space": False, "trim_offsets": True, "use_regex": True}

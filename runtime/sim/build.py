@@ -15,8 +15,8 @@ from pathlib import Path
 
 import mujoco
 
-from runtime.errors import TemplateError
-from runtime.sim.layout import Box, Furniture, Layout
+from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.sim.layout import Box, Furniture, Layout
 
 FLOOR_RGBA = (0.78, 0.76, 0.72, 1.0)
 WALL_RGBA = (0.93, 0.92, 0.88, 1.0)

@@ -34,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.errors import InteLiPlanError
-from runtime.outputs import prepare_output, swap_in, written_by_us
-from runtime.sim.dataset_meta import mend
+from inteliplan.runtime.errors import InteLiPlanError
+from inteliplan.runtime.outputs import prepare_output, swap_in, written_by_us
+from inteliplan.runtime.sim.dataset_meta import mend
 
 KIND = "lerobot-episodes"  # the manifest kind: runtime/outputs.py replaces only folders of this kind
 SIDE_FILE = "episodes.jsonl"
@@ -58,7 +58,7 @@ def import_lerobot():
     if not found:
         raise RecorderError("--lerobot needs lerobot 0.4.4 and torchvision 0.28: run scripts/setup.sh "
                             "(it installs them beside the CPU torch)")
-    from runtime.torchvision_ops import ensure_torchvision_ops
+    from inteliplan.runtime.torchvision_ops import ensure_torchvision_ops
 
     ensure_torchvision_ops()
     import datasets
@@ -213,7 +213,7 @@ class Recorder:
         sources = [self.spec.mimic.get(j, (j, 1.0)) for j in self.names]
         self._ctrl = np.array([sim.actuator(source) for source, _ in sources])
         self._ratio = np.array([ratio for _, ratio in sources])
-        from runtime.sim.motion import weld_id
+        from inteliplan.runtime.sim.motion import weld_id
 
         self._weld_objects = list(sim.objects)
         self._welds = np.array([weld_id(sim, o) for o in self._weld_objects], dtype=np.int64)
@@ -284,7 +284,7 @@ def render_frame(renderer, sim, near: float):
 def template_ref(template) -> str:
     """How a replay finds the template again: a packaged one by name (the dataset may move to
     another machine), any other by its folder."""
-    from runtime.template import templates_root
+    from inteliplan.runtime.template import templates_root
 
     folder = Path(template.folder).resolve()
     return folder.name if folder.parent == Path(templates_root()).resolve() else str(folder)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import placo
 
-from runtime.errors import TemplateError
-from runtime.sim.build import RobotSpec
-from runtime.sim.layout import Furniture, Layout
+from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.sim.build import RobotSpec
+from inteliplan.runtime.sim.layout import Furniture, Layout
 
 TOLERANCE = 0.005  # m: the residual at which a solve counts as reached
 MAX_HEIGHT = 1.6  # above this no posture of the HSR gets the hand there (facts table)

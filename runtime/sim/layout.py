@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from runtime.errors import TemplateError
+from inteliplan.runtime.errors import TemplateError
 
 WOOD = (0.62, 0.45, 0.30, 1.0)
 DARK_WOOD = (0.40, 0.28, 0.18, 1.0)

@@ -11,8 +11,8 @@ import math
 import mujoco
 import numpy as np
 
-from runtime.sim.layout import Furniture, Layout
-from runtime.sim.sim import Sim, wrap
+from inteliplan.runtime.sim.layout import Furniture, Layout
+from inteliplan.runtime.sim.sim import Sim, wrap
 
 VMAX = {"base_x_joint": 0.22, "base_y_joint": 0.22, "base_yaw_joint": 1.0, "arm_lift_joint": 0.2,
         "arm_flex_joint": 1.2, "arm_roll_joint": 2.0, "wrist_flex_joint": 1.5, "wrist_roll_joint": 1.5,

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from runtime.outputs import OutputError, swap_in
+from inteliplan.runtime.outputs import OutputError, swap_in
 
 FPS = 10
 KIND = "inteliplan-recording"

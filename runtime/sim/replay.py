@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.errors import ConfigError
+from inteliplan.runtime.errors import ConfigError
 
 
 @dataclass
@@ -49,15 +49,15 @@ class Replay:
 
 def episode_actions(root: Path, episode: int) -> np.ndarray:
     """(frames, joints) of the episode's `action`, in frame order."""
-    from runtime.sim.dataset_meta import episode_column
+    from inteliplan.runtime.sim.dataset_meta import episode_column
 
     return np.array(episode_column(root, "action", [episode]).get(episode, []), dtype=np.float64)
 
 
 def replay(root: Path, line: dict, joints: list[str], moved_at_least: float = 0.01) -> Replay:
     """Drive a new simulation through the episode's recorded actions (see the module's text)."""
-    from runtime.sim.robot import mujoco_robot
-    from runtime.template import load_template
+    from inteliplan.runtime.sim.mujoco_robot import mujoco_robot
+    from inteliplan.runtime.template import load_template
 
     for key in ("template", "scene", "seed", "start", "welds", "frame_times", "duration", "end"):
         if key not in line:
@@ -93,7 +93,7 @@ def replay(root: Path, line: dict, joints: list[str], moved_at_least: float = 0.
 
 
 def _set_start(sim, start: dict) -> None:
-    from runtime.sim.motion import weld_id
+    from inteliplan.runtime.sim.motion import weld_id
 
     if len(start["qpos"]) != sim.model.nq or len(start["qvel"]) != sim.model.nv:
         raise ConfigError(f"the recorded state has {len(start['qpos'])} positions, the rebuilt scene "
@@ -108,7 +108,7 @@ def _set_start(sim, start: dict) -> None:
 
 
 def _weld(sim, obj: str, on: bool, data: list[float]) -> None:
-    from runtime.sim.motion import weld_id
+    from inteliplan.runtime.sim.motion import weld_id
 
     e = weld_id(sim, obj)
     if on:

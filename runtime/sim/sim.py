@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from runtime.errors import InteLiPlanError
-from runtime.sim.build import Placement, RobotSpec, build_model
-from runtime.sim.layout import Layout
+from inteliplan.runtime.errors import InteLiPlanError
+from inteliplan.runtime.sim.build import Placement, RobotSpec, build_model
+from inteliplan.runtime.sim.layout import Layout
 
 
 class RenderError(InteLiPlanError):
@@ -118,7 +118,7 @@ class Sim:
     @property
     def head_camera(self):
         if self._head_camera is None:
-            from runtime.sim.camera import HeadCamera
+            from inteliplan.runtime.sim.camera import HeadCamera
 
             cam = self.robot.camera
             try:

@@ -19,7 +19,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from runtime.sim.sim import Sim
+from inteliplan.runtime.sim.sim import Sim
 
 MIN_PIXELS = 6  # smaller blobs are noise at 640x480
 MIN_VISIBLE = 0.1  # a sliver through a gap is not a detection a real detector would make

@@ -5,12 +5,12 @@ from collections import Counter
 
 import pytest
 
-from datagen import phrases
-from datagen.generate import PARTS, SPLITS, DatagenConfig, generate, manifest_hash
-from runtime.contract import PromptInputs, parse_reply
-from runtime.errors import ConfigError, TemplateError
-from runtime.symbolic import Goal, WorldState, evaluate_plan
-from runtime.template import load_template, templates_root
+from inteliplan.datagen import phrases
+from inteliplan.datagen.generate import PARTS, SPLITS, DatagenConfig, generate, manifest_hash
+from inteliplan.runtime.contract import PromptInputs, parse_reply
+from inteliplan.runtime.errors import ConfigError, TemplateError
+from inteliplan.runtime.symbolic_world import Goal, WorldState, evaluate_plan
+from inteliplan.runtime.template import load_template, templates_root
 
 
 def rows(path):
@@ -150,7 +150,7 @@ def test_cli_datagen(tmp_path, capsys):
 def _ctx(seed: int):
     import random
 
-    from datagen.families import Ctx
+    from inteliplan.datagen.families import Ctx
 
     t = load_template("hsr")
     seen = t.objects_where(True)
@@ -161,7 +161,7 @@ def test_place_guidance_comes_with_its_minimal_pair():
     """"It's in the cupboard" (open it) and "check the table" (go and search) after the same
     request: the kind of place named decides the plan, so both kinds follow one request. Turning
     and searching by itself pair up the same way."""
-    from datagen.families import vision_failure
+    from inteliplan.datagen.families import vision_failure
 
     ctx = _ctx(5)
     pairs = set()
@@ -181,7 +181,7 @@ def test_place_guidance_comes_with_its_minimal_pair():
 def test_pick_comes_with_its_fetch_twin():
     """The same scene asked as a pick and as a fetch: only the request differs, and the plans
     differ in what follows the pick."""
-    from datagen.families import pick
+    from inteliplan.datagen.families import pick
 
     ctx = _ctx(3)
     for _ in range(10):
@@ -194,7 +194,7 @@ def test_pick_comes_with_its_fetch_twin():
 
 
 def test_side_choices_cover_every_side_in_one_phrasing():
-    from datagen.families import ambiguous_reference
+    from inteliplan.datagen.families import ambiguous_reference
 
     ctx = _ctx(4)
     for _ in range(10):
@@ -212,8 +212,8 @@ def test_a_negation_sample_sees_what_the_runtime_would(dataset):
     """A request that rules something out: the training prompt's vision line is the one the
     runtime's episode writes for the same text and scene (mentions, then what is ruled out
     leaves the candidates), and the ruled-out object is never the one fetched."""
-    from runtime.grounding import extract_mentions, ruled_out, without_ruled_out
-    from runtime.symbolic import observe
+    from inteliplan.runtime.grounding import extract_mentions, ruled_out, without_ruled_out
+    from inteliplan.runtime.symbolic_world import observe
 
     negations = [r for r in rows(dataset / "train.jsonl") if r["meta"]["family"] == "negation"]
     assert len(negations) >= 10
@@ -251,7 +251,7 @@ def test_a_templates_family_shares_are_data_checked_on_load(tmp_path, text, matc
 
 
 def test_a_template_without_datagen_json_takes_the_default_shares(tmp_path):
-    from datagen.generate import family_weights
+    from inteliplan.datagen.generate import family_weights
     folder = tmp_path / "tpl"
     shutil.copytree(templates_root() / "kitchen", folder)
     assert family_weights(load_template(folder))["pick"] == 90  # the kitchen's own

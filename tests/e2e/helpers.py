@@ -1,7 +1,7 @@
 """Shared pieces of the end-to-end episodes."""
 
-from runtime.episode import ScriptedPerson
-from runtime.world import with_object_moved
+from inteliplan.runtime.episode import ScriptedPerson
+from inteliplan.runtime.symbolic_robot import with_object_moved
 
 
 class MovingPerson(ScriptedPerson):

@@ -3,7 +3,7 @@
 import json
 
 from inteliplan.cli import main
-from runtime import contract as C
+from inteliplan.runtime import contract as C
 
 
 def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
@@ -35,12 +35,12 @@ def test_a_reader_that_goes_away_ends_the_job_quietly(monkeypatch, capsys):
     """`inteliplan episodes DIR | head`: the pipe closes mid-print; exit 141 (SIGPIPE's), no traceback."""
     import sys
 
-    import runtime.episodes_cli
+    import inteliplan.runtime.episodes_cli
 
     def cut(args):
         raise BrokenPipeError(32, "Broken pipe")
 
     monkeypatch.setattr(sys, "stdout", sys.stdout)  # restored after: main points it at /dev/null
-    monkeypatch.setattr(runtime.episodes_cli, "run", cut)
+    monkeypatch.setattr(inteliplan.runtime.episodes_cli, "run", cut)
     assert main(["episodes", "somewhere"]) == 141
     assert "Traceback" not in capsys.readouterr().err

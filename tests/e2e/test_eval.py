@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from datagen.generate import DatagenConfig, generate
-from evaluation.evaluate import evaluate, evaluate_tasks
+from inteliplan.datagen.generate import DatagenConfig, generate
+from inteliplan.evaluation.evaluate import evaluate, evaluate_tasks
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -7,10 +7,10 @@ import time
 
 import pytest
 
-from runtime.episode import ScriptedPerson, run_episode
-from runtime.planner import Planner
-from runtime.sim.robot import load_mujoco_scene
-from runtime.template import load_template
+from inteliplan.runtime.episode import ScriptedPerson, run_episode
+from inteliplan.runtime.planner import Planner
+from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
+from inteliplan.runtime.template import load_template
 from tests.e2e.helpers import MovingPerson
 
 HSR = load_template("hsr")
@@ -104,8 +104,8 @@ def test_a_users_own_template_folder_runs_in_mujoco(planner, tmp_path):
     import dataclasses
     import shutil
 
-    from runtime.errors import TemplateError
-    from runtime.template import templates_root
+    from inteliplan.runtime.errors import TemplateError
+    from inteliplan.runtime.template import templates_root
 
     mine = tmp_path / "my_flat"
     shutil.copytree(templates_root() / "hsr", mine)

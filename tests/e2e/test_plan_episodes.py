@@ -5,11 +5,11 @@ import json
 
 import pytest
 
-from runtime.episode import ScriptedPerson, run_episode
-from runtime.planner import Planner
-from runtime.symbolic import WorldState
-from runtime.template import load_template
-from runtime.world import SymbolicRobot
+from inteliplan.runtime.episode import ScriptedPerson, run_episode
+from inteliplan.runtime.planner import Planner
+from inteliplan.runtime.symbolic_robot import SymbolicRobot
+from inteliplan.runtime.symbolic_world import WorldState
+from inteliplan.runtime.template import load_template
 from tests.e2e.helpers import MovingPerson
 
 HSR = load_template("hsr")
@@ -63,12 +63,12 @@ def test_ambiguous_reference_resolved_by_side(planner):
 
 def test_ambiguous_reference_after_the_question_is_resolved_by_side(planner):
     """Given the question in the history, "the one on the left" picks apple_1."""
-    from runtime import contract as C
+    from inteliplan.runtime import contract as C
     r = robot({"apple_1": "dining_table", "apple_2": "dining_table"})
     vision, _ = r.observe((("apple", False),))
     question = C.msg_several("apple", vision[0].instances)
     hist = [C.Turn("bring me the apple", question)]
-    from runtime.episode import Episode, _round
+    from inteliplan.runtime.episode import Episode, _round
     status = _round(planner, r, "the one on the left", [("apple", False)], hist, 2, Episode("x"), lambda s: None)
     assert status == "success" and r.world.objects["apple_1"] == "user"
     assert r.world.objects["apple_2"] == "dining_table"
@@ -113,12 +113,12 @@ def test_shipped_adapter_matches_a_fresh_datagen_run(planner, tmp_path):
     table is the recipe's table of those training replies."""
     import dataclasses
 
-    from datagen.generate import DatagenConfig, generate, manifest_hash
-    from runtime.llm.adapter import DRAFTS, default_adapter_dir, read_manifest
-    from runtime.llm.drafts import drafts_json
-    from train.config import TrainConfig
-    from train.export import train_drafts
-    from train.recipe import load_examples
+    from inteliplan.datagen.generate import DatagenConfig, generate, manifest_hash
+    from inteliplan.runtime.llm.adapter import DRAFTS, default_adapter_dir, read_manifest
+    from inteliplan.runtime.llm.drafts import drafts_json
+    from inteliplan.train.config import TrainConfig
+    from inteliplan.train.export import train_drafts
+    from inteliplan.train.recipe import load_examples
 
     manifest = read_manifest(default_adapter_dir())
     fresh = {manifest_hash(generate(DatagenConfig(t, tmp_path / t))) for t in ("hsr", "kitchen")}

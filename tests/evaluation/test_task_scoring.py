@@ -2,11 +2,11 @@
 
 import json
 
-from evaluation.evaluate import percentiles, score_task, summarize_tasks, tasks_markdown
-from evaluation.tasks import load_tasks
-from runtime import contract as C
-from runtime.planner import PlanResult
-from runtime.template import load_template
+from inteliplan.evaluation.evaluate import percentiles, score_task, summarize_tasks, tasks_markdown
+from inteliplan.evaluation.tasks import load_tasks
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.planner import PlanResult
+from inteliplan.runtime.template import load_template
 
 K = load_template("kitchen")
 SODA = {"id": "soda", "family": "noun_synonyms", "instruction": "bring me a soda",

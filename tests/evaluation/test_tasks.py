@@ -2,9 +2,9 @@ import json
 
 import pytest
 
-from evaluation.tasks import load_tasks
-from runtime.errors import DataError
-from runtime.template import load_template
+from inteliplan.evaluation.tasks import load_tasks
+from inteliplan.runtime.errors import DataError
+from inteliplan.runtime.template import load_template
 
 K = load_template("kitchen")
 GOOD = {"id": "t1", "instruction": "bring me the coke",
@@ -60,8 +60,8 @@ TWO_SODAS = {"robot": {"at": "home"}, "objects": [{"name": "coke", "at": "far_co
 
 
 def test_any_of_passes_with_either_goal(tmp_path):
-    from runtime.contract import parse_reply
-    from runtime.symbolic import evaluate_plan
+    from inteliplan.runtime.contract import parse_reply
+    from inteliplan.runtime.symbolic_world import evaluate_plan
 
     task = _one(tmp_path, start=TWO_SODAS, goal={"any_of": [{"at": [["coke", "user"]]}, {"at": [["pepsi", "user"]]}]})
     assert len(task.goals) == 2
@@ -82,8 +82,8 @@ def test_any_of_keeps_the_shared_conditions(tmp_path):
 
 
 def test_visits_any_order(tmp_path):
-    from runtime.contract import parse_reply
-    from runtime.symbolic import evaluate_plan
+    from inteliplan.runtime.contract import parse_reply
+    from inteliplan.runtime.symbolic_world import evaluate_plan
 
     task = _one(tmp_path, goal={"visits": ["table", "far_counter"]})
     goal = task.goals[0]

@@ -8,8 +8,8 @@ import shutil
 import pytest
 
 from inteliplan.cli import main
-from runtime.llm.adapter import default_adapter_dir
-from runtime.template import templates_root
+from inteliplan.runtime.llm.adapter import default_adapter_dir
+from inteliplan.runtime.template import templates_root
 
 
 def one_line_error(capsys, *args) -> str:
@@ -54,7 +54,7 @@ def test_plan_lerobot_names_its_own_flag_and_plan_has_the_force_it_offers(tmp_pa
     assert "--force" in err and (tmp_path / "d" / "notes.txt").read_text() == "mine"
     import argparse
 
-    from runtime.plan_cli import add_arguments
+    from inteliplan.runtime.plan_cli import add_arguments
 
     p = argparse.ArgumentParser()
     add_arguments(p)
@@ -64,8 +64,8 @@ def test_plan_lerobot_names_its_own_flag_and_plan_has_the_force_it_offers(tmp_pa
 def test_a_recording_is_replaced_whole_and_only_when_ours(tmp_path):
     import numpy as np
 
-    from runtime.outputs import OutputError, prepare_output
-    from runtime.sim.record import KIND, write_recording
+    from inteliplan.runtime.outputs import OutputError, prepare_output
+    from inteliplan.runtime.sim.record import KIND, write_recording
 
     out = tmp_path / "rec"
     frame = np.zeros((8, 8, 3), np.uint8)

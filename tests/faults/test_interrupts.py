@@ -92,7 +92,7 @@ def episodes_in(folder: Path) -> int | None:
 # --- fixtures: a tiny base to train and export quickly ----------------------------------------
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    from datagen.generate import DatagenConfig, generate
+    from inteliplan.datagen.generate import DatagenConfig, generate
     from tests.runtime.llm.conftest import write_tiny_checkpoint
 
     root = tmp_path_factory.mktemp("tiny")

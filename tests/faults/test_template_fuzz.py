@@ -12,8 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from runtime.errors import InteLiPlanError
-from runtime.template import load_template, templates_root
+from inteliplan.runtime.errors import InteLiPlanError
+from inteliplan.runtime.template import load_template, templates_root
 from tests.fuzz import json_paths, mutate
 
 TEMPLATE = "hsr"  # the one with a URDF, a robot.json and scenes of its own
@@ -28,10 +28,10 @@ def load_everything(folder):
     """What a run reads from a template folder before it plans: all of it."""
     import xml.etree.ElementTree as ET
 
-    from runtime.scenes import read_scene
-    from runtime.sim.build import load_robot_spec, urdf_spec
-    from runtime.sim.feasibility import scene_urdf
-    from runtime.sim.layout import load_layout
+    from inteliplan.runtime.scene_files import read_scene
+    from inteliplan.runtime.sim.build import load_robot_spec, urdf_spec
+    from inteliplan.runtime.sim.feasibility import scene_urdf
+    from inteliplan.runtime.sim.layout import load_layout
 
     t = load_template(folder)
     for scene in sorted((folder / "scenes").glob("*.json")):
@@ -40,7 +40,7 @@ def load_everything(folder):
     robot = load_robot_spec(layout.robot_file)
     urdf_spec(robot)
     ET.fromstring(scene_urdf(layout, robot)[0])  # the URDF placo reads: the robot plus the furniture
-    from runtime.sim.build import build_model
+    from inteliplan.runtime.sim.build import build_model
 
     build_model(layout, robot, [])
 

@@ -6,10 +6,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from runtime import contract as C
-from runtime.contract.round import Preconditions
-from runtime.errors import PlanValidationError, ReplyParseError, UserInputError
-from runtime.template import load_template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.contract.round import Preconditions
+from inteliplan.runtime.errors import PlanValidationError, ReplyParseError, UserInputError
+from inteliplan.runtime.template import load_template
 
 HSR = load_template("hsr")
 IDENT = st.from_regex(r"[a-z][a-z0-9_]{0,12}", fullmatch=True)
@@ -164,7 +164,7 @@ def test_training_prompt_is_byte_identical_to_runtime_prompt(dataset, chatml):
 @pytest.mark.parametrize("template", ["hsr", "kitchen"])
 def test_every_training_plan_uses_its_required_objects(template, tmp_path):
     """The decoding rule in `required_objects` holds for every plan datagen writes."""
-    from datagen.generate import DatagenConfig, generate
+    from inteliplan.datagen.generate import DatagenConfig, generate
 
     out = generate(DatagenConfig(template, tmp_path / template, size=400, eval_size=2))
     for line in (out / "train.jsonl").read_text().splitlines():
@@ -180,7 +180,7 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
     """Constrained decoding writes only `reply_messages`, never picks an object the plan has
     placed, and keeps the skills' preconditions it knows (`constrained.Preconditions`): every reply
     datagen writes, in train and eval files, must be one it can write."""
-    from datagen.generate import DatagenConfig, generate
+    from inteliplan.datagen.generate import DatagenConfig, generate
 
     out = generate(DatagenConfig(template, tmp_path / template, size=400, eval_size=8))
     files = [out / "train.jsonl", *sorted((out / "eval").glob("*/*.jsonl"))]

@@ -1,9 +1,9 @@
 import pytest
 
-from runtime.contract import Instance, Sighting, classify_message, parse_reply
-from runtime.episode import hand_problems
-from runtime.grounding import extract_mentions, ruled_out, without_ruled_out
-from runtime.template import load_template
+from inteliplan.runtime.contract import Instance, Sighting, classify_message, parse_reply
+from inteliplan.runtime.episode import hand_problems
+from inteliplan.runtime.grounding import extract_mentions, ruled_out, without_ruled_out
+from inteliplan.runtime.template import load_template
 
 T = load_template("hsr")
 K = load_template("kitchen")
@@ -73,16 +73,16 @@ class Replies:
         self.template, self.replies = template, list(replies)
 
     def query(self, inputs, constrained=None, on_text=None):
-        from runtime.planner import PlanResult
+        from inteliplan.runtime.planner import PlanResult
 
         text = "<robot>: " + self.replies.pop(0)
         return PlanResult(text, parse_reply(text), None, True, {"planner_s": 0.0})
 
 
 def _run(request, reply, objects):
-    from runtime.episode import ScriptedPerson, run_episode
-    from runtime.symbolic import WorldState
-    from runtime.world import SymbolicRobot
+    from inteliplan.runtime.episode import ScriptedPerson, run_episode
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
 
     robot = SymbolicRobot(K, WorldState("home", None, objects, frozenset(K.containers)))
     return run_episode(Replies(K, reply), robot, request, ScriptedPerson([]), say=lambda s: None)
@@ -111,16 +111,16 @@ def test_a_task_naming_nothing_known_gets_a_question_not_a_motion(request_text, 
 
 
 def test_slips_of_template_words_are_mended_and_said():
-    from runtime.grounding import correct_typos
+    from inteliplan.runtime.grounding import correct_typos
 
     assert correct_typos("bring me the bananna from the dinning table", T) == (
         "bring me the banana from the dining table", [("bananna", "banana"), ("dinning", "dining")])
     # Not a word one letter from a short template word, nor a real word a letter away.
     assert correct_typos("could you cuold do it later", K)[1] == []
     said = []
-    from runtime.episode import ScriptedPerson, run_episode
-    from runtime.symbolic import WorldState
-    from runtime.world import SymbolicRobot
+    from inteliplan.runtime.episode import ScriptedPerson, run_episode
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
     robot = SymbolicRobot(K, WorldState("home", None, {"banana": "table"}, frozenset(K.containers)))
     e = run_episode(Replies(K, "go(table), pick(banana), go(user), place(banana, user)"), robot,
                     "bring me the bananna", ScriptedPerson([]), say=said.append)
@@ -128,8 +128,8 @@ def test_slips_of_template_words_are_mended_and_said():
 
 
 def test_read_parts_counts_prohibitions_and_unknown_listed_phrases():
-    from runtime.grounding import read_parts
-    from runtime.template import load_template
+    from inteliplan.runtime.grounding import read_parts
+    from inteliplan.runtime.template import load_template
 
     hsr = load_template("hsr")
     assert read_parts("bring me two apples", hsr).counts == {"apple": 2}
@@ -142,10 +142,10 @@ def test_read_parts_counts_prohibitions_and_unknown_listed_phrases():
 
 
 def test_what_is_left_of_a_plan():
-    from runtime import contract as C
-    from runtime.grounding import Parts
-    from runtime.judgement import what_is_left
-    from runtime.template import load_template
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.grounding import Parts
+    from inteliplan.runtime.judgement import what_is_left
+    from inteliplan.runtime.template import load_template
 
     hsr = load_template("hsr")
     plan = C.parse_reply("<robot>: go(dining_table), pick(apple), go(user), place(apple, user)")

@@ -6,10 +6,10 @@ import re
 
 import pytest
 
-from runtime import contract as C
-from runtime.contract.gbnf import Ref, accepts, round_gbnf
-from runtime.contract.round import RoundRules
-from runtime.template import load_template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.contract.gbnf import Ref, accepts, round_gbnf
+from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.template import load_template
 
 
 def rows(dataset):
@@ -97,6 +97,6 @@ def test_the_text_is_gbnf_with_every_rule_defined():
 
 @pytest.mark.parametrize("quote", ['say "hi"', "back\\slash"])
 def test_literals_are_escaped(quote):
-    from runtime.contract.gbnf import _literal
+    from inteliplan.runtime.contract.gbnf import _literal
 
     assert _literal(quote) == '"' + quote.replace("\\", "\\\\").replace('"', '\\"') + '"'

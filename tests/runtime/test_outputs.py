@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from runtime.outputs import OutputError, prepare_output
+from inteliplan.runtime.outputs import OutputError, prepare_output
 
 
 def test_a_folder_of_the_users_is_refused_and_kept(tmp_path):

@@ -9,13 +9,13 @@ import shutil
 
 import pytest
 
-from runtime import contract as C
-from runtime import skills
-from runtime.contract.round import Preconditions
-from runtime.episode import hand_problems
-from runtime.errors import TemplateError
-from runtime.symbolic import StepError, WorldState, step
-from runtime.template import load_template, templates_root
+from inteliplan.runtime import contract as C
+from inteliplan.runtime import skills
+from inteliplan.runtime.contract.round import Preconditions
+from inteliplan.runtime.episode import hand_problems
+from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.symbolic_world import StepError, WorldState, step
+from inteliplan.runtime.template import load_template, templates_root
 
 
 def _broken(plan: C.Plan, rng: random.Random) -> list[C.Plan]:
@@ -69,7 +69,7 @@ def _agree(template, start: WorldState, inputs: C.PromptInputs, plan: C.Plan) ->
 
 @pytest.mark.parametrize("template_name", ["hsr", "kitchen"])
 def test_the_three_layers_agree_on_every_datagen_plan_and_its_broken_variants(template_name, tmp_path):
-    from datagen.generate import DatagenConfig, generate
+    from inteliplan.datagen.generate import DatagenConfig, generate
 
     template = load_template(template_name)
     out = generate(DatagenConfig(template_name, tmp_path / template_name, size=200, eval_size=4))
@@ -121,7 +121,7 @@ def test_a_new_skill_is_a_table_row_and_template_data(tmp_path, monkeypatch):
 def test_no_search_for_what_the_hand_holds():
     """A search looks for what is not in hand: after pick(x), search(x) is barred in the
     decoder and fails in the symbolic world alike."""
-    from runtime.skills import Hand, problem
+    from inteliplan.runtime.skills import Hand, problem
 
     assert problem(Hand("seven_up", frozenset(), "bowl"), C.Action("search", ("seven_up",)), frozenset())
     assert problem(Hand(None, frozenset(), "bowl"), C.Action("search", ("seven_up",)), frozenset()) is None

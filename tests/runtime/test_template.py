@@ -6,8 +6,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from runtime.errors import TemplateError
-from runtime.template import available_templates, load_template, templates_root
+from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.template import available_templates, load_template, templates_root
 from tests.fuzz import json_paths
 
 
@@ -91,7 +91,7 @@ def test_bad_sizes_unknown_keys_and_skills_without_a_row(tmp_path, file, mutate,
 
 def test_a_template_without_containers_generates_data(tmp_path):
     """Families that need a container are not drawn where there is none (datagen crashed)."""
-    from datagen.generate import DatagenConfig, generate
+    from inteliplan.datagen.generate import DatagenConfig, generate
 
     folder = _copy(tmp_path)
     locs = json.loads((folder / "locations.json").read_text())

@@ -1,6 +1,6 @@
 import pytest
 
-from datagen.generate import DatagenConfig, generate
+from inteliplan.datagen.generate import DatagenConfig, generate
 from tests.runtime.llm.conftest import write_tiny_checkpoint
 
 

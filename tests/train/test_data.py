@@ -6,9 +6,9 @@ import json
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from runtime.errors import DataError
+from inteliplan.runtime.errors import DataError
+from inteliplan.train import data as D
 from tests.fuzz import mutate, mutations
-from train import data as D
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,10 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from runtime.errors import ConfigError, DataError, ModelLoadError
-from runtime.llm.adapter import AdapterMismatchError, apply_adapter, read_adapter
-from runtime.llm.loading import load_model
-from runtime.llm.lora import (
+from inteliplan.runtime.errors import ConfigError, DataError, ModelLoadError
+from inteliplan.runtime.llm.adapter import AdapterMismatchError, apply_adapter, read_adapter
+from inteliplan.runtime.llm.loading import load_model
+from inteliplan.runtime.llm.lora import (
     LoRALinear,
     disable_adapter,
     inject_lora,
@@ -19,8 +19,8 @@ from runtime.llm.lora import (
     mark_only_lora_trainable,
     merge_state_dict,
 )
-from train.config import TrainConfig
-from train.recipe import train
+from inteliplan.train.config import TrainConfig
+from inteliplan.train.recipe import train
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -87,7 +87,7 @@ def test_merged_equals_unmerged_and_round_trip(tiny_base, small_data, tmp_path):
     assert manifest["base"]["sha256"] and manifest["metrics"]["steps"] == 3
     lm = load_model(tiny_base)
     inject_lora(lm.model, 4, 8)
-    from runtime.llm.lora import load_lora_state_dict
+    from inteliplan.runtime.llm.lora import load_lora_state_dict
     load_lora_state_dict(lm.model, load_file(str(out / "adapter_model.safetensors")))
     x = torch.randint(0, 200, (2, 20))
     with torch.no_grad():
@@ -170,10 +170,10 @@ def test_ddp_two_processes_match_one(tiny_base, small_data, tmp_path):
     common = ["--data", str(small_data), "--base", str(tiny_base), "--rank", "4", "--alpha", "8",
               "--max-steps", "3", "--max-len", "2048", "--warmup-steps", "1", "--eval-fraction", "0.2"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "-m", "train.recipe",
-                    *common, "--batch-size", "2", "--out", str(tmp_path / "ddp")], check=True, env=env,
-                   cwd=ROOT, capture_output=True)
-    subprocess.run([sys.executable, "-m", "train.recipe", *common, "--batch-size", "4",
+    subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
+                    "-m", "inteliplan.train.recipe", *common, "--batch-size", "2", "--out", str(tmp_path / "ddp")],
+                   check=True, env=env, cwd=ROOT, capture_output=True)
+    subprocess.run([sys.executable, "-m", "inteliplan.train.recipe", *common, "--batch-size", "4",
                     "--out", str(tmp_path / "one")], check=True, env=env, cwd=ROOT, capture_output=True)
     a = load_file(str(tmp_path / "ddp" / "adapter_model.safetensors"))
     b = load_file(str(tmp_path / "one" / "adapter_model.safetensors"))
@@ -198,8 +198,8 @@ def test_mark_only_lora_trainable():
 def test_export_gguf_and_merged(tiny_base, small_data, tmp_path):
     import gguf
 
-    from runtime.llm.loading import permute_qk
-    from train.export import export_gguf, export_merged
+    from inteliplan.runtime.llm.loading import permute_qk
+    from inteliplan.train.export import export_gguf, export_merged
     out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=2))
     lm = load_model(tiny_base)
     path = export_gguf(out, lm, tmp_path / "lora.gguf")
@@ -222,9 +222,9 @@ def test_export_gguf_and_merged(tiny_base, small_data, tmp_path):
 
 @pytest.mark.parametrize("cached_bottom", [False, True])
 def test_packed_rows_have_the_padded_batch_loss(tiny_base, small_data, tmp_path, cached_bottom):
-    from datagen.generate import DatagenConfig, generate
-    from train import data as D
-    from train.recipe import cache_bottom, loss_sum
+    from inteliplan.datagen.generate import DatagenConfig, generate
+    from inteliplan.train import data as D
+    from inteliplan.train.recipe import cache_bottom, loss_sum
 
     lm = load_model(tiny_base)
     kitchen = generate(DatagenConfig("kitchen", tmp_path / "kitchen", seed=1, size=3, eval_size=1))
@@ -257,8 +257,8 @@ def test_packed_rows_have_the_padded_batch_loss(tiny_base, small_data, tmp_path,
 
 
 def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
-    from train import data as D
-    from train.recipe import cache_bottom
+    from inteliplan.train import data as D
+    from inteliplan.train.recipe import cache_bottom
 
     lm = load_model(tiny_base)
     examples = D.encode(D.read_jsonl(small_data / "train.jsonl")[:5], lm.tokenizer, 2048, "x")
@@ -273,8 +273,8 @@ def test_cached_bottom_is_the_plain_forward(tiny_base, small_data):
 def test_a_merged_export_replaces_an_earlier_one_whole(tiny_base, small_data, tmp_path):
     """Exported twice into one folder: the second is the whole folder (a stale file from the
     first, such as a shard index, would win over the new weights), with its manifest."""
-    from runtime.outputs import OutputError, prepare_output
-    from train.export import MERGED_KIND, export_merged
+    from inteliplan.runtime.outputs import OutputError, prepare_output
+    from inteliplan.train.export import MERGED_KIND, export_merged
 
     out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=1))
     lm = load_model(tiny_base)
@@ -296,8 +296,8 @@ def test_a_merged_export_replaces_an_earlier_one_whole(tiny_base, small_data, tm
 def test_a_gemma3_base_trains_and_its_merged_export_reloads(small_data, tmp_path):
     """Gemma's norms are stored as w for x * (1 + w): the merged export writes them back that
     way, so the folder reloads as the same model."""
+    from inteliplan.train.export import export_merged
     from tests.runtime.llm.conftest import write_tiny_checkpoint
-    from train.export import export_merged
 
     base = tmp_path / "gemma"
     write_tiny_checkpoint(base, "gemma3", max_position_embeddings=1024)
@@ -311,8 +311,8 @@ def test_a_gemma3_base_trains_and_its_merged_export_reloads(small_data, tmp_path
 
 
 def test_init_starts_from_the_adapter_and_the_manifest_says_so(tiny_base, small_data, tmp_path):
-    from runtime.llm.adapter import read_manifest
-    from train.recipe import setup
+    from inteliplan.runtime.llm.adapter import read_manifest
+    from inteliplan.train.recipe import setup
 
     first = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=3))
     weights = load_file(str(first / "adapter_model.safetensors"))
@@ -332,7 +332,7 @@ def test_init_starts_from_the_adapter_and_the_manifest_says_so(tiny_base, small_
 
 def test_seeds_train_one_adapter_each(tiny_base, small_data, tmp_path):
     from inteliplan.cli import main
-    from runtime.llm.adapter import read_manifest
+    from inteliplan.runtime.llm.adapter import read_manifest
 
     out = tmp_path / "ad"
     assert main(["train", "--data", str(small_data), "--out", str(out), "--base", str(tiny_base), "--rank", "4",

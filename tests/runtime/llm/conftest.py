@@ -7,8 +7,8 @@ import pytest
 import regex
 import torch
 
-from runtime.llm.pretokenize import GPT2_PATTERN
-from runtime.llm.tokenizer import BYTE_LEVEL, added_token, bpe_model, tokenizer_document
+from inteliplan.runtime.llm.pretokenize import GPT2_PATTERN
+from inteliplan.runtime.llm.tokenizer import BYTE_LEVEL, added_token, bpe_model, tokenizer_document
 from tests.conftest import CHATML
 
 TEXT = [
@@ -106,7 +106,7 @@ def tiny_ckpt(tmp_path):
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """A loaded tiny random model, shared by a module's tests."""
-    from runtime.llm.loading import load_model
+    from inteliplan.runtime.llm.loading import load_model
 
     folder = tmp_path_factory.mktemp("tiny") / "ckpt"
     write_tiny_checkpoint(folder)

@@ -6,14 +6,14 @@ import shutil
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from runtime.errors import ModelLoadError
-from runtime.llm.adapter import default_adapter_dir, read_adapter
+from inteliplan.runtime.errors import ModelLoadError
+from inteliplan.runtime.llm.adapter import default_adapter_dir, read_adapter
 from tests.fuzz import mutate, mutations
 
 
 @pytest.fixture(scope="module")
 def lm():
-    from runtime.llm.loading import load_model
+    from inteliplan.runtime.llm.loading import load_model
 
     return load_model(None)
 

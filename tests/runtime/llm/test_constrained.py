@@ -7,15 +7,15 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from runtime import contract as C
-from runtime.contract.gbnf import accepts as accepts_gbnf
-from runtime.contract.gbnf import round_gbnf
-from runtime.contract.round import RoundRules
-from runtime.errors import ReplyParseError
-from runtime.llm.constrained import Preconditions, ReplyConstraint, action_strings
-from runtime.llm.generate import SamplingConfig, generate
-from runtime.llm.loading import load_model
-from runtime.template import load_template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.contract.gbnf import accepts as accepts_gbnf
+from inteliplan.runtime.contract.gbnf import round_gbnf
+from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.errors import ReplyParseError
+from inteliplan.runtime.llm.constrained import Preconditions, ReplyConstraint, action_strings
+from inteliplan.runtime.llm.generate import SamplingConfig, generate
+from inteliplan.runtime.llm.loading import load_model
+from inteliplan.runtime.template import load_template
 
 TEMPLATES = {name: load_template(name) for name in ("hsr", "kitchen")}
 
@@ -60,7 +60,7 @@ def random_messages(rng: random.Random, vocab: C.Vocabulary) -> tuple[str, ...]:
 @contextmanager
 def one_second_per_forward():
     """The decoder's clock moved one second by each forward: a time budget counted in forwards."""
-    import runtime.llm.generate as G
+    import inteliplan.runtime.llm.generate as G
 
     clock = [0.0]
     real_feed, real_clock = G.feed, G.time.perf_counter
@@ -387,7 +387,7 @@ def rescored(tiny, prompt: list[int], cons: ReplyConstraint, tokens: list[int]) 
     and re-feeds the KV cache scores what it returns."""
     import torch
 
-    from runtime.llm.generate import feed
+    from inteliplan.runtime.llm.generate import feed
 
     m = tiny.model
     m.setup_caches(1, len(prompt) + len(tokens) + 8)
@@ -505,8 +505,8 @@ def test_no_action_twice_with_nothing_changed(tiny):
 
 
 def test_the_plan_length_is_bounded_by_what_the_round_needs(tiny):
-    from runtime.contract import RoundPlaces
-    from runtime.llm.constrained import step_bound
+    from inteliplan.runtime.contract import RoundPlaces
+    from inteliplan.runtime.llm.constrained import step_bound
 
     places = RoundPlaces(frozenset({"user"}), frozenset({"user", "shelf"}), frozenset())
     assert step_bound(frozenset({"apple"}), places, None) == 6 + 4
@@ -614,7 +614,7 @@ def test_the_reply_time_budget_cuts_the_greedy_reply_too(tiny, detours):
 
 def test_a_reply_out_of_time_is_a_planner_failure_never_a_plan(tiny_ckpt):
     """A cut reply may parse (a plan's first actions): the planner runs none of it and says why."""
-    from runtime.planner import Planner, PlannerConfig
+    from inteliplan.runtime.planner import Planner, PlannerConfig
 
     lm = load_model(tiny_ckpt(max_position_embeddings=1024))  # the hsr prompt is ~400 tokens
     planner = Planner.load(load_template("hsr"), adapter=None, lm=lm, cfg=PlannerConfig(reply_seconds=2.0))

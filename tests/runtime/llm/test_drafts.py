@@ -6,10 +6,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from runtime.errors import ModelLoadError
-from runtime.llm.constrained import ReplyConstraint
-from runtime.llm.drafts import DraftTable, build_drafts, drafts_json, read_drafts
-from runtime.llm.generate import SamplingConfig, generate
+from inteliplan.runtime.errors import ModelLoadError
+from inteliplan.runtime.llm.constrained import ReplyConstraint
+from inteliplan.runtime.llm.drafts import DraftTable, build_drafts, drafts_json, read_drafts
+from inteliplan.runtime.llm.generate import SamplingConfig, generate
 from tests.runtime.llm.test_constrained import random_messages, random_vocab
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from runtime.llm.tokenizer import SPACE, base_chat_template, tokenizer_from_gguf
+from inteliplan.runtime.llm.tokenizer import SPACE, base_chat_template, tokenizer_from_gguf
 
 # A SentencePiece BPE vocabulary as llama.cpp writes it: a piece's score ranks its merge (higher
 # first); control tokens (3), whole pieces (4), byte pieces (6).
@@ -39,7 +39,7 @@ def test_sentencepiece_pieces_merge_by_score_and_unknown_bytes_fall_back():
 def test_a_base_model_gets_the_documented_turn_format():
     tok = tokenizer_from_gguf(fields(), "test.gguf")
     assert tok.chat_template == base_chat_template("<bos>", "<eos>")
-    from runtime.contract import render_chat, split_training_text
+    from inteliplan.runtime.contract import render_chat, split_training_text
 
     messages = [{"role": "system", "content": "sys"}, {"role": "user", "content": "bring me a"},
                 {"role": "assistant", "content": "<robot>: pick(a)"}]
@@ -55,8 +55,8 @@ def test_the_training_prompt_equals_the_runtime_prompt_in_the_base_format(datase
     """The byte-identity of the contract holds for the base-model format too."""
     import json
 
-    from runtime import contract as C
-    from runtime.template import load_template
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.template import load_template
 
     template_text = base_chat_template("<bos>", "<eos>")
     for line in (dataset / "train.jsonl").read_text().splitlines()[:200]:
@@ -78,13 +78,13 @@ def _gemma_gguf(tmp_path_factory) -> Path:
 def test_the_real_gemma3_270m_matches_transformers_reading_the_same_gguf(tmp_path_factory, monkeypatch):
     import transformers
 
-    from runtime.llm.loading import load_model
+    from inteliplan.runtime.llm.loading import load_model
 
     path = _gemma_gguf(tmp_path_factory)
     monkeypatch.setenv("INTELIPLAN_CACHE", str(tmp_path_factory.mktemp("cache")))
     lm = load_model(path)
     assert lm.model.cfg.layer_types.count("full_attention") == 3 and lm.tokenizer.vocab_size == 262144
-    from runtime.llm.quant import on_int4_grid
+    from inteliplan.runtime.llm.quant import on_int4_grid
 
     assert not on_int4_grid(lm.model)  # 5- to 8-bit tensors: the planner's "auto" keeps them fp32
     ref = transformers.AutoModelForCausalLM.from_pretrained(path.parent, gguf_file=path.name,
@@ -99,8 +99,8 @@ def test_the_real_gemma3_270m_matches_transformers_reading_the_same_gguf(tmp_pat
 
 
 def test_base_names_resolve_and_a_missing_wheel_says_what_to_install(monkeypatch, tmp_path):
-    import runtime.llm.loading as L
-    from runtime.errors import ModelLoadError
+    import inteliplan.runtime.llm.loading as L
+    from inteliplan.runtime.errors import ModelLoadError
 
     assert L.resolve_base("smollm2-135m") == L.resolve_base(None) == L.default_base_path()
     assert L.resolve_base("some/folder") == Path("some/folder")

@@ -10,13 +10,13 @@ import sys
 import pytest
 
 from bench.llama_peer import llama_reply, load_llama
-from runtime import contract as C
-from runtime.contract.gbnf import accepts, round_gbnf
-from runtime.contract.round import RoundRules
-from runtime.llm.adapter import default_adapter_dir
-from runtime.llm.loading import default_base_path
-from runtime.planner import Planner, PlannerConfig
-from runtime.template import load_template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.contract.gbnf import accepts, round_gbnf
+from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.llm.adapter import default_adapter_dir
+from inteliplan.runtime.llm.loading import default_base_path
+from inteliplan.runtime.planner import Planner, PlannerConfig
+from inteliplan.runtime.template import load_template
 
 PROMPTS = 3  # per template
 

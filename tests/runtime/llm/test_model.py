@@ -3,10 +3,10 @@ import json
 import pytest
 import torch
 
-from runtime.errors import ModelLoadError
-from runtime.llm.generate import SamplingConfig, build_prefix_cache, feed, forward_chunk, generate
-from runtime.llm.loading import load_model, permute_qk, unpermute_qk
-from runtime.llm.model import ModelConfig
+from inteliplan.runtime.errors import ModelLoadError
+from inteliplan.runtime.llm.generate import SamplingConfig, build_prefix_cache, feed, forward_chunk, generate
+from inteliplan.runtime.llm.loading import load_model, permute_qk, unpermute_qk
+from inteliplan.runtime.llm.model import ModelConfig
 
 
 def reference(folder):

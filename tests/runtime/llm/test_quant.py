@@ -4,10 +4,10 @@ import pytest
 import torch
 from torch import nn
 
-from runtime.errors import ConfigError
-from runtime.llm.loading import load_model
-from runtime.llm.lora import PEFT_PREFIX, merge_state_dict
-from runtime.llm.quant import Int4Linear, dequantize, pack_int4, quantize
+from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.llm.loading import load_model
+from inteliplan.runtime.llm.lora import PEFT_PREFIX, merge_state_dict
+from inteliplan.runtime.llm.quant import Int4Linear, dequantize, pack_int4, quantize
 
 
 def q4_grid(w: torch.Tensor) -> torch.Tensor:
@@ -85,8 +85,8 @@ def test_packing_errors_are_clear(tiny_ckpt):
 def test_cli_weight_choices_are_the_planners():
     import argparse
 
-    from runtime.plan_cli import add_weights_flag
-    from runtime.planner import WEIGHTS
+    from inteliplan.runtime.plan_cli import add_weights_flag
+    from inteliplan.runtime.planner import WEIGHTS
 
     p = argparse.ArgumentParser()
     add_weights_flag(p)
@@ -97,8 +97,8 @@ def test_cli_search_seconds_sets_the_planners_time_budget():
     """Left out, the planner keeps its own default; 'off' is no limit; a negative value is refused."""
     import argparse
 
-    from runtime.plan_cli import add_weights_flag, planner_options
-    from runtime.planner import PlannerConfig
+    from inteliplan.runtime.plan_cli import add_weights_flag, planner_options
+    from inteliplan.runtime.planner import PlannerConfig
 
     p = argparse.ArgumentParser()
     add_weights_flag(p)
@@ -118,8 +118,8 @@ def test_cli_search_seconds_sets_the_planners_time_budget():
 def test_auto_weights_pack_only_a_base_already_on_the_4bit_grid(tiny_ckpt):
     """`weights="auto"`: int4 for a base whose projections requantize to themselves, fp32 for
     one they would coarsen (a random model here; Gemma 3's 5- to 8-bit tensors for real)."""
-    from runtime.llm.loading import load_model
-    from runtime.llm.quant import on_int4_grid
+    from inteliplan.runtime.llm.loading import load_model
+    from inteliplan.runtime.llm.quant import on_int4_grid
 
     assert not on_int4_grid(load_model(tiny_ckpt()).model)  # its MLP does not split into groups of 32
     lm = load_model(tiny_ckpt(intermediate_size=128))

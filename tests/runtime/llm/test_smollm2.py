@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from runtime.llm.loading import default_base_path, load_model
+from inteliplan.runtime.llm.loading import default_base_path, load_model
 
 TEXT = ("The robot went to the kitchen counter, picked up the red apple and brought it back to the "
         "person sitting on the sofa. Then it asked whether anything else was needed.")
@@ -37,7 +37,7 @@ def perplexity(logits: torch.Tensor, ids: torch.Tensor) -> float:
 
 
 def test_metadata_and_identity(ours):
-    from runtime.llm.quant import on_int4_grid
+    from inteliplan.runtime.llm.quant import on_int4_grid
 
     assert on_int4_grid(ours.model)  # Q4_1: the planner's "auto" weights pack it
     cfg = ours.model.cfg
@@ -67,8 +67,8 @@ def test_top1_and_perplexity_match_reference(ours, ref):
 
 
 def test_chat_answers_sensibly(ours):
-    from runtime.contract import render_chat
-    from runtime.llm.generate import SamplingConfig, generate
+    from inteliplan.runtime.contract import render_chat
+    from inteliplan.runtime.llm.generate import SamplingConfig, generate
     prompt = render_chat([{"role": "user", "content": "What is the capital of France?"}],
                          ours.tokenizer.chat_template, add_generation_prompt=True)
     g = generate(ours.model, ours.tokenizer, ours.tokenizer.encode(prompt), SamplingConfig(max_new_tokens=20))
@@ -77,7 +77,7 @@ def test_chat_answers_sensibly(ours):
 
 def test_packed_int4_follows_the_dense_model(ours):
     """The GGUF's projections are Q4_1, so packing them 4-bit again loses almost nothing."""
-    from runtime.llm.quant import pack_int4
+    from inteliplan.runtime.llm.quant import pack_int4
 
     packed = load_model()
     pack_int4(packed.model, dense=False)  # the 4-bit kernel on every row
@@ -92,8 +92,8 @@ def test_packed_int4_follows_the_dense_model(ours):
 def test_the_heads_int8_copy_errs_below_a_logit_and_greedy_keeps_the_fp32_token(ours):
     """generate.full_logits reads the head's int8 copy (quant.Int8Head) and computes again the rows
     within EXACT_MARGIN of its best: sound while the copy errs by less than half the margin."""
-    from runtime.llm.generate import EXACT_MARGIN, full_logits
-    from runtime.llm.quant import Int8Head
+    from inteliplan.runtime.llm.generate import EXACT_MARGIN, full_logits
+    from inteliplan.runtime.llm.quant import Int8Head
 
     model = ours.model
     ids = torch.tensor([ours.tokenizer.encode(TEXT + " " + " ".join(VARIED))])

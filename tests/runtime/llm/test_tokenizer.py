@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 import tokenizers
 
-from runtime.errors import ModelLoadError
-from runtime.llm.pretokenize import splitter
-from runtime.llm.tokenizer import PRE_TOKENIZERS, TextTokenizer, tokenizer_from_gguf
+from inteliplan.runtime.errors import ModelLoadError
+from inteliplan.runtime.llm.pretokenize import splitter
+from inteliplan.runtime.llm.tokenizer import PRE_TOKENIZERS, TextTokenizer, tokenizer_from_gguf
 from tests.runtime.llm.conftest import TEXT, tiny_tokenizer
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "tokenizer_golden.json").read_text())
@@ -31,7 +31,7 @@ def _random_texts(n: int, seed: int = 0) -> list[str]:
 def _gguf_fields(path: Path) -> dict:
     import gguf
 
-    from runtime.llm.loading import _gguf_fields as read
+    from inteliplan.runtime.llm.loading import _gguf_fields as read
 
     return read(gguf.GGUFReader(str(path)))
 
@@ -44,7 +44,7 @@ def test_the_real_bases_give_the_recorded_ids_words_and_text(name):
     package, finder = BASES[name]
     if find_spec(package) is None:
         pytest.skip(f"{package} is not installed")
-    from runtime.llm import loading
+    from inteliplan.runtime.llm import loading
 
     path = getattr(loading, finder)()
     tok = tokenizer_from_gguf(_gguf_fields(path), str(path))

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from runtime.template import load_template
+from inteliplan.runtime.template import load_template
 
 HSR = load_template("hsr")
 KITCHEN = load_template("kitchen")
@@ -21,7 +21,7 @@ def scene_file(tmp_path):
 
 
 def hsr_robot(scene_file, objects, **robot):
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
     scene = {"robot": {"at": "home", "holding": None} | robot.pop("start", {}), "objects": objects, **robot}
     return load_mujoco_scene(scene_file(scene), HSR)

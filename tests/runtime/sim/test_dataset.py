@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from runtime.contract import parse_reply
+from inteliplan.runtime.contract import parse_reply
 from tests.runtime.sim.conftest import HSR, hsr_robot
 
 if not os.environ.get("CI"):  # setup installs lerobot, so CI runs these; elsewhere they may skip
@@ -23,7 +23,7 @@ class Replies:
         self.template, self.replies = HSR, list(replies)
 
     def query(self, inputs, constrained=None, on_text=None):
-        from runtime.planner import PlanResult
+        from inteliplan.runtime.planner import PlanResult
 
         text = "<robot>: " + self.replies.pop(0)
         return PlanResult(text, parse_reply(text), None, True, {"planner_s": 0.0})
@@ -47,8 +47,8 @@ class Interrupting:
 
 def record(tmp_path, scene_file, interrupt_at=None):
     """Two rounds that execute a plan: a pick that fails (the fault), then the fetch."""
-    from runtime.episode import ScriptedPerson, run_episode
-    from runtime.sim.dataset import Recorder
+    from inteliplan.runtime.episode import ScriptedPerson, run_episode
+    from inteliplan.runtime.sim.dataset import Recorder
 
     robot = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}], faults={"pick": "slip"})
     plan = "go(dining_table), pick(apple), go(user), place(apple, user)"
@@ -61,7 +61,7 @@ def record(tmp_path, scene_file, interrupt_at=None):
 
 
 def reopen(rec, **kw):
-    from runtime.sim.dataset import REPO_ID, import_lerobot
+    from inteliplan.runtime.sim.dataset import REPO_ID, import_lerobot
 
     return import_lerobot()(REPO_ID, root=rec.root, **kw)
 
@@ -69,7 +69,7 @@ def reopen(rec, **kw):
 def test_executed_plans_reopen_as_a_lerobot_dataset_and_batch(tmp_path, scene_file):
     import torch
 
-    from runtime.sim.dataset import joint_names
+    from inteliplan.runtime.sim.dataset import joint_names
 
     rec, episode = record(tmp_path, scene_file)
     assert episode.status == "success" and rec.episodes == 2
@@ -103,7 +103,7 @@ def test_image_statistics_are_the_pixels_and_each_episode_says_how_it_ended(tmp_
     import pyarrow.parquet as pq
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
-    from runtime.sim.dataset import REPO_ID
+    from inteliplan.runtime.sim.dataset import REPO_ID
 
     rec, _ = record(tmp_path, scene_file)
     ds = reopen(rec)
@@ -131,7 +131,7 @@ def test_a_replay_of_the_recorded_actions_ends_where_the_recording_did(tmp_path,
     """The actions (joint targets and the hand's weld) made the motion: replayed alone, in a
     rebuilt scene, the apple ends within a millimetre of where it did; without the welds it stays."""
     from inteliplan.cli import main
-    from runtime.sim.replay import replay
+    from inteliplan.runtime.sim.replay import replay
 
     rec, _ = record(tmp_path, scene_file)
     assert main(["episodes", str(rec.root), "--replay", "1"]) == 0
@@ -155,7 +155,7 @@ def test_a_carried_object_renders_whole_in_the_recorded_frames(scene_file):
     import mujoco
     import numpy as np
 
-    from runtime.sim.dataset import render_frame
+    from inteliplan.runtime.sim.dataset import render_frame
 
     robot = hsr_robot(scene_file, [], start={"holding": "apple"})
     sim = robot.sim
@@ -208,7 +208,7 @@ def test_an_act_policy_takes_a_training_step_on_the_recorded_features(tmp_path, 
 def test_ctrl_c_mid_plan_still_leaves_a_dataset_that_reopens(tmp_path, scene_file):
     with pytest.raises(KeyboardInterrupt):
         record(tmp_path, scene_file, interrupt_at=2)  # during the first round's pick
-    from runtime.sim.dataset import REPO_ID, import_lerobot
+    from inteliplan.runtime.sim.dataset import REPO_ID, import_lerobot
 
     ds = import_lerobot()(REPO_ID, root=tmp_path / "episodes")
     assert ds.meta.total_episodes == 1 and ds.num_frames > 10
@@ -230,8 +230,8 @@ def test_the_episodes_command_summarises_and_draws_a_contact_sheet(tmp_path, sce
 
 
 def test_a_folder_the_toolkit_did_not_write_is_refused(tmp_path):
-    from runtime.outputs import OutputError
-    from runtime.sim.dataset import Recorder
+    from inteliplan.runtime.outputs import OutputError
+    from inteliplan.runtime.sim.dataset import Recorder
 
     (tmp_path / "mine.txt").write_text("keep me")
     with pytest.raises(OutputError, match="did not write"):
@@ -246,12 +246,12 @@ def test_the_runtime_works_without_lerobot(tmp_path):
 import sys
 sys.modules["lerobot"] = None
 sys.modules["torchvision"] = None
-from runtime.episode import ScriptedPerson, run_episode
-from runtime.symbolic import WorldState
-from runtime.template import load_template
-from runtime.world import SymbolicRobot
-from runtime.contract import parse_reply
-from runtime.planner import PlanResult
+from inteliplan.runtime.episode import ScriptedPerson, run_episode
+from inteliplan.runtime.symbolic_world import WorldState
+from inteliplan.runtime.template import load_template
+from inteliplan.runtime.symbolic_robot import SymbolicRobot
+from inteliplan.runtime.contract import parse_reply
+from inteliplan.runtime.planner import PlanResult
 t = load_template("hsr")
 text = "<robot>: go(dining_table), pick(apple), go(user), place(apple, user)"
 class Once:
@@ -261,7 +261,7 @@ class Once:
 robot = SymbolicRobot(t, WorldState("home", None, {"apple": "dining_table"}, frozenset()))
 e = run_episode(Once(), robot, "bring me the apple", ScriptedPerson([]), say=lambda s: None)
 print(e.status)
-from runtime.sim.dataset import Recorder, RecorderError
+from inteliplan.runtime.sim.dataset import Recorder, RecorderError
 try:
     Recorder(sys.argv[1], t)
 except RecorderError as err:
@@ -291,7 +291,7 @@ def test_a_dataset_grows_by_appending_and_an_interrupted_run_replaces_nothing(tm
 
 
 def test_a_second_writer_is_refused_and_a_cut_inside_lerobot_keeps_the_folder(tmp_path, scene_file, monkeypatch):
-    from runtime.sim.dataset import Recorder, RecorderError
+    from inteliplan.runtime.sim.dataset import Recorder, RecorderError
 
     rec, _ = record(tmp_path, scene_file)
     before = sorted(p.relative_to(rec.root) for p in rec.root.rglob("*"))

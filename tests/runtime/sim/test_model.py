@@ -8,9 +8,9 @@ import numpy as np
 import placo
 import pytest
 
-from runtime.sim.build import build_model, load_robot_spec
-from runtime.sim.layout import load_layout
-from runtime.template import templates_root
+from inteliplan.runtime.sim.build import build_model, load_robot_spec
+from inteliplan.runtime.sim.layout import load_layout
+from inteliplan.runtime.template import templates_root
 
 URDF = templates_root() / "hsr" / "hsr.urdf"
 
@@ -64,8 +64,8 @@ def test_camera_optical_frame_looks_forward():
 
 @pytest.mark.parametrize("name", ["hsr", "kitchen"])
 def test_templates_compile_and_step_without_warnings(name, scene_file):
-    from runtime.sim.robot import load_mujoco_scene
-    from runtime.template import load_template
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
+    from inteliplan.runtime.template import load_template
 
     template = load_template(name)
     robot = load_mujoco_scene(Path(templates_root() / name / "scenes" / "default.json"), template)

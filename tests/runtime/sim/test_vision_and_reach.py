@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from runtime.sim.vision import Detection, Frame
+from inteliplan.runtime.sim.vision import Detection, Frame
 from tests.runtime.sim.conftest import HSR, KITCHEN, hsr_robot
 
 
@@ -65,7 +65,7 @@ def test_a_custom_detector_plugs_in(scene_file):
 ])
 def test_feasibility_on_tables_shelves_and_containers(scene_file, where, flags, ok, why):
     r = hsr_robot(scene_file, [{"name": "mug", "at": where, **flags}])
-    from runtime.sim.vision import Detection as D
+    from inteliplan.runtime.sim.vision import Detection as D
 
     p = tuple(r.sim.body_pos("mug"))
     reach = r.can_pick(D("mug", "mug", p, (0, 0, 1, 1), 1, 1.0))
@@ -130,7 +130,7 @@ def test_geom_ids_from_the_red_byte_match_the_whole_colour(scene_file):
 def test_an_object_the_scene_does_not_hide_stands_in_sight(scene_file):
     """The scene builder keeps each object off the line of sight to the others: in this kitchen
     scene (the task file's) the apple once stood straight behind the 7up and vision missed it."""
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
     from tests.runtime.sim.conftest import KITCHEN
 
     objects = [("coke", "far_counter"), ("apple", "table"), ("sponge", "close_counter"),
@@ -153,7 +153,7 @@ ON_EVERY_SURFACE = {
 def test_the_first_look_sees_every_open_surface_from_every_start(scene_file, template_name):
     """Standing anywhere, at the person's spot facing them included, the round's first look
     reports what a person there would see by turning round; and the robot faces as before."""
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
     t = HSR if template_name == "hsr" else KITCHEN
     objects = ON_EVERY_SURFACE[template_name]

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import math
 
-from runtime.robot import SkillResult
-from runtime.sim.feasibility import approach_waypoints, rz
-from runtime.sim.layout import STANDOFF
-from runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
-from runtime.sim.scene import free_spots, object_fits
+from inteliplan.runtime.robot_interface import SkillResult
+from inteliplan.runtime.sim.feasibility import approach_waypoints, rz
+from inteliplan.runtime.sim.layout import STANDOFF
+from inteliplan.runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
+from inteliplan.runtime.sim.scene_setup import free_spots, object_fits
 
 PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
 TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
@@ -98,7 +98,7 @@ def skill_pick(robot, obj: str) -> SkillResult:
     where = robot.last_seen.get(obj)
     if obj not in seen and where not in (None, robot.at):
         # pick approaches what was seen elsewhere, as the symbolic skill does: a plan may leave out
-        # its go (or name another place) and still be the same plan (runtime/symbolic.py::_pick)
+        # its go (or name another place) and still be the same plan (runtime/symbolic_world.py::_pick)
         moved = skill_go(robot, where)
         if not moved.ok:
             return moved

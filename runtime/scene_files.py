@@ -13,10 +13,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from runtime import jsonfile
-from runtime.errors import DataError, closest, line_of
-from runtime.symbolic import WorldState, base_name
-from runtime.template import Template
+from inteliplan.runtime import jsonfile
+from inteliplan.runtime.errors import DataError, closest, line_of
+from inteliplan.runtime.symbolic_world import WorldState, base_name
+from inteliplan.runtime.template import Template
 
 SCENE_KEYS = ("robot", "objects", "open", "faults", "seed")
 ROBOT_KEYS = ("at", "holding")

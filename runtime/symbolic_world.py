@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from runtime.contract import Action, Instance, Plan, Sighting
-from runtime.skills import SKILLS, Hand, after, problem
-from runtime.template import Template
+from inteliplan.runtime.contract import Action, Instance, Plan, Sighting
+from inteliplan.runtime.skills import SKILLS, Hand, after, problem
+from inteliplan.runtime.template import Template
 
 HAND = "hand"
 

@@ -7,11 +7,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from evaluation.tasks import load_tasks
-from runtime.errors import DataError
-from runtime.scenes import check_scene
-from runtime.template import load_template
-from runtime.world import load_scene
+from inteliplan.evaluation.tasks import load_tasks
+from inteliplan.runtime.errors import DataError
+from inteliplan.runtime.scene_files import check_scene
+from inteliplan.runtime.symbolic_robot import load_scene
+from inteliplan.runtime.template import load_template
 from tests.fuzz import mutate, mutations
 
 HSR = load_template("hsr")

@@ -12,8 +12,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
-from runtime import contract as C
-from runtime.template import Template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.template import Template
 
 
 @dataclass(frozen=True)

@@ -13,12 +13,12 @@ import math
 import random
 from dataclasses import dataclass, field, replace
 
-from runtime.errors import DataError, closest, line_of
-from runtime.sim.build import Placement, load_robot_spec, rest_height
-from runtime.sim.feasibility import Reachability, grasp_target
-from runtime.sim.layout import Box, Furniture, Layout, load_layout
-from runtime.symbolic import base_name
-from runtime.template import Template
+from inteliplan.runtime.errors import DataError, closest, line_of
+from inteliplan.runtime.sim.build import Placement, load_robot_spec, rest_height
+from inteliplan.runtime.sim.feasibility import Reachability, grasp_target
+from inteliplan.runtime.sim.layout import Box, Furniture, Layout, load_layout
+from inteliplan.runtime.symbolic_world import base_name
+from inteliplan.runtime.template import Template
 
 SCREEN = (0.02, 0.09, 0.16)  # half sizes of the box that hides an object: 18 cm wide, 32 cm tall
 ROOMY = 0.05  # m between two objects beyond which more room does not make a spot better

@@ -17,17 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime import contract as C
-from runtime.errors import UserInputError
-from runtime.robot import Robot, SkillResult
-from runtime.scenes import check_scene, read_scene
-from runtime.sim.build import load_robot_spec
-from runtime.sim.feasibility import Reach, Reachability, grasp_target
-from runtime.sim.layout import load_layout
-from runtime.sim.motion import attach, drive
-from runtime.sim.scene import SceneSetup, find_spot, setup_scene
-from runtime.sim.sim import Sim, wrap
-from runtime.sim.vision import (
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.errors import UserInputError
+from inteliplan.runtime.robot_interface import Robot, SkillResult
+from inteliplan.runtime.scene_files import check_scene, read_scene
+from inteliplan.runtime.sim.build import load_robot_spec
+from inteliplan.runtime.sim.feasibility import Reach, Reachability, grasp_target
+from inteliplan.runtime.sim.layout import load_layout
+from inteliplan.runtime.sim.motion import attach, drive
+from inteliplan.runtime.sim.scene_setup import SceneSetup, find_spot, setup_scene
+from inteliplan.runtime.sim.sim import Sim, wrap
+from inteliplan.runtime.sim.vision import (
     Detection,
     Detector,
     Frame,
@@ -37,8 +37,8 @@ from runtime.sim.vision import (
     object_geoms,
     start_capture,
 )
-from runtime.symbolic import HAND, SIDES, WorldState, base_name
-from runtime.template import Template
+from inteliplan.runtime.symbolic_world import HAND, SIDES, WorldState, base_name
+from inteliplan.runtime.template import Template
 
 # (pan, tilt): two rows across the room, the second back the way the first came (the head does not
 # swing back across the room between them: 0.6 s less head motion to simulate), then one steep
@@ -277,7 +277,7 @@ class MujocoRobot(Robot):
         return side if side.ok else reach
 
     def execute(self, action: C.Action) -> SkillResult:
-        from runtime.sim import skills
+        from inteliplan.runtime.sim import skill_motions as skills
 
         kinds = self.template.skills.get(action.skill, ())
         args = tuple(self.scene_name(a) if k == "object" else a for k, a in zip(kinds, action.args, strict=False))
@@ -325,7 +325,7 @@ class MujocoRobot(Robot):
         """Write the recording, if any; returns lines to print."""
         if not getattr(self, "record_dir", None) or not self.sim.frames:
             return []
-        from runtime.sim.record import write_recording
+        from inteliplan.runtime.sim.record import write_recording
 
         return write_recording(self.sim.frames, self.record_dir)
 

@@ -1,6 +1,6 @@
-from runtime.contract import parse_reply
-from runtime.symbolic import Goal, WorldState, evaluate_plan, observe
-from runtime.template import load_template
+from inteliplan.runtime.contract import parse_reply
+from inteliplan.runtime.symbolic_world import Goal, WorldState, evaluate_plan, observe
+from inteliplan.runtime.template import load_template
 
 T = load_template("hsr")
 

@@ -4,11 +4,11 @@ import json
 
 import pytest
 
-from runtime.errors import DataError
-from runtime.sim.robot import load_mujoco_scene
-from runtime.sim.scene import generate_scene
-from runtime.symbolic import base_name
-from runtime.template import templates_root
+from inteliplan.runtime.errors import DataError
+from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
+from inteliplan.runtime.sim.scene_setup import generate_scene
+from inteliplan.runtime.symbolic_world import base_name
+from inteliplan.runtime.template import templates_root
 from tests.runtime.sim.conftest import HSR, KITCHEN
 
 HSR_DEFAULT = templates_root() / "hsr" / "scenes" / "default.json"
@@ -63,7 +63,7 @@ def test_scene_command_writes_the_scene_a_render_and_the_mjcf(tmp_path):
 
 
 def test_recording_writes_frames_and_a_video(tmp_path):
-    from runtime import contract as C
+    from inteliplan.runtime import contract as C
 
     robot = load_mujoco_scene(HSR_DEFAULT, HSR)
     robot.start_recording(tmp_path / "rec", every_s=1.0)
@@ -74,8 +74,8 @@ def test_recording_writes_frames_and_a_video(tmp_path):
 
 
 def test_a_long_box_claims_the_room_it_takes_not_its_bounding_circle():
-    from runtime.sim.build import Placement
-    from runtime.sim.scene import clearance, object_radius
+    from inteliplan.runtime.sim.build import Placement
+    from inteliplan.runtime.sim.scene_setup import clearance, object_radius
 
     bar = Placement("granola_bar", "box", (0.06, 0.02, 0.01), (1, 1, 1, 1), (0.0, 0.0, 0.0))
     apple = Placement("apple", "sphere", (0.04,), (1, 1, 1, 1), (0.0, 0.08, 0.0))  # beside the bar's long side
@@ -87,8 +87,8 @@ def test_a_long_box_claims_the_room_it_takes_not_its_bounding_circle():
 def test_a_second_object_finds_room_in_the_bowl_within_reach():
     import random
 
-    from runtime.sim.layout import load_layout
-    from runtime.sim.scene import _reachable, clearance, find_spot, free_spots
+    from inteliplan.runtime.sim.layout import load_layout
+    from inteliplan.runtime.sim.scene_setup import _reachable, clearance, find_spot, free_spots
 
     layout = load_layout(KITCHEN.folder, tuple(KITCHEN.locations))
     bowl = layout.furniture["bowl"]

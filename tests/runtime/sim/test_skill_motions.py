@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from runtime import contract as C
+from inteliplan.runtime import contract as C
 from tests.runtime.sim.conftest import HSR, KITCHEN, hsr_robot
 
 
@@ -75,7 +75,7 @@ def test_unreachable_pick_fails_with_a_reason(scene_file):
 
 
 def test_search_finds_what_is_behind_the_robot_and_turn_rotates_the_base(scene_file):
-    from runtime.sim.skills import WIDE_SCAN
+    from inteliplan.runtime.sim.skill_motions import WIDE_SCAN
 
     r = hsr_robot(scene_file, [{"name": "bottle", "at": "shelf"}], start={"at": "kitchen_counter"})
     assert "bottle" not in r.look(WIDE_SCAN)  # the shelf is behind the robot
@@ -129,7 +129,7 @@ def test_search_walks_the_room_when_the_local_look_fails(scene_file):
 def test_a_pick_behind_a_screen_finds_an_approach_that_clears_it(scene_file, objects, seed):
     """Two scenes of `bench/plan.py` whose fetch failed: the reach query accepts only an approach
     whose whole driven path is clear, and tries base placements wide enough to find one."""
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
     r = load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), HSR, seed)
     target = objects[-1]["name"]
@@ -148,7 +148,7 @@ def test_the_search_looks_from_a_new_side_and_the_pick_goes_from_there(scene_fil
     table's front as well as from the dock. The walk looks at the table from an end, the side
     least like those it was seen from, inside 60 s; the second scene's pick is blocked from every
     approach about the front and goes from the side the robot stands at."""
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
     r = load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), HSR, seed)
     target = objects[-1]["name"]
@@ -161,7 +161,7 @@ def test_the_search_looks_from_a_new_side_and_the_pick_goes_from_there(scene_fil
 
 
 def kitchen_robot(scene_file, objects, seed=0):
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
     return load_mujoco_scene(scene_file({"robot": {"at": "home", "holding": None}, "objects": objects}), KITCHEN, seed)
 

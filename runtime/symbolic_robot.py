@@ -13,11 +13,11 @@ import random
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from runtime import contract as C
-from runtime.robot import Robot, SkillResult
-from runtime.scenes import read_scene, scene_world
-from runtime.symbolic import HAND, WorldState, observe, step
-from runtime.template import Template
+from inteliplan.runtime import contract as C
+from inteliplan.runtime.robot_interface import Robot, SkillResult
+from inteliplan.runtime.scene_files import read_scene, scene_world
+from inteliplan.runtime.symbolic_world import HAND, WorldState, observe, step
+from inteliplan.runtime.template import Template
 
 
 @dataclass
@@ -71,7 +71,7 @@ class SymbolicRobot(Robot):
 
 
 def load_scene(path: Path, template: Template) -> SymbolicRobot:
-    """A scene file (`runtime/scenes.py` checks it, as for MuJoCo) as the symbolic robot."""
+    """A scene file (`runtime/scene_files.py` checks it, as for MuJoCo) as the symbolic robot."""
     raw = read_scene(path, template)
     world, hidden = scene_world(raw, template)
     return SymbolicRobot(template, world, set(hidden), dict(raw.get("faults", {})))
@@ -87,7 +87,7 @@ def load_robot(world: str, scene: Path, template: Template, seed: int = 0, recor
     """The robot for `--world`: the MuJoCo HSR (imported only when asked for) or the symbolic one."""
     if world == "symbolic":
         return load_scene(scene, template)
-    from runtime.sim.robot import load_mujoco_scene
+    from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 
     robot = load_mujoco_scene(scene, template, seed)
     if record:
