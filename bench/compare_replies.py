@@ -1,14 +1,17 @@
 """Compare the replies of two eval runs query by query (a refactor must not change one).
 
     .venv/bin/python bench/compare_replies.py OLD/results.csv NEW/results.csv
+    .venv/bin/python bench/compare_replies.py OLD/tasks_summary.json NEW/tasks_summary.json
 
-Prints each query whose reply differs and exits 1 if any does; the rows are matched by split,
-part and position, as `inteliplan eval` writes them in the dataset's order.
+Prints each query whose reply differs and exits 1 if any does. The split rows are matched by
+split, part and position, as `inteliplan eval` writes them in the dataset's order; a task file's
+by task id, its replies of every round and its final status (with the person, and without).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from collections import Counter
 from pathlib import Path
@@ -21,6 +24,12 @@ from bench.inputs import exit_code  # noqa: E402
 def rows(path: Path) -> list[dict]:
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
+
+
+def task_replies(path: Path) -> dict[tuple, str]:
+    summary = json.loads(path.read_text())
+    return {(system, t["id"]): repr((t["replies"], t["status"], t.get("solo_why"), t.get("why")))
+            for system, tasks in summary["results"].items() for t in tasks}
 
 
 def keyed(table: list[dict]) -> dict[tuple, str]:
@@ -37,7 +46,8 @@ def main() -> int:
     if len(sys.argv) != 3:
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
         return 2
-    old, new = (keyed(rows(Path(p))) for p in sys.argv[1:])
+    read = task_replies if sys.argv[1].endswith(".json") else lambda p: keyed(rows(p))
+    old, new = (read(Path(p)) for p in sys.argv[1:])
     if old.keys() != new.keys():
         print(f"the runs cover different queries: {len(old)} against {len(new)}")
         return 1

@@ -154,11 +154,11 @@ def ours(q: Query, constrained: bool, **change) -> tuple[str, float]:
 def our_rules_allow(q: Query, text: str) -> bool:
     """Whether our constrained decoder could write `text` (its preconditions and progress rules)."""
     from inteliplan.runtime.contract.round import RoundRules
-    from inteliplan.runtime.llm.constrained import ReplyConstraint
+    from inteliplan.runtime.planner import round_constraint
 
     p = q.planner
-    cons = ReplyConstraint.for_round(p.lm.tokenizer, RoundRules.for_round(q.inputs, p.template, p.cfg.progress),
-                                     p.cfg.max_new_tokens)
+    cons = round_constraint(p.lm.tokenizer, RoundRules.for_round(q.inputs, p.template, p.cfg.progress),
+                            p.cfg.max_new_tokens)
     try:
         for token in p.lm.tokenizer.encode(text):
             cons.advance(token)

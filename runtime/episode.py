@@ -25,7 +25,7 @@ from inteliplan.runtime.grounding import (
 from inteliplan.runtime.judgement import NO_PARTS, PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
 from inteliplan.runtime.planner import Planner, PlanResult
 from inteliplan.runtime.robot_interface import Robot
-from inteliplan.runtime.skills import Hand, after, problem
+from inteliplan.runtime.skills import Hand, after, problem, skill
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
 
@@ -93,7 +93,7 @@ def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str]
     containers standing open, and what the feasibility module found out of reach this round."""
     problems, hand = [], Hand(holding, frozenset(opened))
     for i, a in enumerate(plan.actions, 1):
-        if a.skill == "pick" and a.args[0] in unreachable:
+        if skill(a.skill).grasps and a.args[0] in unreachable:
             problems.append(f"action {i} {a.render()}: the {a.args[0]} is out of reach")
         reason = problem(hand, a, frozenset(containers))
         if reason:
@@ -270,7 +270,7 @@ def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template
     request that names none, such as going somewhere, is not judged)."""
     if not mentions:
         return False
-    moved = {base_name(a.args[0]) for a in plan.actions if a.skill in ("pick", "place")}
+    moved = {base_name(a.args[0]) for a in plan.actions if skill(a.skill).handles}
     for name, is_category in mentions:
         if name in moved or is_category and any(
                 template.objects[m].is_a(name) for m in moved if m in template.objects):

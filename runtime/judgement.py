@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.grounding import Parts
+from inteliplan.runtime.skills import SKILLS
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
 
@@ -22,10 +23,10 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
     """The parts of the request the executed plan did not do, one phrase each."""
     done = [a for a, r in zip(plan.actions, results, strict=False) if r["ok"]]
     left = [f"{phrase} (I do not know what that is)" for phrase in parts.unknown]
-    moved = {a.args[0] for a in done if a.skill in ("pick", "place")}
+    moved = {a.args[0] for a in done if SKILLS[a.skill].handles}
     left += [f"the {name} was moved, though you asked me not to"
              for name in sorted({base_name(m) for m in moved} & parts.prohibited)]
-    placed = {a.args[0] for a in done if a.skill == "place"}
+    placed = {a.args[0] for a in done if SKILLS[a.skill].releases}
     for name, wanted in parts.counts.items():
         got = {p for p in placed if _is(p, name, template)}
         if len(got) < wanted:

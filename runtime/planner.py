@@ -13,7 +13,8 @@ from pathlib import Path
 import torch
 
 from inteliplan.runtime import contract as C
-from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.contract.grammar import action_calls
+from inteliplan.runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules
 from inteliplan.runtime.errors import ConfigError, PlanValidationError, ReplyParseError
 from inteliplan.runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
 from inteliplan.runtime.llm.constrained import ReplyConstraint, token_table
@@ -24,6 +25,21 @@ from inteliplan.runtime.template import Template
 from inteliplan.runtime.threads import usable_cores
 
 WEIGHTS = ("auto", "int4", "fp32")
+
+
+def reply_constraint(tokenizer, vocab: C.Vocabulary, budget: int, required: tuple[str, ...] = (),
+                     messages: tuple[str, ...] | None = None, rules: Preconditions | None = None) -> ReplyConstraint:
+    """The decoder's automaton for a scene: the contract's reply prefix, every call the scene's
+    vocabulary allows, and the rules (without a round's: the hand and container rules, picks only
+    of `required`); a plan ends only once it has acted on every object of `required`."""
+    required = frozenset(required)
+    pre = replace(rules, missing=required) if rules else Preconditions.hand_only(frozenset(vocab.containers), required)
+    return ReplyConstraint(tokenizer, C.REPLY_PREFIX, action_calls(vocab), pre, budget, messages, MAX_ACTIONS)
+
+
+def round_constraint(tokenizer, rules: RoundRules, budget: int) -> ReplyConstraint:
+    """The automaton for one round, from the one object that holds its rules."""
+    return reply_constraint(tokenizer, rules.vocab, budget, rules.required, rules.messages, rules.preconditions)
 
 
 @dataclass(frozen=True)
@@ -144,7 +160,7 @@ class Planner:
         ids = self.prompt_ids(inputs)
         rules = RoundRules.for_round(inputs, self.template, self.cfg.progress)
         vocab = rules.vocab
-        cons = ReplyConstraint.for_round(self.lm.tokenizer, rules, self.cfg.max_new_tokens) if constrained else None
+        cons = round_constraint(self.lm.tokenizer, rules, self.cfg.max_new_tokens) if constrained else None
         drafts = self.adapter.drafts if self.adapter and self.cfg.drafts else None
         g = generate(self.lm.model, self.lm.tokenizer, ids, self.cfg.sampling(), cons, on_text, self.prefix(), drafts)
         reply, error = None, None

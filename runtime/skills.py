@@ -1,13 +1,17 @@
-"""The skill table: what each skill needs of the hand and the containers, and what it changes.
+"""The skill registry: each skill defined once, for every layer that reads plans.
 
-Three layers check plans, and all three read this one table:
-- the symbolic world (`symbolic.step`), which adds what only it knows (where each object is, what
-  is out of reach);
-- the decoder's preconditions (`constrained.Preconditions`), which add the round's rules (what
-  was asked for, where there is reason to go);
+A skill's definition holds its signature (the kinds of its arguments), what it needs of the hand
+and the containers and what it changes there, what the symbolic world checks beyond that, which
+of the round's rules bound it, and its progress hints for the decoder. Its MuJoCo motion is the
+function registered under the same name in `runtime/sim/skill_motions.py` (`@motion`).
+
+The readers:
+- the template loader: a skill that `skills.json` lists needs a definition here, with the same
+  argument kinds; a MuJoCo robot also needs its motion (`sim.skill_motions.check_motions`);
+- the symbolic world (`symbolic_world.step`) and the symbolic robot (`symbolic_robot`);
+- the decoder's preconditions and progress rules (`contract.round.Preconditions`);
 - the episode's check of a plan before it runs (`episode.hand_problems`).
-A skill a template declares in `skills.json` needs a row here; a new skill is that row plus the
-template's data (tests/runtime/test_skills.py adds one).
+A new skill is one `Skill` in `SKILLS` plus its motion (tests/runtime/test_skills.py adds one).
 """
 
 from __future__ import annotations
@@ -18,8 +22,8 @@ from typing import Protocol
 
 
 class Call(Protocol):
-    """A skill call (`contract.Action`); the table needs nothing else of the contract, so that the
-    template loader can read it."""
+    """A skill call (`contract.Action`); the registry needs nothing else of the contract, so that
+    the template loader can read it."""
 
     skill: str
     args: tuple[str, ...]
@@ -39,10 +43,38 @@ Check = Callable[[Hand, tuple[str, ...], frozenset[str]], str | None]  # (hand, 
 Apply = Callable[[Hand, tuple[str, ...]], Hand]
 
 
+def _anything(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
+    return None
+
+
+def _stays(h: Hand, args: tuple[str, ...]) -> Hand:
+    return h
+
+
 @dataclass(frozen=True)
 class Skill:
-    check: Check  # the reason the skill cannot run from this hand, or None
-    apply: Apply
+    signature: tuple[str, ...]  # argument kinds: object, location, container, direction
+    check: Check = _anything  # the reason the skill cannot run from this hand, or None
+    apply: Apply = _stays  # the hand, the open containers and where the robot stands after it
+    # The symbolic world's check of the object argument beyond the hand: "reachable" (in the
+    # scene, not held, not shut in; the robot ends where it stood) or "graspable" (that, and not
+    # out of reach; the robot ends where the object stood). None: nothing more.
+    world: str | None = None
+    grasps: bool = False  # takes its object into the hand: the round's barred and requested objects bound it
+    releases: bool = False  # puts its object down where its location argument says
+    # The round's place set that bounds an argument (`contract.RoundPlaces` field, argument index).
+    bound: tuple[str, int] | None = None
+    drives: bool = False  # moves the base: the progress rules against going in circles apply
+    looks: bool = False  # looks with the camera: not from where it stands at a closed container
+    # The symbolic robot's perception: "object" (finds its object out of view, walking to it),
+    # "room" (brings the whole room into view). None: sees nothing new.
+    reveals: str | None = None
+    then: str | None = None  # progress: the next action must be this skill (a turn before a search)
+
+    @property
+    def handles(self) -> bool:
+        """Acts on its object (a pick, a place): what counts as moving what was asked for."""
+        return self.grasps or self.releases
 
 
 def _empty_hand(h: Hand, verb: str) -> str | None:
@@ -74,28 +106,29 @@ def _search(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str |
     return f"the hand already holds {args[0]}" if h.holding == args[0] else None
 
 
-def _anything(h: Hand, args: tuple[str, ...], containers: frozenset[str]) -> str | None:
-    return None
-
-
 SKILLS: dict[str, Skill] = {
-    "go": Skill(_anything, lambda h, a: replace(h, at=a[0])),
-    "pick": Skill(_pick, lambda h, a: replace(h, holding=a[0], at=None)),  # at: where the object was
-    "place": Skill(_place, lambda h, a: replace(h, holding=None, at=a[1])),
-    "open": Skill(_open, lambda h, a: replace(h, open=h.open | {a[0]}, at=a[0])),
-    "close": Skill(_close, lambda h, a: replace(h, open=h.open - {a[0]}, at=a[0])),
-    "search": Skill(_search, lambda h, a: h),
-    "turn": Skill(_anything, lambda h, a: h),
+    "go": Skill(("location",), apply=lambda h, a: replace(h, at=a[0]), bound=("stops", 0), drives=True),
+    # at: None, where the object was (the symbolic world knows; the hand alone does not)
+    "pick": Skill(("object",), _pick, lambda h, a: replace(h, holding=a[0], at=None), world="graspable",
+                  grasps=True),
+    "place": Skill(("object", "location"), _place, lambda h, a: replace(h, holding=None, at=a[1]),
+                   releases=True, bound=("destinations", 1)),
+    "open": Skill(("container",), _open, lambda h, a: replace(h, open=h.open | {a[0]}, at=a[0]),
+                  bound=("openable", 0)),
+    "close": Skill(("container",), _close, lambda h, a: replace(h, open=h.open - {a[0]}, at=a[0]),
+                   bound=("openable", 0)),
+    "search": Skill(("object",), _search, world="reachable", looks=True, reveals="object"),
+    "turn": Skill(("direction",), reveals="room", then="search"),
 }
 
 
 class UnknownSkill(KeyError):
-    """A skill with no row in the table."""
+    """A skill with no definition in the registry."""
 
 
 def skill(name: str) -> Skill:
     if name not in SKILLS:
-        raise UnknownSkill(f"skill {name!r} has no row in runtime/skills.py SKILLS")
+        raise UnknownSkill(f"skill {name!r} has no definition in runtime/skills.py SKILLS")
     return SKILLS[name]
 
 

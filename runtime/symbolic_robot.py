@@ -16,6 +16,7 @@ from pathlib import Path
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.robot_interface import Robot, SkillResult
 from inteliplan.runtime.scene_files import read_scene, scene_world
+from inteliplan.runtime.skills import SKILLS
 from inteliplan.runtime.symbolic_world import HAND, WorldState, observe, step
 from inteliplan.runtime.template import Template
 
@@ -51,17 +52,20 @@ class SymbolicRobot(Robot):
     def execute(self, action: C.Action) -> SkillResult:
         if action.skill in self.faults:
             return SkillResult(False, self.faults.pop(action.skill))
-        if action.skill == "pick" and self.rng.random() < self.fault_rate:
+        definition = SKILLS.get(action.skill)
+        if definition is None:
+            return SkillResult(False, f"unknown skill {action.skill}")
+        if definition.grasps and self.rng.random() < self.fault_rate:
             return SkillResult(False, "the grasp slipped")
-        if action.skill == "search" and action.args[0] in self.out_of_view:
+        if definition.reveals == "object" and action.args[0] in self.out_of_view:
             where = self.world.objects.get(action.args[0])
             if where in self.world.closed:
                 return SkillResult(False, "the object was not found")
             self.out_of_view.discard(action.args[0])
             self.world = replace(self.world, robot_at=where)  # it walked there and saw it, as in MuJoCo
-        if action.skill == "turn":
+        if definition.reveals == "room":
             self.out_of_view.clear()  # turning brings the rest of the room into view
-        if action.skill == "pick" and action.args[0] in self.out_of_view:
+        if definition.grasps and action.args[0] in self.out_of_view:
             return SkillResult(False, "the object is not in view")
         try:
             self.world = step(self.template, self.world, action)

@@ -67,8 +67,8 @@ class StepError(Exception):
 
 def step(template: Template, state: WorldState, action: Action) -> WorldState:
     """One skill call: the names checked against the template, what the hand and the containers
-    allow checked by the skill table (`runtime.skills`), then what only the world knows (where
-    the object is, whether it is in reach); the table's effects, and the world's own."""
+    allow checked by the skill's definition (`runtime.skills`), then what only the world knows
+    (where the object is, whether it is in reach); the definition's effects, and the world's own."""
     if action.skill not in SKILLS:
         raise StepError(f"unknown skill {action.skill}")
     kinds = template.skills.get(action.skill)
@@ -80,11 +80,12 @@ def step(template: Template, state: WorldState, action: Action) -> WorldState:
     reason = problem(hand, action, containers)
     if reason:
         raise StepError(reason)
-    where = _WORLD_CHECKS[action.skill](state, *action.args) if action.skill in _WORLD_CHECKS else None
+    rule = SKILLS[action.skill].world
+    where = _WORLD_CHECKS[rule](state, action.args[0]) if rule else None
     moved = after(hand, action)
     objects = dict(state.objects)
-    if action.skill == "pick":
-        objects[action.args[0]] = HAND
+    if moved.holding is not None and moved.holding != state.holding:
+        objects[moved.holding] = HAND  # taken into the hand
     elif state.holding is not None and moved.holding is None:
         objects[state.holding] = moved.at or state.robot_at  # placed where the skill put it
     return replace(state, robot_at=moved.at or where or state.robot_at, holding=moved.holding,
@@ -120,12 +121,12 @@ def _pick_world(state: WorldState, obj: str) -> str:
     return where  # the robot ends where the object stood
 
 
-# What the world checks beyond the skill table (and, for a pick, where the robot ends).
 def _search_world(state: WorldState, obj: str) -> None:
     _reachable_object(state, obj)  # the robot stays where it stands
 
 
-_WORLD_CHECKS = {"pick": _pick_world, "search": _search_world}
+# What the world checks beyond the hand, by the definition's `world` (and where the robot ends).
+_WORLD_CHECKS = {"graspable": _pick_world, "reachable": _search_world}
 
 
 @dataclass(frozen=True)

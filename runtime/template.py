@@ -183,7 +183,10 @@ def _parse_skills(path: Path, raw: dict[str, Any]):
             )
         if name not in SKILLS:
             raise TemplateError(str(path), f"skills.{name}",
-                                f"a skill with a row in runtime/skills.py SKILLS ({', '.join(SKILLS)})")
+                                f"a skill defined in runtime/skills.py SKILLS ({', '.join(SKILLS)})")
+        if tuple(kinds) != SKILLS[name].signature:
+            raise TemplateError(str(path), f"skills.{name}",
+                                f"the argument kinds defined in runtime/skills.py: {list(SKILLS[name].signature)}")
         skills[name] = tuple(kinds)
     directions = _str_list(path, raw, "directions", "")
     for d in directions:

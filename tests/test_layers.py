@@ -108,3 +108,12 @@ def test_no_import_circles():
         if m not in state:
             visit(m, [])
     assert len(graph) > 50  # the walk saw the packages
+
+
+def test_the_decoder_knows_no_domain():
+    """`runtime/llm/` takes its rules as a `PlanRules` object: it imports nothing of the contract,
+    the skills or the templates."""
+    domain = {"inteliplan.runtime.contract", "inteliplan.runtime.skills", "inteliplan.runtime.template",
+              "inteliplan.runtime.language"}
+    for p in (ROOT / "runtime" / "llm").rglob("*.py"):
+        assert not {m for m in _imports(p) if any(m == d or m.startswith(d + ".") for d in domain)}, p

@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 from inteliplan.runtime.contract.grammar import action_calls
 from inteliplan.runtime.contract.inputs import REPLY_PREFIX
 from inteliplan.runtime.contract.round import Preconditions, RoundRules
+from inteliplan.runtime.skills import SKILLS
 
 # A free-text message, where the round lists none and no plan can start: one line that starts
 # with an upper-case letter (the contract's messages; `grammar.parse_reply`).
@@ -70,8 +71,8 @@ def round_gbnf(rules: RoundRules) -> Gbnf:
 class _State:
     pre: Preconditions  # the progress rules off: this grammar keeps the ones below itself
     missing: frozenset[str]
-    went: str | None = None  # where the plan's last action drove, if it was a `go`
-    turned: bool = False  # the last action was a `turn`
+    went: str | None = None  # where the plan's last action drove, if it drove (`Skill.drives`)
+    owed: str | None = None  # the skill the next action must be (`Skill.then`: a search after a turn)
 
 
 def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
@@ -106,9 +107,9 @@ def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
 def _one_back(state: _State, call: tuple[str, tuple[str, ...]], visits: frozenset[str]) -> bool:
     """The progress rules that look at the last action only (Preconditions.progress_problem)."""
     skill, args = call
-    if state.turned:
-        return skill == "search"
-    if skill == "go" and state.went is not None:
+    if state.owed:
+        return skill == state.owed
+    if SKILLS[skill].drives and state.went is not None:
         return args[0] != state.went and {state.went, args[0]} <= visits
     return True
 
@@ -117,11 +118,11 @@ def _next(state: _State, call: tuple[str, tuple[str, ...]]) -> _State:
     skill, args = call
     after = state.pre.after(skill, args)
     return _State(replace(after, at=None, placed=frozenset()), state.missing - set(args),
-                  args[0] if skill == "go" else None, skill == "turn")
+                  args[0] if SKILLS[skill].drives else None, SKILLS[skill].then)
 
 
 def _may_end(state: _State) -> bool:
-    return not state.missing and state.pre.may_end() and not state.turned
+    return not state.missing and state.pre.may_end() and not state.owed
 
 
 def _may_go_on(edges: list[tuple[str, _State]], live: set[_State]) -> bool:

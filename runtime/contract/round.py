@@ -23,7 +23,7 @@ from inteliplan.runtime.contract.rules import (
     undecided_candidates,
     unreachable_objects,
 )
-from inteliplan.runtime.skills import Hand, after, problem
+from inteliplan.runtime.skills import SKILLS, Hand, after, problem
 from inteliplan.runtime.template import Template
 
 MAX_ACTIONS = 16
@@ -100,6 +100,7 @@ class Preconditions:
     visits: frozenset[str] = frozenset()  # places the task names in turn: go from one to the next
     steps: int = 0
     max_steps: int = MAX_ACTIONS
+    missing: frozenset[str] = frozenset()  # required objects no action of the plan has named yet
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -114,10 +115,36 @@ class Preconditions:
                              or lang.delivery_verb.search(first_request(inputs)) is not None,
                              opened=frozenset(inputs.state.open), at=inputs.state.location,
                              progress=progress, visits=visit_places(inputs, template),
-                             max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS)
+                             max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
+                             missing=requested)
+
+    @staticmethod
+    def hand_only(containers: frozenset[str], required: frozenset[str] = frozenset()) -> Preconditions:
+        """Without a round: the hand and container rules, picks only of `required`."""
+        return Preconditions(containers=containers, requested=required, missing=required)
+
+    # --- what the decoder asks (`llm.constrained.PlanRules`) ----------------------------------
+    def legal(self, calls: dict[str, tuple[str, tuple[str, ...]]]) -> tuple[str, ...]:
+        """The calls of `calls` (text -> (skill, args)) that may come next; a skill whose
+        definition names a `then` only where such a call may follow it (a turn before a search)."""
+        return tuple(text for text, call in calls.items() if self.allows(*call)
+                     and (not self.progress or not SKILLS[call[0]].then or self._then_follows(calls, call)))
+
+    def _then_follows(self, calls: dict, call: tuple) -> bool:
+        nxt, after = SKILLS[call[0]].then, self.after(*call)
+        return any(c[0] == nxt and after.allows(*c) for c in calls.values())
+
+    def advance(self, call: tuple[str, tuple[str, ...]]) -> Preconditions:
+        return self.after(*call)
+
+    def unbounded(self) -> Preconditions:
+        """The same rules without the length bound (the bound is a rule too: `ReplyConstraint.scope`)."""
+        return replace(self, max_steps=MAX_ACTIONS)
 
     def may_end(self) -> bool:
-        return not (self.release and self.fresh) and not (self.progress and self.last == "turn")
+        """Every required object acted on, nothing left in hand that must go, no `then` owed."""
+        owed = self.progress and self.last is not None and SKILLS[self.last].then is not None
+        return not self.missing and not (self.release and self.fresh) and not owed
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         return self.keeps_preconditions(skill, args) and (not self.progress or self.makes_progress(skill, args))
@@ -131,12 +158,14 @@ class Preconditions:
             return "longer than the round needs"
         if (skill, tuple(args), self._state()) in self.tried:
             return "a repeat with nothing changed"
-        if self.last == "turn" and skill != "search":
-            return "a turn no search follows"
-        if skill == "go" and self.last == "go" and not {self.at, args[0]} <= self.visits:
-            return "two go in a row"
-        if skill == "go" and args[0] == self.at and self.steps > 0:  # a first go may re-approach
-            return "a go to where it stands"
+        then = SKILLS[self.last].then if self.last else None
+        if then and skill != then:
+            return f"a {self.last} no {then} follows"
+        drives = SKILLS[skill].drives
+        if drives and self.last is not None and SKILLS[self.last].drives and not {self.at, args[0]} <= self.visits:
+            return f"two {skill} in a row"
+        if drives and args[0] == self.at and self.steps > 0:  # a first drive may re-approach
+            return f"a {skill} to where it stands"
         return None
 
     def _state(self) -> tuple:
@@ -146,18 +175,16 @@ class Preconditions:
         """The skill table's check of the hand and the containers, and the round's own rules."""
         if problem(self._hand(), Action(skill, tuple(args)), self.containers):
             return False
-        if skill == "pick":
-            return (args[0] not in self.placed | self.barred and (not self.requested or args[0] in self.requested)
-                    and not self._shut_destinations())
-        if skill == "place":
-            return self._may("destinations", args[1])
-        if skill in ("open", "close"):
-            return self._may("openable", args[0])
-        if skill == "go":
-            return self._may("stops", args[0])
-        if skill == "search":
-            return self.at not in self.containers - self.opened
-        return True
+        definition = SKILLS[skill]
+        if definition.grasps and not (args[0] not in self.placed | self.barred and self._requested(args[0])
+                                      and not self._shut_destinations()):
+            return False
+        if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
+            return False
+        return not (definition.looks and self.at in self.containers - self.opened)
+
+    def _requested(self, obj: str) -> bool:
+        return not self.requested or obj in self.requested
 
     def _shut_destinations(self) -> frozenset[str]:
         """Containers the task names that stand closed: a pick waits until they are open, since
@@ -181,10 +208,11 @@ class Preconditions:
 
     def _after(self, skill: str, args: Sequence[str]) -> Preconditions:
         moved = after(self._hand(), Action(skill, tuple(args)))
-        new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at)
-        if skill == "pick":
-            return replace(new, fresh=True)
-        if skill == "place":
+        new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at, missing=self.missing - set(args))
+        definition = SKILLS[skill]
+        if definition.grasps:
+            return replace(new, fresh=True)  # the hand holds what this plan took
+        if definition.releases:
             return replace(new, placed=self.placed | {args[0]}, fresh=False)
         return new
 

@@ -1,33 +1,27 @@
 """Grammar-constrained decoding of the `<robot>` reply, at the token level.
 
-The contract's grammar becomes a character automaton: the forced prefix `<robot>: `, then either
-a plan, whose every action is one of this scene's legal calls (skill names from the template,
-arguments of the right kind that exist in this scene), or one of the round's messages
-(`contract.reply_messages`: the contract's message forms filled with what the inputs make true).
-Without a message list, a message is free text that starts with an upper-case letter and runs to
-the end token without a newline. The allowed tokens in a state are found by walking the
-tokenizer's vocabulary trie and the automaton together. Stretches with a single legal
-continuation are returned by `forced()` and fed without sampling (jump-forward): a message is
-mostly forced. The end token is allowed only where a reply is complete (a plan: once it acts on
-every object the round requires, `contract.required_objects`), and length budgets guarantee the
+A reply grammar becomes a character automaton: a forced prefix, then either a plan (calls
+from a fixed set, separated by ", "), or one of a list of messages. Without a message list, a
+message is free text that starts with an upper-case letter and runs to the end token without a
+newline. The allowed tokens in a state are found by walking the tokenizer's vocabulary trie and
+the automaton together. Stretches with a single legal continuation are returned by `forced()` and
+fed without sampling (jump-forward): a message is mostly forced. Length budgets guarantee the
 reply finishes: with the constraint on, every output parses.
 
-The plan rules hold for every datagen plan (tests check it): a plan ends only once it acts on
-every required object; and every action keeps the skills' preconditions as far as the prompt
-tells them (`Preconditions`), followed through the plan from the prompt's `<state>`.
+The decoder knows no domain: what a call means, which calls may come next and when a plan may
+end are the caller's `PlanRules` (the planner hands it the round's `contract.round.Preconditions`).
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, replace
+from collections.abc import Hashable, Mapping
+from dataclasses import dataclass
 from functools import lru_cache
+from typing import Protocol
 
 import torch
 
-from inteliplan.runtime.contract import REPLY_PREFIX, Vocabulary
-from inteliplan.runtime.contract.grammar import action_calls
-from inteliplan.runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules, step_bound, visit_places  # noqa: F401
 from inteliplan.runtime.errors import ConfigError
 from inteliplan.runtime.llm.tokenizer import TextTokenizer
 
@@ -35,6 +29,30 @@ PLAN_ALPHABET = frozenset("abcdefghijklmnopqrstuvwxyz0123456789_(), <>:")
 # The contract's message forms add capitals and sentence punctuation.
 REPLY_ALPHABET = PLAN_ALPHABET | frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ.?")
 MAX_MESSAGE_CHARS = 240
+class PlanRules(Protocol):
+    """What the decoder asks of the rules a plan keeps, call by call. A call is a value of the
+    `calls` mapping the constraint was built with (call text -> call); rules are immutable and
+    hashable (the decoder memoises by them)."""
+
+    max_steps: int  # the most calls the plan may have
+
+    def legal(self, calls: Mapping[str, Hashable]) -> tuple[str, ...]:
+        """The texts of the calls that may come next."""
+        ...
+
+    def advance(self, call: Hashable) -> PlanRules:
+        """The rules once `call` is in the plan."""
+        ...
+
+    def may_end(self) -> bool:
+        """Whether the plan is complete here."""
+        ...
+
+    def unbounded(self) -> PlanRules:
+        """The same rules without `max_steps` (`ReplyConstraint.scope`)."""
+        ...
+
+
 # Added to the log-probability of a plan that ends before it is complete (a required object not
 # acted on, or the rules' end conditions unmet), where a dead end or a bound forces the end: as if
 # its completion were very unlikely, so that the search prefers any complete plan it finds. It is
@@ -91,11 +109,6 @@ def token_table(tokenizer: TextTokenizer) -> TokenTable:
     return TokenTable(strings, trie, message, start, spaced)
 
 
-def action_strings(vocab: Vocabulary, max_len: int = 64) -> list[str]:
-    """Every legal action call in this scene, e.g. `place(apple, drawer)`."""
-    return list(action_calls(vocab, max_len))
-
-
 @lru_cache(maxsize=256)
 def _trie(strings: tuple[str, ...]) -> Node:
     """Cached: the hand rule asks for the same few subsets of a scene's actions again and again."""
@@ -109,22 +122,18 @@ def _trie(strings: tuple[str, ...]) -> Node:
 # at a body or action start); ("E",) after a complete action; ("S",) after a comma; ("M", node)
 # inside one of the round's messages; ("T",) in a free-text message.
 class ReplyConstraint:
-    @staticmethod
-    def for_round(tokenizer: TextTokenizer, rules: RoundRules, budget: int) -> ReplyConstraint:
-        """The decoder's automaton for one round, from the one object that holds its rules."""
-        return ReplyConstraint(tokenizer, rules.vocab, budget, rules.required, rules.messages, rules.preconditions)
-
-    def __init__(self, tokenizer: TextTokenizer, vocab: Vocabulary, budget: int,
-                 required: tuple[str, ...] = (), messages: tuple[str, ...] | None = None,
-                 rules: Preconditions | None = None):
+    def __init__(self, tokenizer: TextTokenizer, prefix: str, calls: Mapping[str, Hashable], rules: PlanRules,
+                 budget: int, messages: tuple[str, ...] | None = None, max_actions: int = 16):
+        """`prefix`: forced before the body; `calls`: every call a plan may hold (text -> call);
+        `rules`: which of them may come next, and when the plan may end; `messages`: the replies
+        other than a plan (None: any one-line text); `max_actions`: the grammar's own bound."""
         self.tokenizer, self.table = tokenizer, token_table(tokenizer)
-        self.missing = set(required)  # objects the plan must still act on (contract.required_objects)
+        self.prefix, self.max_actions = prefix, max_actions
         self.action = ""  # the action being written
-        self.calls = action_calls(vocab)
-        self._legal_memo: dict[Preconditions, tuple[str, ...]] = {}  # shared by forks: same calls
+        self.calls = dict(calls)
+        self._legal_memo: dict[PlanRules, tuple[str, ...]] = {}  # shared by forks: same calls
         self.full = _trie(tuple(self.calls))  # the grammar alone, without the rules
-        # Without a round's rules: the hand and container rules, picks only of `required`.
-        self.pre = rules or Preconditions(containers=frozenset(vocab.containers), requested=frozenset(required))
+        self.pre = rules
         self.root = self._legal_trie()
         self.longest = max(map(len, self.calls))
         self.free = messages is None  # no list: any one-line message
@@ -133,7 +142,7 @@ class ReplyConstraint:
         self.state: tuple = ("P", 0)
         self.actions = 0
         self.message_chars = 0
-        if budget < len(REPLY_PREFIX) + 2:
+        if budget < len(prefix) + 2:
             raise ConfigError(f"a budget of {budget} tokens cannot hold a reply")
         self.budget = budget
         self.used = 0
@@ -158,10 +167,10 @@ class ReplyConstraint:
     def step(self, state: tuple, ch: str) -> tuple | None:
         kind = state[0]
         if kind == "P":
-            if REPLY_PREFIX[state[1]] != ch:
+            if self.prefix[state[1]] != ch:
                 return None
             nxt = state[1] + 1
-            return ("A", self.root) if nxt == len(REPLY_PREFIX) else ("P", nxt)
+            return ("A", self.root) if nxt == len(self.prefix) else ("P", nxt)
         if kind == "A":
             if state[1] is self.root and self.actions == 0:
                 return self._step_start(ch)
@@ -200,15 +209,15 @@ class ReplyConstraint:
         """May a comma and another action follow? (The rules must leave one.)"""
         return self._room_for_another(self.actions, self.pre) and bool(self.root.children)
 
-    def _room_for_another(self, actions: int, pre: Preconditions) -> bool:
+    def _room_for_another(self, actions: int, pre: PlanRules) -> bool:
         """Within the length bound after `actions`, and room for ", " + the longest action + the
         end token after one more token?"""
-        return actions < min(MAX_ACTIONS - 1, pre.max_steps) and self.budget - self.used - 1 >= self.longest + 3
+        return actions < min(self.max_actions - 1, pre.max_steps) and self.budget - self.used - 1 >= self.longest + 3
 
     def _must_end(self) -> bool:
         left = self.budget - self.used
         if self.state[0] == "E":
-            return self.actions >= MAX_ACTIONS - 1 or left < self.longest + 3
+            return self.actions >= self.max_actions - 1 or left < self.longest + 3
         if self.state[0] == "M":
             return _message_ends(self.state)
         return self.state[0] == "T" and (self.message_chars >= MAX_MESSAGE_CHARS or left <= 1)
@@ -220,14 +229,14 @@ class ReplyConstraint:
 
     def end_penalty(self) -> float:
         """What ending here costs beyond the end token's own log-probability (INCOMPLETE_END)."""
-        return INCOMPLETE_END if self.state[0] == "E" and (self.missing or not self.pre.may_end()) else 0.0
+        return INCOMPLETE_END if self.state[0] == "E" and not self.pre.may_end() else 0.0
 
     def _may_end(self) -> bool:
-        """A plan: once it acts on every required object and the rules let it end, or when the
-        budget leaves no room for another action. A listed message: once it is complete."""
+        """A plan: once the rules let it end, or when the budget leaves no room for another
+        action. A listed message: once it is complete."""
         if self.state[0] == "M":
             return self.state[1].terminal
-        return self.state[0] == "E" and (not self.missing and self.pre.may_end() or not self._may_continue())
+        return self.state[0] == "E" and (self.pre.may_end() or not self._may_continue())
 
     # --- tokens ---------------------------------------------------------------------------
     def allowed_tokens(self) -> list[int]:
@@ -254,7 +263,7 @@ class ReplyConstraint:
         action to write, or the plan would be stranded after the comma."""
         if not act:
             return self._may_continue()
-        pre = self.pre.after(*self.calls[act])
+        pre = self.pre.advance(self.calls[act])
         return self._room_for_another(self.actions + 1, pre) and bool(self._legal(pre))
 
     def candidates(self) -> torch.Tensor | None:
@@ -284,7 +293,7 @@ class ReplyConstraint:
         """This point of the reply under the grammar alone, the preconditions off."""
         twin = copy.copy(self)
         twin.root = self.full
-        twin.pre = replace(self.pre, max_steps=MAX_ACTIONS)  # the length bound is a rule too
+        twin.pre = self.pre.unbounded()  # the length bound is a rule too
         if self.state[0] == "A":
             twin.state = ("A", _node_at(self.full, self.action))
         return twin
@@ -303,7 +312,7 @@ class ReplyConstraint:
             if self._at_start() and self._free_ok():
                 if self.state == ("A", self.root):
                     allowed |= self.table.message_start
-                if self.state == ("P", len(REPLY_PREFIX) - 1):
+                if self.state == ("P", len(self.prefix) - 1):
                     allowed |= self.table.spaced_start
             if self._may_end():
                 allowed[self.eos] = True
@@ -324,11 +333,10 @@ class ReplyConstraint:
         self.used += 1
 
     def _finish_action(self) -> None:
-        skill, args = self.calls[self.action]
+        call = self.calls[self.action]
         self.actions += 1
-        self.missing -= set(args)
         self.action = ""
-        pre = self.pre.after(skill, args)
+        pre = self.pre.advance(call)
         if pre != self.pre:
             self.pre = pre
             self.root = self._legal_trie()  # between actions: no state points into the old trie
@@ -336,24 +344,15 @@ class ReplyConstraint:
     def _legal_trie(self) -> Node:
         return _trie(self._legal(self.pre))
 
-    def _legal(self, pre: Preconditions) -> tuple[str, ...]:
+    def _legal(self, pre: PlanRules) -> tuple[str, ...]:
         # Memoised: the token walk asks again at every step for the tokens that end an action.
         if pre not in self._legal_memo:
-            self._legal_memo[pre] = tuple(
-                s for s, call in self.calls.items() if pre.allows(*call)
-                and (call[0] != "turn" or not pre.progress or self._search_follows(pre, call)))
+            self._legal_memo[pre] = pre.legal(self.calls)
         return self._legal_memo[pre]
 
-    def _search_follows(self, pre: Preconditions, turn: tuple) -> bool:
-        """A turn only where a search may follow it (there is something of the round to look for)."""
-        after = pre.after(*turn)
-        return any(call[0] == "search" and after.allows(*call) for call in self.calls.values())
-
     def fork(self) -> ReplyConstraint:
-        """An independent copy (the tries and token table are shared: they are never mutated)."""
-        twin = copy.copy(self)
-        twin.missing = set(self.missing)  # `pre` is immutable: shared
-        return twin
+        """An independent copy (the tries, the token table and the immutable rules are shared)."""
+        return copy.copy(self)
 
     def start_kinds(self) -> dict[str, list[int]]:
         """Before the body's first character: the allowed tokens grouped by the kind of reply
@@ -394,7 +393,7 @@ class ReplyConstraint:
         full = _node_at(self.full, self.action) if state[0] == "A" else None
         while True:
             if state[0] == "P":
-                ch = REPLY_PREFIX[state[1]]
+                ch = self.prefix[state[1]]
             elif state[0] == "S":
                 ch = " "
             elif state[0] in "AM" and state[1] is not self.root and _single(state[1]) \

@@ -27,6 +27,7 @@ from inteliplan.runtime.sim.layout import load_layout
 from inteliplan.runtime.sim.motion import attach, drive
 from inteliplan.runtime.sim.scene_setup import SceneSetup, find_spot, setup_scene
 from inteliplan.runtime.sim.sim import Sim, wrap
+from inteliplan.runtime.sim.skill_motions import MOTIONS, check_motions
 from inteliplan.runtime.sim.vision import (
     Detection,
     Detector,
@@ -277,16 +278,15 @@ class MujocoRobot(Robot):
         return side if side.ok else reach
 
     def execute(self, action: C.Action) -> SkillResult:
-        from inteliplan.runtime.sim import skill_motions as skills
-
         kinds = self.template.skills.get(action.skill, ())
         args = tuple(self.scene_name(a) if k == "object" else a for k, a in zip(kinds, action.args, strict=False))
         for kind, arg in zip(kinds, args, strict=False):  # never act on what is not in the scene
             if kind == "object" and arg not in self.sim.objects:
                 return SkillResult(False, f"there is no {arg} here", "precondition")
-        if action.skill in self.faults and not skills.PHYSICAL_FAULTS.get(action.skill):
+        registered = MOTIONS[action.skill]
+        if action.skill in self.faults and not registered.physical_faults:
             return SkillResult(False, self.faults.pop(action.skill), "injected")
-        return getattr(skills, f"skill_{action.skill}")(self, *args)
+        return registered.run(self, *args)
 
     def move_object(self, obj: str, to: str) -> MujocoRobot:
         """The person helps: they put the object on a free spot of `to`."""
@@ -344,5 +344,6 @@ def mujoco_robot(raw: dict, template: Template, seed: int = 0, source: str = "<s
     """A robot from a scene dict (the scene-file format, checked as the symbolic world checks
     it); `source` names it in errors."""
     check_scene(raw, template, source)
+    check_motions(template)
     layout = load_layout(template.folder, tuple(template.locations))
     return MujocoRobot(template, setup_scene(raw, template, layout, source, seed), seed, scene=raw)

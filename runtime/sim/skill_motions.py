@@ -10,14 +10,44 @@ aimed off the object), so that what the robot reports comes from what the physic
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
+from inteliplan.runtime.errors import TemplateError
 from inteliplan.runtime.robot_interface import SkillResult
 from inteliplan.runtime.sim.feasibility import approach_waypoints, rz
 from inteliplan.runtime.sim.layout import STANDOFF
 from inteliplan.runtime.sim.motion import attach, base_route, detach, drive, in_grasp, set_gripper
 from inteliplan.runtime.sim.scene_setup import free_spots, object_fits
 
-PHYSICAL_FAULTS = {"pick": True, "open": True, "close": True}  # the rest are reported as given
+Motion = Callable[..., SkillResult]  # (robot, *args) -> the outcome, verified in the simulated world
+
+
+@dataclass(frozen=True)
+class Registered:
+    run: Motion
+    physical_faults: bool  # an injected fault happens in the physics; for the rest it is reported as given
+
+
+MOTIONS: dict[str, Registered] = {}  # skill name -> its motion, as `runtime/skills.py` names the skills
+
+
+def motion(name: str, physical_faults: bool = False) -> Callable[[Motion], Motion]:
+    """Registers the MuJoCo side of the skill `name` defined in `runtime.skills.SKILLS`."""
+    def register(run: Motion) -> Motion:
+        MOTIONS[name] = Registered(run, physical_faults)
+        return run
+    return register
+
+
+def check_motions(template) -> None:
+    """Every skill the template lists has a motion here (the template loader checked its definition)."""
+    missing = [s for s in template.skills if s not in MOTIONS]
+    if missing:
+        raise TemplateError(str(template.folder / "skills.json"), f"skills.{missing[0]}",
+                            f"a skill with a MuJoCo motion in runtime/sim/skill_motions.py ({', '.join(MOTIONS)})")
+
+
 TURNS = {"left": math.pi / 2, "right": -math.pi / 2, "around": math.pi}
 # The search's head scan: wider pans and a higher tilt than the round's look (robot.SCAN), the
 # second row swept back the way the first came (a return sweep of 3 rad costs a second a look).
@@ -39,6 +69,7 @@ def _drive_base(robot, goal, ends: tuple[str, ...]) -> SkillResult:
     return SkillResult(True)
 
 
+@motion("go")
 def skill_go(robot, location: str) -> SkillResult:
     piece = robot.layout.furniture[location]
     _carry(robot)
@@ -49,6 +80,7 @@ def skill_go(robot, location: str) -> SkillResult:
     return result
 
 
+@motion("turn")
 def skill_turn(robot, direction: str) -> SkillResult:
     x, y, yaw = robot.sim.base_pose()
     drive(robot.sim, {robot.spec.base_joints[2]: yaw + TURNS[direction]})
@@ -91,6 +123,7 @@ def _fault(robot, skill: str) -> str | None:
     return None
 
 
+@motion("pick", physical_faults=True)
 def skill_pick(robot, obj: str) -> SkillResult:
     if robot.holding:
         return SkillResult(False, f"the hand already holds the {robot.holding}", "precondition")
@@ -197,6 +230,7 @@ def _place_reach(robot, piece, targets: list[list[float]]):
     return tilted or reach
 
 
+@motion("place")
 def skill_place(robot, obj: str, location: str) -> SkillResult:
     if robot.holding != obj:
         return SkillResult(False, f"the hand does not hold the {obj}", "precondition")
@@ -274,10 +308,12 @@ def _move_part(robot, container: str, value: float) -> SkillResult:
     return SkillResult(True) if moved else SkillResult(False, f"the {container} is blocked", "blocked")
 
 
+@motion("open", physical_faults=True)
 def skill_open(robot, container: str) -> SkillResult:
     return _move_part(robot, container, robot.part(container).open)
 
 
+@motion("close", physical_faults=True)
 def skill_close(robot, container: str) -> SkillResult:
     return _move_part(robot, container, 0.0)
 
@@ -288,6 +324,7 @@ SEARCH_SIM_S = 60.0  # no new place is started after this much simulated time
 NEW_ANGLE = 0.2  # m: a viewpoint this close to one already looked from adds no new angle
 
 
+@motion("search")
 def skill_search(robot, obj: str) -> SkillResult:
     """Look where it stands; where that fails, walk the room: each surface and open container of
     the template, nearest first, each from the side that looks at it from the angle most unlike

@@ -88,19 +88,30 @@ def test_the_three_layers_agree_on_every_datagen_plan_and_its_broken_variants(te
 
 
 PUSH = skills.Skill(  # shut a container with a push: the hand may be full
+    ("container",),
     lambda h, a, containers: None if a[0] in h.open else f"the {a[0]} is already closed",
-    lambda h, a: dataclasses.replace(h, open=h.open - {a[0]}, at=a[0]))
+    lambda h, a: dataclasses.replace(h, open=h.open - {a[0]}, at=a[0]), bound=("openable", 0))
 
 
-def test_a_new_skill_is_a_table_row_and_template_data(tmp_path, monkeypatch):
+def test_a_new_skill_is_a_definition_and_template_data(tmp_path, monkeypatch):
+    from inteliplan.runtime.sim.skill_motions import check_motions
+
     folder = tmp_path / "pushing_kitchen"
     shutil.copytree(templates_root() / "kitchen", folder)
     raw = json.loads((folder / "skills.json").read_text())
     raw["skills"]["push"] = ["container"]
     (folder / "skills.json").write_text(json.dumps(raw))
-    with pytest.raises(TemplateError, match="skills.push: .*a row in runtime/skills.py"):
-        load_template(folder)  # data alone is not enough: the skill needs its row
+    with pytest.raises(TemplateError, match="skills.push: .*a skill defined in runtime/skills.py"):
+        load_template(folder)  # data alone is not enough: the skill needs its definition
     monkeypatch.setitem(skills.SKILLS, "push", PUSH)
+    raw["skills"]["push"] = ["location"]
+    (folder / "skills.json").write_text(json.dumps(raw))
+    with pytest.raises(TemplateError, match=r"skills.push: .*argument kinds defined .*\['container'\]"):
+        load_template(folder)
+    raw["skills"]["push"] = ["container"]
+    (folder / "skills.json").write_text(json.dumps(raw))
+    with pytest.raises(TemplateError, match="skills.push: .*a MuJoCo motion in runtime/sim/skill_motions.py"):
+        check_motions(load_template(folder))  # the MuJoCo robot asks for its motion too
     t = load_template(folder)
     text = "<robot>: pick(apple), go(drawer), push(drawer), go(user), place(apple, user)"
     plan = C.validate_plan(C.parse_reply(text), C.Vocabulary.for_scene(t, ("apple",)))

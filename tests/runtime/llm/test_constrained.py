@@ -10,11 +10,14 @@ from hypothesis import strategies as st
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract.gbnf import accepts as accepts_gbnf
 from inteliplan.runtime.contract.gbnf import round_gbnf
-from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.contract.grammar import action_calls
+from inteliplan.runtime.contract.round import Preconditions, RoundRules
 from inteliplan.runtime.errors import ReplyParseError
-from inteliplan.runtime.llm.constrained import Preconditions, ReplyConstraint, action_strings
+from inteliplan.runtime.llm.constrained import ReplyConstraint
 from inteliplan.runtime.llm.generate import SamplingConfig, generate
 from inteliplan.runtime.llm.loading import load_model
+from inteliplan.runtime.planner import reply_constraint
+from inteliplan.runtime.planner import round_constraint as planner_constraint
 from inteliplan.runtime.template import load_template
 
 TEMPLATES = {name: load_template(name) for name in ("hsr", "kitchen")}
@@ -35,7 +38,7 @@ def test_constrained_output_always_parses_and_validates(tiny, seed, budget):
     vocab = random_vocab(rng)
     required = tuple(rng.sample(vocab.objects, rng.randint(0, min(3, len(vocab.objects)))))
     messages = random_messages(rng, vocab) if rng.random() < 0.7 else None
-    cons = ReplyConstraint(tiny.tokenizer, vocab, budget, required, messages)
+    cons = reply_constraint(tiny.tokenizer, vocab, budget, required, messages)
     cfg = SamplingConfig(temperature=rng.choice([0.0, 1.0, 2.0]), max_new_tokens=budget, seed=seed)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], cfg, cons)
     assert g.stopped == "end", g.text
@@ -85,7 +88,7 @@ def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     messages = random_messages(rng, vocab)[:1] or (C.msg_not_seen(vocab.objects[0]),)
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 160, (), messages)
+    cons = reply_constraint(tiny.tokenizer, vocab, 160, (), messages)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(2.0, max_new_tokens=160, seed=seed), cons)
     reply = C.parse_reply(g.text)
     if isinstance(reply, C.Message):
@@ -105,7 +108,7 @@ def accepts(cons: ReplyConstraint, text: str) -> bool:
 def test_a_plan_never_picks_what_it_has_placed(tiny):
     t = TEMPLATES["hsr"]
     vocab = C.Vocabulary.for_scene(t, ("apple", "pear"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 160)
+    cons = reply_constraint(tiny.tokenizer, vocab, 160)
     for token in tiny.tokenizer.encode("<robot>: pick(apple), go(shelf), place(apple, shelf), "):
         cons.advance(token)
     assert cons.state == ("A", cons.root)
@@ -117,12 +120,12 @@ def test_a_plan_never_picks_what_it_has_placed(tiny):
 def test_the_hand_rule_follows_the_plan_from_the_state(tiny):
     """`pick` needs an empty hand and `place` the held object, from what `<state>` says is held."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    held = ReplyConstraint(tiny.tokenizer, vocab, 160, rules=rules(vocab, holding="apple"))
+    held = reply_constraint(tiny.tokenizer, vocab, 160, rules=rules(vocab, holding="apple"))
     for token in tiny.tokenizer.encode("<robot>: "):
         held.advance(token)
     assert not accepts(held, "pick(pear)") and not accepts(held, "pick(apple)")
     assert accepts(held, "place(apple, shelf)") and not accepts(held, "place(pear, shelf)")
-    empty = ReplyConstraint(tiny.tokenizer, vocab, 160)
+    empty = reply_constraint(tiny.tokenizer, vocab, 160)
     for token in tiny.tokenizer.encode("<robot>: go(shelf), pick(pear), "):
         empty.advance(token)
     assert not accepts(empty, "pick(apple)") and not accepts(empty, "place(apple, user)")
@@ -136,7 +139,7 @@ def test_unreachable_objects_and_closed_containers(tiny):
     """No `pick` of what `<feasibility>` marks out of reach; a container starts closed: `place`
     into it only after this plan opens it, and `open`/`close` need an empty hand."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, barred=frozenset({"apple"})))
+    cons = reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, barred=frozenset({"apple"})))
     for token in tiny.tokenizer.encode("<robot>: "):
         cons.advance(token)
     assert not accepts(cons, "pick(apple)") and accepts(cons, "pick(pear)")
@@ -145,7 +148,7 @@ def test_unreachable_objects_and_closed_containers(tiny):
         cons.advance(token)
     assert not accepts(cons, "place(pear, drawer)") and accepts(cons, "place(pear, shelf)")
     assert not accepts(cons, "open(drawer)")  # the hand holds the pear
-    opened = ReplyConstraint(tiny.tokenizer, vocab, 200)
+    opened = reply_constraint(tiny.tokenizer, vocab, 200)
     for token in tiny.tokenizer.encode("<robot>: go(drawer), open(drawer), go(shelf), pick(pear), "):
         opened.advance(token)
     assert accepts(opened, "place(pear, drawer)") and not accepts(opened, "place(pear, cupboard)")
@@ -156,20 +159,20 @@ def test_unreachable_objects_and_closed_containers(tiny):
 
 def test_a_plan_picks_only_what_the_round_requires(tiny):
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, required=("pear",))
+    cons = reply_constraint(tiny.tokenizer, vocab, 200, required=("pear",))
     for token in tiny.tokenizer.encode("<robot>: "):
         cons.advance(token)
     assert accepts(cons, "pick(pear)") and not accepts(cons, "pick(apple)")
-    free = ReplyConstraint(tiny.tokenizer, vocab, 200)
+    free = reply_constraint(tiny.tokenizer, vocab, 200)
     for token in tiny.tokenizer.encode("<robot>: "):
         free.advance(token)
     assert accepts(free, "pick(apple)") and accepts(free, "pick(pear)")
 
 
-def round_constraint(tiny, inputs: C.PromptInputs, prefix: str) -> ReplyConstraint:
+def fed_round(tiny, inputs: C.PromptInputs, prefix: str) -> ReplyConstraint:
     template = TEMPLATES["hsr"]
     vocab = C.Vocabulary.for_scene(template, C.plan_objects(inputs))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 240, C.required_objects(inputs),
+    cons = reply_constraint(tiny.tokenizer, vocab, 240, C.required_objects(inputs),
                            rules=Preconditions.for_round(inputs, template))
     for token in tiny.tokenizer.encode(prefix):
         cons.advance(token)
@@ -183,7 +186,7 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
     inputs = C.PromptInputs("put the pear on the coffee table",
                             (C.Sighting("pear", (C.Instance("pear", "shelf"),)),), (("pear", True),),
                             C.RobotState("home"))
-    cons = round_constraint(tiny, inputs, "<robot>: ")
+    cons = fed_round(tiny, inputs, "<robot>: ")
     assert accepts(cons, "go(shelf)") and accepts(cons, "go(living_table)")
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "open(drawer)")
     for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
@@ -191,11 +194,11 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
     assert accepts(cons, "place(pear, living_table)") and not accepts(cons, "place(pear, user)")
     assert not accepts(cons, "place(pear, dining_table)") and not accepts(cons, "place(pear, shelf)")
     assert not accepts(cons, "place(pear, trash_bin)")  # the task names where it goes
-    binned = round_constraint(tiny, replace(inputs, user="throw away the pear from the shelf"),
+    binned = fed_round(tiny, replace(inputs, user="throw away the pear from the shelf"),
                               "<robot>: go(shelf), pick(pear), ")
     assert accepts(binned, "place(pear, trash_bin)") and not accepts(binned, "place(pear, living_table)")
     drawer = replace(inputs, user="put the pear in the drawer")
-    assert accepts(round_constraint(tiny, drawer, "<robot>: "), "open(drawer)")
+    assert accepts(fed_round(tiny, drawer, "<robot>: "), "open(drawer)")
 
 
 def test_the_person_is_a_destination_only_when_asked(tiny):
@@ -206,15 +209,15 @@ def test_the_person_is_a_destination_only_when_asked(tiny):
     inputs = C.PromptInputs("snatch the bottle of water", (bottle,), (("bottle", True),),
                             C.RobotState("home"))
     assert not C.asks_delivery(inputs)
-    cons = round_constraint(tiny, inputs, "<robot>: go(shelf), pick(bottle), ")
+    cons = fed_round(tiny, inputs, "<robot>: go(shelf), pick(bottle), ")
     assert not accepts(cons, "go(user)") and not accepts(cons, "place(bottle, user)")
-    held = round_constraint(tiny, inputs, "<robot>: go(shelf), pick(bottle)")
+    held = fed_round(tiny, inputs, "<robot>: go(shelf), pick(bottle)")
     assert held.eos in held.candidates().tolist()
     for text in ("snatch the bottle for me", "I need the bottle", "fetch the bottle",
                  "bring the bottle here", "could you get the bottle"):
         asked = replace(inputs, user=text)
         assert C.asks_delivery(asked), text
-        assert accepts(round_constraint(tiny, asked, "<robot>: go(shelf), pick(bottle), "),
+        assert accepts(fed_round(tiny, asked, "<robot>: go(shelf), pick(bottle), "),
                        "go(user), place(bottle, user)")
     retry = replace(inputs, user="try again", history=(C.Turn("hand me the bottle", "go(shelf)"),))
     assert C.asks_delivery(retry)
@@ -225,11 +228,11 @@ def test_the_bin_only_for_a_disposal_which_ends_there(tiny):
     may not end holding the lemon."""
     lemon = C.Sighting("lemon", (C.Instance("lemon", "shelf"),))
     grab = C.PromptInputs("please grab the lemon", (lemon,), (("lemon", True),), C.RobotState("home"))
-    cons = round_constraint(tiny, grab, "<robot>: go(shelf), pick(lemon)")
+    cons = fed_round(tiny, grab, "<robot>: go(shelf), pick(lemon)")
     assert cons.eos in cons.candidates().tolist() and not accepts(cons, ", go(trash_bin)")
     chuck = replace(grab, user="chuck the lemon")
     assert C.asks_disposal(chuck.user) and not C.asks_disposal(grab.user)
-    cons = round_constraint(tiny, chuck, "<robot>: go(shelf), pick(lemon)")
+    cons = fed_round(tiny, chuck, "<robot>: go(shelf), pick(lemon)")
     assert cons.eos not in cons.candidates().tolist()
     assert accepts(cons, ", go(trash_bin), place(lemon, trash_bin)")
 
@@ -241,14 +244,14 @@ def test_guidance_says_where_things_are_not_where_they_go(tiny):
     moved = C.PromptInputs("I moved it to the kitchen counter, try again", (cup,), (("cup", True),),
                            C.RobotState("home"),
                            (C.Turn("bring me the cup", C.msg_unreachable("cup")),))
-    cons = round_constraint(tiny, moved, "<robot>: ")
+    cons = fed_round(tiny, moved, "<robot>: ")
     assert accepts(cons, "go(kitchen_counter), pick(cup), ")
     for token in tiny.tokenizer.encode("go(kitchen_counter), pick(cup), "):
         cons.advance(token)
     assert accepts(cons, "go(user), place(cup, user)")
     assert not accepts(cons, "place(cup, kitchen_counter)")
     task = replace(moved, user="put the cup on the kitchen counter", history=())
-    assert accepts(round_constraint(tiny, task, "<robot>: go(kitchen_counter), pick(cup), "),
+    assert accepts(fed_round(tiny, task, "<robot>: go(kitchen_counter), pick(cup), "),
                    "place(cup, kitchen_counter)")
 
 
@@ -257,12 +260,12 @@ def test_of_several_instances_only_the_chosen_side(tiny):
     "the one on the right" leaves only the right cup, and requires it."""
     cups = C.Sighting("cup", (C.Instance("cup_1", "shelf", "left"), C.Instance("cup_2", "shelf", "right")))
     asked = C.PromptInputs("bring me the cup", (cups,), (("cup", True),), C.RobotState("home"))
-    cons = round_constraint(tiny, asked, "<robot>: ")
+    cons = fed_round(tiny, asked, "<robot>: ")
     assert not accepts(cons, "pick(cup_1)") and not accepts(cons, "pick(cup_2)")
     question = C.msg_several("cup", cups.instances)
     answered = replace(asked, user="the one on the right", history=(C.Turn("bring me the cup", question),))
     assert C.required_objects(answered) == ("cup_2",)
-    cons = round_constraint(tiny, answered, "<robot>: ")
+    cons = fed_round(tiny, answered, "<robot>: ")
     assert accepts(cons, "pick(cup_2)") and not accepts(cons, "pick(cup_1)")
     assert C.named_side("I could use the cup right now") is None
     assert C.named_side("give me the left one") == "left"
@@ -274,15 +277,15 @@ def test_a_plan_for_a_destination_does_not_end_holding_and_candidates_wait_for_a
     fruit seen for "a fruit": none may be picked until the person says which."""
     pear = C.Sighting("pear", (C.Instance("pear", "shelf"),))
     put = C.PromptInputs("put the pear on the coffee table", (pear,), (("pear", True),), C.RobotState("home"))
-    cons = round_constraint(tiny, put, "<robot>: go(shelf), pick(pear)")
+    cons = fed_round(tiny, put, "<robot>: go(shelf), pick(pear)")
     assert cons.eos not in cons.candidates().tolist()
     grab = replace(put, user="grab the pear from the shelf")
     assert C.mentioned_locations(grab.user, TEMPLATES["hsr"], sources=False) == ()
-    cons = round_constraint(tiny, grab, "<robot>: go(shelf), pick(pear)")
+    cons = fed_round(tiny, grab, "<robot>: go(shelf), pick(pear)")
     assert cons.eos in cons.candidates().tolist()
     fruit = C.Sighting("fruit", (C.Instance("pear", "shelf"), C.Instance("apple", "shelf")), True)
     ask = C.PromptInputs("bring me a fruit", (fruit,), (("pear", True), ("apple", True)), C.RobotState("home"))
-    cons = round_constraint(tiny, ask, "<robot>: ")
+    cons = fed_round(tiny, ask, "<robot>: ")
     assert not accepts(cons, "pick(pear)") and not accepts(cons, "pick(apple)")
 
 
@@ -290,7 +293,7 @@ def test_what_the_rules_cut_stays_in_the_score(tiny):
     """The tokens only the preconditions rule out are in `scope` (a plan's score is normalised
     over them) and are never forced over: a pick narrowed to one object is sampled."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, barred=frozenset({"apple"})))
+    cons = reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, barred=frozenset({"apple"})))
     for token in tiny.tokenizer.encode("<robot>: go(shelf), pick("):
         cons.advance(token)
     ids = cons.candidates()
@@ -299,7 +302,7 @@ def test_what_the_rules_cut_stays_in_the_score(tiny):
     cut = [cons.table.strings[i] for i in scope[len(ids):].tolist()]
     assert cut and all("apple".startswith(s) or s.startswith("apple") for s in cut)
     assert cons.forced() == []  # the grammar alone would allow the apple here
-    free = ReplyConstraint(tiny.tokenizer, vocab, 200)
+    free = reply_constraint(tiny.tokenizer, vocab, 200)
     for token in tiny.tokenizer.encode("<robot>: go(shelf), pick("):
         free.advance(token)
     assert free.scope(free.candidates()).tolist() == free.candidates().tolist()
@@ -317,21 +320,21 @@ def test_jump_forward_feeds_the_single_continuation(tiny):
     t = TEMPLATES["hsr"]
     vocab = C.Vocabulary(skills={"pick": ("object",)}, objects=("orange",), locations=tuple(t.locations),
                          containers=t.containers, directions=t.directions)
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 64)
+    cons = reply_constraint(tiny.tokenizer, vocab, 64)
     forced = cons.forced()
     assert tiny.tokenizer.decode(forced) == "<robot>:"
-    assert action_strings(vocab) == ["pick(orange)"]
+    assert list(action_calls(vocab)) == ["pick(orange)"]
 
 
 def test_real_tokenizer_masks(tmp_path):
     lm = load_model()
     t = TEMPLATES["hsr"]
     vocab = C.Vocabulary.for_scene(t, ("apple", "wine_bottle"))
-    cons = ReplyConstraint(lm.tokenizer, vocab, 96)
+    cons = reply_constraint(lm.tokenizer, vocab, 96)
     prompt = C.render_prompt(t, C.PromptInputs("bring me the apple", (), (), C.RobotState("home")),
                              lm.tokenizer.chat_template)
     for temperature in (0.0, 1.5):
-        cons = ReplyConstraint(lm.tokenizer, vocab, 96)
+        cons = reply_constraint(lm.tokenizer, vocab, 96)
         g = generate(lm.model, lm.tokenizer, lm.tokenizer.encode(prompt),
                      SamplingConfig(temperature=temperature, max_new_tokens=96, seed=1), cons)
         reply = C.parse_reply(g.text)  # raises where the mask let a token off the grammar through
@@ -349,7 +352,7 @@ def test_a_plan_ends_only_once_it_uses_every_required_object(tiny, seed):
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     required = tuple(rng.sample(vocab.objects, min(2, len(vocab.objects))))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 120, required)
+    cons = reply_constraint(tiny.tokenizer, vocab, 120, required)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(1.0, max_new_tokens=120, seed=seed), cons)
     reply = C.parse_reply(g.text)
     if isinstance(reply, C.Plan):
@@ -369,7 +372,7 @@ def test_greedy_keeps_the_likelier_reply_kind(tiny, seed):
     prompt = [rng.randrange(5, 200) for _ in range(6)]
 
     def run(compare: bool):
-        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, (), messages)
+        cons = reply_constraint(tiny.tokenizer, vocab, 160, (), messages)
         return generate(tiny.model, tiny.tokenizer, prompt, SamplingConfig(0.0, max_new_tokens=160,
                         compare_kinds=compare), cons)
 
@@ -428,14 +431,14 @@ def test_the_search_scores_what_it_returns_and_never_below_greedy(tiny, seed):
     prompt = [rng.randrange(3, 200) for _ in range(6)]
 
     def run(detours: int):
-        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+        cons = reply_constraint(tiny.tokenizer, vocab, 160, required, messages)
         return generate(tiny.model, tiny.tokenizer, prompt, SamplingConfig(0.0, max_new_tokens=160,
                         detours=detours), cons)
 
     greedy, searched = run(0), run(8)
     assert searched.score >= greedy.score - 1e-4
     C.parse_reply(searched.text)
-    fresh = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+    fresh = reply_constraint(tiny.tokenizer, vocab, 160, required, messages)
     assert abs(rescored(tiny, prompt, fresh, searched.tokens) - searched.score) < 1e-3
 
 
@@ -443,7 +446,7 @@ def test_no_search_at_a_closed_container(tiny):
     """The camera cannot see into a closed container: at one, the plan opens it before a search.
     Where the robot stands follows the plan from `<state>`; after a pick it is not known."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "cup"))
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home"))
+    cons = reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home"))
     for token in tiny.tokenizer.encode("<robot>: "):
         cons.advance(token)
     assert accepts(cons, "search(cup)")
@@ -453,7 +456,7 @@ def test_no_search_at_a_closed_container(tiny):
     for token in tiny.tokenizer.encode("open(cupboard), "):
         cons.advance(token)
     assert accepts(cons, "search(cup)")
-    start = ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="drawer"))
+    start = reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="drawer"))
     for token in tiny.tokenizer.encode("<robot>: "):
         start.advance(token)
     assert not accepts(start, "search(cup)")
@@ -470,23 +473,23 @@ def fed(tiny, cons: ReplyConstraint, text: str) -> ReplyConstraint:
 
 def test_no_go_to_where_the_robot_stands_and_no_two_in_a_row(tiny):
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
-    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home")), "<robot>: ")
+    cons = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home")), "<robot>: ")
     assert accepts(cons, "go(home)")  # a first go may re-approach where the robot stands
     fed(tiny, cons, "go(shelf), ")
     assert not accepts(cons, "go(shelf)") and not accepts(cons, "go(user)")
     assert accepts(cons, "search(apple)")
     fed(tiny, cons, "search(apple), ")
     assert accepts(cons, "go(user)") and not accepts(cons, "go(shelf)")
-    off = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home", progress=False)),
+    off = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, at="home", progress=False)),
               "<robot>: go(shelf), ")
     assert accepts(off, "go(user)")
 
 
 def test_a_turn_is_followed_by_a_search(tiny):
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
-    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200), "<robot>: turn(right), ")
+    cons = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 200), "<robot>: turn(right), ")
     assert not accepts(cons, "go(user)") and not accepts(cons, "turn(left)") and accepts(cons, "search(apple)")
-    ends = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 200), "<robot>: turn(right)")
+    ends = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 200), "<robot>: turn(right)")
     assert cons.eos not in ends.candidates().tolist() and not ends.pre.may_end()
 
 
@@ -494,7 +497,7 @@ def test_no_action_twice_with_nothing_changed(tiny):
     """The wandering loop: with nothing picked, placed or opened since, the same look or the same
     drive is cut; once the world changes, it is new."""
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, at="home")),
+    cons = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, at="home")),
                "<robot>: go(user), turn(right), search(apple), go(shelf), ")
     assert not accepts(cons, "search(apple)") and accepts(cons, "search(pear)")
     assert not accepts(cons, "turn(right)")  # done before, with nothing changed since
@@ -506,14 +509,14 @@ def test_no_action_twice_with_nothing_changed(tiny):
 
 def test_the_plan_length_is_bounded_by_what_the_round_needs(tiny):
     from inteliplan.runtime.contract import RoundPlaces
-    from inteliplan.runtime.llm.constrained import step_bound
+    from inteliplan.runtime.contract.round import step_bound
 
     places = RoundPlaces(frozenset({"user"}), frozenset({"user", "shelf"}), frozenset())
     assert step_bound(frozenset({"apple"}), places, None) == 6 + 4
     assert step_bound(frozenset(), places, "pear") == 6 + 4
     assert step_bound(frozenset({"apple", "pear", "cup"}), places, None) == 16  # MAX_ACTIONS
     vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "pear"))
-    cons = fed(tiny, ReplyConstraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, max_steps=3)),
+    cons = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 300, rules=rules(vocab, max_steps=3)),
                "<robot>: go(shelf), search(apple), pick(apple)")
     # The third of three actions: only the end token may follow, scored against the comma the bound cut.
     assert cons.candidates().tolist() == [cons.eos] and not cons.done()
@@ -527,7 +530,7 @@ def test_the_progress_rules_never_strand_a_plan(tiny, seed):
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     bound = rng.randint(2, 8)
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 200, (vocab.objects[0],), None,
+    cons = reply_constraint(tiny.tokenizer, vocab, 200, (vocab.objects[0],), None,
                            rules(vocab, requested=frozenset({vocab.objects[0]}), max_steps=bound,
                                  at=rng.choice(vocab.locations)))
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7], SamplingConfig(2.0, max_new_tokens=200, seed=seed), cons)
@@ -549,7 +552,7 @@ def test_the_search_never_crashes_under_the_round_rules(tiny, seed, forwards):
     bound = rng.randint(1, 10)
     pre = rules(vocab, requested=required, max_steps=bound, at=rng.choice(vocab.locations),
                 holding=rng.choice([None, vocab.objects[0]]), release=rng.random() < 0.5)
-    cons = ReplyConstraint(tiny.tokenizer, vocab, 160, tuple(required), random_messages(rng, vocab), pre)
+    cons = reply_constraint(tiny.tokenizer, vocab, 160, tuple(required), random_messages(rng, vocab), pre)
     cfg = SamplingConfig(0.0, max_new_tokens=160, detours=8, search_forwards=forwards)
     g = generate(tiny.model, tiny.tokenizer, [rng.randrange(3, 200) for _ in range(5)], cfg, cons)
     reply = C.parse_reply(g.text)
@@ -574,7 +577,7 @@ def test_the_search_time_budget_is_hard(tiny, seed, seconds):
     prompt = [rng.randrange(3, 200) for _ in range(6)]
 
     def run(detours: int, budget: float | None):
-        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+        cons = reply_constraint(tiny.tokenizer, vocab, 160, required, messages)
         cfg = SamplingConfig(0.0, max_new_tokens=160, detours=detours, search_seconds=budget)
         return generate(tiny.model, tiny.tokenizer, prompt, cfg, cons)
 
@@ -585,7 +588,7 @@ def test_the_search_time_budget_is_hard(tiny, seed, seconds):
     if seconds == 0:
         assert searched.tokens == greedy.tokens
     assert searched.stopped == "end" and searched.score >= greedy.score - 1e-4
-    fresh = ReplyConstraint(tiny.tokenizer, vocab, 160, required, messages)
+    fresh = reply_constraint(tiny.tokenizer, vocab, 160, required, messages)
     assert abs(rescored(tiny, prompt, fresh, searched.tokens) - searched.score) < 1e-3
 
 
@@ -599,7 +602,7 @@ def test_the_reply_time_budget_cuts_the_greedy_reply_too(tiny, detours):
     prompt = [rng.randrange(3, 200) for _ in range(6)]
 
     def run(budget: float | None):
-        cons = ReplyConstraint(tiny.tokenizer, vocab, 160, (), messages)
+        cons = reply_constraint(tiny.tokenizer, vocab, 160, (), messages)
         cfg = SamplingConfig(0.0, max_new_tokens=160, detours=detours, reply_seconds=budget)
         return generate(tiny.model, tiny.tokenizer, prompt, cfg, cons)
 
@@ -636,7 +639,7 @@ def test_the_rounds_gbnf_accepts_every_complete_reply_of_the_decoder(tiny, datas
     template = load_template(json.loads((dataset / "manifest.json").read_text())["template"])
     lines = (dataset / "train.jsonl").read_text().splitlines()
     rules = RoundRules.for_round(C.PromptInputs.from_dict(json.loads(rng.choice(lines))["meta"]["inputs"]), template)
-    cons = ReplyConstraint.for_round(tiny.tokenizer, rules, 160)
+    cons = planner_constraint(tiny.tokenizer, rules, 160)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(1.0, max_new_tokens=160, seed=seed), cons)
-    incomplete = cons.state[0] == "E" and bool(cons.missing or not cons.pre.may_end())
+    incomplete = cons.state[0] == "E" and not cons.pre.may_end()
     assert accepts_gbnf(round_gbnf(rules), g.text) or incomplete, g.text

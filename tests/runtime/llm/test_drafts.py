@@ -7,9 +7,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from inteliplan.runtime.errors import ModelLoadError
-from inteliplan.runtime.llm.constrained import ReplyConstraint
 from inteliplan.runtime.llm.drafts import DraftTable, build_drafts, drafts_json, read_drafts
 from inteliplan.runtime.llm.generate import SamplingConfig, generate
+from inteliplan.runtime.planner import reply_constraint
 from tests.runtime.llm.test_constrained import random_messages, random_vocab
 
 
@@ -51,7 +51,7 @@ def test_drafts_change_the_forwards_not_the_reply(tiny, seed):
     prompt = [rng.randrange(5, 200) for _ in range(6)]
 
     def run(drafts):
-        cons = ReplyConstraint(tiny.tokenizer, vocab, 80, (), messages)
+        cons = reply_constraint(tiny.tokenizer, vocab, 80, (), messages)
         return generate(tiny.model, tiny.tokenizer, prompt, SamplingConfig(max_new_tokens=80), cons,
                         drafts=drafts)
 
