@@ -77,7 +77,8 @@ def test_unknown_template_lists_known():
      "did you mean 'phrases'"),
     ("locations.json", lambda d: d["locations"]["shelf"].__setitem__("heigth", 1.0), "locations.shelf.heigth",
      "did you mean 'height'"),
-    ("skills.json", lambda d: d["skills"].__setitem__("pour", ["object"]), "skills.pour", "a skill defined in runtime/skills.py"),
+    ("skills.json", lambda d: d["skills"].__setitem__("pour", ["object"]), "skills.pour",
+     "a skill defined in runtime/skills.py"),
 ])
 def test_bad_sizes_unknown_keys_and_skills_without_a_definition(tmp_path, file, mutate, key, pattern):
     folder = _copy(tmp_path)
