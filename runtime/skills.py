@@ -119,6 +119,9 @@ SKILLS: dict[str, Skill] = {
                    bound=("openable", 0)),
     "search": Skill(("object",), _search, world="reachable", looks=True, reveals="object"),
     "turn": Skill(("direction",), reveals="room", then="search"),
+    # Turn the head to a location from where the robot stands, to show the person what it looks
+    # at; nothing else changes. No shipped template lists it yet (its prompts would change).
+    "look": Skill(("location",), looks=True),
 }
 
 

@@ -87,6 +87,20 @@ def skill_turn(robot, direction: str) -> SkillResult:
     return SkillResult(True)
 
 
+@motion("look")
+def skill_look(robot, location: str) -> SkillResult:
+    """The head turns to the location's furniture from where the base stands (within the pan
+    joint's range), tilted down to its surface."""
+    fx, fy, _ = robot.layout.furniture[location].pose
+    x, y, yaw = robot.sim.base_pose()
+    pan = math.remainder(math.atan2(fy - y, fx - x) - yaw, 2 * math.pi)
+    low, high = robot.sim.model.joint("head_pan_joint").range
+    if not low <= pan <= high:
+        return SkillResult(False, f"the {location} is behind me", "unreachable")
+    drive(robot.sim, {"head_pan_joint": pan, "head_tilt_joint": -0.4}, speed=3.0, settle=0.1)
+    return SkillResult(True)
+
+
 def _follow(robot, reach, ends) -> SkillResult:
     """Drive to a staging pose with the arm tucked, unfold the arm there 10 cm above the pre-grasp
     height, drive in, lower to the pre-grasp pose, then the straight approach to the grasp.

@@ -136,3 +136,39 @@ def test_no_search_for_what_the_hand_holds():
 
     assert problem(Hand("seven_up", frozenset(), "bowl"), C.Action("search", ("seven_up",)), frozenset())
     assert problem(Hand(None, frozenset(), "bowl"), C.Action("search", ("seven_up",)), frozenset()) is None
+
+
+def test_look_is_one_definition_and_one_motion(tmp_path):
+    """The skill added as the registry's example: listed by a template, it plans, runs in the
+    symbolic world (nothing moves) and in MuJoCo (the head turns to the place)."""
+    import math
+
+    from inteliplan.runtime.sim.mujoco_robot import mujoco_robot
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+
+    folder = tmp_path / "looking_hsr"
+    shutil.copytree(templates_root() / "hsr", folder)
+    raw = json.loads((folder / "skills.json").read_text())
+    raw["skills"]["look"] = ["location"]
+    (folder / "skills.json").write_text(json.dumps(raw))
+    t = load_template(folder)
+    plan = C.validate_plan(C.parse_reply("<robot>: look(dining_table), go(dining_table), pick(apple)"),
+                           C.Vocabulary.for_scene(t, ("apple",)))
+    start = WorldState("home", None, {"apple": "dining_table"})
+    symbolic = SymbolicRobot(t, start)
+    assert symbolic.execute(plan.actions[0]).ok and symbolic.world == start
+    assert all(symbolic.execute(a).ok for a in plan.actions[1:]) and symbolic.world.holding == "apple"
+    scene = {"robot": {"at": "home", "holding": None}, "objects": [{"name": "apple", "at": "dining_table"}]}
+    robot = mujoco_robot(scene, t)
+    try:
+        result = robot.execute(plan.actions[0])
+        fx, fy, _ = robot.layout.furniture["dining_table"].pose
+        x, y, yaw = robot.sim.base_pose()
+        want = math.remainder(math.atan2(fy - y, fx - x) - yaw, 2 * math.pi)
+        low, high = robot.sim.model.joint("head_pan_joint").range
+        if low <= want <= high:
+            assert result.ok and abs(robot.sim.qpos("head_pan_joint") - want) < 0.05
+        else:
+            assert result.kind == "unreachable"
+    finally:
+        robot.close()
