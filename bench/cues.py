@@ -47,7 +47,7 @@ def run(planner, tasks, templates: dict) -> dict[str, list]:
     """Each task under each language in turn, so that the machine's state falls on all alike."""
     from tqdm import tqdm
 
-    from inteliplan.evaluation.evaluate import score_task
+    from inteliplan.evaluation.scoring import score_task
 
     results: dict[str, list] = {name: [] for name in templates}
     for task in tqdm(tasks, desc="tasks", unit="task", file=sys.stderr):
@@ -58,7 +58,7 @@ def run(planner, tasks, templates: dict) -> dict[str, list]:
 
 
 def row(name: str, scores: list, full: list | None) -> str:
-    from inteliplan.evaluation.evaluate import percentiles
+    from inteliplan.evaluation.reports import percentiles
 
     q = percentiles([x for s in scores for x in s.queries_s])
     solo = 100 * sum(s.solo_plan_ok for s in scores) / len(scores)

@@ -52,7 +52,7 @@ def run(planner, tasks, configs: dict) -> tuple[dict[str, list], list, dict[str,
     runs once unrecorded first. Returns the scores per config and the unbounded one's queries."""
     from tqdm import tqdm
 
-    from inteliplan.evaluation.evaluate import score_task
+    from inteliplan.evaluation.scoring import score_task
 
     query = planner.query
     seen, recorded = watch(query)
@@ -117,7 +117,7 @@ def progress_cuts(seen: list, template):
 
 
 def row(name: str, scores: list) -> str:
-    from inteliplan.evaluation.evaluate import percentiles
+    from inteliplan.evaluation.reports import percentiles
 
     q = percentiles([x for s in scores for x in s.queries_s])
     plans = 100 * sum(s.solo_plan_ok for s in scores) / len(scores)
@@ -161,7 +161,7 @@ def planner_configs(args) -> dict:
 def report(args, files: dict, results: dict, cuts, plans: int) -> None:
     import torch
 
-    from inteliplan.evaluation.evaluate import percentiles
+    from inteliplan.evaluation.reports import percentiles
     from inteliplan.runtime.threads import usable_cores
 
     tasks = sum(len(ts) for ts in files.values())

@@ -91,7 +91,7 @@ def time_llama(llm, prompts: list[list[int]], new: int) -> tuple[float, float]:
 # --- the prompts -----------------------------------------------------------------------------
 def dev_inputs(planner, n: int) -> list:
     """The inputs of the planner queries that the dev file's first `n` tasks make."""
-    from inteliplan.evaluation.evaluate import score_task
+    from inteliplan.evaluation.scoring import score_task
     from inteliplan.evaluation.tasks import load_tasks
 
     seen, query = [], planner.query
@@ -179,7 +179,7 @@ def why(q: Query, got: dict[str, str]) -> str:
 
 
 def run(args) -> int:
-    from inteliplan.evaluation.evaluate import percentiles
+    from inteliplan.evaluation.reports import percentiles
     from inteliplan.runtime.llm.loading import default_base_path
     from inteliplan.runtime.threads import usable_cores
 

@@ -27,7 +27,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.inputs import dataset, exit_code  # noqa: E402
-from inteliplan.evaluation.evaluate import percentiles  # noqa: E402
+from inteliplan.evaluation.reports import percentiles  # noqa: E402
 from inteliplan.runtime import contract as C  # noqa: E402
 from inteliplan.runtime.llm import generate as G  # noqa: E402
 from inteliplan.runtime.llm.generate import SamplingConfig, forward_chunk, generate  # noqa: E402

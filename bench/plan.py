@@ -33,11 +33,12 @@ from inteliplan.runtime.threads import quiet_openmp  # noqa: E402
 
 quiet_openmp()  # before torch loads, as `inteliplan` does
 
-from inteliplan.evaluation.evaluate import percentiles  # noqa: E402
-from inteliplan.runtime.episode import ScriptedPerson, run_episode  # noqa: E402
+from inteliplan.evaluation.reports import percentiles  # noqa: E402
+from inteliplan.runtime.episode import run_episode  # noqa: E402
 from inteliplan.runtime.errors import DataError  # noqa: E402
+from inteliplan.runtime.persons import ScriptedPerson  # noqa: E402
 from inteliplan.runtime.planner import WEIGHTS, Planner, PlannerConfig  # noqa: E402
-from inteliplan.runtime.sim.dataset import Recorder  # noqa: E402
+from inteliplan.runtime.sim.dataset import LeRobotRecorder  # noqa: E402
 from inteliplan.runtime.sim.layout import load_layout  # noqa: E402
 from inteliplan.runtime.sim.scene_setup import object_fits  # noqa: E402
 from inteliplan.runtime.template import load_template  # noqa: E402
@@ -202,7 +203,7 @@ def main() -> int:
                 robot.close()
                 rng.setstate(state)
                 robot = load_robot(args.world, tmp / "scene.json", template, args.seed + i)
-                recorder = recorder or Recorder(args.lerobot, robot.spec)
+                recorder = recorder or LeRobotRecorder(args.lerobot, robot.spec)
                 recorder.context = {"episode": i, "case": case}  # the recorder adds scene and seed
             ep, ok, wall_s, request, (delivered, wanted) = episode(
                 template, planner, robot, raw, target, case, at, rng, recorder)

@@ -74,7 +74,7 @@ def scene(args) -> dict:  # the object's place on the surface comes from the rob
 def record(args, template) -> tuple[Path, list[dict]]:
     """One pick demonstration per scene; returns the dataset and its episodes.jsonl lines."""
     from inteliplan.runtime.contract import Action
-    from inteliplan.runtime.sim.dataset import Recorder, read_side
+    from inteliplan.runtime.sim.dataset import LeRobotRecorder, read_side
     from inteliplan.runtime.sim.mujoco_robot import mujoco_robot
 
     root = args.out / "demos"
@@ -83,7 +83,7 @@ def record(args, template) -> tuple[Path, list[dict]]:
     try:
         for i in tqdm(range(args.episodes), desc="demonstrations"):
             robot = mujoco_robot(scene(args), template, args.seed + i)
-            recorder = recorder or Recorder(root, robot.spec, force=True, context={"case": "pick"})
+            recorder = recorder or LeRobotRecorder(root, robot.spec, force=True, context={"case": "pick"})
             recorder.context = {"case": "pick", "scene_index": i}
             recorder.start_round(robot, f"pick up the {args.object}", 1, [f"pick({args.object})"])
             result = robot.execute(Action("pick", (args.object,)))

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from inteliplan.datagen.families import FAMILIES, PLANNING_FAMILIES, V6_FAMILIES, Ctx, Round, Unfit
+from inteliplan.datagen.families import FAMILIES, PLANNING_FAMILIES, SPLIT_FAMILIES
+from inteliplan.datagen.families.common import Ctx, Round, Unfit
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.errors import ConfigError, TemplateError
 from inteliplan.runtime.outputs import swap_in
@@ -35,9 +36,10 @@ class DatagenConfig:
     template: str
     out: Path
     seed: int = 0
-    size: int = 690  # 300 left the rarer families (pick, put away) with a dozen samples each;
-    # v6's minimal pairs (pick/fetch, every side, a second question) took 480; v10's families 160,
-    # v11's (tours, errands, negation, places for someone else) 50
+    # 300 left the rarer families (pick, put away) with a dozen samples each; the split families'
+    # minimal pairs (pick/fetch, every side, a second question) take 480 of these, the wider
+    # language's families 160, tours, errands, negation and places for someone else 50.
+    size: int = 690
     eval_size: int = 40  # samples per split part
 
     def __post_init__(self):
@@ -149,7 +151,7 @@ def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
               "recovery": {c: cfg.eval_size / len(RECOVER_CATEGORIES) for c in RECOVER_CATEGORIES}}
     parts: dict[str, list[dict]] = {p: [] for p in PARTS}
     counts: Counter = Counter()
-    weights = {f: 1 for f in V6_FAMILIES}
+    weights = {f: 1 for f in SPLIT_FAMILIES}
     for _ in range(200 * cfg.eval_size):
         if all(len(parts[p]) >= cfg.eval_size for p in PARTS):
             break

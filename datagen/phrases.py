@@ -161,9 +161,9 @@ EXEC_REASONS = {
 }
 
 
-# --- v10: the parts a request is composed of (train only: the evaluation splits keep the
-# inventories above, so that they hold still across generator versions) ----------------------
-REQUESTS_V10: dict[str, tuple[str, ...]] = {
+# The wider language a request is composed of, for training only: the evaluation splits keep
+# the inventories above, so that they hold still while the training language grows.
+WIDE_REQUESTS: dict[str, tuple[str, ...]] = {
     "open": ("open {c}", "please open {c}", "can you open {c}", "pull {c} open", "get {c} open",
              "open up {c}", "could you open {c} for me", "{c} needs to be opened"),
     "close": ("close {c}", "please close {c}", "shut {c}", "can you shut {c}", "push {c} closed",

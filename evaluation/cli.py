@@ -34,7 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from inteliplan.evaluation.evaluate import SPLITS, evaluate, evaluate_tasks
+    from inteliplan.evaluation.evaluate import evaluate, evaluate_tasks
+    from inteliplan.evaluation.scoring import SPLITS
     from inteliplan.runtime.errors import ConfigError
 
     command = "inteliplan " + " ".join(shlex.quote(a) for a in sys.argv[1:])

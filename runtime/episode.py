@@ -3,88 +3,32 @@
 Rounds repeat until the plan executes, the person says stop, the round limit or the timeout.
 A message from the planner is shown to the person and their guidance becomes the next input; an
 execution failure is written into the history and the person is asked how to continue.
+The person is `persons.Person`, what is written down `trace`, the answer to a round the
+planner's (`Planner.answer`), and whether a plan did what was asked `judgement`.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from typing import Protocol
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.errors import UserInputError
-from inteliplan.runtime.grounding import (
-    Parts,
-    correct_typos,
-    read_parts,
-    read_request,
-    unknown_request,
-    without_ruled_out,
+from inteliplan.runtime.grounding import Parts, correct_typos, read_parts, read_request, without_ruled_out
+from inteliplan.runtime.judgement import (
+    NO_PARTS,
+    PARTIAL,
+    moved_nothing_asked,
+    msg_left,
+    partial_status,
+    what_is_left,
 )
-from inteliplan.runtime.judgement import NO_PARTS, PARTIAL, msg_left, msg_prohibited, partial_status, what_is_left
-from inteliplan.runtime.planner import Planner, PlanResult
+from inteliplan.runtime.persons import Person
+from inteliplan.runtime.planner import Planner, answer
 from inteliplan.runtime.robot_interface import Robot
 from inteliplan.runtime.skills import Hand, after, problem, skill
-from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
-
-
-class Person(Protocol):
-    def guidance(self, robot_says: str) -> str | None: ...
-
-
-class Recorder(Protocol):
-    """Brackets each plan the robot executes: runtime/sim/dataset.py records them as LeRobot
-    episodes (the request as the task, the action being run as the step)."""
-
-    def start_round(self, robot: Robot, task: str, round_index: int, steps: list[str]) -> None: ...
-
-    def step(self, index: int) -> None: ...
-
-    def end_round(self, outcome: str, reason: str = "", dialogue: list[str] | None = None) -> None: ...
-
-
-@dataclass
-class ScriptedPerson:
-    replies: list[str]
-
-    def guidance(self, robot_says: str) -> str | None:
-        return self.replies.pop(0) if self.replies else None
-
-
-class TerminalPerson:
-    def guidance(self, robot_says: str) -> str | None:
-        try:
-            return input("you> ").strip() or None
-        except EOFError:
-            return None
-
-
-@dataclass
-class RoundTrace:
-    index: int
-    user: str
-    prompt_fields: dict
-    raw_reply: str
-    reply_kind: str
-    actions: list[str]
-    results: list[dict]
-    timings: dict
-    alternatives: list = field(default_factory=list)  # [reply, log-probability] of each kind
-
-
-@dataclass
-class Episode:
-    request: str
-    # success | partial: <what is left> | done (the plan ran, but moved nothing the request
-    # named) | stopped |
-    # needs_guidance | round_limit | timeout | planner_failure | refused
-    status: str = "running"
-    rounds: list[RoundTrace] = field(default_factory=list)
-
-    def to_dict(self) -> dict:
-        return {"request": self.request, "status": self.status, "rounds": [asdict(r) for r in self.rounds]}
+from inteliplan.runtime.trace import Episode, RoundRecorder, RoundTrace, Steps, end_recording, recorded_task
 
 
 def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset(),
@@ -100,30 +44,6 @@ def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str]
             problems.append(f"action {i} {a.render()}: {reason}")
         hand = after(hand, a)
     return problems
-
-
-def _ask_or_query(planner: Planner, inputs: C.PromptInputs, mentions=(), parts: Parts = NO_PARTS) -> PlanResult:
-    """A task that names nothing the robot knows gets the contract's question, not a plan: the
-    planner, asked, would move somewhere for nothing ("bring me the unicorn": `go(user)`). One
-    that names only what not to move ("don't bring me the apple") gets its own question."""
-    question = None if inputs.history else unknown_request(inputs.user, planner.template, inputs.state.holding)
-    forbidden = [n for n, is_kind in mentions if not is_kind and n in parts.prohibited]
-    if not inputs.history and forbidden and len(forbidden) == len(mentions):
-        question = msg_prohibited(forbidden)
-    if question:
-        text = C.REPLY_PREFIX + question
-        return PlanResult(text, C.Message(question), None, True, {"planner_s": 0.0})
-    return _query(planner, inputs)
-
-
-def _query(planner: Planner, inputs: C.PromptInputs) -> PlanResult:
-    first = planner.query(inputs)
-    if first.reply is not None or first.constrained:
-        return first
-    # An unparseable unconstrained reply is a planner failure: retried once, constrained.
-    result = planner.query(inputs, constrained=True)
-    result.timings["planner_s"] += first.timings["planner_s"]  # the person waited for both
-    return result
 
 
 def _accept(text: str, say, template: Template) -> str | None:
@@ -145,7 +65,7 @@ def _accept(text: str, say, template: Template) -> str | None:
 
 def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
                 timeout_s: float = 300.0, say: Callable[[str], None] = print,
-                recorder: Recorder | None = None) -> Episode:
+                recorder: RoundRecorder | None = None) -> Episode:
     episode = Episode(request)
     start = time.perf_counter()
     user = _accept(request, say, planner.template)
@@ -190,7 +110,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
-    result = _ask_or_query(planner, inputs, mentions, parts)
+    result = answer(planner, inputs, mentions, parts)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
@@ -213,7 +133,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     outcome = "interrupted"
     try:
         outcome = _execute(robot, result.reply, user, history, trace, say, unreachable,
-                           _Steps(recorder, robot, recorded_task(episode.request, history, user), index))
+                           Steps(recorder, robot, recorded_task(episode.request, history, user), index))
         if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template):
             # Every action ran, but none moved what the person asked about: not a success.
             say("robot: I have done what I planned, but nothing you asked for was moved.")
@@ -225,61 +145,11 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
         return outcome
     finally:  # a failed or interrupted plan is recorded too
         if recorder is not None:
-            _end_recording(recorder, trace, outcome, history)
-
-
-def recorded_task(request: str, history: list[C.Turn], user: str) -> str:
-    """A recorded episode's task: the request and the person's guidance since, which led to this
-    round's plan ("bring me an orange. it's in the cupboard"); a policy learns from both."""
-    text = request.strip()
-    for said in [t.user for t in history[1:]] + ([user] if history else []):
-        text += (" " if text[-1:] in ".!?" else ". ") + said
-    return text
-
-
-def _end_recording(recorder: Recorder, trace: RoundTrace, outcome: str, history: list[C.Turn]) -> None:
-    """The round's outcome for the recorder: success, done, interrupted, or which action failed
-    and why; a no-op there where no plan started executing."""
-    failed = next((x for x in trace.results if not x["ok"]), None)
-    recorder.end_round(failed["action"] + " failed" if failed and outcome == "asked" else outcome,
-                       failed["reason"] if failed else "",
-                       [f"user: {t.user} | robot: {t.robot}" + (f" | {t.result}" if t.result else "")
-                        for t in history])
-
-
-@dataclass
-class _Steps:
-    """Tells the recorder (if any) when execution starts and which action runs."""
-
-    recorder: Recorder | None
-    robot: Robot
-    task: str
-    round_index: int
-
-    def start(self, steps: list[str]) -> None:
-        if self.recorder is not None:
-            self.recorder.start_round(self.robot, self.task, self.round_index, steps)
-
-    def step(self, index: int) -> None:
-        if self.recorder is not None:
-            self.recorder.step(index)
-
-
-def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template) -> bool:
-    """The request names objects or categories and the plan picks or places none of them (a
-    request that names none, such as going somewhere, is not judged)."""
-    if not mentions:
-        return False
-    moved = {base_name(a.args[0]) for a in plan.actions if skill(a.skill).handles}
-    for name, is_category in mentions:
-        if name in moved or is_category and any(
-                template.objects[m].is_a(name) for m in moved if m in template.objects):
-            return False
-    return True
+            end_recording(recorder, trace, outcome, history)
 
 
 def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset(),
-             steps: _Steps | None = None) -> str:
+             steps: Steps | None = None) -> str:
     trace.reply_kind, trace.actions = "plan", [a.render() for a in plan.actions]
     say(f"robot plans: {plan.render()}")
     state = robot.robot_state()

@@ -51,3 +51,16 @@ def msg_prohibited(names: list[str]) -> str:
     """A request that only says what not to do: the robot leaves it be, and asks."""
     listed = " and ".join(f"the {n}" for n in names)
     return f"You asked me not to move {listed}, so I will leave it. What should I do instead?"
+
+
+def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template) -> bool:
+    """The request names objects or categories and the plan picks or places none of them (a
+    request that names none, such as going somewhere, is not judged)."""
+    if not mentions:
+        return False
+    moved = {base_name(a.args[0]) for a in plan.actions if SKILLS[a.skill].handles}
+    for name, is_category in mentions:
+        if name in moved or is_category and any(
+                template.objects[m].is_a(name) for m in moved if m in template.objects):
+            return False
+    return True

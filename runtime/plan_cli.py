@@ -126,7 +126,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def _run(args, template, robot, scene, recorder):
-    from inteliplan.runtime.episode import ScriptedPerson, TerminalPerson, run_episode
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson, TerminalPerson
     from inteliplan.runtime.planner import Planner, PlannerConfig
 
     adapter = None if args.adapter == "none" else args.adapter
@@ -141,9 +142,9 @@ def _run(args, template, robot, scene, recorder):
 def _recorder(args, robot, scene):
     if args.lerobot is None:
         return None
-    from inteliplan.runtime.sim.dataset import Recorder
+    from inteliplan.runtime.sim.dataset import LeRobotRecorder
 
-    return Recorder(args.lerobot, robot.spec, context={"scene_file": str(scene)}, force=args.force)
+    return LeRobotRecorder(args.lerobot, robot.spec, context={"scene_file": str(scene)}, force=args.force)
 
 
 def _generated_scene(template, seed: int) -> Path:

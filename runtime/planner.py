@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Protocol
 
 import torch
 
@@ -16,6 +17,8 @@ from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract.grammar import action_calls
 from inteliplan.runtime.contract.round import MAX_ACTIONS, Preconditions, RoundRules
 from inteliplan.runtime.errors import ConfigError, PlanValidationError, ReplyParseError
+from inteliplan.runtime.grounding import Parts, unknown_request
+from inteliplan.runtime.judgement import NO_PARTS, msg_prohibited
 from inteliplan.runtime.llm.adapter import Adapter, adapter_deltas, apply_adapter, default_adapter_dir, read_adapter
 from inteliplan.runtime.llm.constrained import ReplyConstraint, token_table
 from inteliplan.runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
@@ -179,3 +182,30 @@ class Planner:
                   "cached": g.cached}
         return PlanResult(g.text, reply, error, constrained, timings, tokens, g.alternatives, g.stopped)
 
+
+class Queries(Protocol):
+    """What `answer` needs of a planner: the `Planner`, or a stand-in that replays replies."""
+
+    template: Template
+
+    def query(self, inputs: C.PromptInputs, constrained: bool | None = None, on_text=None) -> PlanResult: ...
+
+
+def answer(planner: Queries, inputs: C.PromptInputs, mentions=(), parts: Parts = NO_PARTS) -> PlanResult:
+    """The round's reply. A task that names nothing the robot knows gets the contract's question,
+    not a plan: the model, asked, would move somewhere for nothing ("bring me the unicorn":
+    `go(user)`). One that names only what not to move ("don't bring me the apple") gets its own
+    question. Otherwise the model's reply; where an unconstrained reply does not parse, one more
+    query, constrained (a planner failure otherwise)."""
+    question = None if inputs.history else unknown_request(inputs.user, planner.template, inputs.state.holding)
+    forbidden = [n for n, is_kind in mentions if not is_kind and n in parts.prohibited]
+    if not inputs.history and forbidden and len(forbidden) == len(mentions):
+        question = msg_prohibited(forbidden)
+    if question:
+        return PlanResult(C.REPLY_PREFIX + question, C.Message(question), None, True, {"planner_s": 0.0})
+    first = planner.query(inputs)
+    if first.reply is not None or first.constrained:
+        return first
+    result = planner.query(inputs, constrained=True)
+    result.timings["planner_s"] += first.timings["planner_s"]  # the person waited for both
+    return result

@@ -41,7 +41,7 @@ class ObjectSpec:
     shape: str
     size: tuple[float, ...]
     rgba: tuple[float, ...]
-    aliases: tuple[str, ...] = ()  # more names people use; grounding reads them, v6 data did not
+    aliases: tuple[str, ...] = ()  # more names people use; grounding reads them, the splits' phrasings do not
     attributes: tuple[str, ...] = ()  # ids of `attributes` in objects.json: what it is like or for
 
     def is_a(self, kind: str) -> bool:

@@ -76,7 +76,7 @@ def joint_names(spec) -> list[str]:
 
 
 @dataclass
-class Recorder:
+class LeRobotRecorder:
     """One LeRobotDataset; `start_round` / `step` / `end_round` bracket each executed plan."""
 
     root: Path
@@ -246,7 +246,7 @@ class Recorder:
             self._renderer.close()
             self._renderer = None
 
-    def __enter__(self) -> Recorder:
+    def __enter__(self) -> LeRobotRecorder:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -150,7 +150,7 @@ def test_cli_datagen(tmp_path, capsys):
 def _ctx(seed: int):
     import random
 
-    from inteliplan.datagen.families import Ctx
+    from inteliplan.datagen.families.common import Ctx
 
     t = load_template("hsr")
     seen = t.objects_where(True)
@@ -161,7 +161,7 @@ def test_place_guidance_comes_with_its_minimal_pair():
     """"It's in the cupboard" (open it) and "check the table" (go and search) after the same
     request: the kind of place named decides the plan, so both kinds follow one request. Turning
     and searching by itself pair up the same way."""
-    from inteliplan.datagen.families import vision_failure
+    from inteliplan.datagen.families.failures import vision_failure
 
     ctx = _ctx(5)
     pairs = set()
@@ -181,7 +181,7 @@ def test_place_guidance_comes_with_its_minimal_pair():
 def test_pick_comes_with_its_fetch_twin():
     """The same scene asked as a pick and as a fetch: only the request differs, and the plans
     differ in what follows the pick."""
-    from inteliplan.datagen.families import pick
+    from inteliplan.datagen.families.planning import pick
 
     ctx = _ctx(3)
     for _ in range(10):
@@ -194,7 +194,7 @@ def test_pick_comes_with_its_fetch_twin():
 
 
 def test_side_choices_cover_every_side_in_one_phrasing():
-    from inteliplan.datagen.families import ambiguous_reference
+    from inteliplan.datagen.families.choices import ambiguous_reference
 
     ctx = _ctx(4)
     for _ in range(10):

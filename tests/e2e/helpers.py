@@ -1,6 +1,6 @@
 """Shared pieces of the end-to-end episodes."""
 
-from inteliplan.runtime.episode import ScriptedPerson
+from inteliplan.runtime.persons import ScriptedPerson
 from inteliplan.runtime.symbolic_robot import with_object_moved
 
 

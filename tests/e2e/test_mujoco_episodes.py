@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from inteliplan.runtime.episode import ScriptedPerson, run_episode
+from inteliplan.runtime.episode import run_episode
+from inteliplan.runtime.persons import ScriptedPerson
 from inteliplan.runtime.planner import Planner
 from inteliplan.runtime.sim.mujoco_robot import load_mujoco_scene
 from inteliplan.runtime.template import load_template

@@ -5,7 +5,8 @@ import json
 
 import pytest
 
-from inteliplan.runtime.episode import ScriptedPerson, run_episode
+from inteliplan.runtime.episode import run_episode
+from inteliplan.runtime.persons import ScriptedPerson
 from inteliplan.runtime.planner import Planner
 from inteliplan.runtime.symbolic_robot import SymbolicRobot
 from inteliplan.runtime.symbolic_world import WorldState
@@ -68,7 +69,8 @@ def test_ambiguous_reference_after_the_question_is_resolved_by_side(planner):
     vision, _ = r.observe((("apple", False),))
     question = C.msg_several("apple", vision[0].instances)
     hist = [C.Turn("bring me the apple", question)]
-    from inteliplan.runtime.episode import Episode, _round
+    from inteliplan.runtime.episode import _round
+    from inteliplan.runtime.trace import Episode
     status = _round(planner, r, "the one on the left", [("apple", False)], hist, 2, Episode("x"), lambda s: None)
     assert status == "success" and r.world.objects["apple_1"] == "user"
     assert r.world.objects["apple_2"] == "dining_table"

@@ -2,7 +2,8 @@
 
 import json
 
-from inteliplan.evaluation.evaluate import percentiles, score_task, summarize_tasks, tasks_markdown
+from inteliplan.evaluation.reports import percentiles, summarize_tasks, tasks_markdown
+from inteliplan.evaluation.scoring import score_task
 from inteliplan.evaluation.tasks import load_tasks
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.planner import PlanResult

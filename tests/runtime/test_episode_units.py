@@ -80,7 +80,8 @@ class Replies:
 
 
 def _run(request, reply, objects):
-    from inteliplan.runtime.episode import ScriptedPerson, run_episode
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
     from inteliplan.runtime.symbolic_robot import SymbolicRobot
     from inteliplan.runtime.symbolic_world import WorldState
 
@@ -118,7 +119,8 @@ def test_slips_of_template_words_are_mended_and_said():
     # Not a word one letter from a short template word, nor a real word a letter away.
     assert correct_typos("could you cuold do it later", K)[1] == []
     said = []
-    from inteliplan.runtime.episode import ScriptedPerson, run_episode
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
     from inteliplan.runtime.symbolic_robot import SymbolicRobot
     from inteliplan.runtime.symbolic_world import WorldState
     robot = SymbolicRobot(K, WorldState("home", None, {"banana": "table"}, frozenset(K.containers)))

@@ -47,12 +47,13 @@ class Interrupting:
 
 def record(tmp_path, scene_file, interrupt_at=None):
     """Two rounds that execute a plan: a pick that fails (the fault), then the fetch."""
-    from inteliplan.runtime.episode import ScriptedPerson, run_episode
-    from inteliplan.runtime.sim.dataset import Recorder
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.sim.dataset import LeRobotRecorder
 
     robot = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table"}], faults={"pick": "slip"})
     plan = "go(dining_table), pick(apple), go(user), place(apple, user)"
-    with Recorder(tmp_path / "episodes", robot.spec, image_hw=(48, 64), context={"case": "visible"}) as rec:
+    with LeRobotRecorder(tmp_path / "episodes", robot.spec, image_hw=(48, 64), context={"case": "visible"}) as rec:
         runner = Interrupting(robot, interrupt_at) if interrupt_at else robot
         episode = run_episode(Replies(plan, "pick(apple), go(user), place(apple, user)"), runner,
                               "bring me the apple", ScriptedPerson(["try again"]), say=lambda s: None,
@@ -231,11 +232,11 @@ def test_the_episodes_command_summarises_and_draws_a_contact_sheet(tmp_path, sce
 
 def test_a_folder_the_toolkit_did_not_write_is_refused(tmp_path):
     from inteliplan.runtime.outputs import OutputError
-    from inteliplan.runtime.sim.dataset import Recorder
+    from inteliplan.runtime.sim.dataset import LeRobotRecorder
 
     (tmp_path / "mine.txt").write_text("keep me")
     with pytest.raises(OutputError, match="did not write"):
-        Recorder(tmp_path, HSR)
+        LeRobotRecorder(tmp_path, HSR)
     assert (tmp_path / "mine.txt").read_text() == "keep me"
 
 
@@ -246,7 +247,8 @@ def test_the_runtime_works_without_lerobot(tmp_path):
 import sys
 sys.modules["lerobot"] = None
 sys.modules["torchvision"] = None
-from inteliplan.runtime.episode import ScriptedPerson, run_episode
+from inteliplan.runtime.episode import run_episode
+from inteliplan.runtime.persons import ScriptedPerson
 from inteliplan.runtime.symbolic_world import WorldState
 from inteliplan.runtime.template import load_template
 from inteliplan.runtime.symbolic_robot import SymbolicRobot
@@ -261,9 +263,9 @@ class Once:
 robot = SymbolicRobot(t, WorldState("home", None, {"apple": "dining_table"}, frozenset()))
 e = run_episode(Once(), robot, "bring me the apple", ScriptedPerson([]), say=lambda s: None)
 print(e.status)
-from inteliplan.runtime.sim.dataset import Recorder, RecorderError
+from inteliplan.runtime.sim.dataset import LeRobotRecorder, RecorderError
 try:
-    Recorder(sys.argv[1], t)
+    LeRobotRecorder(sys.argv[1], t)
 except RecorderError as err:
     print("refused:", err)
 """
@@ -291,13 +293,13 @@ def test_a_dataset_grows_by_appending_and_an_interrupted_run_replaces_nothing(tm
 
 
 def test_a_second_writer_is_refused_and_a_cut_inside_lerobot_keeps_the_folder(tmp_path, scene_file, monkeypatch):
-    from inteliplan.runtime.sim.dataset import Recorder, RecorderError
+    from inteliplan.runtime.sim.dataset import LeRobotRecorder, RecorderError
 
     rec, _ = record(tmp_path, scene_file)
     before = sorted(p.relative_to(rec.root) for p in rec.root.rglob("*"))
     spec = HSR_SPEC(scene_file)
-    with Recorder(rec.root, spec), pytest.raises(RecorderError, match="another run is recording"):
-        Recorder(rec.root, spec)
+    with LeRobotRecorder(rec.root, spec), pytest.raises(RecorderError, match="another run is recording"):
+        LeRobotRecorder(rec.root, spec)
     # a Ctrl-C inside lerobot's own save: the folder is as it was, and the next run appends
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
