@@ -3,8 +3,8 @@
 Slots: {x} an object or category phrase with its article ("the orange", "something to drink"),
 {y} and {z} further objects, {l} a location phrase ("the dining table"), {c} a container phrase,
 {d} a direction. Unseen phrasings never reach train.jsonl; the evaluation uses them to measure
-generalisation to new wording. Lessons from the prototype: give every intent a wide verb
-inventory, including idioms and release/disposal verbs.
+generalisation to new wording. Every intent has a wide verb inventory, idioms and release and
+disposal verbs included: a narrow one does not carry over to new wording.
 """
 
 from __future__ import annotations

@@ -64,14 +64,14 @@ class PlannerConfig:
     # ... spending at most this many decode forwards on them per query (None: no limit).
     search_forwards: int | None = 48
     # ... and the search stops once the query has run this long, a running revisit included; the
-    # greedy reply always finishes (None: no limit). On a real robot a reply is due in time: the
-    # forward budget alone let a query run 3 s on 2 quiet cores and far longer beside other work.
-    # The price: on a slow or busy machine the search is cut sooner, so replies can differ by
-    # machine; None gives replies that depend only on the inputs.
+    # greedy reply always finishes (None: no limit). On a robot a reply is due in time, and a
+    # forward budget alone does not bound the time beside other work (bench/latency.py --load N
+    # measures it). The price: on a slow or busy machine the search is cut sooner, so replies can
+    # differ by machine; None gives replies that depend only on the inputs.
     search_seconds: float | None = 1.0
     # The whole reply's hard budget, the greedy reply included (None: no limit): past it the
-    # query stops unfinished and says so (a planner failure), whatever the load. 10 s is above
-    # every query measured (bench/latency.py: 3.7 s max beside two busy processes).
+    # query stops unfinished and says so (a planner failure), whatever the load. It stays above
+    # the max query time that bench/latency.py --load 2 reports.
     reply_seconds: float | None = 10.0
     # The progress rules of constrained decoding (Preconditions): no wandering plans.
     progress: bool = True

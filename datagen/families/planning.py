@@ -128,7 +128,7 @@ def fetch_from(ctx: Ctx) -> list[Round]:
 
 
 def fetch_held(ctx: Ctx) -> list[Round]:
-    """The robot already holds what is asked for: no pick (lesson 5 of the prototype)."""
+    """The robot already holds what is asked for: no pick."""
     t, (o,) = ctx.template, pick_objects(ctx, 1)
     state = world(ctx, {}, holding=o)
     text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))

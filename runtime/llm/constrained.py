@@ -55,8 +55,8 @@ class PlanRules(Protocol):
 
 # Added to the log-probability of a plan that ends before it is complete (a required object not
 # acted on, or the rules' end conditions unmet), where a dead end or a bound forces the end: as if
-# its completion were very unlikely, so that the search prefers any complete plan it finds. It is
-# about what a plan that wanders to the token budget used to lose.
+# its completion were very unlikely, so that the search prefers any complete plan it finds: about
+# what a plan that wanders to the token budget loses.
 INCOMPLETE_END = -30.0
 
 

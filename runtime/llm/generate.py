@@ -169,7 +169,8 @@ def step_graph(model: Transformer, args: tuple) -> Callable[..., torch.Tensor]:
       forward); only Int4Linear's dense branch depends on the rows (see GRAPH_ROWS).
     - It shares the model's parameters, so it follows in-place changes to them;
       quant.pack_int4, which replaces modules, drops it.
-    - torch.compile would fuse more, but it took 160 s to compile here for about the same step."""
+    - Not torch.compile: it would fuse more, but its compile time is far beyond a query's for
+      about the same step."""
     key = (args[2].dtype, args[2].device)
     graphs = model.step_graphs
     if key not in graphs:

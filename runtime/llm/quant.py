@@ -23,11 +23,10 @@ from inteliplan.runtime.errors import ConfigError
 
 GROUP = 32
 # Chunks of at least this many rows (a prompt's prefill) take a dense fp32 copy of the same 4-bit
-# weights: the kernel is tuned for few rows. Where the crossover lies depends on the CPU. With
-# AMX (a Sapphire Rapids host) dense was faster from about 8 rows (bench/llm.py: planner query
-# 0.55 -> 0.48 s). On an AVX-512 Skylake without AMX the kernel stays faster up to about 16 rows
-# (all 30 layers: 4 rows 75 against 103 ms, 20 rows 179 against 165, 57 rows 391 against
-# 274). Memory: 425 MB more for 135M.
+# weights: the kernel is tuned for few rows. Where the crossover lies depends on the CPU: with
+# AMX, dense is the faster from about 8 rows; without, the kernel stays faster up to about 16
+# (bench/llm.py measures the query on the host it runs on; docs/experiments.md has both hosts).
+# Memory: 425 MB more for 135M.
 DENSE_ROWS = 8 if torch.cpu._is_amx_tile_supported() else 16
 _INNER_K_TILES = 2  # the kernel's packing parameter; 2 suits K = 576 and 1536
 

@@ -226,8 +226,8 @@ def free_spots(template: Template, piece: Furniture, name: str, placed: list[Pla
         here = footprint(replace(probe, pos=(x, y, 0.0)))
         gap = min([_clearance(here, f) for f in others] + [1.0])
         if gap > region.gap:
-            # Room enough, then the middle of the band: a tall can set down in a corner of the
-            # shallow bowl tipped over its rim.
+            # Room enough, then the middle of the band: near the rim of a shallow container a
+            # tall object tips over.
             free.append((min(gap, ROOMY), -math.hypot(lx - (x_lo + x_hi) / 2, ly - cy), x, y))
             if not spread:
                 break

@@ -227,9 +227,10 @@ def _aim(robot, piece, obj: str, spot) -> list[float]:
 
 
 def _place_reach(robot, piece, targets: list[list[float]]):
-    """The first reach that holds the object as it was grasped. Released 1.5 cm up, a tall can
-    grasped level on a counter needs a lift past its limit: the hand tilted 30 degrees (pitched)
-    and the can fell over; released 3 mm up it stays level. A tilted hand is the last resort."""
+    """The first reach that holds the object as it was grasped, released just above the surface
+    before the full drop height: a higher release can need a lift past the arm's limit, which
+    the solver meets by pitching the hand, and a pitched hand tips a tall object over. A tilted
+    hand is the last resort."""
     # Into a drawer the hand goes down from above, into a bin the object drops: no posture to keep.
     keep = piece.type not in ("drawer", "bin") and robot.grasp_posture
     tilted = reach = None
