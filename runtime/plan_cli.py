@@ -120,7 +120,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
         if path is not None and args.world != "mujoco":
             raise ConfigError(f"{flag} records the MuJoCo world's camera: use --world mujoco (the default)")
     if args.record:
-        from inteliplan.runtime.sim.record import KIND
+        from inteliplan.runtime.sim.video import KIND
 
         args.record = prepare_output(args.record, KIND, args.force, flag="--record")
 

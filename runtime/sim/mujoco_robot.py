@@ -325,7 +325,7 @@ class MujocoRobot(Robot):
         """Write the recording, if any; returns lines to print."""
         if not getattr(self, "record_dir", None) or not self.sim.frames:
             return []
-        from inteliplan.runtime.sim.record import write_recording
+        from inteliplan.runtime.sim.video import write_recording
 
         return write_recording(self.sim.frames, self.record_dir)
 

@@ -65,7 +65,7 @@ def test_a_recording_is_replaced_whole_and_only_when_ours(tmp_path):
     import numpy as np
 
     from inteliplan.runtime.outputs import OutputError, prepare_output
-    from inteliplan.runtime.sim.record import KIND, write_recording
+    from inteliplan.runtime.sim.video import KIND, write_recording
 
     out = tmp_path / "rec"
     frame = np.zeros((8, 8, 3), np.uint8)
