@@ -33,7 +33,7 @@ from inteliplan.runtime.trace import Episode, RoundRecorder, RoundTrace, Steps, 
 
 def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset(),
                   opened: frozenset[str] = frozenset(), containers: frozenset[str] = frozenset()) -> list[str]:
-    """The skill table's check (`runtime.skills`) on what the robot itself knows: its hand, the
+    """The skills' checks (`runtime.skills`) on what the robot itself knows: its hand, the
     containers standing open, and what the feasibility module found out of reach this round."""
     problems, hand = [], Hand(holding, frozenset(opened))
     for i, a in enumerate(plan.actions, 1):

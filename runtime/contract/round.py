@@ -47,7 +47,7 @@ class RoundRules:
 class Preconditions:
     """The skills' preconditions that the prompt lets the decoder know, and where the plan has
     got to with them (each rule, and what it fixed in evaluation, is a row of docs/decoding.md):
-    - the skill table's checks (`runtime/skills.py`): `pick` only with an empty hand, `place`
+    - the skills' own checks (`runtime/skills.py`): `pick` only with an empty hand, `place`
       only of what the hand holds;
     - an object this plan has placed is not picked again;
     - no `pick` of an object `<feasibility>` marks out of reach;
@@ -172,7 +172,7 @@ class Preconditions:
         return self.holding, self.placed, self.opened  # the world, not where the robot stands
 
     def keeps_preconditions(self, skill: str, args: Sequence[str]) -> bool:
-        """The skill table's check of the hand and the containers, and the round's own rules."""
+        """The skill's own check of the hand and the containers, and the round's rules that bound it."""
         if problem(self._hand(), Action(skill, tuple(args)), self.containers):
             return False
         definition = SKILLS[skill]

@@ -1,6 +1,6 @@
-"""The skill table is the one place the skills' preconditions live: the symbolic world, the
-decoder's preconditions and the episode's plan check agree on every datagen plan and on broken
-variants of them, and a new skill is a row of the table plus the template's data."""
+"""The skill registry is the one place a skill's meaning lives: the symbolic world, the decoder's
+preconditions and the episode's plan check agree on every datagen plan and on broken variants of
+them, and a new skill is a definition, a MuJoCo motion and the template's data."""
 
 import dataclasses
 import json
