@@ -55,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
             t = s["planner_query_s"]
             print(f"{system:10s} planner query s: p50={t['p50']:.2f} p90={t['p90']:.2f} p99={t['p99']:.2f} "
                   f"max={t['max']:.2f} ({t['n']} queries)")
+            print(f"{system:10s} status success with a failed goal: {len(s['false_success'])} (must be 0)"
+                  + (f": {', '.join(s['false_success'])}" if s["false_success"] else ""))
         print(f"report: {args.out / 'tasks_report.md'}")
         return 0
     summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,

@@ -134,8 +134,15 @@ def summarize_tasks(results: dict[str, list[TaskScore]]) -> dict:
             "by_family": {f: {key: rate_tasks(g, key) for _, p, e in WAYS for key in (p, e)} | {"n": len(g)}
                           for f, g in groups.items()},
             "planner_query_s": percentiles([q for r in rows for q in r.queries_s]),
+            "false_success": false_success(rows),
         }
     return summary
+
+
+def false_success(rows: list[TaskScore]) -> list[str]:
+    """The tasks whose episode reported `success` though its goal failed: a status that does not
+    tell the truth. Every report should list none."""
+    return [r.id for r in rows if r.status == "success" and not r.execute_ok]
 
 
 def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: str, weights: str,
@@ -157,6 +164,9 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
         cells = [f"{summary[s]['by_family'][f][k]:.0f}" for s in systems for _, p, e in WAYS for k in (p, e)]
         name = f"**{f}**" if f == "all" else f
         lines.append(f"| {name} | {summary[systems[0]]['by_family'][f]['n']} | " + " | ".join(cells) + " |")
+    lines += ["", "Tasks whose status is `success` but whose goal failed (must be none): " + "; ".join(
+        f"{s} {len(v['false_success'])}" + (f" ({', '.join(v['false_success'])})" if v["false_success"] else "")
+        for s, v in summary.items())]
     lines += ["", ANCHORS, "", "## Planner time per query (s)", "",
               "| system | queries | p50 | p90 | p99 | max |", "|---|---:|---:|---:|---:|---:|"]
     lines += [f"| {s} | {t['n']} | {t['p50']:.2f} | {t['p90']:.2f} | {t['p99']:.2f} | {t['max']:.2f} |"

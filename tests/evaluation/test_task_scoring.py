@@ -80,3 +80,20 @@ def test_percentiles_are_nearest_rank():
     q = percentiles([float(i) for i in range(1, 101)])
     assert (q["p50"], q["p90"], q["p99"], q["max"], q["n"]) == (50.0, 90.0, 99.0, 100.0, 100)
     assert percentiles([]) == {}
+
+
+def test_the_report_lists_a_success_whose_goal_failed(tmp_path):
+    """The invariant: no task reports `success` and fails its goal. Here the goal wants the coke
+    on the table; the plan brings it to the person, and the episode says success."""
+    raw = {**SODA, "id": "wrong", "instruction": "bring me the coke", "goal": {"at": [["coke", "table"]]}}
+    bad = score_task(Scripted("go(far_counter), pick(coke), go(user), place(coke, user)"), task(tmp_path, raw),
+                     "symbolic")
+    good = score_task(Scripted("go(far_counter), pick(coke), go(user), place(coke, user)"), task(tmp_path),
+                      "symbolic")
+    assert bad.status == "success" and not bad.execute_ok
+    summary = summarize_tasks({"ours": [bad, good]})
+    assert summary["ours"]["false_success"] == ["wrong"]
+    text = tasks_markdown(tmp_path / "t.jsonl", "kitchen", "cmd", "symbolic", "int4", summary,
+                          {"ours": [bad, good]}, {"ours": 1.0})
+    assert "status is `success` but whose goal failed (must be none): ours 1 (wrong)" in text
+    assert summarize_tasks({"ours": [good]})["ours"]["false_success"] == []
