@@ -4,7 +4,7 @@ Rounds repeat until the plan executes, the person says stop, the round limit or 
 A message from the planner is shown to the person and their guidance becomes the next input; an
 execution failure is written into the history and the person is asked how to continue.
 The person is `persons.Person`, what is written down `trace`, the answer to a round the
-planner's (`Planner.answer`), and whether a plan did what was asked `judgement`.
+planner's (`planner.answer`), and whether a plan did what was asked `judgement`.
 """
 
 from __future__ import annotations

@@ -69,8 +69,7 @@ def round_gbnf(rules: RoundRules) -> Gbnf:
 
 @dataclass(frozen=True)
 class _State:
-    pre: Preconditions  # the progress rules off: this grammar keeps the ones below itself
-    missing: frozenset[str]
+    pre: Preconditions  # progress rules off (this grammar keeps the ones below); `missing` still tracked
     went: str | None = None  # where the plan's last action drove, if it drove (`Skill.drives`)
     owed: str | None = None  # the skill the next action must be (`Skill.then`: a search after a turn)
 
@@ -78,7 +77,7 @@ class _State:
 def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
     """`sN ::= call more | ...` per state that can reach an end; `mN ::= (", " sN)?` or `", " sN`."""
     calls = action_calls(rules.vocab)
-    start = _State(replace(rules.preconditions, progress=False, at=None), frozenset(rules.required))
+    start = _State(replace(rules.preconditions, progress=False, at=None))
     edges: dict[_State, list[tuple[str, _State]]] = {}
     todo = [start]
     while todo:
@@ -117,12 +116,12 @@ def _one_back(state: _State, call: tuple[str, tuple[str, ...]], visits: frozense
 def _next(state: _State, call: tuple[str, tuple[str, ...]]) -> _State:
     skill, args = call
     after = state.pre.after(skill, args)
-    return _State(replace(after, at=None, placed=frozenset()), state.missing - set(args),
-                  args[0] if SKILLS[skill].drives else None, SKILLS[skill].then)
+    return _State(replace(after, at=None, placed=frozenset()), args[0] if SKILLS[skill].drives else None,
+                  SKILLS[skill].then)
 
 
 def _may_end(state: _State) -> bool:
-    return not state.missing and state.pre.may_end() and not state.owed
+    return state.pre.may_end() and not state.owed
 
 
 def _may_go_on(edges: list[tuple[str, _State]], live: set[_State]) -> bool:

@@ -2,7 +2,7 @@
 
 observe() turns the head through a short scan, detects objects in the rendered images and asks
 placo whether each one can be grasped; robot_state() reports where the base stands and what the
-gripper holds; execute() runs one skill in physics (see skills.py). Partial observability is
+gripper holds; execute() runs one skill's motion in physics (skill_motions.py). Partial observability is
 real: what the camera does not see is not reported.
 """
 
