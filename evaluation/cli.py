@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from inteliplan.runtime.plan_cli import add_weights_flag, planner_options
+from inteliplan.runtime.plan_cli import add_ambiguity_flag, add_weights_flag, planner_options
 
 SYSTEMS = ("ours", "ours-unconstrained", "prompt")
 EVAL_KIND = "inteliplan-eval"
@@ -29,6 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_weights_flag(p)
     p.add_argument("--limit", type=int, default=None, help="samples per split part")
     p.add_argument("--shots", type=int, default=3, help="few-shot samples for the prompt baseline")
+    add_ambiguity_flag(p)  # task files: the policy without a person; with one, the person is asked
     p.add_argument("--world", choices=("mujoco", "symbolic"), default="mujoco",
                    help="where task-file plans execute (the splits are scored symbolically either way)")
 
@@ -46,8 +47,11 @@ def run(args: argparse.Namespace) -> int:
     args.out = prepare_output(args.out, EVAL_KIND, args.force, own=EVAL_FILES)
     if args.tasks:
         summary = evaluate_tasks(args.tasks, args.template, args.out, args.systems, args.base, args.adapter,
-                                 command, args.world, args.weights, planner_options(args))
+                                 command, args.world, args.weights, planner_options(args),
+                                 args.ambiguity)
         for system, s in summary.items():
+            print(f"{system:10s} ambiguity without a person: {s['ambiguity']['solo']}, with a person: "
+                  f"{s['ambiguity']['person']}")
             for family, f in s["by_family"].items():
                 print(f"{system:10s} {family:20s} tasks={f['n']:3d}  without a person: plan={f['solo_plan_ok']:5.1f} "
                       f"execute={f['solo_execute_ok']:5.1f}  with a person: plan={f['plan_ok']:5.1f} "

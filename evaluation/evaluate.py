@@ -95,11 +95,14 @@ def _adapter_info(planner: Planner | None) -> str:
 
 
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
-                   command: str, world: str = "mujoco", weights: str = "int4", options: dict | None = None) -> dict:
-    """`options`: PlannerConfig fields beyond `weights` (the search's time budget)."""
+                   command: str, world: str = "mujoco", weights: str = "int4", options: dict | None = None,
+                   ambiguity: str | None = None) -> dict:
+    """`options`: PlannerConfig fields beyond `weights` (the search's time budget); `ambiguity`:
+    the policy without a person (None: the template's); with the person, the robot asks."""
     from inteliplan.evaluation.tasks import load_tasks
 
     template = load_template(template_name)
+    ambiguity = ambiguity or template.ambiguity
     tasks = load_tasks(tasks_file, template)
     results: dict[str, list[TaskScore]] = {}
     wall: dict[str, float] = {}
@@ -111,17 +114,17 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
         for task in bar:
-            rows.append(score_task(planner, task, world))
+            rows.append(score_task(planner, task, world, ambiguity))
             bar.set_postfix(plan=f"{rate_tasks(rows, 'solo_plan_ok'):.0f}%")
         results[system] = rows
         wall[system] = time.perf_counter() - started
     out.mkdir(parents=True, exist_ok=True)
     mark_eval_folder(out)
-    summary = summarize_tasks(results)
+    summary = summarize_tasks(results, ambiguity)
     (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
                                                         summary, results, wall))
     (out / "tasks_summary.json").write_text(json.dumps(
-        {"command": command, "weights": weights, "search_seconds": shared.search_seconds, "world": world,
+        {"command": command, "weights": weights, "ambiguity": ambiguity, "search_seconds": shared.search_seconds, "world": world,
          "wall_s": wall, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary

@@ -122,7 +122,8 @@ def percentiles(values: list[float]) -> dict:
     return {"p50": rank(0.5), "p90": rank(0.9), "p99": rank(0.99), "max": v[-1], "n": len(v)} if v else {}
 
 
-def summarize_tasks(results: dict[str, list[TaskScore]]) -> dict:
+def summarize_tasks(results: dict[str, list[TaskScore]], ambiguity: str = "ask") -> dict:
+    """`ambiguity`: the policy the tasks ran under without a person (with one: ask)."""
     summary = {}
     for system, rows in results.items():
         families = list(dict.fromkeys(r.family for r in rows))
@@ -130,7 +131,7 @@ def summarize_tasks(results: dict[str, list[TaskScore]]) -> dict:
         summary[system] = {
             "plan": rate_tasks(rows, "solo_plan_ok"), "execute": rate_tasks(rows, "solo_execute_ok"),
             "plan_with_person": rate_tasks(rows, "plan_ok"), "execute_with_person": rate_tasks(rows, "execute_ok"),
-            "n": len(rows),
+            "n": len(rows), "ambiguity": {"solo": ambiguity, "person": "ask"},
             "by_family": {f: {key: rate_tasks(g, key) for _, p, e in WAYS for key in (p, e)} | {"n": len(g)}
                           for f, g in groups.items()},
             "planner_query_s": percentiles([q for r in rows for q in r.queries_s]),
@@ -142,7 +143,8 @@ def summarize_tasks(results: dict[str, list[TaskScore]]) -> dict:
 def false_success(rows: list[TaskScore]) -> list[str]:
     """The tasks whose episode reported `success` though its goal failed: a status that does not
     tell the truth. Every report should list none."""
-    return [r.id for r in rows if r.status == "success" and not r.execute_ok]
+    return [r.id for r in rows if r.status == "success" and not r.execute_ok
+            or r.solo_status == "success" and not r.solo_execute_ok]
 
 
 def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: str, weights: str,
@@ -155,7 +157,9 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
              "Wall time: " + ", ".join(f"{s} {t:.0f} s" for s, t in wall.items()), "",
              "## Table IV: plan and execute success by family (%)", "",
              "Without a person, a question counts as no plan (SayCan's scoring); with a person, the "
-             "task's scripted guidance answers and the last plan is scored.", "",
+             "task's scripted guidance answers and the last plan is scored.  ",
+             f"Ambiguity policy: without a person `{next(iter(summary.values()))['ambiguity']['solo']}`, "
+             "with a person `ask` (runtime/choice.py).", "",
              "| family | tasks | " + " | ".join(f"{s} {w} plan | {s} {w} execute" for s in systems
                                                for w, _, _ in WAYS) + " |",
              "|---|---:|" + "---:|" * (4 * len(systems))]
@@ -175,6 +179,7 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
         bad = [r for r in rows if not (r.solo_plan_ok and r.solo_execute_ok and r.plan_ok and r.execute_ok)]
         lines += ["", f"## Failing tasks: {s} ({len(bad)} of {len(rows)} fail one way or the other)", ""]
         lines += [f"- `{r.id}` ({r.family}) {r.instruction!r}: {r.status}; replies {r.replies}; "
-                  f"without a person: {'ok' if r.solo_plan_ok and r.solo_execute_ok else r.solo_why}; "
+                  f"without a person: {'ok' if r.solo_plan_ok and r.solo_execute_ok else r.solo_why}"
+                  + (f" ({r.solo_status}; replies {r.solo_replies})" if r.solo_status else "") + "; "
                   f"with a person: {'ok' if r.plan_ok and r.execute_ok else r.why}" for r in bad]
     return "\n".join(lines) + "\n"

@@ -131,6 +131,8 @@ class TaskScore:
     solo_why: str
     planner_s: float
     queries_s: list[float] = field(default_factory=list)  # each round's planner query
+    solo_status: str = ""  # the status of the run without a person, where it was a run of its own (not ask)
+    solo_replies: list[str] = field(default_factory=list)  # that run's replies, where it was a run of its own
 
 
 def _best_outcome(template, state: WorldState, raw_reply: str, goals) -> tuple[bool, str]:
@@ -161,22 +163,21 @@ def _execution(template, task, snapshots: _Snapshots, rounds, status: str) -> tu
     return False, "; ".join(problems[0]) or f"episode ended: {status}"
 
 
-def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
+def score_task(planner: Planner, task, world: str = "mujoco", ambiguity: str = "ask") -> TaskScore:
     """One task: the planner's loop with the scripted guidance, in MuJoCo or on the symbolic robot.
 
     A plan is scored by goal from the state it was planned in (read back from the physics in
     MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
-    Without a person the first round decides; with one, the last plan."""
-    from inteliplan.runtime.episode import run_episode
-    from inteliplan.runtime.persons import ScriptedPerson
-
-    robot, snapshots = _task_robot(planner.template, task, world)
-    episode = run_episode(planner, robot, task.instruction, ScriptedPerson(list(task.guidance)),
-                          say=lambda s: None)
-    robot.close()
-    rounds = episode.rounds
+    Without a person the first round decides, under the `ambiguity` policy; with one, the last
+    plan, and the robot asks where a request fits several things (the person answers). Where the
+    policies differ, the task runs twice: once with no person, once with the scripted one."""
+    guided = _run_task(planner, task, world, list(task.guidance), "ask")
+    alone = guided if ambiguity == "ask" else _run_task(planner, task, world, [], ambiguity)
+    (episode, snapshots), (solo_episode, solo_snapshots) = guided, alone
+    rounds, queries = episode.rounds, [r.timings["planner_s"] for r in episode.rounds]
+    if alone is not guided:
+        queries += [r.timings["planner_s"] for r in solo_episode.rounds]
     replies = [r.raw_reply for r in rounds]
-    queries = [r.timings["planner_s"] for r in rounds]
     family = task.family or "tasks"
     if task.expect not in (None, "plan"):
         first = rounds[0] if rounds else None
@@ -185,20 +186,39 @@ def score_task(planner: Planner, task, world: str = "mujoco") -> TaskScore:
         ok = got == task.expect
         why = "" if ok else f"expected a {task.expect} message, got {got}"
         return TaskScore(task.id, family, task.instruction, ok, ok, ok, ok, episode.status, replies, why, why,
-                         sum(queries), queries)
-    def planned(i: int) -> tuple[bool, str]:  # round i's plan, scored from the state it planned in
+                         sum(queries), queries, "" if alone is guided else solo_episode.status)
+
+    def planned(i: int, rounds, snapshots) -> tuple[bool, str]:  # round i's plan, from the state it planned in
         return _best_outcome(planner.template, snapshots[i], rounds[i].raw_reply,
                              [snapshots.goal(i, g) for g in task.goals])
 
     plans = [i for i, r in enumerate(rounds) if r.reply_kind == "plan"]
-    plan_ok, why = planned(plans[-1]) if plans else (False, "no plan")
-    solo_ok, solo_why = planned(0) if plans and plans[0] == 0 else (False, "no plan")
+    plan_ok, why = planned(plans[-1], rounds, snapshots) if plans else (False, "no plan")
     execute_ok, exec_why = _execution(planner.template, task, snapshots, rounds, episode.status)
+    solo_rounds = solo_episode.rounds
+    first_plans = bool(solo_rounds) and solo_rounds[0].reply_kind == "plan"
+    solo_ok, solo_why = planned(0, solo_rounds, solo_snapshots) if first_plans else (False, "no plan")
+    solo_execute, solo_exec_why = (execute_ok, exec_why) if alone is guided else _execution(
+        planner.template, task, solo_snapshots, solo_rounds, solo_episode.status)
     # Without a person the episode ends after the first round: it executes only if that one did.
-    solo_execute = execute_ok and len(rounds) == 1
+    solo_execute = solo_execute and len(solo_rounds) == 1
     return TaskScore(task.id, family, task.instruction, plan_ok, execute_ok, solo_ok, solo_execute,
-                     episode.status, replies, why or exec_why, solo_why or ("" if solo_execute else exec_why),
-                     sum(queries), queries)
+                     episode.status, replies, why or exec_why, solo_why or ("" if solo_execute else solo_exec_why),
+                     sum(queries), queries, *(("", []) if alone is guided else
+                                              (solo_episode.status, [r.raw_reply for r in solo_rounds])))
+
+
+def _run_task(planner: Planner, task, world: str, guidance: list[str], ambiguity: str):
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+
+    robot, snapshots = _task_robot(planner.template, task, world)
+    try:
+        episode = run_episode(planner, robot, task.instruction, ScriptedPerson(guidance), say=lambda s: None,
+                              ambiguity=ambiguity)
+    finally:
+        robot.close()
+    return episode, snapshots
 
 
 def rate_tasks(rows: list[TaskScore], key: str) -> float:

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 
 from inteliplan.runtime import contract as C
+from inteliplan.runtime.choice import check_policy, choose_candidates
 from inteliplan.runtime.errors import UserInputError
 from inteliplan.runtime.grounding import Parts, correct_typos, read_parts, read_request, without_ruled_out
 from inteliplan.runtime.judgement import (
@@ -65,7 +66,9 @@ def _accept(text: str, say, template: Template) -> str | None:
 
 def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
                 timeout_s: float = 300.0, say: Callable[[str], None] = print,
-                recorder: RoundRecorder | None = None) -> Episode:
+                recorder: RoundRecorder | None = None, ambiguity: str | None = None) -> Episode:
+    """`ambiguity`: ask | choose (`runtime.choice`); None: the template's own policy."""
+    policy = check_policy(ambiguity or planner.template.ambiguity)
     episode = Episode(request)
     start = time.perf_counter()
     user = _accept(request, say, planner.template)
@@ -79,7 +82,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if time.perf_counter() - start > timeout_s:
             episode.status = "timeout"
             return episode
-        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded, parts)
+        outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded, parts,
+                         policy)
         if outcome in ("success", "done", "planner_failure") or outcome.startswith(PARTIAL):
             episode.status = outcome
             return episode
@@ -104,12 +108,18 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
 
 
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,
-           excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS) -> str:
+           excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS, policy: str = "ask") -> str:
     t0 = time.perf_counter()
     vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
+    choices: tuple = ()
+    if policy == "choose":
+        inputs, choices = choose_candidates(inputs, planner.template, parts.counts)
+        vision, feasibility = inputs.vision, inputs.feasibility
+        for choice in choices:
+            say(f"robot: {choice.message()}")
     result = answer(planner, inputs, mentions, parts)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
@@ -119,7 +129,8 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
                                      "feasibility": C.render_feasibility(feasibility),
                                      "state": C.render_state(inputs.state)},
                        result.text, "none", [], [], timings,
-                       [[text, round(score, 4)] for text, score in result.alternatives])
+                       [[text, round(score, 4)] for text, score in result.alternatives],
+                       [{"kind": c.kind, "taken": c.taken, "others": list(c.others)} for c in choices])
     episode.rounds.append(trace)
     if result.reply is None:
         say(f"robot: planner failure ({result.error})")

@@ -185,6 +185,19 @@ def _narrowest(found: list[tuple[int, str, bool]], template: Template) -> list[t
     return out
 
 
+def content_words(text: str, template: Template) -> frozenset[str]:
+    """The words of a text that can say what a thing is: not the language's articles, fillers,
+    words of delivery, disposal or action, or clause words ("bring me something cold": `cold`)."""
+    return frozenset(w for w in re.findall(r"[a-z0-9]+", text.lower()) if w not in _function_words(template))
+
+
+@_memo
+def _function_words(template: Template) -> frozenset[str]:
+    keys = ("filler", "articles", "delivery", "delivery_verbs", "disposal", "action_verbs", "clause_breaks",
+            "prohibitions", "empty_words")
+    return frozenset(w.removesuffix("*") for k in keys for phrase in template.lang.words[k] for w in phrase.split())
+
+
 @_memo
 def vocabulary(template: Template) -> frozenset[str]:
     texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]

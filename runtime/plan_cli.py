@@ -36,6 +36,12 @@ def add_weights_flag(p: argparse.ArgumentParser) -> None:
                         "(default: 10); 'off': no limit")
 
 
+def add_ambiguity_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ambiguity", choices=("ask", "choose"), default=None,
+                   help="where a request fits several things in view: ask which one (the paper), or "
+                        "choose one and say which (default: the template's policy.json, else ask)")
+
+
 def planner_options(args: argparse.Namespace) -> dict:
     """The PlannerConfig fields the flags set beyond --weights (none where left out)."""
     return {k: getattr(args, k) for k in ("search_seconds", "reply_seconds") if getattr(args, k) is not SHIPPED}
@@ -50,6 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a .gguf file, an HF folder, or a name: smollm2-135m (the default), gemma3-270m")
     p.add_argument("--adapter", default="default", help="adapter folder, 'default' or 'none'")
     p.add_argument("--guidance", action="append", default=[], help="scripted replies of the person")
+    add_ambiguity_flag(p)
     p.add_argument("--rounds", type=int, default=3, help="round limit")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds")
     add_weights_flag(p)
@@ -136,7 +143,8 @@ def _run(args, template, robot, scene, recorder):
     scripted = args.guidance or not sys.stdin.isatty()  # no TTY: never wait on input()
     person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()
     print(f"scene: {scene}")
-    return run_episode(planner, robot, args.request, person, args.rounds, args.timeout, recorder=recorder)
+    return run_episode(planner, robot, args.request, person, args.rounds, args.timeout, recorder=recorder,
+                       ambiguity=args.ambiguity)
 
 
 def _recorder(args, robot, scene):

@@ -22,6 +22,10 @@ from inteliplan.runtime.skills import SKILLS
 ARG_KINDS = ("object", "location", "container", "direction")
 LOCATION_KINDS = ("place", "user", "surface", "container", "disposal")
 TEMPLATE_FILES = ("skills.json", "locations.json", "objects.json")
+# What the robot does when a request fits several things in view (runtime/choice.py): the
+# template's `policy.json` says, and `plan` / `eval --ambiguity` override it.
+AMBIGUITY = ("ask", "choose")
+POLICY_FILE = "policy.json"  # optional; not in the template's hash: it changes no prompt
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,7 @@ class Template:
     attributes: dict[str, Category] = field(default_factory=dict)
     lang: Language = field(default_factory=load_language)
     folder: Path = Path()  # where it was read from: its world.json, scenes/ and robot live there
+    ambiguity: str = "ask"  # ask (the paper's question) | choose (the robot takes one and says so)
 
     @property
     def containers(self) -> tuple[str, ...]:
@@ -128,7 +133,21 @@ def load_template(name_or_dir: str | Path) -> Template:
         name=folder.name, robot=robot, skills=skills, directions=directions,
         locations=locations, home=home, user=user, objects=objects, categories=categories,
         sha256=digest.hexdigest(), attributes=attributes, lang=load_language(lang), folder=folder,
+        ambiguity=_parse_policy(folder / POLICY_FILE),
     )
+
+
+def _parse_policy(path: Path) -> str:
+    """The template's ambiguity policy: `{"ambiguity": "ask" | "choose"}`; no file is `ask`."""
+    if not path.is_file():
+        return "ask"
+    raw = read_json(path)
+    for key in sorted(set(raw) - {"ambiguity"}):
+        raise TemplateError(str(path), key, "only the key ambiguity")
+    value = _get(path, raw, "ambiguity", str)
+    if value not in AMBIGUITY:
+        raise TemplateError(str(path), "ambiguity", f"one of {', '.join(AMBIGUITY)}, not {value!r}")
+    return value
 
 
 def read_json(path: Path) -> dict[str, Any]:

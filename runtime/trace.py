@@ -21,6 +21,8 @@ class RoundTrace:
     results: list[dict]
     timings: dict
     alternatives: list = field(default_factory=list)  # [reply, log-probability] of each kind
+    # Under the `choose` policy, the candidate the robot took for each undecided kind (runtime.choice).
+    choices: list = field(default_factory=list)
 
 
 @dataclass

@@ -97,3 +97,26 @@ def test_the_report_lists_a_success_whose_goal_failed(tmp_path):
                           {"ours": [bad, good]}, {"ours": 1.0})
     assert "status is `success` but whose goal failed (must be none): ours 1 (wrong)" in text
     assert summarize_tasks({"ours": [good]})["ours"]["false_success"] == []
+
+
+def test_under_choose_the_run_without_a_person_is_its_own_and_the_person_is_asked(tmp_path):
+    """Without a person the robot takes a soda itself (the planner sees one candidate); with the
+    scripted person it asks, and the person's answer decides."""
+    class Counting(Scripted):
+        def query(self, inputs, constrained=None, on_text=None):
+            candidates = [len(s.instances) for s in inputs.vision if s.is_category]
+            self.seen.append(candidates)
+            return super().query(inputs, constrained, on_text)
+
+    planner = Counting("I found coke and pepsi. Which one would you like?",
+                       "go(table), pick(pepsi), go(user), place(pepsi, user)",
+                       "go(table), pick(pepsi), go(user), place(pepsi, user)")
+    planner.seen = []
+    s = score_task(planner, task(tmp_path), "symbolic", ambiguity="choose")
+    assert planner.seen == [[2], [2], [1]]  # the person's run asks; the one without a person chose
+    assert (s.solo_plan_ok, s.solo_execute_ok, s.plan_ok, s.execute_ok) == (True, True, True, True)
+    assert s.solo_status == "success" and len(s.solo_replies) == 1
+    summary = summarize_tasks({"ours": [s]}, "choose")
+    assert summary["ours"]["ambiguity"] == {"solo": "choose", "person": "ask"}
+    assert "without a person `choose`" in tasks_markdown(tmp_path / "t.jsonl", "kitchen", "cmd", "symbolic",
+                                                          "int4", summary, {"ours": [s]}, {"ours": 1.0})

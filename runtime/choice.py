@@ -1,0 +1,126 @@
+"""The ambiguity policy: what the robot does when a request names a kind and vision finds several
+things of it ("bring me a drink" with a coke and a water bottle about).
+
+- `ask` (the paper's behaviour, Table I): the planner asks which one, and the person answers.
+- `choose` (SayCan's protocol, where a plan for any fitting object counts): the robot takes one
+  candidate before the planner sees the round, and says which. First the one the request's words
+  fit best ("a cold drink": a candidate with the attribute `cold`), then one it can reach, then
+  the nearest to where it stands (the template's `world.json`, base stand to base stand), then
+  the one vision listed first. Where the request's words name what a candidate is like and none
+  of them has it, it still asks.
+
+The planner sees the chosen candidate as the kind's only one, which the training data plans for
+without a question ("drink: 1 candidate"). An object seen several times ("the cup", two cups)
+keeps its question: its instances differ only by where they stand, which the person knows best.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from inteliplan.runtime.contract import PromptInputs, Sighting
+from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
+from inteliplan.runtime.grounding import content_words
+from inteliplan.runtime.symbolic_world import base_name
+from inteliplan.runtime.template import AMBIGUITY, Template
+
+_STANDS: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One kind's candidate the robot took, and the others it left."""
+
+    kind: str
+    taken: str
+    others: tuple[str, ...]
+
+    def message(self) -> str:
+        return (f"I see several things for '{self.kind.replace('_', ' ')}', so I am taking the {self.taken}"
+                f" (also here: {', '.join(self.others)}); tell me if you want another.")
+
+
+def check_policy(policy: str) -> str:
+    if policy not in AMBIGUITY:
+        raise ValueError(f"ambiguity: expected one of {', '.join(AMBIGUITY)}, got {policy!r}")
+    return policy
+
+
+def choose_candidates(inputs: PromptInputs, template: Template,
+                      counts: dict[str, int] | None = None) -> tuple[PromptInputs, tuple[Choice, ...]]:
+    """The round's inputs with one candidate taken for each kind the person has not decided, and
+    what was taken. Untouched: a kind the person chose from, one the task asks all of ("all the
+    drinks") or several of (`counts`, "two drinks"), and one whose candidates all lie out of reach
+    (the planner says so)."""
+    task, lang = first_request(inputs), template.lang
+    if lang.all_of.search(task):
+        return inputs, ()
+    decided = chosen_instances(inputs, template)
+    reach = dict(inputs.feasibility)
+    words = content_words(" ".join(round_texts(inputs)), template)
+    vision, dropped, choices = [], set(), []
+    for s in inputs.vision:
+        if (not s.is_category or len(s.instances) < 2 or s.name in decided
+                or (counts or {}).get(s.name, 1) > 1 or all(reach.get(i.name) is False for i in s.instances)):
+            vision.append(s)
+            continue
+        taken = _best(s, words, reach, inputs.state.location, template)
+        if taken is None:
+            vision.append(s)
+            continue
+        vision.append(replace(s, instances=(taken,)))
+        dropped |= {i.name for i in s.instances if i is not taken}
+        choices.append(Choice(s.name, taken.name, tuple(i.name for i in s.instances if i is not taken)))
+    if not choices:
+        return inputs, ()
+    kept = {i.name for s in vision for i in s.instances}
+    feasibility = tuple((n, f) for n, f in inputs.feasibility if n not in dropped or n in kept)
+    return replace(inputs, vision=tuple(vision), feasibility=feasibility), tuple(choices)
+
+
+def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: Template):
+    """The candidate to take, or None where the request describes its thing and none fits."""
+    own = template.kinds().get(s.name)
+    wanted = words - content_words(" ".join(own.phrases) if own else s.name, template)
+    fits = [len(wanted & _described_by(base_name(i.name), template)) for i in s.instances]
+    if max(fits) == 0 and wanted & _describing_words(template):
+        return None
+    stands = _stand_points(template)
+
+    def rank(k: int):
+        i = s.instances[k]
+        far = math.dist(stands[here], stands[i.location]) if here in stands and i.location in stands else math.inf
+        return (-fits[k], {True: 0, None: 1, False: 2}[reach.get(i.name)], i.location != here, far, k)
+
+    return s.instances[min(range(len(s.instances)), key=rank)]
+
+
+def _described_by(obj: str, template: Template) -> frozenset[str]:
+    """The words that say what an object is or is like: its attributes' names and phrases
+    ("cold", "something fizzy"), and its own phrases and aliases."""
+    spec = template.objects.get(obj)
+    if spec is None:
+        return frozenset()
+    texts = [*spec.phrases, *spec.aliases, obj.replace("_", " ")]
+    for a in spec.attributes:
+        texts += [a.replace("_", " "), *template.attributes[a].phrases] if a in template.attributes else []
+    return content_words(" ".join(texts), template)
+
+
+def _describing_words(template: Template) -> frozenset[str]:
+    """Words that say what a thing is like: the attributes' own names ("cold", "fizzy")."""
+    return content_words(" ".join(a.replace("_", " ") for a in template.attributes), template)
+
+
+def _stand_points(template: Template) -> dict[str, tuple[float, float]]:
+    """Where the base stands for each location (world.json); none for a template without one,
+    which then ranks by reach and by vision's order alone."""
+    key = (template.name, template.sha256)
+    if key not in _STANDS:
+        from inteliplan.runtime.sim.layout import load_layout  # plain JSON: no MuJoCo import
+
+        present = (template.folder / "world.json").is_file()
+        layout = load_layout(template.folder, tuple(template.locations)) if present else None
+        _STANDS[key] = {n: f.stand_pose()[:2] for n, f in layout.furniture.items()} if layout else {}
+    return _STANDS[key]

@@ -1,0 +1,99 @@
+"""The ambiguity policy: `choose` takes one candidate of an undecided kind and says which."""
+
+import json
+
+import pytest
+
+from inteliplan.runtime.choice import choose_candidates
+from inteliplan.runtime.contract import Instance, PromptInputs, RobotState, Sighting, Turn, parse_reply
+from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.template import load_template
+
+K = load_template("kitchen")
+DRINKS = Sighting("drink", (Instance("coke", "far_counter"), Instance("water_bottle", "table")), True)
+
+
+def _inputs(text, at="table", feasibility=(("coke", True), ("water_bottle", True)), history=(), vision=(DRINKS,)):
+    return PromptInputs(text, vision, feasibility, RobotState(at), tuple(history))
+
+
+def _taken(inputs, counts=None):
+    out, choices = choose_candidates(inputs, K, counts)
+    return [i.name for s in out.vision for i in s.instances], [c.taken for c in choices]
+
+
+def test_the_nearest_reachable_candidate_is_taken():
+    assert _taken(_inputs("bring me a drink", at="table")) == (["water_bottle"], ["water_bottle"])
+    # From the far counter, the coke stands where the robot does.
+    assert _taken(_inputs("bring me a drink", at="far_counter")) == (["coke"], ["coke"])
+    # Out of reach comes last, whatever the distance.
+    assert _taken(_inputs("bring me a drink", feasibility=(("coke", True), ("water_bottle", False))))[1] == ["coke"]
+
+
+def test_the_requests_words_come_before_the_distance():
+    assert _taken(_inputs("bring me a caffeinated drink"))[1] == ["coke"]
+    assert _taken(_inputs("bring me a still drink", at="far_counter"))[1] == ["water_bottle"]
+    # Words that say what the thing is like, and no candidate is so: the robot asks.
+    assert _taken(_inputs("bring me a spicy drink")) == (["coke", "water_bottle"], [])
+
+
+def test_what_the_person_decided_is_left_alone():
+    asked = Turn("bring me a drink", "I found coke and water_bottle. Which one would you like?")
+    assert _taken(_inputs("any of them", history=[asked]))[1] == []  # chosen_instances takes the first
+    assert _taken(_inputs("bring me all the drinks"))[1] == []
+    assert _taken(_inputs("bring me two drinks"), counts={"drink": 2})[1] == []
+    both_far = (("coke", False), ("water_bottle", False))
+    assert _taken(_inputs("bring me a drink", feasibility=both_far))[1] == []  # the planner says why
+
+
+def test_the_others_leave_feasibility_and_the_choice_says_what_it_left():
+    out, (choice,) = choose_candidates(_inputs("bring me a drink"), K)
+    assert out.feasibility == (("water_bottle", True),)
+    assert "water_bottle" in choice.message() and "coke" in choice.message()
+
+
+def test_an_episode_under_choose_plans_for_the_one_taken_and_says_so():
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    seen = []
+
+    class Replies:
+        template = K
+
+        def query(self, inputs, constrained=None, on_text=None):
+            from inteliplan.runtime.planner import PlanResult
+
+            seen.append(inputs.vision)
+            text = "<robot>: go(table), pick(water_bottle), go(user), place(water_bottle, user)"
+            return PlanResult(text, parse_reply(text), None, True, {"planner_s": 0.0})
+
+    def run(policy):
+        robot = SymbolicRobot(K, WorldState("table", None, {"coke": "far_counter", "water_bottle": "table"},
+                                            frozenset(K.containers)))
+        said = []
+        e = run_episode(Replies(), robot, "bring me a drink", ScriptedPerson([]), say=said.append, ambiguity=policy)
+        return e, said
+
+    e, said = run("choose")
+    assert e.status == "success" and [i.name for i in seen[-1][0].instances] == ["water_bottle"]
+    assert e.rounds[0].choices == [{"kind": "drink", "taken": "water_bottle", "others": ["coke"]}]
+    assert any("taking the water_bottle" in s for s in said)
+    e, said = run("ask")
+    assert len(seen[-1][0].instances) == 2 and e.rounds[0].choices == []
+    assert K.ambiguity == "choose" and load_template("hsr").ambiguity == "ask"
+
+
+def test_a_bad_policy_file_names_the_file_and_key(tmp_path):
+    import shutil
+
+    folder = tmp_path / "kitchen"
+    shutil.copytree(K.folder, folder)
+    (folder / "policy.json").write_text(json.dumps({"ambiguity": "guess"}))
+    with pytest.raises(TemplateError, match="policy.json.*ambiguity"):
+        load_template(folder)
+    (folder / "policy.json").write_text(json.dumps({"ambiguty": "ask"}))
+    with pytest.raises(TemplateError, match="policy.json"):
+        load_template(folder)
