@@ -124,8 +124,8 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
                                                         summary, results, wall))
     (out / "tasks_summary.json").write_text(json.dumps(
-        {"command": command, "weights": weights, "ambiguity": ambiguity, "search_seconds": shared.search_seconds, "world": world,
-         "wall_s": wall, "summary": summary,
+        {"command": command, "weights": weights, "ambiguity": ambiguity, "search_seconds": shared.search_seconds,
+         "world": world, "wall_s": wall, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary
 
