@@ -102,7 +102,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         more, ruled = read_request(user, planner.template)
         mentions += [m for m in more if m not in mentions]
         excluded |= ruled
-        parts = Parts(parts.counts, parts.prohibited | read_parts(user, planner.template).prohibited, parts.unknown)
+        parts = Parts(parts.counts, parts.prohibited | read_parts(user, planner.template).prohibited, parts.unknown,
+                      parts.moves)
     episode.status = "round_limit"
     return episode
 

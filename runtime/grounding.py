@@ -295,6 +295,9 @@ class Parts:
     counts: dict[str, int] = field(default_factory=dict)  # a mention's name -> how many ("two apples")
     prohibited: frozenset[str] = frozenset()  # objects not to act on ("don't bring me the apple")
     unknown: tuple[str, ...] = ()  # phrases that name nothing the template knows ("the unicorn")
+    # What the request sends somewhere (a place it names, the bin, or the person with a verb of
+    # bringing): each named object, and each kind one of whose things, must end up put down.
+    moves: tuple[tuple[str, bool], ...] = ()
 
 
 def read_parts(text: str, template: Template) -> Parts:
@@ -309,7 +312,10 @@ def read_parts(text: str, template: Template) -> Parts:
         named = extract_mentions(rest, template)
         if named and (named[0][1] or _plural_next(rest, template)):
             counts.setdefault(named[0][0], lang.counts[m.group(0).lower()])
-    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True))
+    sends = (any(template.locations[loc].kind != "user" for loc in mentioned_locations(text, template, sources=False))
+             or lang.disposal.search(text) is not None or lang.delivery_verb.search(text) is not None)
+    moves = tuple((n, k) for n, k in extract_mentions(text, template) if n not in prohibited) if sends else ()
+    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves)
 
 
 def _clause(raw: str, start: int, template: Template, breaks: bool = True) -> str:

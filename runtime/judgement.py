@@ -2,8 +2,10 @@
 
 The episode loop asks this after every action of a plan ran. What is left makes the status
 `partial: <what is left>` (exit status 1), and the robot says it: a part it did not know ("the
-unicorn"), fewer things than the request counted ("two apples" with one delivered), or a thing
-it moved though the request said not to ("don't bring me the apple"). The request is read once
+unicorn"), fewer things than the request counted ("two apples" with one delivered), a thing
+it moved though the request said not to ("don't bring me the apple"), or a thing the request
+sent somewhere that the plan did not put down ("put the sponge and the banana on the counter",
+the sponge still in hand). The request is read once
 for it, by the reader (`runtime.grounding.read_parts`).
 """
 
@@ -31,6 +33,8 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         got = {p for p in placed if _is(p, name, template)}
         if len(got) < wanted:
             left.append(f"{name}: {len(got)} of the {wanted} asked for")
+    left += [f"the {name.replace('_', ' ')} is not where you asked" for name, _ in parts.moves
+             if name not in parts.counts and not any(_is(p, name, template) for p in placed)]
     return left
 
 

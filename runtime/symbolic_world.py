@@ -65,10 +65,14 @@ class StepError(Exception):
     """A skill's precondition does not hold; the message says which."""
 
 
-def step(template: Template, state: WorldState, action: Action) -> WorldState:
+def step(template: Template, state: WorldState, action: Action, strict: bool = True) -> WorldState:
     """One skill call: the names checked against the template, what the hand and the containers
     allow checked by the skill's definition (`runtime.skills`), then what only the world knows
-    (where the object is, whether it is in reach); the definition's effects, and the world's own."""
+    (where the object is, whether it is in reach); the definition's effects, and the world's own.
+    `strict` (the default, as a person scores a plan): a pick happens where its object stands and
+    a place at its target, where a `go`, an open or a close took the robot, or a search that found
+    the object (it walks to what it finds, as in MuJoCo). Not strict (the world before
+    2026-12-23, kept to measure what it let pass): a pick and a place walk there by themselves."""
     if action.skill not in SKILLS:
         raise StepError(f"unknown skill {action.skill}")
     kinds = template.skills.get(action.skill)
@@ -82,7 +86,11 @@ def step(template: Template, state: WorldState, action: Action) -> WorldState:
         raise StepError(reason)
     rule = SKILLS[action.skill].world
     where = _WORLD_CHECKS[rule](state, action.args[0]) if rule else None
+    if strict:
+        _check_stands(state, action, where)
     moved = after(hand, action)
+    if strict and SKILLS[action.skill].reveals == "object":
+        moved = replace(moved, at=state.objects[action.args[0]])  # the search walks to what it finds
     objects = dict(state.objects)
     if moved.holding is not None and moved.holding != state.holding:
         objects[moved.holding] = HAND  # taken into the hand
@@ -90,6 +98,14 @@ def step(template: Template, state: WorldState, action: Action) -> WorldState:
         objects[state.holding] = moved.at or state.robot_at  # placed where the skill put it
     return replace(state, robot_at=moved.at or where or state.robot_at, holding=moved.holding,
                    objects=objects, closed=containers - moved.open)
+
+
+def _check_stands(state: WorldState, action: Action, where: str | None) -> None:
+    definition = SKILLS[action.skill]
+    if definition.grasps and where is not None and where != state.robot_at:
+        raise StepError(f"the robot is at {state.robot_at}, not at the {where} where {action.args[0]} is")
+    if definition.releases and action.args[-1] != state.robot_at:
+        raise StepError(f"the robot is at {state.robot_at}, not at the {action.args[-1]}")
 
 
 def _check_names(template: Template, state: WorldState, action: Action) -> None:
@@ -122,7 +138,7 @@ def _pick_world(state: WorldState, obj: str) -> str:
 
 
 def _search_world(state: WorldState, obj: str) -> None:
-    _reachable_object(state, obj)  # the robot stays where it stands
+    _reachable_object(state, obj)  # the robot stays where it stands (but in the strict world)
 
 
 # What the world checks beyond the hand, by the definition's `world` (and where the robot ends).
@@ -136,23 +152,24 @@ class Outcome:
     final: WorldState | None
 
 
-def run_plan(template: Template, start: WorldState, plan: Plan) -> tuple[WorldState, str | None]:
+def run_plan(template: Template, start: WorldState, plan: Plan,
+             strict: bool = True) -> tuple[WorldState, str | None]:
     """Execute symbolically; returns the final state and the first precondition failure."""
     state = start
     for i, action in enumerate(plan.actions, 1):
         try:
-            state = step(template, state, action)
+            state = step(template, state, action, strict)
         except (StepError, TypeError) as e:
             return state, f"action {i} {action.render()}: {e}"
     return state, None
 
 
-def visited_places(template: Template, start: WorldState, plan: Plan) -> frozenset[str]:
+def visited_places(template: Template, start: WorldState, plan: Plan, strict: bool = True) -> frozenset[str]:
     """Where the robot stands along a plan, the start included, up to its first invalid step."""
     state, places = start, {start.robot_at}
     for action in plan.actions:
         try:
-            state = step(template, state, action)
+            state = step(template, state, action, strict)
         except (StepError, TypeError):
             break
         places.add(state.robot_at)
@@ -181,12 +198,12 @@ def goal_problems(start: WorldState, final: WorldState, goal: Goal,
     return problems
 
 
-def evaluate_plan(template: Template, start: WorldState, plan: Plan, goal: Goal) -> Outcome:
+def evaluate_plan(template: Template, start: WorldState, plan: Plan, goal: Goal, strict: bool = True) -> Outcome:
     """Right when every step is valid and the goal holds at the end, with no side effects."""
-    final, failure = run_plan(template, start, plan)
+    final, failure = run_plan(template, start, plan, strict)
     if failure:
         return Outcome(False, failure, final)
-    problems = goal_problems(start, final, goal, visited_places(template, start, plan))
+    problems = goal_problems(start, final, goal, visited_places(template, start, plan, strict))
     return Outcome(not problems, "; ".join(problems), final)
 
 

@@ -67,8 +67,12 @@ class Preconditions:
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
       language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
-      cannot see into it. Where the robot stands is unknown after a `pick`, and then search is
-      allowed.
+      cannot see into it;
+    - a `pick` where its object stands (by `<vision>`) and a `place` at its target: the plan
+      goes there first, as the strict world scores it (`symbolic_world.step`). A pick leaves the
+      robot where its object stood, a search where it found it; where that is not known (an
+      object vision did not place), the rule waits until a `go` says where the robot is.
+      Without a round (`hand_only`), as with the places, the rule is off.
 
     And the progress rules (`progress`), so that a plan cannot wander to the token budget:
     - no `go` to where the robot already stands (but as the first action: a recovery may
@@ -101,6 +105,7 @@ class Preconditions:
     steps: int = 0
     max_steps: int = MAX_ACTIONS
     missing: frozenset[str] = frozenset()  # required objects no action of the plan has named yet
+    stands: tuple[tuple[str, str], ...] = ()  # (object, where vision saw it): picks happen there
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -116,7 +121,8 @@ class Preconditions:
                              opened=frozenset(inputs.state.open), at=inputs.state.location,
                              progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
-                             missing=requested)
+                             missing=requested,
+                             stands=tuple(sorted({(i.name, i.location) for s in inputs.vision for i in s.instances})))
 
     @staticmethod
     def hand_only(containers: frozenset[str], required: frozenset[str] = frozenset()) -> Preconditions:
@@ -181,7 +187,16 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
+        if self.places is not None and self.at is not None and not self._stands_right(definition, args):
+            return False
         return not (definition.looks and self.at in self.containers - self.opened)
+
+    def _stands_right(self, definition, args: Sequence[str]) -> bool:
+        """A pick where its object stands, a place at its target (where the robot is known)."""
+        if definition.grasps:
+            where = dict(self.stands).get(args[0])
+            return where is None or where == self.at
+        return not definition.releases or args[-1] == self.at
 
     def _requested(self, obj: str) -> bool:
         return not self.requested or obj in self.requested
@@ -210,6 +225,8 @@ class Preconditions:
         moved = after(self._hand(), Action(skill, tuple(args)))
         new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at, missing=self.missing - set(args))
         definition = SKILLS[skill]
+        if definition.grasps or definition.reveals == "object":  # it stands where the object stood
+            new = replace(new, at=dict(self.stands).get(args[0], new.at))
         if definition.grasps:
             return replace(new, fresh=True)  # the hand holds what this plan took
         if definition.releases:

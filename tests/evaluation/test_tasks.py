@@ -69,9 +69,9 @@ def test_any_of_passes_with_either_goal(tmp_path):
     def passes(plan):
         return [evaluate_plan(K, task.start, parse_reply("<robot>: " + plan), g).ok for g in task.goals]
 
-    assert passes("pick(coke), go(user), place(coke, user)") == [True, False]
-    assert passes("pick(pepsi), go(user), place(pepsi, user)") == [False, True]
-    assert passes("pick(pepsi), place(pepsi, trash)") == [False, False]
+    assert passes("go(far_counter), pick(coke), go(user), place(coke, user)") == [True, False]
+    assert passes("go(table), pick(pepsi), go(user), place(pepsi, user)") == [False, True]
+    assert passes("go(table), pick(pepsi), go(trash), place(pepsi, trash)") == [False, False]
 
 
 def test_any_of_keeps_the_shared_conditions(tmp_path):

@@ -96,7 +96,8 @@ def test_a_wandering_plan_is_not_reported_as_success():
     assert _run("bring me the coke", "go(far_counter), pick(coke), go(user), place(coke, user)",
                 {"coke": "far_counter"}).status == "success"
     # A category counts through its members; a request that names nothing is not judged.
-    assert _run("bring me a soda", "pick(coke), go(user), place(coke, user)", {"coke": "table"}).status == "success"
+    assert _run("bring me a soda", "go(table), pick(coke), go(user), place(coke, user)",
+                {"coke": "table"}).status == "success"
     assert _run("go to the table", "go(table)", {"coke": "table"}).status == "success"
 
 
@@ -161,3 +162,28 @@ def test_what_is_left_of_a_plan():
         "the apple was moved, though you asked me not to"]
     assert what_is_left(plan, ok, Parts(unknown=("the unicorn",)), hsr) == [
         "the unicorn (I do not know what that is)"]
+
+
+def test_every_thing_the_request_sends_somewhere_must_be_put_down():
+    """"Put the sponge and the banana on the far counter", with the sponge left in hand, or
+    "bring me the pepsi and the orange" with only the pepsi brought: partial, not success."""
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.grounding import read_parts
+    from inteliplan.runtime.judgement import what_is_left
+
+    both = read_parts("put the sponge and the banana on the far counter", K)
+    assert both.moves == (("sponge", False), ("banana", False))
+    half = C.parse_reply("<robot>: go(bowl), pick(banana), go(far_counter), place(banana, far_counter), "
+                         "go(table), pick(sponge)")
+    ok = [{"ok": True}] * len(half.actions)
+    assert what_is_left(half, ok, both, K) == ["the sponge is not where you asked"]
+    whole = C.parse_reply("<robot>: go(bowl), pick(banana), go(far_counter), place(banana, far_counter), "
+                          "go(table), pick(sponge), go(far_counter), place(sponge, far_counter)")
+    assert what_is_left(whole, [{"ok": True}] * 8, both, K) == []
+    # A kind counts through any of its things; a request that sends nothing anywhere is not judged so.
+    drink = read_parts("bring me a drink", K)
+    fetched = C.parse_reply("<robot>: go(table), pick(water_bottle), go(user), place(water_bottle, user)")
+    assert what_is_left(fetched, [{"ok": True}] * 4, drink, K) == []
+    assert read_parts("pick up the apple", K).moves == ()
+    # Context is no part ("I spilled the juice": the juice stays where it is).
+    assert read_parts("I spilled the juice, bring me something to clean it", K).moves == (("cleaning", True),)

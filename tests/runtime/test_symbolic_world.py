@@ -11,8 +11,8 @@ def start(**kw) -> WorldState:
                       frozenset(T.containers), **kw)
 
 
-def ok(plan: str, goal: Goal, state: WorldState | None = None) -> bool:
-    return evaluate_plan(T, state or start(), parse_reply("<robot>: " + plan), goal).ok
+def ok(plan: str, goal: Goal, state: WorldState | None = None, strict: bool = True) -> bool:
+    return evaluate_plan(T, state or start(), parse_reply("<robot>: " + plan), goal, strict).ok
 
 
 FETCH_APPLE = Goal(at=(("apple", "user"),), touches=("apple",))
@@ -21,23 +21,34 @@ BOTH = Goal(at=(("apple", "user"), ("mug", "user")), touches=("apple", "mug"))
 
 def test_equivalent_plans_pass():
     assert ok("go(dining_table), pick(apple), go(user), place(apple, user)", FETCH_APPLE)
-    assert ok("pick(apple), place(apple, user)", FETCH_APPLE)  # without the explicit go
-    a = "pick(apple), go(user), place(apple, user)"
+    a = "go(dining_table), pick(apple), go(user), place(apple, user)"
     m = "go(shelf), pick(mug), go(user), place(mug, user)"
     assert ok(f"{a}, {m}", BOTH) and ok(f"{m}, {a}", BOTH)  # any order the goal allows
 
 
+def test_the_strict_world_picks_where_the_object_is_and_places_at_the_target():
+    """A person would not count a plan that drives to one place and picks from another."""
+    assert not ok("pick(apple), place(apple, user)", FETCH_APPLE)
+    assert ok("pick(apple), place(apple, user)", FETCH_APPLE, strict=False)  # the world before
+    wrong = "go(shelf), pick(apple), go(user), place(apple, user)"
+    assert not ok(wrong, FETCH_APPLE) and ok(wrong, FETCH_APPLE, strict=False)
+    assert not ok("go(dining_table), pick(apple), go(shelf), place(apple, user)", FETCH_APPLE)
+    # A search walks to what it finds: the pick after it happens there.
+    assert ok("search(apple), pick(apple), go(user), place(apple, user)", FETCH_APPLE)
+
+
 def test_wrong_and_invalid_plans_fail():
     assert not ok("go(dining_table), pick(apple)", FETCH_APPLE)  # goal not reached
-    assert not ok("pick(mug), go(user), place(mug, user)", FETCH_APPLE)  # wrong object
+    assert not ok("go(shelf), pick(mug), go(user), place(mug, user)", FETCH_APPLE)  # wrong object
     # reaches the goal, but through an invalid step (pick with a full hand)
-    assert not ok("pick(mug), pick(apple), place(apple, user)", FETCH_APPLE)
+    assert not ok("go(shelf), pick(mug), go(dining_table), pick(apple), go(user), place(apple, user)", FETCH_APPLE)
     # the orange is inside the closed cupboard
-    assert not ok("pick(orange), place(orange, user)", Goal(at=(("orange", "user"),), touches=("orange",)))
-    assert ok("open(cupboard), pick(orange), place(orange, user)",
-              Goal(at=(("orange", "user"),), touches=("orange",)))
+    orange = Goal(at=(("orange", "user"),), touches=("orange",))
+    assert not ok("go(cupboard), pick(orange), go(user), place(orange, user)", orange)
+    assert ok("open(cupboard), pick(orange), go(user), place(orange, user)", orange)
     # an unrequested side effect: the mug moved too
-    assert not ok("pick(mug), place(mug, living_table), pick(apple), place(apple, user)", FETCH_APPLE)
+    assert not ok("go(shelf), pick(mug), go(living_table), place(mug, living_table), go(dining_table), "
+                  "pick(apple), go(user), place(apple, user)", FETCH_APPLE)
     # unreachable objects cannot be picked
     assert not ok("pick(apple), place(apple, user)", FETCH_APPLE, start(unreachable=frozenset({"apple"})))
 
@@ -47,8 +58,9 @@ def test_holding_and_drawer_goals():
     assert ok("go(user), place(apple, user)", FETCH_APPLE, held)
     assert not ok("pick(apple), go(user), place(apple, user)", FETCH_APPLE, held)
     goal = Goal(at=(("apple", "drawer"),), closed=("drawer",), touches=("apple",))
-    assert ok("open(drawer), pick(apple), place(apple, drawer), close(drawer)", goal)
-    assert not ok("open(drawer), pick(apple), place(apple, drawer)", goal)  # left open
+    fill = "open(drawer), go(dining_table), pick(apple), go(drawer), place(apple, drawer)"
+    assert ok(f"{fill}, close(drawer)", goal)
+    assert not ok(fill, goal)  # left open
 
 
 def test_observe_partial_observability():

@@ -191,12 +191,17 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "open(drawer)")
     for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
         cons.advance(token)
-    assert accepts(cons, "place(pear, living_table)") and not accepts(cons, "place(pear, user)")
-    assert not accepts(cons, "place(pear, dining_table)") and not accepts(cons, "place(pear, shelf)")
-    assert not accepts(cons, "place(pear, trash_bin)")  # the task names where it goes
+    assert accepts(cons, "go(living_table)") and not accepts(cons, "go(user)")
+    assert accepts(fed_round(tiny, inputs, "<robot>: go(shelf), pick(pear), go(living_table), "),
+                   "place(pear, living_table)")
+    assert not accepts(cons, "place(pear, living_table)")  # a place happens at its target: the go first
+    assert not accepts(cons, "go(dining_table)") and not accepts(cons, "place(pear, shelf)")
+    assert not accepts(cons, "go(trash_bin)")  # the task names where it goes
     binned = fed_round(tiny, replace(inputs, user="throw away the pear from the shelf"),
                               "<robot>: go(shelf), pick(pear), ")
-    assert accepts(binned, "place(pear, trash_bin)") and not accepts(binned, "place(pear, living_table)")
+    assert accepts(binned, "go(trash_bin)") and not accepts(binned, "go(living_table)")
+    assert accepts(fed_round(tiny, replace(inputs, user="throw away the pear from the shelf"),
+                             "<robot>: go(shelf), pick(pear), go(trash_bin), "), "place(pear, trash_bin)")
     drawer = replace(inputs, user="put the pear in the drawer")
     assert accepts(fed_round(tiny, drawer, "<robot>: "), "open(drawer)")
 
@@ -217,8 +222,9 @@ def test_the_person_is_a_destination_only_when_asked(tiny):
                  "bring the bottle here", "could you get the bottle"):
         asked = replace(inputs, user=text)
         assert C.asks_delivery(asked), text
-        assert accepts(fed_round(tiny, asked, "<robot>: go(shelf), pick(bottle), "),
-                       "go(user), place(bottle, user)")
+        assert accepts(fed_round(tiny, asked, "<robot>: go(shelf), pick(bottle), "), "go(user)")
+        assert accepts(fed_round(tiny, asked, "<robot>: go(shelf), pick(bottle), go(user), "),
+                       "place(bottle, user)")
     retry = replace(inputs, user="try again", history=(C.Turn("hand me the bottle", "go(shelf)"),))
     assert C.asks_delivery(retry)
 
@@ -234,7 +240,9 @@ def test_the_bin_only_for_a_disposal_which_ends_there(tiny):
     assert C.asks_disposal(chuck.user) and not C.asks_disposal(grab.user)
     cons = fed_round(tiny, chuck, "<robot>: go(shelf), pick(lemon)")
     assert cons.eos not in cons.candidates().tolist()
-    assert accepts(cons, ", go(trash_bin), place(lemon, trash_bin)")
+    assert accepts(cons, ", go(trash_bin)")
+    assert accepts(fed_round(tiny, chuck, "<robot>: go(shelf), pick(lemon), go(trash_bin), "),
+                   "place(lemon, trash_bin)")
 
 
 def test_guidance_says_where_things_are_not_where_they_go(tiny):
@@ -245,11 +253,12 @@ def test_guidance_says_where_things_are_not_where_they_go(tiny):
                            C.RobotState("home"),
                            (C.Turn("bring me the cup", C.msg_unreachable("cup")),))
     cons = fed_round(tiny, moved, "<robot>: ")
-    assert accepts(cons, "go(kitchen_counter), pick(cup), ")
-    for token in tiny.tokenizer.encode("go(kitchen_counter), pick(cup), "):
-        cons.advance(token)
-    assert accepts(cons, "go(user), place(cup, user)")
-    assert not accepts(cons, "place(cup, kitchen_counter)")
+    assert accepts(cons, "go(kitchen_counter)")
+    assert accepts(fed_round(tiny, moved, "<robot>: go(kitchen_counter), "), "pick(cup)")
+    cons = fed_round(tiny, moved, "<robot>: go(kitchen_counter), pick(cup), ")
+    assert accepts(cons, "go(user)")
+    assert accepts(fed_round(tiny, moved, "<robot>: go(kitchen_counter), pick(cup), go(user), "), "place(cup, user)")
+    assert not accepts(cons, "place(cup, kitchen_counter)")  # where it stands, but no destination
     task = replace(moved, user="put the cup on the kitchen counter", history=())
     assert accepts(fed_round(tiny, task, "<robot>: go(kitchen_counter), pick(cup), "),
                    "place(cup, kitchen_counter)")
@@ -260,13 +269,14 @@ def test_of_several_instances_only_the_chosen_side(tiny):
     "the one on the right" leaves only the right cup, and requires it."""
     cups = C.Sighting("cup", (C.Instance("cup_1", "shelf", "left"), C.Instance("cup_2", "shelf", "right")))
     asked = C.PromptInputs("bring me the cup", (cups,), (("cup", True),), C.RobotState("home"))
-    cons = fed_round(tiny, asked, "<robot>: ")
+    cons = fed_round(tiny, asked, "<robot>: go(shelf), ")  # where both stand
     assert not accepts(cons, "pick(cup_1)") and not accepts(cons, "pick(cup_2)")
     question = C.msg_several("cup", cups.instances)
     answered = replace(asked, user="the one on the right", history=(C.Turn("bring me the cup", question),))
     assert C.required_objects(answered) == ("cup_2",)
-    cons = fed_round(tiny, answered, "<robot>: ")
+    cons = fed_round(tiny, answered, "<robot>: go(shelf), ")
     assert accepts(cons, "pick(cup_2)") and not accepts(cons, "pick(cup_1)")
+    assert not accepts(fed_round(tiny, answered, "<robot>: "), "pick(cup_2)")  # a pick where it stands
     assert C.named_side("I could use the cup right now") is None
     assert C.named_side("give me the left one") == "left"
 
@@ -285,7 +295,7 @@ def test_a_plan_for_a_destination_does_not_end_holding_and_candidates_wait_for_a
     assert cons.eos in cons.candidates().tolist()
     fruit = C.Sighting("fruit", (C.Instance("pear", "shelf"), C.Instance("apple", "shelf")), True)
     ask = C.PromptInputs("bring me a fruit", (fruit,), (("pear", True), ("apple", True)), C.RobotState("home"))
-    cons = fed_round(tiny, ask, "<robot>: ")
+    cons = fed_round(tiny, ask, "<robot>: go(shelf), ")
     assert not accepts(cons, "pick(pear)") and not accepts(cons, "pick(apple)")
 
 
