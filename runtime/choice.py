@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 from inteliplan.runtime.contract import PromptInputs, Sighting
 from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
+from inteliplan.runtime.errors import ConfigError
 from inteliplan.runtime.grounding import content_words
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import AMBIGUITY, Template
@@ -43,7 +44,7 @@ class Choice:
 
 def check_policy(policy: str) -> str:
     if policy not in AMBIGUITY:
-        raise ValueError(f"ambiguity: expected one of {', '.join(AMBIGUITY)}, got {policy!r}")
+        raise ConfigError(f"ambiguity: expected one of {', '.join(AMBIGUITY)}, got {policy!r}")
     return policy
 
 
