@@ -68,11 +68,9 @@ class Preconditions:
       language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
-    - a `pick` where its object stands (by `<vision>`) and a `place` at its target: the plan
-      goes there first, as the strict world scores it (`symbolic_world.step`). A pick leaves the
-      robot where its object stood, a search where it found it; where that is not known (an
-      object vision did not place), the rule waits until a `go` says where the robot is.
-      Without a round (`hand_only`), as with the places, the rule is off.
+    - (not applied yet: `_stands_right`, a pick where its object stands and a place at its
+      target, the strict world's rule; a pick leaves the robot where its object stood, a search
+      where it found it.)
 
     And the progress rules (`progress`), so that a plan cannot wander to the token budget:
     - no `go` to where the robot already stands (but as the first action: a recovery may
@@ -187,12 +185,11 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
-        if self.places is not None and self.at is not None and not self._stands_right(definition, args):
-            return False
         return not (definition.looks and self.at in self.containers - self.opened)
 
     def _stands_right(self, definition, args: Sequence[str]) -> bool:
-        """A pick where its object stands, a place at its target (where the robot is known)."""
+        """A pick where its object stands, a place at its target (where the robot is known): the
+        strict world's rule, not applied yet (see `symbolic_world.step`)."""
         if definition.grasps:
             where = dict(self.stands).get(args[0])
             return where is None or where == self.at
@@ -225,8 +222,6 @@ class Preconditions:
         moved = after(self._hand(), Action(skill, tuple(args)))
         new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at, missing=self.missing - set(args))
         definition = SKILLS[skill]
-        if definition.grasps or definition.reveals == "object":  # it stands where the object stood
-            new = replace(new, at=dict(self.stands).get(args[0], new.at))
         if definition.grasps:
             return replace(new, fresh=True)  # the hand holds what this plan took
         if definition.releases:

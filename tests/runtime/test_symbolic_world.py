@@ -29,7 +29,7 @@ def test_equivalent_plans_pass():
 def test_the_strict_world_picks_where_the_object_is_and_places_at_the_target():
     """A person would not count a plan that drives to one place and picks from another."""
     assert not ok("pick(apple), place(apple, user)", FETCH_APPLE)
-    assert ok("pick(apple), place(apple, user)", FETCH_APPLE, strict=False)  # the world before
+    assert ok("pick(apple), place(apple, user)", FETCH_APPLE, strict=False)  # the default world
     wrong = "go(shelf), pick(apple), go(user), place(apple, user)"
     assert not ok(wrong, FETCH_APPLE) and ok(wrong, FETCH_APPLE, strict=False)
     assert not ok("go(dining_table), pick(apple), go(shelf), place(apple, user)", FETCH_APPLE)

@@ -194,7 +194,6 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
     assert accepts(cons, "go(living_table)") and not accepts(cons, "go(user)")
     assert accepts(fed_round(tiny, inputs, "<robot>: go(shelf), pick(pear), go(living_table), "),
                    "place(pear, living_table)")
-    assert not accepts(cons, "place(pear, living_table)")  # a place happens at its target: the go first
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "place(pear, shelf)")
     assert not accepts(cons, "go(trash_bin)")  # the task names where it goes
     binned = fed_round(tiny, replace(inputs, user="throw away the pear from the shelf"),
@@ -276,7 +275,6 @@ def test_of_several_instances_only_the_chosen_side(tiny):
     assert C.required_objects(answered) == ("cup_2",)
     cons = fed_round(tiny, answered, "<robot>: go(shelf), ")
     assert accepts(cons, "pick(cup_2)") and not accepts(cons, "pick(cup_1)")
-    assert not accepts(fed_round(tiny, answered, "<robot>: "), "pick(cup_2)")  # a pick where it stands
     assert C.named_side("I could use the cup right now") is None
     assert C.named_side("give me the left one") == "left"
 
