@@ -65,15 +65,15 @@ class StepError(Exception):
     """A skill's precondition does not hold; the message says which."""
 
 
-def step(template: Template, state: WorldState, action: Action, strict: bool = False) -> WorldState:
+def step(template: Template, state: WorldState, action: Action, strict: bool = True) -> WorldState:
     """One skill call: the names checked against the template, what the hand and the containers
     allow checked by the skill's definition (`runtime.skills`), then what only the world knows
     (where the object is, whether it is in reach); the definition's effects, and the world's own.
-    Not strict (the default, as MuJoCo's skills do): a pick and a place walk there by themselves.
-    `strict` (as a person would score a plan; `bench/strict_world.py` measures it): a pick happens
-    where its object stands and a place at its target, where a `go`, an open or a close took the
-    robot, or a search that found the object. Not yet the default: with the decoder held to it,
-    the shipped adapter wanders where its first drive went to the wrong place (docs/experiments.md)."""
+    `strict` (the default, as a person scores a plan): a pick happens where its object stands and
+    a place at its target, where a `go`, an open or a close took the robot, or a search that found
+    the object (it walks to what it finds). Not strict (the world before 2026-12-23;
+    `bench/strict_world.py` measures what it let pass): a pick and a place walk there by
+    themselves, as MuJoCo's skills still do."""
     if action.skill not in SKILLS:
         raise StepError(f"unknown skill {action.skill}")
     kinds = template.skills.get(action.skill)
@@ -154,7 +154,7 @@ class Outcome:
 
 
 def run_plan(template: Template, start: WorldState, plan: Plan,
-             strict: bool = False) -> tuple[WorldState, str | None]:
+             strict: bool = True) -> tuple[WorldState, str | None]:
     """Execute symbolically; returns the final state and the first precondition failure."""
     state = start
     for i, action in enumerate(plan.actions, 1):
@@ -165,7 +165,7 @@ def run_plan(template: Template, start: WorldState, plan: Plan,
     return state, None
 
 
-def visited_places(template: Template, start: WorldState, plan: Plan, strict: bool = False) -> frozenset[str]:
+def visited_places(template: Template, start: WorldState, plan: Plan, strict: bool = True) -> frozenset[str]:
     """Where the robot stands along a plan, the start included, up to its first invalid step."""
     state, places = start, {start.robot_at}
     for action in plan.actions:
@@ -199,7 +199,7 @@ def goal_problems(start: WorldState, final: WorldState, goal: Goal,
     return problems
 
 
-def evaluate_plan(template: Template, start: WorldState, plan: Plan, goal: Goal, strict: bool = False) -> Outcome:
+def evaluate_plan(template: Template, start: WorldState, plan: Plan, goal: Goal, strict: bool = True) -> Outcome:
     """Right when every step is valid and the goal holds at the end, with no side effects."""
     final, failure = run_plan(template, start, plan, strict)
     if failure:

@@ -8,8 +8,9 @@ the plan has not acted on yet, and, of the progress rules, those that look one a
 `go` to where the last `go` went, no two `go` in a row but between the places the task names in
 turn, and a `turn` followed by a `search` (without them a greedy reply can repeat `go(user)` to
 the token budget). From each state, the actions the rules allow lead on to the state after them;
-a plan may end where the round lets it. Where the robot stands after other actions, what the plan
-has placed, the repeats further back and the length bound are left out: they would multiply the
+a plan may end where the round lets it. Where the robot stands after other actions (and with it
+the rules of where a pick, a place and a drive happen), what the plan has placed, the repeats
+further back and the length bound are left out: they would multiply the
 states by every place and every set of placed objects. So the grammar is a superset of what
 `runtime/llm/constrained.py` allows, and every complete reply that decoder can write, it accepts.
 
@@ -77,7 +78,8 @@ class _State:
 def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
     """`sN ::= call more | ...` per state that can reach an end; `mN ::= (", " sN)?` or `", " sN`."""
     calls = action_calls(rules.vocab)
-    start = _State(replace(rules.preconditions, progress=False, at=None))
+    # Without `stands`: where things stand ties the rules to where the robot is, which is left out.
+    start = _State(replace(rules.preconditions, progress=False, at=None, stands=()))
     edges: dict[_State, list[tuple[str, _State]]] = {}
     todo = [start]
     while todo:

@@ -68,9 +68,12 @@ class Preconditions:
       language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
-    - (not applied yet: `_stands_right`, a pick where its object stands and a place at its
-      target, the strict world's rule; a pick leaves the robot where its object stood, a search
-      where it found it.)
+    - a `pick` where its object stands (by `<vision>`) and a `place` at its target, as the
+      strict world scores a plan (`symbolic_world.step`): a pick leaves the robot where its
+      object stood, a search where it found it; where that is not known, the rule waits for a
+      `go`. A drive with an empty hand goes where a thing to pick stands (or a container, or a
+      place the task names in turn; anywhere where vision did not place such a thing), and with
+      what the plan picked in hand, where the round puts things (`_drives_to_work`).
 
     And the progress rules (`progress`), so that a plan cannot wander to the token budget:
     - no `go` to where the robot already stands (but as the first action: a recovery may
@@ -185,11 +188,30 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
+        if self.stands and self.at is not None and not self._stands_right(definition, args):
+            return False
+        if self.stands and definition.drives and not self._drives_to_work(args[0]):
+            return False
         return not (definition.looks and self.at in self.containers - self.opened)
+
+    def _drives_to_work(self, place: str) -> bool:
+        """With an empty hand, a drive goes where a thing the plan may still pick stands, to a
+        container, or to a place the task names in turn; anywhere where one of those things
+        stands somewhere vision did not say (a search may be needed). With what the plan picked
+        in hand, it goes where the round puts things."""
+        if place in self.visits:
+            return True
+        if self.holding is not None:  # what this plan picked goes where the round puts things
+            return not self.fresh or self.places is None or place in self.places.destinations
+        if place in self.containers:
+            return True
+        where = dict(self.stands)
+        todo = [o for o in (self.missing or frozenset(where) - self.placed - self.barred) if o not in self.placed]
+        return not todo or any(where.get(o) in (None, place) for o in todo)
 
     def _stands_right(self, definition, args: Sequence[str]) -> bool:
         """A pick where its object stands, a place at its target (where the robot is known): the
-        strict world's rule, not applied yet (see `symbolic_world.step`)."""
+        strict world's rule (`symbolic_world.step(strict=True)`)."""
         if definition.grasps:
             where = dict(self.stands).get(args[0])
             return where is None or where == self.at
@@ -222,6 +244,8 @@ class Preconditions:
         moved = after(self._hand(), Action(skill, tuple(args)))
         new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at, missing=self.missing - set(args))
         definition = SKILLS[skill]
+        if self.stands and (definition.grasps or definition.reveals == "object"):  # where the object stood
+            new = replace(new, at=dict(self.stands).get(args[0], new.at))
         if definition.grasps:
             return replace(new, fresh=True)  # the hand holds what this plan took
         if definition.releases:

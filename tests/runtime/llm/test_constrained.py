@@ -187,13 +187,14 @@ def test_places_only_where_the_round_gives_a_reason(tiny):
                             (C.Sighting("pear", (C.Instance("pear", "shelf"),)),), (("pear", True),),
                             C.RobotState("home"))
     cons = fed_round(tiny, inputs, "<robot>: ")
-    assert accepts(cons, "go(shelf)") and accepts(cons, "go(living_table)")
+    assert accepts(cons, "go(shelf)") and not accepts(cons, "go(living_table)")  # the pear first
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "open(drawer)")
     for token in tiny.tokenizer.encode("go(shelf), pick(pear), "):
         cons.advance(token)
     assert accepts(cons, "go(living_table)") and not accepts(cons, "go(user)")
     assert accepts(fed_round(tiny, inputs, "<robot>: go(shelf), pick(pear), go(living_table), "),
                    "place(pear, living_table)")
+    assert not accepts(cons, "place(pear, living_table)")  # a place happens at its target: the go first
     assert not accepts(cons, "go(dining_table)") and not accepts(cons, "place(pear, shelf)")
     assert not accepts(cons, "go(trash_bin)")  # the task names where it goes
     binned = fed_round(tiny, replace(inputs, user="throw away the pear from the shelf"),
@@ -275,6 +276,7 @@ def test_of_several_instances_only_the_chosen_side(tiny):
     assert C.required_objects(answered) == ("cup_2",)
     cons = fed_round(tiny, answered, "<robot>: go(shelf), ")
     assert accepts(cons, "pick(cup_2)") and not accepts(cons, "pick(cup_1)")
+    assert not accepts(fed_round(tiny, answered, "<robot>: "), "pick(cup_2)")  # a pick where it stands
     assert C.named_side("I could use the cup right now") is None
     assert C.named_side("give me the left one") == "left"
 
@@ -651,3 +653,16 @@ def test_the_rounds_gbnf_accepts_every_complete_reply_of_the_decoder(tiny, datas
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(1.0, max_new_tokens=160, seed=seed), cons)
     incomplete = cons.state[0] == "E" and not cons.pre.may_end()
     assert accepts_gbnf(round_gbnf(rules), g.text) or incomplete, g.text
+
+
+def test_drives_go_where_the_work_is(tiny):
+    """With an empty hand a drive goes where a thing to pick stands (not to the destination
+    first); with what the plan picked in hand, where the round puts things."""
+    pear = C.Sighting("pear", (C.Instance("pear", "shelf"),))
+    put = C.PromptInputs("put the pear on the coffee table", (pear,), (("pear", True),), C.RobotState("home"))
+    cons = fed_round(tiny, put, "<robot>: ")
+    assert accepts(cons, "go(shelf)") and not accepts(cons, "go(living_table)")
+    held = fed_round(tiny, put, "<robot>: go(shelf), pick(pear), ")
+    assert accepts(held, "go(living_table)") and not accepts(held, "go(shelf)")
+    unseen = replace(put, vision=(C.Sighting("pear"),), feasibility=(("pear", None),))
+    assert accepts(fed_round(tiny, unseen, "<robot>: "), "go(living_table)")  # where is it? a search may tell
