@@ -3,11 +3,11 @@ things of it ("bring me a drink" with a coke and a water bottle about).
 
 - `ask` (the paper's behaviour, Table I): the planner asks which one, and the person answers.
 - `choose` (SayCan's protocol, where a plan for any fitting object counts): the robot takes one
-  candidate before the planner sees the round, and says which. First the one the request's words
-  fit best ("a cold drink": a candidate with the attribute `cold`), then one it can reach, then
-  the nearest to where it stands (the template's `world.json`, base stand to base stand), then
-  the one vision listed first. Where the request's words name what a candidate is like and none
-  of them has it, it still asks.
+  candidate (or as many as the request counts) before the planner sees the round, and says
+  which. First the one the request's words fit best ("a cold drink": a candidate with the
+  attribute `cold`), then one it can reach, then the nearest to where it stands (the template's
+  `world.json`, base stand to base stand), then the one vision listed first. Where the request's
+  words name what a candidate is like and none of them has it, it still asks.
 
 The planner sees the chosen candidate as the kind's only one, which the training data plans for
 without a question ("drink: 1 candidate"). An object seen several times ("the cup", two cups)
@@ -31,14 +31,16 @@ _STANDS: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
 
 @dataclass(frozen=True)
 class Choice:
-    """One kind's candidate the robot took, and the others it left."""
+    """One kind's candidates the robot took (one, or as many as the request counts), and the
+    others it left."""
 
     kind: str
-    taken: str
+    taken: tuple[str, ...]
     others: tuple[str, ...]
 
     def message(self) -> str:
-        return (f"I see several things for '{self.kind.replace('_', ' ')}', so I am taking the {self.taken}"
+        taken = " and the ".join(self.taken)
+        return (f"I see several things for '{self.kind.replace('_', ' ')}', so I am taking the {taken}"
                 f" (also here: {', '.join(self.others)}); tell me if you want another.")
 
 
@@ -51,9 +53,10 @@ def check_policy(policy: str) -> str:
 def choose_candidates(inputs: PromptInputs, template: Template,
                       counts: dict[str, int] | None = None) -> tuple[PromptInputs, tuple[Choice, ...]]:
     """The round's inputs with one candidate taken for each kind the person has not decided, and
-    what was taken. Untouched: a kind the person chose from, one the task asks all of ("all the
-    drinks") or several of (`counts`, "two drinks"), and one whose candidates all lie out of reach
-    (the planner says so)."""
+    what was taken; where the task counts a kind ("two drinks", `counts`), that many, which the
+    rules then require (`contract.chosen_instances`). Untouched: a kind the person chose from, one
+    the task asks all of ("all the drinks"), one with no more candidates than asked for, and one
+    whose candidates all lie out of reach (the planner says so)."""
     task, lang = first_request(inputs), template.lang
     if lang.all_of.search(task):
         return inputs, ()
@@ -62,17 +65,19 @@ def choose_candidates(inputs: PromptInputs, template: Template,
     words = content_words(" ".join(round_texts(inputs)), template)
     vision, dropped, choices = [], set(), []
     for s in inputs.vision:
-        if (not s.is_category or len(s.instances) < 2 or s.name in decided
-                or (counts or {}).get(s.name, 1) > 1 or all(reach.get(i.name) is False for i in s.instances)):
+        n = (counts or {}).get(s.name, 1)
+        if (not s.is_category or len(s.instances) <= n or s.name in decided
+                or all(reach.get(i.name) is False for i in s.instances)):
             vision.append(s)
             continue
-        taken = _best(s, words, reach, inputs.state.location, template)
-        if taken is None:
+        taken = _best(s, words, reach, inputs.state.location, template, n)
+        if not taken:
             vision.append(s)
             continue
-        vision.append(replace(s, instances=(taken,)))
-        dropped |= {i.name for i in s.instances if i is not taken}
-        choices.append(Choice(s.name, taken.name, tuple(i.name for i in s.instances if i is not taken)))
+        vision.append(replace(s, instances=taken))
+        dropped |= {i.name for i in s.instances if i not in taken}
+        left = tuple(o.name for o in s.instances if o not in taken)
+        choices.append(Choice(s.name, tuple(i.name for i in taken), left))
     if not choices:
         return inputs, ()
     kept = {i.name for s in vision for i in s.instances}
@@ -80,13 +85,14 @@ def choose_candidates(inputs: PromptInputs, template: Template,
     return replace(inputs, vision=tuple(vision), feasibility=feasibility), tuple(choices)
 
 
-def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: Template):
-    """The candidate to take, or None where the request describes its thing and none fits."""
+def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: Template, n: int = 1) -> tuple:
+    """The `n` candidates to take, best first; none where the request describes its thing and
+    no candidate fits."""
     own = template.kinds().get(s.name)
     wanted = words - content_words(" ".join(own.phrases) if own else s.name, template)
     fits = [len(wanted & _described_by(base_name(i.name), template)) for i in s.instances]
     if max(fits) == 0 and wanted & _describing_words(template):
-        return None
+        return ()
     stands = _stand_points(template)
 
     def rank(k: int):
@@ -94,7 +100,7 @@ def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: 
         far = math.dist(stands[here], stands[i.location]) if here in stands and i.location in stands else math.inf
         return (-fits[k], {True: 0, None: 1, False: 2}[reach.get(i.name)], i.location != here, far, k)
 
-    return s.instances[min(range(len(s.instances)), key=rank)]
+    return tuple(s.instances[k] for k in sorted(range(len(s.instances)), key=rank)[:n])
 
 
 def _described_by(obj: str, template: Template) -> frozenset[str]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
@@ -102,8 +103,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         more, ruled = read_request(user, planner.template)
         mentions += [m for m in more if m not in mentions]
         excluded |= ruled
-        parts = Parts(parts.counts, parts.prohibited | read_parts(user, planner.template).prohibited, parts.unknown,
-                      parts.moves)
+        parts = replace(parts, prohibited=parts.prohibited | read_parts(user, planner.template).prohibited)
     episode.status = "round_limit"
     return episode
 
@@ -131,7 +131,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
                                      "state": C.render_state(inputs.state)},
                        result.text, "none", [], [], timings,
                        [[text, round(score, 4)] for text, score in result.alternatives],
-                       [{"kind": c.kind, "taken": c.taken, "others": list(c.others)} for c in choices])
+                       [{"kind": c.kind, "taken": list(c.taken), "others": list(c.others)} for c in choices])
     episode.rounds.append(trace)
     if result.reply is None:
         say(f"robot: planner failure ({result.error})")

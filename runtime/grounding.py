@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from inteliplan.runtime.contract import Sighting, mentioned_locations, msg_unknown
+from inteliplan.runtime.contract import Sighting, binned_for_speaker, mentioned_locations, msg_unknown
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
 
@@ -53,12 +53,15 @@ def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
 
 @_memo
 def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
+    """A kind's phrases without their article, and a one-word one in the plural too ("fruits")."""
     articles = ("a ", "an ", "some ")
+    suffixes = template.lang.words["plural_suffixes"]
     out = set()
     for name, k in template.kinds().items():
         for p in k.phrases:
             p = p.lower()
-            out.add((next((p.removeprefix(a) for a in articles if p.startswith(a)), p), name))
+            bare = next((p.removeprefix(a) for a in articles if p.startswith(a)), p)
+            out |= {(bare, name)} | ({(bare + x, name) for x in suffixes} if " " not in bare else set())
     return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
 
 
@@ -298,6 +301,12 @@ class Parts:
     # What the request sends somewhere (a place it names, the bin, or the person with a verb of
     # bringing): each named object, and each kind one of whose things, must end up put down.
     moves: tuple[tuple[str, bool], ...] = ()
+    # Where all of `moves` go, where the request names one destination: the bin where it asks to
+    # throw things away, else the one place it names (the person's "me" included).
+    to: str | None = None
+    # Where the robot must stand at the end: the one place a last clause of its own names, with no
+    # thing in it ("put the mug in the bowl, then come back to me": the person).
+    end_at: str | None = None
 
 
 def read_parts(text: str, template: Template) -> Parts:
@@ -312,10 +321,36 @@ def read_parts(text: str, template: Template) -> Parts:
         named = extract_mentions(rest, template)
         if named and (named[0][1] or _plural_next(rest, template)):
             counts.setdefault(named[0][0], lang.counts[m.group(0).lower()])
-    sends = (any(template.locations[loc].kind != "user" for loc in mentioned_locations(text, template, sources=False))
-             or lang.disposal.search(text) is not None or lang.delivery_verb.search(text) is not None)
+    places = [loc for loc in mentioned_locations(text, template, sources=False)
+              if not (binned_for_speaker(text, lang) and template.locations[loc].kind == "user")]
+    binned = lang.disposal.search(text) is not None
+    sends = (any(template.locations[loc].kind != "user" for loc in places) or binned
+             or lang.delivery_verb.search(text) is not None)
     moves = tuple((n, k) for n, k in extract_mentions(text, template) if n not in prohibited) if sends else ()
-    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves)
+    bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
+    if binned:  # into the bin, whatever other place describes where it stands ("the chips on the table")
+        named_bins = [p for p in places if p in bins]
+        to = named_bins[0] if len(named_bins) == 1 else bins[0] if len(bins) == 1 and not named_bins else None
+    else:
+        to = places[0] if len(places) == 1 else None
+    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
+                 to if moves else None, _final_place(raw, template))
+
+
+def _final_place(raw: str, template: Template) -> str | None:
+    """The place the request's last clause sends the robot to, where the request has more than
+    one clause and the last names one place and no thing, and not as a source ("..., then go
+    home"; not "bring me the apple from the table")."""
+    starts = [m.end() for m in template.lang.clause_break.finditer(raw)]
+    if not starts:
+        return None
+    last = raw[starts[-1]:]
+    if not last.strip(" .!?"):  # the text ends with punctuation: the clause before it
+        last = raw[starts[-2]:starts[-1]] if len(starts) > 1 else ""
+    places = mentioned_locations(last, template, sources=False)
+    if len(places) != 1 or extract_mentions(last, template) or len(mentioned_locations(last, template)) != 1:
+        return None
+    return places[0]
 
 
 def _clause(raw: str, start: int, template: Template, breaks: bool = True) -> str:

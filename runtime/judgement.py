@@ -5,7 +5,8 @@ The episode loop asks this after every action of a plan ran. What is left makes 
 unicorn"), fewer things than the request counted ("two apples" with one delivered), a thing
 it moved though the request said not to ("don't bring me the apple"), or a thing the request
 sent somewhere that the plan did not put down ("put the sponge and the banana on the counter",
-the sponge still in hand). The request is read once
+the sponge still in hand), or a place the request's last clause sends the robot to that the plan
+did not end at ("..., then come back to me"). The request is read once
 for it, by the reader (`runtime.grounding.read_parts`).
 """
 
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.grounding import Parts
-from inteliplan.runtime.skills import SKILLS
+from inteliplan.runtime.skills import SKILLS, Hand, after
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
 
@@ -33,9 +34,23 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         got = {p for p in placed if _is(p, name, template)}
         if len(got) < wanted:
             left.append(f"{name}: {len(got)} of the {wanted} asked for")
+    put = {a.args[0] for a in done if SKILLS[a.skill].releases and parts.to in (None, a.args[-1])}
     left += [f"the {name.replace('_', ' ')} is not where you asked" for name, _ in parts.moves
-             if name not in parts.counts and not any(_is(p, name, template) for p in placed)]
+             if name not in parts.counts and not any(_is(p, name, template) for p in put)]
+    if parts.end_at and done and _ends_at(done) != parts.end_at:
+        left.append(f"I did not end at the {parts.end_at.replace('_', ' ')}" if parts.end_at != template.user
+                    else "I did not come back to you")
     return left
+
+
+def _ends_at(done: list) -> str | None:
+    """Where the executed actions left the robot, as the skills' definitions say (a pick leaves
+    it where it stood: the place before)."""
+    hand, at = Hand(), None
+    for action in done:
+        hand = after(hand, action)
+        at = hand.at or at
+    return at
 
 
 def _is(instance: str, name: str, template: Template) -> bool:

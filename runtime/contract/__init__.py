@@ -65,6 +65,7 @@ from inteliplan.runtime.contract.rules import (  # noqa: F401
     RoundPlaces,
     asks_delivery,
     asks_disposal,
+    binned_for_speaker,
     chosen_instances,
     first_request,
     mentioned_locations,

@@ -62,10 +62,10 @@ def named_side(text: str, lang: Language | None = None) -> str | None:
 def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> dict[str, tuple[str, ...]]:
     """For what vision sees several of, the instances the person chose: an object's instance on
     the side named last (this turn first, then the history, newest first); all of its
-    instances where the task asks for all of them or for as many as are seen ("both cups",
-    "two cans"); once the person answers a category's candidates with "any of them", the first
-    one listed; and the one standing at the place a fetch or a disposal names as its source
-    (with the template). No entry where nothing picks them out."""
+    instances, or all of a category's candidates, where the task asks for all of them or for as
+    many as are seen ("both cups", "two cans", "both fruits"); once the person answers a
+    category's candidates with "any of them", the first one listed; and the one standing at the
+    place a fetch or a disposal names as its source (with the template). No entry where nothing picks them out."""
     lang = template.lang if template else load_language()
     texts = [inputs.user, *(t.user for t in reversed(inputs.history))]
     side = next((s for s in (named_side(t, lang) for t in texts) if s), None)
@@ -83,7 +83,7 @@ def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> 
             match = tuple(i.name for i in s.instances if i.side == side)
             if len(match) == 1:
                 out[s.name] = match
-        elif not s.is_category and (every or count == len(names)):
+        elif every or count == len(names):  # "both cans", "all the drinks", "two fruits" of two
             out[s.name] = names
         elif s.is_category and any_answer:
             out[s.name] = names[:1]
@@ -160,9 +160,29 @@ def asks_disposal(text: str, lang: Language | None = None) -> bool:
 def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
     """Does anything the person said this round ask for something to come to them? Where not,
     the person is no place to go or put things ("snatch the bottle" asks the robot to hold it).
-    Permissive by design: a cue only allows."""
-    cue = (lang or load_language()).delivery
-    return any(cue.search(text) for text in round_texts(inputs))
+    Permissive by design: a cue only allows. But in a request to throw something away, a word
+    for the speaker alone is no delivery ("toss the sponge for me", "I don't need the coke,
+    bin it"): it takes a verb or word of bringing there ("..., and get me a drink")."""
+    lang = lang or load_language()
+    return any(lang.delivery.search(text) and not binned_for_speaker(text, lang) for text in round_texts(inputs))
+
+
+def binned_for_speaker(text: str, lang: Language) -> bool:
+    """A request to throw something away whose only words of delivery are for the speaker ("toss
+    the sponge for me"): the person is neither a destination nor a place to go."""
+    return asks_disposal(text, lang) and _speaker_only(text, lang)
+
+
+def _speaker_only(text: str, lang: Language) -> bool:
+    """Are all of the text's delivery cues words for the speaker (the language's `speaker`), and
+    none of them the one a verb of throwing is aimed at ("toss me the sponge" is a delivery)?"""
+    for m in lang.delivery.finditer(text):
+        if m.group(0).lower() not in lang.words["speaker"]:
+            return False
+        before = text[:m.start()].split()
+        if before and lang.disposal.fullmatch(before[-1]):
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -195,6 +215,9 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     is a cue of delivery too, so the person stays a place as well)."""
     texts = round_texts(inputs)
     mentions = [set(mentioned_locations(text, template)) for text in texts]
+    for i, text in enumerate(texts):
+        if binned_for_speaker(text, template.lang):  # "toss it for me": "me" is no place
+            mentions[i] = {n for n in mentions[i] if template.locations[n].kind != "user"}
     task, named = mentions[0], set().union(*mentions)
     kinds = {"user"} if asks_delivery(inputs, template.lang) else set()
     kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()

@@ -19,7 +19,7 @@ def _inputs(text, at="table", feasibility=(("coke", True), ("water_bottle", True
 
 def _taken(inputs, counts=None):
     out, choices = choose_candidates(inputs, K, counts)
-    return [i.name for s in out.vision for i in s.instances], [c.taken for c in choices]
+    return [i.name for s in out.vision for i in s.instances], [t for c in choices for t in c.taken]
 
 
 def test_the_nearest_reachable_candidate_is_taken():
@@ -41,7 +41,10 @@ def test_what_the_person_decided_is_left_alone():
     asked = Turn("bring me a drink", "I found coke and water_bottle. Which one would you like?")
     assert _taken(_inputs("any of them", history=[asked]))[1] == []  # chosen_instances takes the first
     assert _taken(_inputs("bring me all the drinks"))[1] == []
-    assert _taken(_inputs("bring me two drinks"), counts={"drink": 2})[1] == []
+    assert _taken(_inputs("bring me two drinks"), counts={"drink": 2})[1] == []  # two of two: both
+    from inteliplan.runtime.contract import required_objects
+
+    assert set(required_objects(_inputs("bring me two drinks"), K)) == {"coke", "water_bottle"}
     both_far = (("coke", False), ("water_bottle", False))
     assert _taken(_inputs("bring me a drink", feasibility=both_far))[1] == []  # the planner says why
 
@@ -79,7 +82,7 @@ def test_an_episode_under_choose_plans_for_the_one_taken_and_says_so():
 
     e, said = run("choose")
     assert e.status == "success" and [i.name for i in seen[-1][0].instances] == ["water_bottle"]
-    assert e.rounds[0].choices == [{"kind": "drink", "taken": "water_bottle", "others": ["coke"]}]
+    assert e.rounds[0].choices == [{"kind": "drink", "taken": ["water_bottle"], "others": ["coke"]}]
     assert any("taking the water_bottle" in s for s in said)
     e, said = run("ask")
     assert len(seen[-1][0].instances) == 2 and e.rounds[0].choices == []
@@ -97,3 +100,14 @@ def test_a_bad_policy_file_names_the_file_and_key(tmp_path):
     (folder / "policy.json").write_text(json.dumps({"ambiguty": "ask"}))
     with pytest.raises(TemplateError, match="policy.json"):
         load_template(folder)
+
+
+def test_a_counted_kind_takes_that_many_and_requires_them():
+    three = Sighting("drink", (*DRINKS.instances, Instance("tea", "bowl")), True)
+    feas = (("coke", True), ("water_bottle", True), ("tea", True))
+    out, choices = choose_candidates(_inputs("bring me two drinks", vision=(three,), feasibility=feas), K,
+                                     {"drink": 2})
+    from inteliplan.runtime.contract import required_objects
+
+    assert [c.taken for c in choices] == [("water_bottle", "tea")]  # the one here, then the bowl: nearer
+    assert set(required_objects(out, K)) == {"water_bottle", "tea"}

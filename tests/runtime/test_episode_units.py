@@ -187,3 +187,43 @@ def test_every_thing_the_request_sends_somewhere_must_be_put_down():
     assert read_parts("pick up the apple", K).moves == ()
     # Context is no part ("I spilled the juice": the juice stays where it is).
     assert read_parts("I spilled the juice, bring me something to clean it", K).moves == (("cleaning", True),)
+
+
+def test_a_last_clause_that_sends_the_robot_somewhere_is_a_part():
+    """"Put the mug in the bowl, then come back to me" that ends at the bowl: partial."""
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.grounding import read_parts
+    from inteliplan.runtime.judgement import what_is_left
+
+    parts = read_parts("put the mug in the bowl, then come back to me", K)
+    assert parts.end_at == "user"
+    assert read_parts("bring me the coke, then go home", K).end_at == "home"
+    assert read_parts("bring me the apple from the table", K).end_at is None  # one clause
+    assert read_parts("bring me the pepsi and the orange", K).end_at is None  # a thing, not a place
+    stays = C.parse_reply("<robot>: go(table), pick(mug), go(bowl), place(mug, bowl)")
+    assert what_is_left(stays, [{"ok": True}] * 4, parts, K) == ["I did not come back to you"]
+    back = C.parse_reply("<robot>: go(table), pick(mug), go(bowl), place(mug, bowl), go(user)")
+    assert what_is_left(back, [{"ok": True}] * 5, parts, K) == []
+
+
+def test_a_request_to_throw_away_for_the_speaker_sends_nothing_to_them():
+    """"Please toss the sponge for me": the bin, not the person; "toss me the sponge" is a delivery."""
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.grounding import read_parts
+
+    def places(text):
+        return C.round_places(C.PromptInputs(text, (), (), C.RobotState("home")), K).destinations
+
+    assert "user" not in places("Please toss the sponge for me") and "trash" in places("Please toss the sponge for me")
+    assert "user" in places("toss me the sponge") and "user" in places("throw the can away and get me a drink")
+    assert read_parts("Please toss the sponge for me", K).to == "trash"
+    assert read_parts("the chips on the table are stale, get rid of them", K).to == "trash"
+    assert read_parts("Bring the tea and the water bottle to the table", K).to == "table"
+    assert read_parts("go to the bowl, pick up the water bottle and bring it to me", K).to is None  # two places
+
+
+def test_plural_kinds_are_mentions():
+    from inteliplan.runtime.grounding import read_parts
+
+    assert extract_mentions("Bring me both fruits", K) == [("fruit", True)]
+    assert read_parts("Bring me both fruits", K).counts == {"fruit": 2}
