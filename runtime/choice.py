@@ -24,9 +24,7 @@ from inteliplan.runtime.contract.rules import chosen_instances, first_request, r
 from inteliplan.runtime.errors import ConfigError
 from inteliplan.runtime.grounding import content_words
 from inteliplan.runtime.symbolic_world import base_name
-from inteliplan.runtime.template import AMBIGUITY, Template
-
-_STANDS: dict[tuple[str, str], dict[str, tuple[float, float]]] = {}
+from inteliplan.runtime.template import AMBIGUITY, Template, per_template
 
 
 @dataclass(frozen=True)
@@ -74,9 +72,9 @@ def choose_candidates(inputs: PromptInputs, template: Template,
         if not taken:
             vision.append(s)
             continue
-        vision.append(replace(s, instances=taken))
-        dropped |= {i.name for i in s.instances if i not in taken}
         left = tuple(o.name for o in s.instances if o not in taken)
+        vision.append(replace(s, instances=taken))
+        dropped |= set(left)
         choices.append(Choice(s.name, tuple(i.name for i in taken), left))
     if not choices:
         return inputs, ()
@@ -115,19 +113,19 @@ def _described_by(obj: str, template: Template) -> frozenset[str]:
     return content_words(" ".join(texts), template)
 
 
+@per_template
 def _describing_words(template: Template) -> frozenset[str]:
     """Words that say what a thing is like: the attributes' own names ("cold", "fizzy")."""
     return content_words(" ".join(a.replace("_", " ") for a in template.attributes), template)
 
 
+@per_template
 def _stand_points(template: Template) -> dict[str, tuple[float, float]]:
     """Where the base stands for each location (world.json); none for a template without one,
     which then ranks by reach and by vision's order alone."""
-    key = (template.name, template.sha256)
-    if key not in _STANDS:
-        from inteliplan.runtime.sim.layout import load_layout  # plain JSON: no MuJoCo import
+    from inteliplan.runtime.sim.layout import load_layout  # plain JSON: no MuJoCo import
 
-        present = (template.folder / "world.json").is_file()
-        layout = load_layout(template.folder, tuple(template.locations)) if present else None
-        _STANDS[key] = {n: f.stand_pose()[:2] for n, f in layout.furniture.items()} if layout else {}
-    return _STANDS[key]
+    if not (template.folder / "world.json").is_file():
+        return {}
+    layout = load_layout(template.folder, tuple(template.locations))
+    return {n: f.stand_pose()[:2] for n, f in layout.furniture.items()}

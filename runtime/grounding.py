@@ -13,23 +13,10 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 from inteliplan.runtime.contract import Sighting, binned_for_speaker, mentioned_locations, msg_unknown
 from inteliplan.runtime.symbolic_world import base_name
-from inteliplan.runtime.template import Template
-
-_MEMO: dict[tuple[str, str, str], Any] = {}
-
-
-def _memo(fn: Callable[[Template], Any]) -> Callable[[Template], Any]:
-    """Once per template (templates are frozen, but hold dicts, so they do not hash)."""
-    def wrapped(template: Template) -> Any:
-        key = (fn.__name__, template.name, template.sha256)
-        if key not in _MEMO:
-            _MEMO[key] = fn(template)
-        return _MEMO[key]
-    return wrapped
+from inteliplan.runtime.template import Template, per_template
 
 
 def _lower(text: str) -> str:
@@ -41,7 +28,7 @@ def _raw(text: str) -> str:
     return " " + text.lower() + " "
 
 
-@_memo
+@per_template
 def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
     suffixes = ("", *template.lang.words["plural_suffixes"])
     out = set()
@@ -51,7 +38,7 @@ def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
     return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
 
 
-@_memo
+@per_template
 def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
     """A kind's phrases without their article, and a one-word one in the plural too ("fruits")."""
     articles = ("a ", "an ", "some ")
@@ -61,7 +48,8 @@ def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
         for p in k.phrases:
             p = p.lower()
             bare = next((p.removeprefix(a) for a in articles if p.startswith(a)), p)
-            out |= {(bare, name)} | ({(bare + x, name) for x in suffixes} if " " not in bare else set())
+            endings = ("", *suffixes) if " " not in bare else ("",)
+            out |= {(bare + x, name) for x in endings}
     return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
 
 
@@ -194,14 +182,14 @@ def content_words(text: str, template: Template) -> frozenset[str]:
     return frozenset(w for w in re.findall(r"[a-z0-9]+", text.lower()) if w not in _function_words(template))
 
 
-@_memo
+@per_template
 def _function_words(template: Template) -> frozenset[str]:
     keys = ("filler", "articles", "delivery", "delivery_verbs", "disposal", "action_verbs", "clause_breaks",
             "prohibitions", "empty_words")
     return frozenset(w.removesuffix("*") for k in keys for phrase in template.lang.words[k] for w in phrase.split())
 
 
-@_memo
+@per_template
 def vocabulary(template: Template) -> frozenset[str]:
     texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
     texts += [p for k in template.kinds().values() for p in k.phrases]
@@ -263,7 +251,7 @@ def unknown_request(text: str, template: Template, holding: str | None) -> str |
     return msg_unknown(None) if not any(w in _known_words(template) for w in words) else None
 
 
-@_memo
+@per_template
 def _known_words(template: Template) -> frozenset[str]:
     lang = template.lang
     return vocabulary(template) | {w for key in lang.words for w in lang.words[key]} | set(lang.counts)

@@ -37,7 +37,9 @@ def add_weights_flag(p: argparse.ArgumentParser) -> None:
 
 
 def add_ambiguity_flag(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--ambiguity", choices=("ask", "choose"), default=None,
+    from inteliplan.runtime.template import AMBIGUITY
+
+    p.add_argument("--ambiguity", choices=AMBIGUITY, default=None,
                    help="where a request fits several things in view: ask which one (the paper), or "
                         "choose one and say which (default: the template's policy.json, else ask)")
 

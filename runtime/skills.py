@@ -141,3 +141,17 @@ def problem(hand: Hand, action: Call, containers: frozenset[str]) -> str | None:
 
 def after(hand: Hand, action: Call) -> Hand:
     return skill(action.skill).apply(hand, tuple(action.args))
+
+
+def misplaced(action: Call, at: str | None, where: str | None) -> str | None:
+    """The strict world's rule, for the symbolic world and the decoder alike: a skill that grasps
+    acts where its object stands (`where`), one that releases at its location argument. None
+    where the rule holds, or where the robot's place (`at`) or the object's is not known."""
+    definition = skill(action.skill)
+    if at is None:
+        return None
+    if definition.grasps and where is not None and where != at:
+        return f"the robot is at {at}, not at the {where} where {action.args[0]} is"
+    if definition.releases and action.args[-1] != at:
+        return f"the robot is at {at}, not at the {action.args[-1]}"
+    return None

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from inteliplan.runtime.contract import Action, Instance, Plan, Sighting
-from inteliplan.runtime.skills import SKILLS, Hand, after, problem
+from inteliplan.runtime.skills import SKILLS, Hand, after, misplaced, problem
 from inteliplan.runtime.template import Template
 
 HAND = "hand"
@@ -87,8 +87,9 @@ def step(template: Template, state: WorldState, action: Action, strict: bool = T
         raise StepError(reason)
     rule = SKILLS[action.skill].world
     where = _WORLD_CHECKS[rule](state, action.args[0]) if rule else None
-    if strict:
-        _check_stands(state, action, where)
+    reason = misplaced(action, state.robot_at, where) if strict else None
+    if reason:
+        raise StepError(reason)
     moved = after(hand, action)
     if strict and SKILLS[action.skill].reveals == "object":
         moved = replace(moved, at=state.objects[action.args[0]])  # the search walks to what it finds
@@ -99,14 +100,6 @@ def step(template: Template, state: WorldState, action: Action, strict: bool = T
         objects[state.holding] = moved.at or state.robot_at  # placed where the skill put it
     return replace(state, robot_at=moved.at or where or state.robot_at, holding=moved.holding,
                    objects=objects, closed=containers - moved.open)
-
-
-def _check_stands(state: WorldState, action: Action, where: str | None) -> None:
-    definition = SKILLS[action.skill]
-    if definition.grasps and where is not None and where != state.robot_at:
-        raise StepError(f"the robot is at {state.robot_at}, not at the {where} where {action.args[0]} is")
-    if definition.releases and action.args[-1] != state.robot_at:
-        raise StepError(f"the robot is at {state.robot_at}, not at the {action.args[-1]}")
 
 
 def _check_names(template: Template, state: WorldState, action: Action) -> None:
@@ -139,7 +132,7 @@ def _pick_world(state: WorldState, obj: str) -> str:
 
 
 def _search_world(state: WorldState, obj: str) -> None:
-    _reachable_object(state, obj)  # the robot stays where it stands (but in the strict world)
+    _reachable_object(state, obj)  # where the robot ends: `step` (it walks there in the strict world)
 
 
 # What the world checks beyond the hand, by the definition's `world` (and where the robot ends).

@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -100,6 +101,19 @@ class Template:
         return {**self.categories, **self.attributes}
 
 
+_MEMO: dict[tuple[str, str, str, str], Any] = {}
+
+
+def per_template(fn: Callable[[Template], Any]) -> Callable[[Template], Any]:
+    """Once per template (templates are frozen, but hold dicts, so they do not hash)."""
+    def wrapped(template: Template) -> Any:
+        key = (fn.__module__, fn.__qualname__, template.name, template.sha256)
+        if key not in _MEMO:
+            _MEMO[key] = fn(template)
+        return _MEMO[key]
+    return wrapped
+
+
 def templates_root() -> Path:
     return Path(str(resources.files("inteliplan.robot_templates")))
 
@@ -142,8 +156,9 @@ def _parse_policy(path: Path) -> str:
     if not path.is_file():
         return "ask"
     raw = read_json(path)
-    for key in sorted(set(raw) - {"ambiguity"}):
-        raise TemplateError(str(path), key, "only the key ambiguity")
+    unknown = sorted(set(raw) - {"ambiguity"})
+    if unknown:
+        raise TemplateError(str(path), unknown[0], "only the key ambiguity")
     value = _get(path, raw, "ambiguity", str)
     if value not in AMBIGUITY:
         raise TemplateError(str(path), "ambiguity", f"one of {', '.join(AMBIGUITY)}, not {value!r}")

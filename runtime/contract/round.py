@@ -23,7 +23,7 @@ from inteliplan.runtime.contract.rules import (
     undecided_candidates,
     unreachable_objects,
 )
-from inteliplan.runtime.skills import SKILLS, Hand, after, problem
+from inteliplan.runtime.skills import SKILLS, Hand, after, misplaced, problem
 from inteliplan.runtime.template import Template
 
 MAX_ACTIONS = 16
@@ -69,7 +69,7 @@ class Preconditions:
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
     - a `pick` where its object stands (by `<vision>`) and a `place` at its target, as the
-      strict world scores a plan (`symbolic_world.step`): a pick leaves the robot where its
+      strict world scores a plan (`skills.misplaced`): a pick leaves the robot where its
       object stood, a search where it found it; where that is not known, the rule waits for a
       `go`. A drive with an empty hand goes where a thing to pick stands (or a container, or a
       place the task names in turn; anywhere where vision did not place such a thing), and with
@@ -188,7 +188,7 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
-        if self.stands and self.at is not None and not self._stands_right(definition, args):
+        if self.stands and misplaced(Action(skill, tuple(args)), self.at, dict(self.stands).get(args[0])):
             return False
         if self.stands and definition.drives and not self._drives_to_work(args[0]):
             return False
@@ -206,16 +206,8 @@ class Preconditions:
         if place in self.containers:
             return True
         where = dict(self.stands)
-        todo = [o for o in (self.missing or frozenset(where) - self.placed - self.barred) if o not in self.placed]
+        todo = (self.missing or frozenset(where) - self.barred) - self.placed
         return not todo or any(where.get(o) in (None, place) for o in todo)
-
-    def _stands_right(self, definition, args: Sequence[str]) -> bool:
-        """A pick where its object stands, a place at its target (where the robot is known): the
-        strict world's rule (`symbolic_world.step(strict=True)`)."""
-        if definition.grasps:
-            where = dict(self.stands).get(args[0])
-            return where is None or where == self.at
-        return not definition.releases or args[-1] == self.at
 
     def _requested(self, obj: str) -> bool:
         return not self.requested or obj in self.requested
