@@ -19,14 +19,15 @@ from pathlib import Path
 from tqdm import tqdm
 
 from inteliplan.datagen.families import FAMILIES, PLANNING_FAMILIES, SPLIT_FAMILIES
-from inteliplan.datagen.families.common import Ctx, Round, Unfit
+from inteliplan.datagen.families.common import Ctx, HeldOut, Round, Unfit
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.errors import ConfigError, TemplateError
 from inteliplan.runtime.outputs import swap_in
 from inteliplan.runtime.template import Template, available_templates, load_template, read_json, templates_root
 
-GENERATOR_VERSION = 11
-SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
+GENERATOR_VERSION = 12
+# The paper's four splits, and one of words held out of training (seen phrasings, seen objects).
+SPLITS = (*(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen")), "unseen_words")
 PARTS = ("planning", "explanation", "recovery")
 EXPLAIN_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task")
 RECOVER_CATEGORIES = (*EXPLAIN_CATEGORIES, "execution")
@@ -41,10 +42,15 @@ class DatagenConfig:
     # language's families 160, tours, errands, negation and places for someone else 50.
     size: int = 690
     eval_size: int = 40  # samples per split part
+    # The share of the seen objects' aliases and of the kinds' phrases that training never says
+    # (drawn with `seed`; the manifest lists them): the `unseen_words` split says them.
+    unseen_share: float = 0.25
 
     def __post_init__(self):
         if self.size < 1 or self.eval_size < 1:
             raise ConfigError("size and eval_size must be at least 1")
+        if not 0 <= self.unseen_share < 1:
+            raise ConfigError(f"unseen_share must lie in [0, 1), not {self.unseen_share}")
         if self.template not in available_templates() and not Path(self.template).is_dir():
             raise ConfigError(f"unknown template {self.template!r}; known: {', '.join(available_templates())}")
 
@@ -102,9 +108,37 @@ def most_behind(weights: dict[str, int], made: Counter, total: int) -> str:
     return max(sorted(weights), key=lambda f: weights[f] * scale - made[f])
 
 
-def make_train(t: Template, cfg: DatagenConfig, rng: random.Random) -> list[dict]:
+def held_out(t: Template, share: float, seed: int) -> HeldOut:
+    """`share` of the seen objects' aliases and of the kinds' phrases, drawn with `seed`. A kind
+    keeps at least one phrase, and a phrase whose words another phrase of the template holds
+    ("soda" of "soda can", "snack" of "a healthy snack") is not drawn: training would say it."""
+    articles = t.lang.words["articles"]
+
+    def bare(p: str) -> str:
+        first, _, rest = p.lower().partition(" ")
+        return rest if first in articles and rest else p.lower()
+
+    every = [p for o in t.objects.values() for p in (*o.phrases, *o.aliases)]
+    every += [p for k in t.kinds().values() for p in k.phrases]
+    every += [p for loc in t.locations.values() for p in loc.phrases]
+
+    def inside_another(p: str) -> bool:
+        return any(q != p and f" {bare(p)} " in f" {q.lower()} " for q in every)
+
+    rng = random.Random(f"{seed}/unseen_words")
+    aliases = sorted((n, a) for n in t.objects_where(True) for a in t.objects[n].aliases if not inside_another(a))
+    kinds = sorted((n, p) for n, k in t.kinds().items() if len(k.phrases) > 1 for p in k.phrases
+                   if not inside_another(p))
+    held_kinds: set[tuple[str, str]] = set()
+    for name, p in rng.sample(kinds, round(share * len(kinds))):
+        if sum(1 for q in t.kinds()[name].phrases if (name, q) not in held_kinds) > 1:
+            held_kinds.add((name, p))
+    return HeldOut(frozenset(rng.sample(aliases, round(share * len(aliases)))), frozenset(held_kinds))
+
+
+def make_train(t: Template, cfg: DatagenConfig, rng: random.Random, held: HeldOut) -> list[dict]:
     seen = t.objects_where(True)
-    ctx = Ctx(t, rng, seen, "seen", seen, wide=True)
+    ctx = Ctx(t, rng, seen, "seen", seen, wide=True, held=held)
     weights = family_weights(t)
     out, keys, made, misses = [], set(), Counter(), Counter()
     with tqdm(total=cfg.size, desc=f"train {t.name}", unit="sample") as bar:
@@ -142,14 +176,20 @@ def part_of(r: Round) -> tuple[str, str | None]:
 
 
 def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
-               train_keys: set[str]) -> dict[str, list[dict]]:
-    cmd, obj = split.split("-")[0].split("_")[0], split.split("-")[1].split("_")[0]
+               train_keys: set[str], held: HeldOut) -> dict[str, list[dict]]:
+    words = split == "unseen_words"
+    cmd, obj = ("seen", "seen") if words else (split.split("-")[0].split("_")[0], split.split("-")[1].split("_")[0])
     pool = t.objects_where(obj == "seen")
-    ctx = Ctx(t, rng, pool, cmd, pool)
-    quotas = {"planning": {f: cfg.eval_size / len(PLANNING_FAMILIES) for f in PLANNING_FAMILIES},
-              "explanation": {c: cfg.eval_size / len(EXPLAIN_CATEGORIES) for c in EXPLAIN_CATEGORIES},
-              "recovery": {c: cfg.eval_size / len(RECOVER_CATEGORIES) for c in RECOVER_CATEGORIES}}
+    ctx = Ctx(t, rng, pool, cmd, pool, held=held, unseen_words=words)
+    # Not every family says a word that can be held out ("go to the table"): in the words'
+    # split, a family or category may take up to half of its part.
+    share = {p: (lambda n: cfg.eval_size / 2) if words else (lambda n: cfg.eval_size / n) for p in PARTS}
+    quotas = {"planning": {f: share["planning"](len(PLANNING_FAMILIES)) for f in PLANNING_FAMILIES},
+              "explanation": {c: share["explanation"](len(EXPLAIN_CATEGORIES)) for c in EXPLAIN_CATEGORIES},
+              "recovery": {c: share["recovery"](len(RECOVER_CATEGORIES)) for c in RECOVER_CATEGORIES}}
     parts: dict[str, list[dict]] = {p: [] for p in PARTS}
+    if words and not held.words():
+        return parts  # nothing held out: the split has nothing to say
     counts: Counter = Counter()
     weights = {f: 1 for f in SPLIT_FAMILIES}
     for _ in range(200 * cfg.eval_size):
@@ -160,11 +200,18 @@ def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
             if len(parts[part]) >= cfg.eval_size or counts[part, key] >= quotas[part][key]:
                 continue
             rec = sample_record(t, r, split, part)
-            if json.dumps(rec["messages"]) in train_keys:
+            if json.dumps(rec["messages"]) in train_keys or (words and not says_any(r.inputs, held.words())):
                 continue
             counts[part, key] += 1
             parts[part].append(rec)
     return parts
+
+
+def says_any(inputs: C.PromptInputs, words: tuple[str, ...]) -> bool:
+    """Whether the person's words in a round hold one of `words` whole."""
+    said = " ".join((*(h.user for h in inputs.history), inputs.user)).lower()
+    padded = " " + "".join(c if c.isalnum() or c in "'-" else " " for c in said) + " "
+    return any(f" {w.lower()} " in padded for w in words)
 
 
 def write_jsonl(path: Path, records: list[dict]) -> None:
@@ -180,9 +227,10 @@ def sha256_file(path: Path) -> str:
 def generate(cfg: DatagenConfig) -> Path:
     t = load_template(cfg.template)
     rng = random.Random(cfg.seed)
-    train = make_train(t, cfg, rng)
+    held = held_out(t, cfg.unseen_share, cfg.seed)
+    train = make_train(t, cfg, rng, held)
     keys = {json.dumps(r["messages"]) for r in train}
-    splits = {s: make_split(t, cfg, random.Random(f"{cfg.seed}/{s}"), s, keys)
+    splits = {s: make_split(t, cfg, random.Random(f"{cfg.seed}/{s}"), s, keys, held)
               for s in tqdm(SPLITS, desc="eval splits", unit="split")}
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -194,7 +242,7 @@ def generate(cfg: DatagenConfig) -> Path:
             for p, recs in parts.items():
                 write_jsonl(tmp / "eval" / s / f"{p}.jsonl", recs)
         (tmp / "dataset_card.md").write_text(dataset_card(t, cfg, train, splits), encoding="utf-8")
-        write_manifest(tmp, t, cfg)
+        write_manifest(tmp, t, cfg, held)
         swap_in(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -202,12 +250,12 @@ def generate(cfg: DatagenConfig) -> Path:
     return out
 
 
-def write_manifest(folder: Path, t: Template, cfg: DatagenConfig) -> None:
+def write_manifest(folder: Path, t: Template, cfg: DatagenConfig, held: HeldOut) -> None:
     files = sorted(p for p in folder.rglob("*.jsonl"))
     manifest = {
         "kind": "inteliplan-dataset", "generator_version": GENERATOR_VERSION,
         "template": t.name, "template_sha256": t.sha256, "seed": cfg.seed, "size": cfg.size,
-        "eval_size": cfg.eval_size,
+        "eval_size": cfg.eval_size, "unseen_words": {"share": cfg.unseen_share, **held.to_dict()},
         "files": {str(p.relative_to(folder)): sha256_file(p) for p in files},
     }
     (folder / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
@@ -230,7 +278,7 @@ def dataset_card(t: Template, cfg: DatagenConfig, train: list[dict], splits) -> 
     lines = [
         f"# InteLiPlan dataset: template `{t.name}`", "",
         f"Generated by `inteliplan datagen --template {t.name} --seed {cfg.seed} "
-        f"--size {cfg.size} --eval-size {cfg.eval_size}`.", "",
+        f"--size {cfg.size} --eval-size {cfg.eval_size} --unseen-share {cfg.unseen_share}`.", "",
         f"train.jsonl: {len(train)} samples in the chat-messages format, each with a `meta` "
         "record (family, failure category, round, objects, expected reply, goal, start state).",
         "", "## Train: by family", _table(Counter(m["family"] for m in meta), "family"),
@@ -242,5 +290,6 @@ def dataset_card(t: Template, cfg: DatagenConfig, train: list[dict], splits) -> 
     ]
     lines += [f"| {s} | " + " | ".join(str(len(parts[p])) for p in PARTS) + " |"
               for s, parts in splits.items()]
-    lines += ["", "Unseen objects and unseen phrasings never appear in train.jsonl.", ""]
+    lines += ["", "Unseen objects and unseen phrasings never appear in train.jsonl, nor do the words held out for",
+              "`unseen_words` (the manifest's `unseen_words`: whole aliases and kind phrases).", ""]
     return "\n".join(lines)

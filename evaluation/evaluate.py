@@ -15,12 +15,15 @@ from tqdm import tqdm
 from inteliplan.evaluation.reports import mark_eval_folder, summarize_tasks, tasks_markdown, write_outputs
 from inteliplan.evaluation.scoring import PARTS, SPLITS, Scored, TaskScore, rate_tasks, score, score_task
 from inteliplan.runtime import contract as C
-from inteliplan.runtime.errors import DataError
+from inteliplan.runtime.errors import ConfigError, DataError
 from inteliplan.runtime.planner import Planner, PlannerConfig
 from inteliplan.runtime.template import load_template
 
 
 def read_split(path: Path, limit: int | None) -> list[dict]:
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such split file; `inteliplan datagen` 12 or later writes "
+                          "eval/unseen_words: regenerate older datasets")
     rows = []
     for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
         try:

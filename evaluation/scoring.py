@@ -15,7 +15,8 @@ from inteliplan.runtime import contract as C
 from inteliplan.runtime.planner import Planner, PlanResult
 from inteliplan.runtime.symbolic_world import Goal, WorldState, evaluate_plan, goal_problems, visited_places
 
-SPLITS = tuple(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen"))
+# datagen's splits: the paper's four, and the words held out of training.
+SPLITS = (*(f"{c}_cmd-{o}_obj" for c in ("seen", "unseen") for o in ("seen", "unseen")), "unseen_words")
 PARTS = ("planning", "explanation", "recovery")
 
 

@@ -20,9 +20,9 @@ import math
 from dataclasses import dataclass, replace
 
 from inteliplan.runtime.contract import PromptInputs, Sighting
+from inteliplan.runtime.contract.request import content_words, read_cues
 from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
 from inteliplan.runtime.errors import ConfigError
-from inteliplan.runtime.grounding import content_words
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import AMBIGUITY, Template, per_template
 
@@ -55,8 +55,7 @@ def choose_candidates(inputs: PromptInputs, template: Template,
     rules then require (`contract.chosen_instances`). Untouched: a kind the person chose from, one
     the task asks all of ("all the drinks"), one with no more candidates than asked for, and one
     whose candidates all lie out of reach (the planner says so)."""
-    task, lang = first_request(inputs), template.lang
-    if lang.all_of.search(task):
+    if read_cues(first_request(inputs), template.lang).every:
         return inputs, ()
     decided = chosen_instances(inputs, template)
     reach = dict(inputs.feasibility)

@@ -15,8 +15,9 @@ from dataclasses import replace
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
+from inteliplan.runtime.contract.request import Parts, correct_typos, read, read_cues
 from inteliplan.runtime.errors import UserInputError
-from inteliplan.runtime.grounding import Parts, correct_typos, read_parts, read_request, without_ruled_out
+from inteliplan.runtime.grounding import without_ruled_out
 from inteliplan.runtime.judgement import (
     NO_PARTS,
     PARTIAL,
@@ -76,8 +77,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     if user is None:
         episode.status = "refused"
         return episode
-    mentions, excluded = read_request(user, planner.template)
-    parts = read_parts(user, planner.template)
+    request = read(user, planner.template)
+    mentions, excluded, parts = list(request.mentions), request.excluded, request.parts
     history: list[C.Turn] = []
     for index in range(1, max_rounds + 1):
         if time.perf_counter() - start > timeout_s:
@@ -93,17 +94,17 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             episode.status = "needs_guidance"
             return episode
         say(f"person: {guidance}")
-        if planner.template.lang.stop.match(guidance):
+        if read_cues(guidance, planner.template.lang).stop:
             episode.status = "stopped"
             return episode
         user = _accept(guidance, say, planner.template)
         if user is None:
             episode.status = "refused"
             return episode
-        more, ruled = read_request(user, planner.template)
-        mentions += [m for m in more if m not in mentions]
-        excluded |= ruled
-        parts = replace(parts, prohibited=parts.prohibited | read_parts(user, planner.template).prohibited)
+        more = read(user, planner.template)
+        mentions += [m for m in more.mentions if m not in mentions]
+        excluded |= more.excluded
+        parts = replace(parts, prohibited=parts.prohibited | more.parts.prohibited)
     episode.status = "round_limit"
     return episode
 

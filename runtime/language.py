@@ -20,7 +20,8 @@ from inteliplan.runtime.errors import TemplateError
 
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
-          "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker")
+          "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
+          "modals", "subjects", "of_words")
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,13 +95,6 @@ class Language:
     @cached_property
     def stop(self) -> re.Pattern[str]:
         return re.compile(rf"^\s*(?:{self._alternatives('stop')})\s*[.!]*\s*$", re.I)
-
-    def count(self, text: str) -> int | None:
-        """The number a text asks for ("two cans", "both apples"), or None."""
-        for word in re.findall(r"[a-z0-9]+", text.lower()):
-            if word in self.counts:
-                return self.counts[word]
-        return None
 
 
 def lang_root() -> Path:

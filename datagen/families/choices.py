@@ -16,6 +16,7 @@ from inteliplan.datagen.families.common import (
     fetch_goal,
     grounded,
     guidance,
+    kind_phrase,
     loc_phrase,
     make_round,
     obj_phrase,
@@ -85,7 +86,7 @@ def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
     if twin_choice:
         placed.update(twin_places(ctx, chosen, 2))
     state = world(ctx, placed, avoid_categories=[cat])
-    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.categories[cat].phrases))
+    text, pid = request(ctx, "fetch", x=kind_phrase(ctx, cat))
     vision, _ = observe(t, state, ((cat, True),))
     names = tuple(i.name for i in vision[0].instances)
     msg = C.Message(C.msg_candidates(names))
@@ -122,7 +123,7 @@ def any_choice(ctx: Ctx) -> list[Round]:
     k = ctx.rng.choice(kinds)
     members = ctx.rng.sample([o for o in ctx.pool if t.objects[o].is_a(k)], 2)
     state = world(ctx, {m: ctx.rng.choice(t.surfaces) for m in members}, avoid_categories=[k])
-    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.kinds()[k].phrases))
+    text, pid = request(ctx, "fetch", x=kind_phrase(ctx, k))
     mentions = grounded(ctx, text, [(k, True)])
     vision, _ = observe(t, state, tuple(mentions))
     names = tuple(i.name for i in vision[0].instances)
@@ -147,7 +148,7 @@ def source_choice(ctx: Ctx) -> list[Round]:
     state = world(ctx, dict(zip(members, spots, strict=True)), avoid_categories=[c])
     options = phrases.SOURCE_CHOICE
     i = ctx.rng.randrange(len(options))
-    text = dress(ctx, options[i].format(k=ctx.rng.choice(t.categories[c].phrases), l=loc_phrase(ctx, spots[0])))
+    text = dress(ctx, options[i].format(k=kind_phrase(ctx, c), l=loc_phrase(ctx, spots[0])))
     mentions = grounded(ctx, text, [(c, True)])
     reply = plan(fetch_actions(state, members[0], t.user))
     return [make_round(ctx, "source_choice", None, 1, text, state, mentions, reply,

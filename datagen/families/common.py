@@ -33,6 +33,30 @@ class Ctx:
     phrasing: str  # "seen" | "unseen"
     distractor_pool: tuple[str, ...] = ()
     wide: bool = False  # the wider language (aliases, openers, slips); train only
+    held: HeldOut = field(default_factory=lambda: HeldOut())  # words kept out of training
+    unseen_words: bool = False  # draw the held-out words where a thing has some (their split)
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """Words of the template that train.jsonl never holds: whole aliases of objects and whole
+    phrases of kinds and attributes, as (name, phrase) pairs. Only the `unseen_words` split says
+    them, so that it measures how the planner takes words it was not trained on, which the
+    runtime still reads through the template."""
+
+    aliases: frozenset[tuple[str, str]] = frozenset()
+    kind_phrases: frozenset[tuple[str, str]] = frozenset()
+
+    def to_dict(self) -> dict[str, dict[str, list[str]]]:
+        def group(pairs: frozenset[tuple[str, str]]) -> dict[str, list[str]]:
+            out: dict[str, list[str]] = {}
+            for name, phrase in sorted(pairs):
+                out.setdefault(name, []).append(phrase)
+            return out
+        return {"aliases": group(self.aliases), "kind_phrases": group(self.kind_phrases)}
+
+    def words(self) -> tuple[str, ...]:
+        return tuple(sorted({p for _, p in self.aliases | self.kind_phrases}))
 
 
 @dataclass
@@ -59,10 +83,25 @@ def obj_phrase(ctx: Ctx, obj: str) -> str:
     """Mostly "the orange", sometimes "an orange": people ask for one of a kind too, and without
     such requests in training the model read "an orange" as a category ("I cannot find any ...")."""
     spec = ctx.template.objects[obj]
-    p = ctx.rng.choice((*spec.phrases, *spec.aliases) if ctx.wide else spec.phrases)
+    held = [p for p in spec.aliases if (obj, p) in ctx.held.aliases]
+    if ctx.unseen_words and held:
+        options = held
+    else:
+        options = [p for p in ((*spec.phrases, *spec.aliases) if ctx.wide else spec.phrases) if p not in held]
+    p = ctx.rng.choice(options)
     if ctx.rng.random() < 0.3 and not p.endswith("s") and p not in ctx.template.lang.words["mass_nouns"]:
         return ("an " if p[0] in "aeiou" else "a ") + p
     return "the " + p
+
+
+def kind_phrase(ctx: Ctx, kind: str) -> str:
+    """One phrase of a category or attribute ("a drink", "something sweet"): a held-out one in
+    the `unseen_words` split where the kind has one, else one of those training may say."""
+    phrases = ctx.template.kinds()[kind].phrases
+    held = [p for p in phrases if (kind, p) in ctx.held.kind_phrases]
+    if ctx.unseen_words and held:
+        return ctx.rng.choice(held)
+    return ctx.rng.choice([p for p in phrases if p not in held])
 
 
 def loc_phrase(ctx: Ctx, loc: str) -> str:

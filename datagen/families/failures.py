@@ -16,6 +16,7 @@ from inteliplan.datagen.families.common import (
     fetch_actions,
     fetch_goal,
     guidance,
+    kind_phrase,
     loc_phrase,
     make_round,
     obj_phrase,
@@ -80,10 +81,9 @@ def _vision_recovery(ctx: Ctx, o: str, kind: str, text: str, pid: str, msg: C.Me
 
 
 def category_vision_failure(ctx: Ctx) -> list[Round]:
-    t = ctx.template
     cat = ctx.rng.choice([c for c, m in category_members(ctx).items() if m])
     state = world(ctx, {}, avoid_categories=[cat])
-    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.categories[cat].phrases))
+    text, pid = request(ctx, "fetch", x=kind_phrase(ctx, cat))
     msg = C.Message(C.msg_nothing_in_category(cat))
     return [make_round(ctx, "category_vision_failure", "vision", 1, text, state, [(cat, True)],
                        msg, None, ids=[pid])]

@@ -16,6 +16,7 @@ from inteliplan.datagen.families.common import (
     fetch_actions,
     fetch_goal,
     grounded,
+    kind_phrase,
     loc_phrase,
     make_round,
     obj_phrase,
@@ -48,7 +49,7 @@ def fetch_category(ctx: Ctx) -> list[Round]:
     cat = ctx.rng.choice([c for c, m in category_members(ctx).items() if m])
     o = ctx.rng.choice(category_members(ctx)[cat])
     state = world(ctx, {o: ctx.rng.choice(t.surfaces)}, avoid_categories=[cat])
-    text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.categories[cat].phrases))
+    text, pid = request(ctx, "fetch", x=kind_phrase(ctx, cat))
     reply = plan(fetch_actions(state, o, t.user))
     return [make_round(ctx, "fetch_category", None, 1, text, state, [(cat, True)], reply,
                        fetch_goal(o, user=t.user), ids=[pid])]
@@ -314,7 +315,7 @@ def fetch_kind(ctx: Ctx) -> list[Round]:
                           f"{ctx.rng.choice(phrases.ASK_FOR_NEED)}")
         pid = f"context/{k}"
     else:
-        text, pid = request(ctx, "fetch", x=ctx.rng.choice(t.kinds()[k].phrases))
+        text, pid = request(ctx, "fetch", x=kind_phrase(ctx, k))
     mentions = extract_mentions(text, t)
     if len(mentions) != 1 or not mentions[0][1] and mentions[0][0] != o:
         raise Unfit(f"{text!r} grounds to {mentions}")

@@ -12,6 +12,7 @@ from inteliplan.datagen.families.common import (
     fetch_actions,
     fetch_goal,
     grounded,
+    kind_phrase,
     make_round,
     obj_phrase,
     pick_objects,
@@ -49,13 +50,13 @@ def negation(ctx: Ctx) -> list[Round]:
         out = [o for o in kinds[k] if t.objects[o].is_a(n)]
         keep = [o for o in kinds[k] if not t.objects[o].is_a(n)]
         chosen = ctx.rng.sample(out, 1) + ctx.rng.sample(keep, min(len(keep), ctx.rng.choice((1, 1, 2))))
-        said = ctx.rng.choice(t.kinds()[n].phrases)
+        said = kind_phrase(ctx, n)
         said = "anything " + said.removeprefix("something ") if said.startswith("something ") else said
     else:
         chosen = ctx.rng.sample(kinds[k], min(len(kinds[k]), ctx.rng.choice((2, 2, 3))))
         said = obj_phrase(ctx, chosen[0])
     state = world(ctx, {o: ctx.rng.choice(t.surfaces) for o in chosen}, avoid_categories=[k])
-    text, pid = wide_request(ctx, "negation", k=ctx.rng.choice(t.kinds()[k].phrases), n=said)
+    text, pid = wide_request(ctx, "negation", k=kind_phrase(ctx, k), n=said)
     mentions = grounded(ctx, text, [(k, True)])
     vision, _ = without_ruled_out(*observe(t, state, tuple(mentions)), ruled_out(text, t))
     left = [i.name for i in vision[0].instances]

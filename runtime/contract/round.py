@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 from inteliplan.runtime.contract.grammar import Action, Vocabulary
 from inteliplan.runtime.contract.inputs import PromptInputs
 from inteliplan.runtime.contract.messages import reply_messages
+from inteliplan.runtime.contract.request import read_cues
 from inteliplan.runtime.contract.rules import (
     RoundPlaces,
     asks_disposal,
@@ -118,7 +119,7 @@ class Preconditions:
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              requested, places,
                              names_destination(inputs, template) or asks_disposal(first_request(inputs), lang)
-                             or lang.delivery_verb.search(first_request(inputs)) is not None,
+                             or read_cues(first_request(inputs), lang).delivery_verb,
                              opened=frozenset(inputs.state.open), at=inputs.state.location,
                              progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
@@ -254,7 +255,7 @@ def visit_places(inputs: PromptInputs, template: Template) -> frozenset[str]:
              if template.locations[loc].kind != "user"]
     if len(named) < 2:
         return frozenset()
-    cued = template.lang.delivery.search(task) is not None
+    cued = read_cues(task, template.lang).delivery
     back = [n for n, loc in template.locations.items() if loc.kind == "user" and cued]
     return frozenset(named + back)
 

@@ -1,13 +1,13 @@
 """What a round's inputs imply for its reply: the objects a plan must act on, the instances the
-person chose, where there is reason to go. Heuristics over the text, with their words from the
-language file (`runtime/language.py`); every datagen reply keeps them (tests/runtime/test_contract.py)."""
+person chose, where there is reason to go. Rules over what the reader (`contract.request`)
+read off the person's text; every datagen reply keeps them (tests/runtime/test_contract.py)."""
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 from inteliplan.runtime.contract.inputs import PromptInputs
+from inteliplan.runtime.contract.request import read, read_cues
 from inteliplan.runtime.language import Language, load_language
 from inteliplan.runtime.template import Template
 
@@ -55,8 +55,7 @@ def required_objects(inputs: PromptInputs, template: Template | None = None) -> 
 def named_side(text: str, lang: Language | None = None) -> str | None:
     """The one side `text` names ("the one on the left", "the left one"; bare "right" is not one:
     "I could use the cup right now"), or None where it names none or several."""
-    sides = {a or b for a, b in (lang or load_language()).side.findall(text.lower())}
-    return sides.pop() if len(sides) == 1 else None
+    return read_cues(text, lang or load_language()).side
 
 
 def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> dict[str, tuple[str, ...]]:
@@ -69,10 +68,9 @@ def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> 
     lang = template.lang if template else load_language()
     texts = [inputs.user, *(t.user for t in reversed(inputs.history))]
     side = next((s for s in (named_side(t, lang) for t in texts) if s), None)
-    task = first_request(inputs)
-    count = lang.count(task)
-    every = lang.all_of.search(task) is not None
-    any_answer = any(lang.any_choice.search(t) for t in round_texts(inputs)[1:])
+    task = read_cues(first_request(inputs), lang)
+    count, every = task.count, task.every
+    any_answer = any(read_cues(t, lang).any_choice for t in round_texts(inputs)[1:])
     source = _named_source(inputs, template) if template else None
     out = {}
     for s in inputs.vision:
@@ -97,9 +95,10 @@ def _named_source(inputs: PromptInputs, template: Template) -> str | None:
     other place it names ("throw away the chips on the table", "the coke from the counter").
     A task that puts things somewhere names their destination instead, and gives no source."""
     task = first_request(inputs)
-    if not (asks_disposal(task, template.lang) or template.lang.delivery.search(task)):
+    cues = read_cues(task, template.lang)
+    if not (cues.disposal or cues.delivery):
         return None
-    named = [loc for loc in mentioned_locations(task, template)
+    named = [loc for loc in read(task, template).places
              if template.locations[loc].kind not in ("user", "disposal")]
     return named[0] if len(named) == 1 else None
 
@@ -123,24 +122,10 @@ def unchosen_instances(inputs: PromptInputs, template: Template | None = None) -
 
 
 def mentioned_locations(text: str, template: Template, sources: bool = True) -> tuple[str, ...]:
-    """Locations `text` names through the template's phrases, with or without the article, or
-    by their own name ("the far counter", "far counter", "far_counter"); longest first, so "the
-    kitchen counter" is not also "the counter". Without `sources`, a location named as where
-    something comes from ("from the table", "out of the drawer") does not count."""
-    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
-    phrases = []
-    for name, loc in template.locations.items():
-        for p in (*loc.phrases, name, name.replace("_", " ")):
-            p = p.lower()
-            phrases += [(p, name), (p.removeprefix("the "), name)]
-    found: list[str] = []
-    for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
-        pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
-        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
-               for m in re.finditer(pattern, lowered)):
-            found.append(name)
-        lowered = re.sub(pattern, "#", lowered)
-    return tuple(dict.fromkeys(found))
+    """Locations `text` names (`Request.places`); without `sources`, not one named as where
+    something comes from ("from the table": `Request.destinations`)."""
+    request = read(text, template)
+    return request.places if sources else request.destinations
 
 
 def names_destination(inputs: PromptInputs, template: Template) -> bool:
@@ -154,7 +139,7 @@ def names_destination(inputs: PromptInputs, template: Template) -> bool:
 def asks_disposal(text: str, lang: Language | None = None) -> bool:
     """Does `text` ask for something to be thrown away? Where the task does not, the bin is no
     destination; where it does, the plan does not end holding what it picked."""
-    return (lang or load_language()).disposal.search(text) is not None
+    return read_cues(text, lang or load_language()).disposal
 
 
 def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
@@ -164,25 +149,13 @@ def asks_delivery(inputs: PromptInputs, lang: Language | None = None) -> bool:
     for the speaker alone is no delivery ("toss the sponge for me", "I don't need the coke,
     bin it"): it takes a verb or word of bringing there ("..., and get me a drink")."""
     lang = lang or load_language()
-    return any(lang.delivery.search(text) and not binned_for_speaker(text, lang) for text in round_texts(inputs))
+    return any((c := read_cues(text, lang)).delivery and not c.for_speaker for text in round_texts(inputs))
 
 
 def binned_for_speaker(text: str, lang: Language) -> bool:
     """A request to throw something away whose only words of delivery are for the speaker ("toss
     the sponge for me"): the person is neither a destination nor a place to go."""
-    return asks_disposal(text, lang) and _speaker_only(text, lang)
-
-
-def _speaker_only(text: str, lang: Language) -> bool:
-    """Are all of the text's delivery cues words for the speaker (the language's `speaker`), and
-    none of them the one a verb of throwing is aimed at ("toss me the sponge" is a delivery)?"""
-    for m in lang.delivery.finditer(text):
-        if m.group(0).lower() not in lang.words["speaker"]:
-            return False
-        before = text[:m.start()].split()
-        if before and lang.disposal.fullmatch(before[-1]):
-            return False
-    return True
+    return read_cues(text, lang).for_speaker
 
 
 @dataclass(frozen=True)

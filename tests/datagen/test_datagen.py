@@ -257,3 +257,30 @@ def test_a_template_without_datagen_json_takes_the_default_shares(tmp_path):
     assert family_weights(load_template(folder))["pick"] == 90  # the kitchen's own
     (folder / "datagen.json").unlink()
     assert family_weights(load_template(folder)) == family_weights(load_template("hsr"))
+
+
+def test_held_out_words_only_in_their_split(dataset):
+    """The manifest's held-out words: none in train.jsonl, one at least in every unseen_words
+    query, and each a whole alias or kind phrase of the template that training keeps one of."""
+    from inteliplan.datagen.generate import says_any
+
+    manifest = json.loads((dataset / "manifest.json").read_text())
+    held, t = manifest["unseen_words"], load_template(manifest["template"])
+    words = tuple(p for key in ("aliases", "kind_phrases") for v in held[key].values() for p in v)
+    assert words and held["share"] == DatagenConfig.unseen_share
+    for name, aliases in held["aliases"].items():
+        assert set(aliases) <= set(t.objects[name].aliases) and t.objects[name].seen
+    for name, kind_phrases in held["kind_phrases"].items():
+        assert set(kind_phrases) < set(t.kinds()[name].phrases)
+    said = [PromptInputs.from_dict(r["meta"]["inputs"]) for r in rows(dataset / "train.jsonl")]
+    assert not [i.user for i in said if says_any(i, words)]
+    for part in PARTS:
+        recs = rows(dataset / "eval/unseen_words" / f"{part}.jsonl")
+        assert recs and all(says_any(PromptInputs.from_dict(r["meta"]["inputs"]), words) for r in recs)
+
+
+def test_no_words_held_out_at_share_zero(tmp_path):
+    out = generate(DatagenConfig("hsr", tmp_path / "d", size=40, eval_size=4, unseen_share=0.0))
+    held = json.loads((out / "manifest.json").read_text())["unseen_words"]
+    assert held["aliases"] == {} and held["kind_phrases"] == {}
+    assert not (out / "eval/unseen_words/planning.jsonl").read_text()

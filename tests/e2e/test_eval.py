@@ -19,7 +19,8 @@ def kitchen_data(tmp_path_factory):
 def test_eval_on_splits_writes_the_report(kitchen_data, tmp_path):
     summary = evaluate(kitchen_data, tmp_path / "r", ["ours"], None, None, limit=1, shots=3, command="test")
     t2 = summary["ours"]["table2"]
-    assert set(t2) == {"seen_cmd-seen_obj", "seen_cmd-unseen_obj", "unseen_cmd-seen_obj", "unseen_cmd-unseen_obj"}
+    assert set(t2) == {"seen_cmd-seen_obj", "seen_cmd-unseen_obj", "unseen_cmd-seen_obj", "unseen_cmd-unseen_obj",
+                       "unseen_words"}
     assert all(v["w/o failure"] is not None for v in t2.values())
     report = (tmp_path / "r" / "report.md").read_text()
     assert "Table II" in report and "Command: `test`" in report and "sha256" in report

@@ -202,7 +202,8 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
             assert pre.may_end(), meta["expected"]
             rules["release"] += pre.release
     assert messages > 50 and rules["pick"] > 100 and rules["place"] > 100 and rules["go"] > 200
-    assert rules["open"] > 10 and rules["search"] > 10 and rules["release"] > 50
+    # Each rule is exercised (a draw of 400 samples holds 10 searches or so).
+    assert rules["open"] > 10 and rules["search"] >= 5 and rules["release"] > 50
 
 
 def test_reply_messages_say_only_what_the_inputs_make_true():

@@ -1,0 +1,498 @@
+"""The reader: what a person's text asks, read once, through the template's words (phrases,
+aliases, cues) and the language file's lists (`robot_templates/lang/<code>.json`).
+
+`read(text, template)` gives one `Request`: the objects, kinds and attributes it names (for
+vision to look for), what it rules out, the places it names (and which of them as a source),
+its cues (delivery, disposal, a count, "all", a side, "you choose", stop), its content words,
+the phrases it names that nothing holds, and its `Parts` (what must be true for it to be done).
+`read_cues(text, lang)` gives the cues alone where no template is at hand. Every rule of the
+contract, the choice, the episode and the judgement read a request through these two; no other
+module lowercases or matches a person's text (tests/runtime/test_request.py).
+
+Word sense: a template word counts only where it stands as that word. A modal beside a subject
+("can you ...", "if you can") names no `can`; an object named as the measure of another ("a can
+of coke") is no mention of its own; a word for the speaker in a request to throw something away
+("toss the sponge for me") is no delivery. `correct_typos` mends a word one slip from a word of
+the template ("bananna", "dinning") before the text is read.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+
+from inteliplan.runtime.language import Language
+from inteliplan.runtime.template import Template, per_template
+
+
+@dataclass(frozen=True)
+class Cues:
+    """What the language's lists find in a text, with no template needed."""
+
+    delivery: bool  # a cue of delivery ("me", "here", "bring")
+    delivery_verb: bool  # a verb of bringing ("bring", "hand me")
+    disposal: bool  # a word of throwing away
+    for_speaker: bool  # a disposal whose only cues of delivery are words for the speaker ("toss it for me")
+    count: int | None  # the number asked for ("two", "both")
+    every: bool  # "all", "every", "both"
+    any_choice: bool  # the choice left to the robot ("any of them", "you pick")
+    side: str | None  # the one side named ("the left one")
+    stop: bool  # the whole text asks to stop ("never mind")
+
+
+def read_cues(text: str, lang: Language) -> Cues:
+    key = (lang.code, id(lang), text)
+    if key not in _CUES:
+        if len(_CUES) > _CACHE:
+            _CUES.clear()
+        sides = {a or b for a, b in lang.side.findall(text.lower())}
+        disposal = lang.disposal.search(text) is not None
+        _CUES[key] = Cues(lang.delivery.search(text) is not None, lang.delivery_verb.search(text) is not None,
+                          disposal, disposal and _speaker_only(text, lang), _count(text, lang),
+                          lang.all_of.search(text) is not None, lang.any_choice.search(text) is not None,
+                          sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None)
+    return _CUES[key]
+
+
+def _count(text: str, lang: Language) -> int | None:
+    for word in re.findall(r"[a-z0-9]+", text.lower()):
+        if word in lang.counts:
+            return lang.counts[word]
+    return None
+
+
+def _speaker_only(text: str, lang: Language) -> bool:
+    """Are all of the text's delivery cues words for the speaker (the language's `speaker`), and
+    none of them the one a verb of throwing is aimed at ("toss me the sponge" is a delivery)?"""
+    for m in lang.delivery.finditer(text):
+        if m.group(0).lower() not in lang.words["speaker"]:
+            return False
+        before = text[:m.start()].split()
+        if before and lang.disposal.fullmatch(before[-1]):
+            return False
+    return True
+
+
+@dataclass(frozen=True, eq=False)
+class Request:
+    """One text as the template reads it. Each part is read the first time it is asked for."""
+
+    text: str
+    template: Template = field(repr=False)
+
+    @cached_property
+    def cues(self) -> Cues:
+        return read_cues(self.text, self.template.lang)
+
+    @cached_property
+    def _scanned(self) -> tuple[tuple[tuple[str, bool], ...], frozenset[str]]:
+        found, excluded = _scan(self.text, self.template)
+        return tuple(found), excluded
+
+    @property
+    def mentions(self) -> tuple[tuple[str, bool], ...]:
+        """Objects and kinds the text names, as (name, is_kind), in the order it names them;
+        longest phrase first, so "the coke can" is one mention. A kind none of whose phrases
+        appears word for word counts where all of one phrase's content words do ("something to
+        clean the table with"). A cue ("I'm parched") names its kind where the text names no
+        object of it; the objects it then names that are not of a cued kind are context ("I
+        spilled the juice"), not what to fetch. Of two kinds with members in common, the
+        narrower stands ("a fizzy drink": soda). What a negation rules out is no mention."""
+        return self._scanned[0]
+
+    @property
+    def excluded(self) -> frozenset[str]:
+        """The objects the text rules out: each object, kind or cue it names after one of the
+        language file's negations, in the same clause ("a drink, but not a soda", "something to
+        eat without sugar"). Vision then leaves them out of a kind's candidates."""
+        return self._scanned[1]
+
+    @cached_property
+    def places(self) -> tuple[str, ...]:
+        """Locations the text names, through the template's phrases, with or without the
+        article, or by their own name; longest first ("the kitchen counter" is not also "the
+        counter")."""
+        return _locations(self.text, self.template, sources=True)
+
+    @cached_property
+    def destinations(self) -> tuple[str, ...]:
+        """`places` but one named as where something comes from ("from the table", "out of the drawer")."""
+        return _locations(self.text, self.template, sources=False)
+
+    @cached_property
+    def words(self) -> tuple[str, ...]:
+        return tuple(_lower(self.text).split())
+
+    @cached_property
+    def content(self) -> frozenset[str]:
+        """The words that can say what a thing is (`content_words`)."""
+        return content_words(self.text, self.template)
+
+    @cached_property
+    def unknown(self) -> tuple[str, ...]:
+        """Each phrase where an article leads a word that neither the template nor the language
+        file holds ("the unicorn")."""
+        return unknown_phrases(self.text, self.template)
+
+    @cached_property
+    def knows_any_word(self) -> bool:
+        """Whether any word is one of the template's or the language file's (not so for another
+        language, or markup)."""
+        return any(w in _known_words(self.template) for w in self.words)
+
+    @cached_property
+    def directions(self) -> bool:
+        """Whether the text names one of the template's directions ("turn left")."""
+        return bool(set(self.words) & set(self.template.directions))
+
+    @cached_property
+    def parts(self) -> Parts:
+        return read_parts(self.text, self.template)
+
+
+_CACHE = 4096
+_READ: dict[tuple[str, str, str], Request] = {}
+_CUES: dict[tuple[str, int, str], Cues] = {}
+
+
+def read(text: str, template: Template) -> Request:
+    """The text read by the template; the same object for the same text and template."""
+    key = (template.name, template.sha256, text)
+    if key not in _READ:
+        if len(_READ) > _CACHE:
+            _READ.clear()
+        _READ[key] = Request(text, template)
+    return _READ[key]
+
+
+def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
+    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    phrases = []
+    for name, loc in template.locations.items():
+        for p in (*loc.phrases, name, name.replace("_", " ")):
+            p = p.lower()
+            phrases += [(p, name), (p.removeprefix("the "), name)]
+    found: list[str] = []
+    for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
+        pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
+        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
+               for m in re.finditer(pattern, lowered)):
+            found.append(name)
+        lowered = re.sub(pattern, "#", lowered)
+    return tuple(dict.fromkeys(found))
+
+
+def _lower(text: str) -> str:
+    """Lower case, padded, each other character a space: indices stay those of `_raw(text)`."""
+    return re.sub(r"[^a-z0-9_' ]", " ", _raw(text))
+
+
+def _raw(text: str) -> str:
+    return " " + text.lower() + " "
+
+
+@per_template
+def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
+    suffixes = ("", *template.lang.words["plural_suffixes"])
+    out = set()
+    for name, o in template.objects.items():
+        for p in (*o.phrases, *o.aliases, name, name.replace("_", " ")):
+            out |= {(p.lower() + s, name) for s in suffixes}
+    return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
+
+
+@per_template
+def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
+    """A kind's phrases without their article, and a one-word one in the plural too ("fruits")."""
+    articles = ("a ", "an ", "some ")
+    suffixes = template.lang.words["plural_suffixes"]
+    out = set()
+    for name, k in template.kinds().items():
+        for p in k.phrases:
+            p = p.lower()
+            bare = next((p.removeprefix(a) for a in articles if p.startswith(a)), p)
+            endings = ("", *suffixes) if " " not in bare else ("",)
+            out |= {(bare + x, name) for x in endings}
+    return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
+
+
+def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozenset[str]]:
+    plain = _lower(text)
+    lowered = _without_verb_senses(plain, template)
+    found: list[tuple[int, str, bool]] = []
+    ends: dict[int, int] = {}
+    for phrases, is_kind in ((_object_phrases(template), False), (_kind_phrases(template), True)):
+        for phrase, name in phrases:
+            for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
+                lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
+                found.append((m.start(), name, is_kind))
+                ends[m.start()] = m.end()
+    found = _without_measures(found, ends, plain, template)
+    found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
+    inside = [(m.start(), m.end()) for m in template.lang.negation.finditer(plain)]
+    cues, reach = _cued_kinds(lowered, template), _negations(inside, _raw(text), template, ends)
+    # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
+    found = [f for f in found if not any(a <= f[0] < b for a, b in inside)]
+    out = {n for p, n, _ in found if reach(p)} | {c for p, c in cues if reach(p)}
+    found = [f for f in found if not reach(f[0])]
+    cued = [(p, c) for p, c in cues if not reach(p)]
+    if cued:
+        objects = {n for _, n, k in found if not k}
+        found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)]
+        found += [(p, c, True) for p, c in cued
+                  if not any(template.objects[o].is_a(c) for o in objects)
+                  and c not in {n for _, n, k in found if k}]
+    excluded = {o for n in out for o in (template.members(n) if n not in template.objects else (n,))}
+    return _narrowest(sorted(found), template), frozenset(excluded)
+
+
+def _without_verb_senses(lowered: str, template: Template) -> str:
+    """The text with each modal that stands beside a subject blanked out: "can you bring me the
+    banana" and "if you can" ask, they name no `can` (the language's `modals`, `subjects`)."""
+    words = template.lang.words
+    tokens = list(re.finditer(r"[^ ]+", lowered))
+    for i, m in enumerate(tokens):
+        beside = {t.group(0) for t in tokens[max(i - 1, 0):i + 2] if t is not m}
+        if m.group(0) in words["modals"] and beside & set(words["subjects"]):
+            lowered = lowered[:m.start()] + "#" * len(m.group(0)) + lowered[m.end():]
+    return lowered
+
+
+def _without_measures(found: list[tuple[int, str, bool]], ends: dict[int, int], plain: str,
+                      template: Template) -> list[tuple[int, str, bool]]:
+    """An object named as the measure of another ("a can of coke", "a glass of the juice") is no
+    mention of its own: the other one is what the person wants (the language's `of_words`)."""
+    starts = {p for p, _, _ in found}
+    words = template.lang.words
+    link = rf"(?:{'|'.join(map(re.escape, words['of_words']))}) (?:(?:{'|'.join(map(re.escape, words['articles']))}) )?"
+    out = []
+    for p, name, is_kind in found:
+        m = re.match(link, plain[ends[p] + 1:]) if not is_kind else None
+        if m and ends[p] + 1 + m.end() in starts:
+            continue
+        out.append((p, name, is_kind))
+    return out
+
+
+def _negations(negations: list[tuple[int, int]], raw: str, template: Template,
+               phrases: dict[int, int]) -> Callable[[int], bool]:
+    """Whether a mention at a position lies in a negation's reach (`negations`: where each
+    stands): from the negation to the clause's end. A negation inside a phrase of the template
+    is part of it ("something without bubbles" is a kind, not a negation)."""
+    spans = []
+    for start, stop in negations:
+        if any(a <= start and stop <= b for a, b in phrases.items()):
+            continue
+        end = template.lang.clause_break.search(raw, stop)
+        spans.append((stop, end.start() if end else len(raw)))
+    return lambda pos: any(a <= pos < b for a, b in spans)
+
+
+def _loose_kinds(lowered: str, template: Template, matched: set[str]) -> list[tuple[int, str, bool]]:
+    words, filler = lowered.split(), set(template.lang.words["filler"])
+    out = []
+    for name, kind in template.kinds().items():
+        for phrase in kind.phrases:
+            content = [w for w in phrase.lower().split() if w not in filler]
+            if name not in matched and content and all(w in words for w in content):
+                out.append((lowered.index(f" {content[0]} "), name, True))
+                matched.add(name)
+    return out
+
+
+def _cued_kinds(lowered: str, template: Template) -> list[tuple[int, str]]:
+    out = []
+    for name, kind in template.kinds().items():
+        for cue in kind.cues:
+            stem = re.escape(cue.lower().removesuffix("*")) + (r"\w*" if cue.endswith("*") else "")
+            m = re.search(rf"(?<=[ ']){stem}(?=[ '])", lowered)
+            if m:
+                out.append((m.start(), name))
+                break
+    return out
+
+
+def _narrowest(found: list[tuple[int, str, bool]], template: Template) -> list[tuple[str, bool]]:
+    members = {n: set(template.members(n)) for _, n, k in found if k}
+    out: list[tuple[str, bool]] = []
+    for _, name, is_kind in found:
+        if is_kind and any(o != name and members[o] & members[name] and
+                           (len(members[o]), o) < (len(members[name]), name) for o in members):
+            continue
+        if is_kind and len(members[name]) == 1:  # "something with potassium": the banana
+            name, is_kind = next(iter(members[name])), False
+        if (name, is_kind) not in out:
+            out.append((name, is_kind))
+    return out
+
+
+def content_words(text: str, template: Template) -> frozenset[str]:
+    """The words of a text that can say what a thing is: not the language's articles, fillers,
+    words of delivery, disposal or action, or clause words ("bring me something cold": `cold`)."""
+    return frozenset(w for w in re.findall(r"[a-z0-9]+", text.lower()) if w not in _function_words(template))
+
+
+@per_template
+def _function_words(template: Template) -> frozenset[str]:
+    keys = ("filler", "articles", "delivery", "delivery_verbs", "disposal", "action_verbs", "clause_breaks",
+            "prohibitions", "empty_words")
+    return frozenset(w.removesuffix("*") for k in keys for phrase in template.lang.words[k] for w in phrase.split())
+
+
+@per_template
+def vocabulary(template: Template) -> frozenset[str]:
+    texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
+    texts += [p for k in template.kinds().values() for p in k.phrases]
+    texts += [p for loc in template.locations.values() for p in loc.phrases]
+    words = {w for t in texts for w in re.findall(r"[a-z]+", t.lower())}
+    return frozenset(w + s for w in words for s in ("", *template.lang.words["plural_suffixes"]))
+
+
+def correct_typos(text: str, template: Template) -> tuple[str, list[tuple[str, str]]]:
+    """The text with each word of five letters or more that is no template word, but one slip
+    from exactly one of five letters or more (two letters swapped; a letter doubled, dropped or
+    added where the longer word has six; a wrong letter only in words of seven or more, where a
+    real word rarely lies one letter away: "could" slipped to "cuold" is not "cold"), replaced
+    by it; and
+    the (typed, read) pairs, so that the robot can say how it read them."""
+    vocab = vocabulary(template)
+    fixes = []
+
+    def fix(m: re.Match[str]) -> str:
+        word = m.group(0)
+        low = word.lower()
+        if len(low) < 5 or low in vocab:
+            return word
+        near = [v for v in vocab if len(v) >= 5 and _one_slip(low, v)]
+        if len(near) != 1:
+            return word
+        fixes.append((word, near[0]))
+        return near[0]
+
+    return re.sub(r"[A-Za-z]+", fix, text), fixes
+
+
+def _one_slip(typed: str, word: str) -> bool:
+    if typed == word or abs(len(typed) - len(word)) > 1:
+        return False
+    if len(typed) == len(word):
+        diff = [i for i, (a, b) in enumerate(zip(typed, word, strict=True)) if a != b]
+        if len(diff) == 2 and diff[1] == diff[0] + 1:
+            return typed[diff[0]] == word[diff[1]] and typed[diff[1]] == word[diff[0]]
+        return len(diff) == 1 and len(word) >= 7
+    short, long_ = sorted((typed, word), key=len)
+    return len(long_) >= 6 and any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))
+
+
+@per_template
+def _known_words(template: Template) -> frozenset[str]:
+    lang = template.lang
+    return vocabulary(template) | {w for key in lang.words for w in lang.words[key]} | set(lang.counts)
+
+
+def unknown_phrases(text: str, template: Template, listed: bool = False) -> tuple[str, ...]:
+    """Each phrase where an article leads a word that neither the template nor the language file
+    holds ("the unicorn"). With `listed`, only those that a request lists beside a known thing,
+    with a conjunction or a comma between ("the apple and the unicorn", "the unicorn, the
+    apple"), not context ("before my meeting", "be a dear and get me a snack")."""
+    tokens, known = re.findall(r"[a-z0-9_']+|[,;]", text.lower()), _known_words(template)
+    joins = {",", ";", *template.lang.words["clause_breaks"], "or"}
+    articles = template.lang.words["articles"]
+    out = []
+    for i, (w, nxt) in enumerate(zip(tokens, tokens[1:], strict=False)):
+        if w not in articles or nxt in known or not nxt.isalpha():
+            continue
+        before = i >= 2 and tokens[i - 1] in joins and tokens[i - 2] in known
+        after = tokens[i + 2:i + 5]
+        after_ok = len(after) == 3 and after[0] in joins and after[1] in articles and after[2] in known
+        if not listed or before or after_ok:
+            out.append(f"{w} {nxt}")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Parts:
+    """What a request asks beyond its mentions, for the judgement after its plan ran
+    (`runtime.judgement`): how many of a thing, what must stay where it is, what it names that
+    the robot does not know."""
+
+    counts: dict[str, int] = field(default_factory=dict)  # a mention's name -> how many ("two apples")
+    prohibited: frozenset[str] = frozenset()  # objects not to act on ("don't bring me the apple")
+    unknown: tuple[str, ...] = ()  # phrases that name nothing the template knows ("the unicorn")
+    # What the request sends somewhere (a place it names, the bin, or the person with a verb of
+    # bringing): each named object, and each kind one of whose things, must end up put down.
+    moves: tuple[tuple[str, bool], ...] = ()
+    # Where all of `moves` go, where the request names one destination: the bin where it asks to
+    # throw things away, else the one place it names (the person's "me" included).
+    to: str | None = None
+    # Where the robot must stand at the end: the one place a last clause of its own names, with no
+    # thing in it ("put the mug in the bowl, then come back to me": the person).
+    end_at: str | None = None
+
+
+def read_parts(text: str, template: Template) -> Parts:
+    lang, raw = template.lang, _raw(text)
+    prohibited: set[str] = set()
+    for m in lang.prohibition.finditer(raw):
+        for name, is_kind in read(_clause(raw, m.end(), template), template).mentions:
+            prohibited |= set(template.members(name)) if is_kind else {name}
+    counts = {}
+    for m in lang.count_word.finditer(raw):
+        rest = _clause(raw, m.end(), template, breaks=False)
+        named = read(rest, template).mentions
+        if named and (named[0][1] or _plural_next(rest, template)):
+            counts.setdefault(named[0][0], lang.counts[m.group(0).lower()])
+    request, cues = read(text, template), read_cues(text, lang)
+    places = [loc for loc in request.destinations
+              if not (cues.for_speaker and template.locations[loc].kind == "user")]
+    binned = cues.disposal
+    sends = any(template.locations[loc].kind != "user" for loc in places) or binned or cues.delivery_verb
+    moves = tuple((n, k) for n, k in request.mentions if n not in prohibited) if sends else ()
+    bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
+    if binned:  # into the bin, whatever other place describes where it stands ("the chips on the table")
+        named_bins = [p for p in places if p in bins]
+        to = named_bins[0] if len(named_bins) == 1 else bins[0] if len(bins) == 1 and not named_bins else None
+    else:
+        to = places[0] if len(places) == 1 else None
+    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
+                 to if moves else None, _final_place(raw, template))
+
+
+def _final_place(raw: str, template: Template) -> str | None:
+    """The place the request's last clause sends the robot to, where the request has more than
+    one clause and the last names one place and no thing, and not as a source ("..., then go
+    home"; not "bring me the apple from the table")."""
+    starts = [m.end() for m in template.lang.clause_break.finditer(raw)]
+    if not starts:
+        return None
+    last = raw[starts[-1]:]
+    if not last.strip(" .!?"):  # the text ends with punctuation: the clause before it
+        last = raw[starts[-2]:starts[-1]] if len(starts) > 1 else ""
+    clause = read(last, template)
+    if len(clause.destinations) != 1 or clause.mentions or len(clause.places) != 1:
+        return None
+    return clause.destinations[0]
+
+
+def _clause(raw: str, start: int, template: Template, breaks: bool = True) -> str:
+    """The text from `start` to the end of its clause (with `breaks`, a clause word ends it too;
+    without, only punctuation: "two apples and a pear" counts the apples, not the pear, either way
+    since the first mention takes the count)."""
+    pattern = template.lang.clause_break if breaks else re.compile(r"[,;.!?]")
+    end = pattern.search(raw, start)
+    return raw[start:end.start() if end else len(raw)]
+
+
+def _plural_next(rest: str, template: Template) -> bool:
+    """Whether the first word after a count, past fillers, is a plural of a template word ("two
+    apples", "both fruits"), not a singular ("both the apple and the pear": one apple)."""
+    filler = set(template.lang.words["filler"]) | set(template.lang.words["articles"])
+    words = [w for w in _lower(rest).split() if w not in filler]
+    if not words:
+        return False
+    vocab = vocabulary(template)
+    return any(words[0].endswith(s) and words[0][:-len(s)] in vocab
+               for s in template.lang.words["plural_suffixes"]) and words[0] in vocab
+

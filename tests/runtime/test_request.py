@@ -1,0 +1,102 @@
+"""The reader (`runtime.contract.request`): one reading of a request, by the words' sense, and no
+other module that reads a person's text."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+from inteliplan.runtime.contract import request as R
+from inteliplan.runtime.grounding import extract_mentions, unknown_request
+from inteliplan.runtime.template import load_template
+
+RUNTIME = Path(R.__file__).resolve().parents[1]
+# Modules that match text that is not the person's request, and why.
+NOT_THE_REQUEST = {
+    "contract/request.py": "the reader itself",
+    "language.py": "compiles the language file's lists for the reader",
+    "contract/inputs.py": "identifier syntax of vision and state lines",
+    "contract/messages.py": "the robot's own message forms, read back",
+    "contract/render.py": "the model's reply, parsed against the grammar",
+    "contract/gbnf.py": "writes the llama.cpp grammar",
+    "jsonfile.py": "line numbers in JSON errors",
+    "plan_cli.py": "a command-line flag's value",
+    "llm/pretokenize.py": "a tokenizer file's field",
+}
+PATTERNS = {"delivery", "delivery_verb", "disposal", "any_choice", "negation", "clause_break", "prohibition",
+            "count_word", "all_of", "side", "source_before", "stop"}
+
+
+def _text_reads(path: Path) -> list[str]:
+    """Where a module lowercases text, imports `re`, or matches one of the language's patterns."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import) and any(a.name == "re" for a in node.names):
+            out.append(f"line {node.lineno}: import re")
+        if isinstance(node, ast.Attribute) and node.attr in ("lower", "casefold"):
+            out.append(f"line {node.lineno}: .{node.attr}")
+        if isinstance(node, ast.Attribute) and node.attr in PATTERNS and _names_lang(node.value):
+            out.append(f"line {node.lineno}: lang.{node.attr}")
+    return out
+
+
+def _names_lang(node: ast.expr) -> bool:
+    """`lang`, or `<anything>.lang` (`template.lang`)."""
+    return isinstance(node, ast.Name) and node.id == "lang" or isinstance(node, ast.Attribute) and node.attr == "lang"
+
+
+def test_no_module_but_the_reader_reads_the_request():
+    found = {}
+    for path in sorted(RUNTIME.rglob("*.py")):
+        rel = path.relative_to(RUNTIME).as_posix()
+        if rel not in NOT_THE_REQUEST and (reads := _text_reads(path)):
+            found[rel] = reads
+    assert not found, found
+    assert _text_reads(RUNTIME / "contract/request.py")  # the check sees what it looks for
+
+
+@pytest.fixture(scope="module")
+def hsr():
+    return load_template("hsr")
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    return load_template("kitchen")
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("Can you bring me the banana, please?", [("banana", False)]),
+    ("if you can, bring the mug", [("mug", False)]),
+    ("could I get the can", [("can", False)]),
+    ("bring me a can of soda", [("can", False)]),
+    ("get me a glass of wine", [("wine_bottle", False)]),
+])
+def test_word_sense_hsr(hsr, text, expected):
+    assert extract_mentions(text, hsr) == expected
+
+
+def test_a_measure_of_a_thing_is_the_thing(kitchen):
+    assert extract_mentions("could you get me a glass of the juice", kitchen) == [("juice", False)]
+    assert extract_mentions("a can of coke please", kitchen) == [("coke", False)]
+
+
+def test_modal_can_asks_nothing_unknown(hsr):
+    """Before the reader, "Can you bring me the banana?" with no banana in the template's words
+    read as the object `can`; now it names nothing the robot knows, and says so."""
+    assert extract_mentions("Can you bring me the unicorn?", hsr) == []
+    assert "unicorn" in unknown_request("Can you bring me the unicorn?", hsr, None)
+
+
+def test_one_reading_per_text(kitchen):
+    a, b = R.read("Toss the sponge for me", kitchen), R.read("Toss the sponge for me", kitchen)
+    assert a is b and a.cues.disposal and a.cues.for_speaker
+    assert not R.read("toss me the sponge", kitchen).cues.for_speaker
+    bins = [n for n, loc in kitchen.locations.items() if loc.kind == "disposal"]
+    assert a.parts.to == bins[0] and a.parts.moves == (("sponge", False),)
+
+
+def test_cues_without_a_template(kitchen):
+    cues = R.read_cues("bring me both cans, the left one", kitchen.lang)
+    assert cues.count == 2 and cues.every and cues.side == "left" and cues.delivery and cues.delivery_verb
+    assert R.read_cues("never mind", kitchen.lang).stop and not R.read_cues("never mind the cup", kitchen.lang).stop
