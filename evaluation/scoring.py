@@ -216,7 +216,7 @@ def _run_task(planner: Planner, task, world: str, guidance: list[str], ambiguity
     robot, snapshots = _task_robot(planner.template, task, world)
     try:
         episode = run_episode(planner, robot, task.instruction, ScriptedPerson(guidance), say=lambda s: None,
-                              ambiguity=ambiguity)
+                              ambiguity=ambiguity, guesser=planner.guesser)
     finally:
         robot.close()
     return episode, snapshots

@@ -15,7 +15,7 @@ from dataclasses import replace
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
-from inteliplan.runtime.contract.request import Parts, correct_typos, read, read_cues
+from inteliplan.runtime.contract.request import Parts, Request, correct_typos, read, read_cues
 from inteliplan.runtime.errors import UserInputError
 from inteliplan.runtime.grounding import without_ruled_out
 from inteliplan.runtime.judgement import (
@@ -29,6 +29,7 @@ from inteliplan.runtime.judgement import (
 from inteliplan.runtime.persons import Person
 from inteliplan.runtime.planner import Planner, answer
 from inteliplan.runtime.robot_interface import Robot
+from inteliplan.runtime.similarity import Guesser, may_guess
 from inteliplan.runtime.skills import Hand, after, problem, skill
 from inteliplan.runtime.template import Template
 from inteliplan.runtime.trace import Episode, RoundRecorder, RoundTrace, Steps, end_recording, recorded_task
@@ -68,8 +69,10 @@ def _accept(text: str, say, template: Template) -> str | None:
 
 def run_episode(planner: Planner, robot: Robot, request: str, person: Person, max_rounds: int = 3,
                 timeout_s: float = 300.0, say: Callable[[str], None] = print,
-                recorder: RoundRecorder | None = None, ambiguity: str | None = None) -> Episode:
-    """`ambiguity`: ask | choose (`runtime.choice`); None: the template's own policy."""
+                recorder: RoundRecorder | None = None, ambiguity: str | None = None,
+                guesser: Guesser | None = None) -> Episode:
+    """`ambiguity`: ask | choose (`runtime.choice`); None: the template's own policy. `guesser`:
+    reads a request that names nothing the template's words hold (`runtime.similarity`)."""
     policy = check_policy(ambiguity or planner.template.ambiguity)
     episode = Episode(request)
     start = time.perf_counter()
@@ -79,6 +82,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         return episode
     request = read(user, planner.template)
     mentions, excluded, parts = list(request.mentions), request.excluded, request.parts
+    if guesser is not None and not mentions:
+        mentions = _guessed(guesser, request, robot.robot_state().holding, say)
     history: list[C.Turn] = []
     for index in range(1, max_rounds + 1):
         if time.perf_counter() - start > timeout_s:
@@ -107,6 +112,19 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         parts = replace(parts, prohibited=parts.prohibited | more.parts.prohibited)
     episode.status = "round_limit"
     return episode
+
+
+def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> list[tuple[str, bool]]:
+    """The one kind or object the encoder finds the request closest to, where it names no place
+    but the person's and the hand is empty ("I could use something to perk me up"), and the
+    encoder is sure; the robot says how it read it."""
+    template = request.template
+    guess = guesser.guess(request.text) if may_guess(request, holding) else None
+    if guess is None:
+        return []
+    said = template.kinds()[guess.name].phrases[0] if guess.is_kind else f"the {guess.name.replace('_', ' ')}"
+    say(f"robot: I read {request.text!r} as asking for {said}")
+    return [(guess.name, guess.is_kind)]
 
 
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,

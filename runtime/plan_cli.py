@@ -34,6 +34,9 @@ def add_weights_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reply-seconds", type=_seconds, default=SHIPPED, metavar="S|off",
                    help="give up on a reply not finished this long into a query, and say so "
                         "(default: 10); 'off': no limit")
+    p.add_argument("--guess", choices=("off", "minilm"), default=SHIPPED,
+                   help="a request that names nothing the template's words hold: minilm reads it as the "
+                        "kind or object a sentence encoder finds closest, where it is sure (default: off)")
 
 
 def add_ambiguity_flag(p: argparse.ArgumentParser) -> None:
@@ -46,7 +49,8 @@ def add_ambiguity_flag(p: argparse.ArgumentParser) -> None:
 
 def planner_options(args: argparse.Namespace) -> dict:
     """The PlannerConfig fields the flags set beyond --weights (none where left out)."""
-    return {k: getattr(args, k) for k in ("search_seconds", "reply_seconds") if getattr(args, k) is not SHIPPED}
+    keys = ("search_seconds", "reply_seconds", "guess")
+    return {k: getattr(args, k) for k in keys if getattr(args, k) is not SHIPPED}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -146,6 +150,7 @@ def _run(args, template, robot, scene, recorder):
     person = ScriptedPerson(list(args.guidance)) if scripted else TerminalPerson()
     print(f"scene: {scene}")
     return run_episode(planner, robot, args.request, person, args.rounds, args.timeout, recorder=recorder,
+                       guesser=planner.guesser,
                        ambiguity=args.ambiguity)
 
 

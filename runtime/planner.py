@@ -24,10 +24,12 @@ from inteliplan.runtime.llm.constrained import ReplyConstraint, token_table
 from inteliplan.runtime.llm.generate import PrefixCache, SamplingConfig, build_prefix_cache, capture_steps, generate
 from inteliplan.runtime.llm.loading import LoadedModel, load_model
 from inteliplan.runtime.llm.quant import on_int4_grid, pack_int4
+from inteliplan.runtime.similarity import Guesser, SentenceEncoder
 from inteliplan.runtime.template import Template
 from inteliplan.runtime.threads import usable_cores
 
 WEIGHTS = ("auto", "int4", "fp32")
+GUESS = ("off", "minilm")
 
 
 def reply_constraint(tokenizer, vocab: C.Vocabulary, budget: int, required: tuple[str, ...] = (),
@@ -75,6 +77,10 @@ class PlannerConfig:
     reply_seconds: float | None = 10.0
     # The progress rules of constrained decoding (Preconditions): no wandering plans.
     progress: bool = True
+    # Words the lists lack: where a request names no object, kind or place of the template, a
+    # sentence encoder may name the kind or object it is closest to (runtime/similarity.py);
+    # "off": the lists alone.
+    guess: str = "off"
 
     def __post_init__(self):
         if self.weights not in WEIGHTS:
@@ -84,6 +90,8 @@ class PlannerConfig:
         self.sampling()  # validates
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"threads: expected at least 1, got {self.threads}")
+        if self.guess not in GUESS:
+            raise ConfigError(f"guess: expected one of {', '.join(GUESS)}, got {self.guess!r}")
 
     def sampling(self) -> SamplingConfig:
         return SamplingConfig(self.temperature, 1.0, self.max_new_tokens, self.seed, detours=self.detours,
@@ -112,6 +120,7 @@ class Planner:
     adapter: Adapter | None
     shots: tuple[list[dict], ...] = ()  # few-shot examples for the prompt baseline
     _prefix: PrefixCache | None = None
+    guesser: Guesser | None = None  # cfg.guess's, loaded with the planner
 
     @classmethod
     def load(cls, template: Template, base: str | None = None, adapter: str | Path | None = "default",
@@ -129,7 +138,8 @@ class Planner:
         elif cfg.weights == "int4":
             applied = read_adapter(folder, lm) if folder is not None else None
             pack_int4(lm.model, adapter_deltas(lm, applied) if applied else None)
-        planner = cls(lm, template, cfg, applied)
+        guesser = Guesser(template, SentenceEncoder()) if cfg.guess == "minilm" else None
+        planner = cls(lm, template, cfg, applied, guesser=guesser)
         # One-time work at start-up, not inside the first query's timing: the system prompt's
         # cache, the token table, and the step graph that decoding replays (generate.py).
         planner.prefix()
@@ -197,7 +207,9 @@ def answer(planner: Queries, inputs: C.PromptInputs, mentions=(), parts: Parts =
     `go(user)`). One that names only what not to move ("don't bring me the apple") gets its own
     question. Otherwise the model's reply; where an unconstrained reply does not parse, one more
     query, constrained (a planner failure otherwise)."""
-    question = None if inputs.history else unknown_request(inputs.user, planner.template, inputs.state.holding)
+    # A guessed mention (`runtime.similarity`) answers the question of a text with none of its own.
+    question = None if inputs.history or mentions else unknown_request(inputs.user, planner.template,
+                                                                        inputs.state.holding)
     forbidden = [n for n, is_kind in mentions if not is_kind and n in parts.prohibited]
     if not inputs.history and forbidden and len(forbidden) == len(mentions):
         question = msg_prohibited(forbidden)

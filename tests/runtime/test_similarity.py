@@ -1,0 +1,53 @@
+"""The sentence encoder (runtime/similarity.py) on the real all-MiniLM-L6-v2 weights."""
+
+import pytest
+import torch
+
+from inteliplan.runtime.contract.request import read
+from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.similarity import GuessConfig, Guesser, SentenceEncoder, may_guess
+from inteliplan.runtime.template import load_template
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    return load_template("kitchen")
+
+
+@pytest.fixture(scope="module")
+def guesser(kitchen):
+    return Guesser(kitchen, SentenceEncoder())
+
+
+def test_sentence_vectors_are_unit_and_ordered_by_meaning(guesser):
+    a, b, c = guesser.encoder.encode(["a bit of protein", "something with protein", "put it on the table"])
+    assert torch.allclose(a.norm(), torch.tensor(1.0), atol=1e-5)
+    assert a @ b > a @ c + 0.3
+    padded = guesser.encoder.encode(["a bit of protein", "a much longer sentence than the first one is"])[0]
+    assert torch.allclose(padded, a, atol=1e-5)  # padding changes nothing
+
+
+def test_a_sure_guess_and_an_unsure_one(guesser):
+    g = guesser.guess("I could go for a bit of protein")
+    assert g is not None and g.name == "with_protein" and g.is_kind and g.score - g.runner_up >= 0.08
+    for text in ("bring me the unicorn", "bring me something", "hmm", "what can you do?"):
+        assert guesser.guess(text) is None, text
+
+
+def test_the_same_answer_in_other_words_is_no_rival(guesser):
+    """"Chips" and "salty" hold the same things: the margin is to a different answer."""
+    g = guesser.guess("I'm craving something with salt")
+    assert g is not None and g.name in ("chips", "salty")
+
+
+def test_what_a_guess_is_for(kitchen):
+    assert may_guess(read("I want dessert", kitchen), None)
+    assert not may_guess(read("I want dessert", kitchen), "apple")  # the hand holds something
+    assert not may_guess(read("come back to me", kitchen), None)  # moving about
+    assert not may_guess(read("go to the table then the bowl", kitchen), None)
+    assert not may_guess(read("bring me the coke", kitchen), None)  # the lists name it
+
+
+def test_bad_config():
+    with pytest.raises(ConfigError):
+        GuessConfig(threshold=2.0)
