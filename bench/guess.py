@@ -136,7 +136,7 @@ def main() -> int:
         if cost[name]:
             ratio = statistics.median(cost[name]) / statistics.median(reader)
             print(f"{name}: {percentiles(cost[name])} ({len(cost[name])} requests), "
-                  f"{ratio:.0f}x the reader's p50")
+                  f"{ratio:.2f}x the reader's p50")
     return 0
 
 

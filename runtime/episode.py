@@ -165,7 +165,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     try:
         outcome = _execute(robot, result.reply, user, history, trace, say, unreachable,
                            Steps(recorder, robot, recorded_task(episode.request, history, user), index))
-        if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template):
+        if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template, parts):
             # Every action ran, but none moved what the person asked about: not a success.
             say("robot: I have done what I planned, but nothing you asked for was moved.")
             outcome = "done"

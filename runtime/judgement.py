@@ -72,12 +72,14 @@ def msg_prohibited(names: list[str]) -> str:
     return f"You asked me not to move {listed}, so I will leave it. What should I do instead?"
 
 
-def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template) -> bool:
-    """The request names objects or categories and the plan picks or places none of them (a
-    request that names none, such as going somewhere, is not judged)."""
-    if not mentions:
-        return False
+def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template,
+                        parts: Parts = NO_PARTS) -> bool:
+    """The request names objects or categories, or asks for a thing without naming it ("bring me
+    something": `Parts.some_thing`), and the plan picks or places none of them (a request that
+    names none and asks for none, such as going somewhere, is not judged)."""
     moved = {base_name(a.args[0]) for a in plan.actions if SKILLS[a.skill].handles}
+    if not mentions:
+        return parts.some_thing and not moved
     for name, is_category in mentions:
         if name in moved or is_category and any(
                 template.objects[m].is_a(name) for m in moved if m in template.objects):

@@ -21,7 +21,7 @@ from inteliplan.runtime.errors import TemplateError
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
-          "modals", "subjects", "of_words", "motion_words")
+          "modals", "subjects", "of_words", "motion_words", "thing_words")
 
 
 @dataclass(frozen=True, eq=False)

@@ -35,8 +35,9 @@ def add_weights_flag(p: argparse.ArgumentParser) -> None:
                    help="give up on a reply not finished this long into a query, and say so "
                         "(default: 10); 'off': no limit")
     p.add_argument("--guess", choices=("off", "minilm"), default=SHIPPED,
-                   help="a request that names nothing the template's words hold: minilm reads it as the "
-                        "kind or object a sentence encoder finds closest, where it is sure (default: off)")
+                   help="a request that names nothing the template's words hold: minilm (the default) reads "
+                        "it as the kind or object a sentence encoder finds closest, where it is sure; "
+                        "off: the lists alone")
 
 
 def add_ambiguity_flag(p: argparse.ArgumentParser) -> None:

@@ -80,7 +80,7 @@ class PlannerConfig:
     # Words the lists lack: where a request names no object, kind or place of the template, a
     # sentence encoder may name the kind or object it is closest to (runtime/similarity.py);
     # "off": the lists alone.
-    guess: str = "off"
+    guess: str = "minilm"
 
     def __post_init__(self):
         if self.weights not in WEIGHTS:

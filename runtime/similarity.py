@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from inteliplan.runtime.contract.request import Request
+from inteliplan.runtime.contract.request import Request, read_cues
 from inteliplan.runtime.errors import ConfigError
 from inteliplan.runtime.template import Template
 
@@ -174,13 +174,17 @@ class Guesser:
         self.cfg, self.encoder, self.template = cfg, encoder, template
         self.candidates = candidate_phrases(template)
         texts = [p for _, _, phrases in self.candidates for p in phrases]
-        vectors = encoder.encode(texts)
+        self.vectors = encoder.encode(texts)
         self.owner = torch.tensor([i for i, (_, _, phrases) in enumerate(self.candidates) for _ in phrases])
-        self.vectors = vectors
+        # An encoder is blind to negation: "something without bubbles" lies closest to "something
+        # with bubbles". Such phrases count only for a request with a negation of its own.
+        self.negated = torch.tensor([read_cues(p, template.lang).negation for p in texts])
 
     def scores(self, text: str) -> list[tuple[float, str, bool]]:
         """Each candidate's closest phrase's cosine to the text, best first."""
         cos = self.vectors @ self.encoder.encode([text])[0]
+        if not read_cues(text, self.template.lang).negation:
+            cos = cos.masked_fill(self.negated, -math.inf)
         best = torch.full((len(self.candidates),), -math.inf).scatter_reduce(0, self.owner, cos, "amax")
         ranked = sorted(zip(best.tolist(), range(len(self.candidates)), strict=True), reverse=True)
         return [(s, self.candidates[i][0], self.candidates[i][1]) for s, i in ranked]

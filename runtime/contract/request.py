@@ -40,6 +40,7 @@ class Cues:
     any_choice: bool  # the choice left to the robot ("any of them", "you pick")
     side: str | None  # the one side named ("the left one")
     stop: bool  # the whole text asks to stop ("never mind")
+    negation: bool  # a word of negation ("not", "without")
 
 
 def read_cues(text: str, lang: Language) -> Cues:
@@ -52,7 +53,8 @@ def read_cues(text: str, lang: Language) -> Cues:
         _CUES[key] = Cues(lang.delivery.search(text) is not None, lang.delivery_verb.search(text) is not None,
                           disposal, disposal and _speaker_only(text, lang), _count(text, lang),
                           lang.all_of.search(text) is not None, lang.any_choice.search(text) is not None,
-                          sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None)
+                          sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None,
+                          lang.negation.search(text) is not None)
     return _CUES[key]
 
 
@@ -430,6 +432,9 @@ class Parts:
     # Where the robot must stand at the end: the one place a last clause of its own names, with no
     # thing in it ("put the mug in the bowl, then come back to me": the person).
     end_at: str | None = None
+    # The request asks for a thing it does not name ("bring me something"; the language's
+    # `thing_words`): a plan that moves nothing has not done it.
+    some_thing: bool = False
 
 
 def read_parts(text: str, template: Template) -> Parts:
@@ -456,8 +461,9 @@ def read_parts(text: str, template: Template) -> Parts:
         to = named_bins[0] if len(named_bins) == 1 else bins[0] if len(bins) == 1 and not named_bins else None
     else:
         to = places[0] if len(places) == 1 else None
+    some_thing = not request.mentions and bool(set(request.words) & set(lang.words["thing_words"]))
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
-                 to if moves else None, _final_place(raw, template))
+                 to if moves else None, _final_place(raw, template), some_thing)
 
 
 def _final_place(raw: str, template: Template) -> str | None:

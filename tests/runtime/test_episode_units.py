@@ -99,6 +99,39 @@ def test_a_wandering_plan_is_not_reported_as_success():
     assert _run("bring me a soda", "go(table), pick(coke), go(user), place(coke, user)",
                 {"coke": "table"}).status == "success"
     assert _run("go to the table", "go(table)", {"coke": "table"}).status == "success"
+    # A request for a thing it does not name, and a plan that moves nothing: not a success.
+    assert _run("get me something lemon flavoured", "go(user)", {"coke": "table"}).status == "done"
+
+
+class FixedGuess:
+    """Stands in for the sentence encoder: one guess for every text."""
+
+    def __init__(self, name, is_kind):
+        self.name, self.is_kind = name, is_kind
+
+    def guess(self, text):
+        from inteliplan.runtime.similarity import Guess
+
+        return Guess(self.name, self.is_kind, 0.9, 0.1)
+
+
+def test_a_guessed_kind_is_looked_for_and_said():
+    """A request no list reads ("I want dessert") takes the guess as its mention: vision looks for
+    the kind, the planner is asked (not the unknown-words question), and the robot says how it read it."""
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    said = []
+    robot = SymbolicRobot(K, WorldState("home", None, {"apple": "table"}, frozenset(K.containers)))
+    e = run_episode(Replies(K, "go(table), pick(apple), go(user), place(apple, user)"), robot, "I want dessert",
+                    ScriptedPerson([]), say=said.append, guesser=FixedGuess("sweet", True))
+    assert e.status == "success" and "sweet" in e.rounds[0].prompt_fields["vision"]
+    assert any("as asking for something sweet" in s for s in said)
+    e = run_episode(Replies(K, "go(table)"), robot, "go to the table", ScriptedPerson([]), say=said.append,
+                    guesser=FixedGuess("sweet", True))
+    assert "sweet" not in e.rounds[0].prompt_fields["vision"]  # the lists name a place: no guess
 
 
 @pytest.mark.parametrize("request_text, names", [
