@@ -115,10 +115,12 @@ def undecided_candidates(inputs: PromptInputs, template: Template | None = None)
 def unchosen_instances(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Instances a plan may not pick: where vision sees several of one object, all but the ones
     the person chose (all of them while nobody has chosen). Every datagen reply keeps this: it
-    plans for the chosen ones or asks which one."""
+    plans for the chosen ones or asks which one. The object's own name is no instance at all:
+    `pick(lime_soda)` where vision sees lime_soda_1 and lime_soda_2 says neither (the decoder's
+    strict-world rule bars it already; the llama.cpp grammar, which leaves that rule out, needs this)."""
     chosen = chosen_instances(inputs, template)
-    return tuple(i.name for s in inputs.vision if not s.is_category and len(s.instances) > 1
-                 for i in s.instances if i.name not in chosen.get(s.name, ()))
+    return tuple(n for s in inputs.vision if not s.is_category and len(s.instances) > 1
+                 for n in (*(i.name for i in s.instances if i.name not in chosen.get(s.name, ())), s.name))
 
 
 def mentioned_locations(text: str, template: Template, sources: bool = True) -> tuple[str, ...]:

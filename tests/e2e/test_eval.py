@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from inteliplan.datagen.generate import DatagenConfig, generate
+from inteliplan.datagen.generate import SPLITS, DatagenConfig, generate
 from inteliplan.evaluation.evaluate import evaluate, evaluate_tasks
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -26,7 +26,7 @@ def test_eval_on_splits_writes_the_report(kitchen_data, tmp_path):
     assert "Table II" in report and "Command: `test`" in report and "sha256" in report
     assert (tmp_path / "r" / "fig4.png").stat().st_size > 1000
     rows = (tmp_path / "r" / "results.csv").read_text().splitlines()
-    assert len(rows) == 1 + 12
+    assert len(rows) == 1 + 3 * len(SPLITS)  # --limit 1: one query per split part
 
 
 def test_eval_on_a_task_file(tmp_path):

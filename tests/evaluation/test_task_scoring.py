@@ -18,7 +18,9 @@ SODA = {"id": "soda", "family": "noun_synonyms", "instruction": "bring me a soda
 
 
 class Scripted:
-    """Stands in for the planner: replies in order, each a timed query."""
+    """Stands in for the planner: replies in order, each a timed query; no sentence encoder."""
+
+    guesser = None
 
     def __init__(self, *replies):
         self.template, self.replies = K, list(replies)

@@ -43,7 +43,7 @@ def first_rounds(dataset, n: int) -> list[C.PromptInputs]:
 def test_llama_cpp_with_the_exported_adapter_replies_as_ours(llama, planner, dataset):
     template = load_template(json.loads((dataset / "manifest.json").read_text())["template"])
     planner.template, planner._prefix = template, None
-    same_plain = same_constrained = 0
+    same_plain = same_constrained = kept = 0
     for inputs in first_rounds(dataset, PROMPTS):
         ids = planner.prompt_ids(inputs)
         rules = RoundRules.for_round(inputs, template)
@@ -57,7 +57,12 @@ def test_llama_cpp_with_the_exported_adapter_replies_as_ours(llama, planner, dat
             C.validate_plan(reply, rules.vocab)
         assert accepts(grammar, constrained), constrained
         same_plain += plain.strip() == ours_plain
-        same_constrained += constrained.strip() == ours
+        # Where the greedy reply keeps every rule, both constrained decoders write it. Where our
+        # rules turn it away, the grammar, a superset of them (where things stand and repeats
+        # further back are left out), may let through a reply ours does not: no comparison.
+        if ours == ours_plain:
+            kept += 1
+            same_constrained += constrained.strip() == ours
     # The same weights and adapter give the same greedy replies; one in a template may differ by
     # a near tie that the two int4 kernels break apart (bench/llama_peer.py: 100% on 80 queries).
-    assert same_plain >= PROMPTS - 1 and same_constrained >= PROMPTS - 1, (same_plain, same_constrained)
+    assert same_plain >= PROMPTS - 1 and same_constrained >= kept - 1, (same_plain, same_constrained, kept)
