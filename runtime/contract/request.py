@@ -44,18 +44,17 @@ class Cues:
 
 
 def read_cues(text: str, lang: Language) -> Cues:
-    key = (lang.code, id(lang), text)
-    if key not in _CUES:
-        if len(_CUES) > _CACHE:
-            _CUES.clear()
-        sides = {a or b for a, b in lang.side.findall(text.lower())}
-        disposal = lang.disposal.search(text) is not None
-        _CUES[key] = Cues(lang.delivery.search(text) is not None, lang.delivery_verb.search(text) is not None,
-                          disposal, disposal and _speaker_only(text, lang), _count(text, lang),
-                          lang.all_of.search(text) is not None, lang.any_choice.search(text) is not None,
-                          sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None,
-                          lang.negation.search(text) is not None)
-    return _CUES[key]
+    return _memo(_CUES, (lang, text), lambda: _cues(text, lang))  # a Language hashes by identity
+
+
+def _cues(text: str, lang: Language) -> Cues:
+    sides = {a or b for a, b in lang.side.findall(text.lower())}
+    disposal = lang.disposal.search(text) is not None
+    return Cues(lang.delivery.search(text) is not None, lang.delivery_verb.search(text) is not None,
+                disposal, disposal and _speaker_only(text, lang), _count(text, lang),
+                lang.all_of.search(text) is not None, lang.any_choice.search(text) is not None,
+                sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None,
+                lang.negation.search(text) is not None)
 
 
 def _count(text: str, lang: Language) -> int | None:
@@ -154,19 +153,22 @@ class Request:
         return read_parts(self.text, self.template)
 
 
-_CACHE = 4096
+_CACHE = 4096  # texts per memo; a full memo starts again
 _READ: dict[tuple[str, str, str], Request] = {}
-_CUES: dict[tuple[str, int, str], Cues] = {}
+_CUES: dict[tuple[Language, str], Cues] = {}
+
+
+def _memo(cache: dict, key, make: Callable):
+    if key not in cache:
+        if len(cache) > _CACHE:
+            cache.clear()
+        cache[key] = make()
+    return cache[key]
 
 
 def read(text: str, template: Template) -> Request:
     """The text read by the template; the same object for the same text and template."""
-    key = (template.name, template.sha256, text)
-    if key not in _READ:
-        if len(_READ) > _CACHE:
-            _READ.clear()
-        _READ[key] = Request(text, template)
-    return _READ[key]
+    return _memo(_READ, (template.name, template.sha256, text), lambda: Request(text, template))
 
 
 def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
