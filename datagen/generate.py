@@ -183,12 +183,14 @@ def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
     ctx = Ctx(t, rng, pool, cmd, pool, held=held, unseen_words=words)
     # Not every family says a word that can be held out ("go to the table"): in the words'
     # split, a family or category may take up to half of its part.
-    share = {p: (lambda n: cfg.eval_size / 2) if words else (lambda n: cfg.eval_size / n) for p in PARTS}
-    quotas = {"planning": {f: share["planning"](len(PLANNING_FAMILIES)) for f in PLANNING_FAMILIES},
-              "explanation": {c: share["explanation"](len(EXPLAIN_CATEGORIES)) for c in EXPLAIN_CATEGORIES},
-              "recovery": {c: share["recovery"](len(RECOVER_CATEGORIES)) for c in RECOVER_CATEGORIES}}
+    def cap(keys: tuple[str, ...]) -> dict[str, float]:
+        return {k: cfg.eval_size / (2 if words else len(keys)) for k in keys}
+
+    quotas = {"planning": cap(PLANNING_FAMILIES), "explanation": cap(EXPLAIN_CATEGORIES),
+              "recovery": cap(RECOVER_CATEGORIES)}
+    said = held.words()
     parts: dict[str, list[dict]] = {p: [] for p in PARTS}
-    if words and not held.words():
+    if words and not said:
         return parts  # nothing held out: the split has nothing to say
     counts: Counter = Counter()
     weights = {f: 1 for f in SPLIT_FAMILIES}
@@ -200,7 +202,7 @@ def make_split(t: Template, cfg: DatagenConfig, rng: random.Random, split: str,
             if len(parts[part]) >= cfg.eval_size or counts[part, key] >= quotas[part][key]:
                 continue
             rec = sample_record(t, r, split, part)
-            if json.dumps(rec["messages"]) in train_keys or (words and not says_any(r.inputs, held.words())):
+            if json.dumps(rec["messages"]) in train_keys or (words and not says_any(r.inputs, said)):
                 continue
             counts[part, key] += 1
             parts[part].append(rec)
