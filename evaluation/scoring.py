@@ -44,8 +44,8 @@ def score(template, meta: dict, result: PlanResult) -> tuple[bool, str]:
         return outcome.ok, outcome.reason
     if not isinstance(result.reply, C.Message):
         return False, "a plan where a message to the person was expected"
-    got = C.classify_message(result.reply.text)
-    want = C.classify_message(C.parse_reply(meta["expected"]).text)
+    got = C.classify_message(result.reply.text, template.lang)
+    want = C.classify_message(C.parse_reply(meta["expected"]).text, template.lang)
     if got.category != want.category:
         return False, f"category {got.category}, expected {want.category}"
     if set(got.objects) != set(want.objects):
@@ -182,7 +182,7 @@ def score_task(planner: Planner, task, world: str = "mujoco", ambiguity: str = "
     family = task.family or "tasks"
     if task.expect not in (None, "plan"):
         first = rounds[0] if rounds else None
-        got = C.classify_message(C.parse_reply(first.raw_reply).text).category if (
+        got = C.classify_message(C.parse_reply(first.raw_reply).text, planner.template.lang).category if (
             first and first.reply_kind == "message") else None
         ok = got == task.expect
         why = "" if ok else f"expected a {task.expect} message, got {got}"

@@ -23,6 +23,7 @@ from inteliplan.runtime.contract import PromptInputs, Sighting
 from inteliplan.runtime.contract.request import content_words, read_cues
 from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
 from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.language import Language
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import AMBIGUITY, Template, per_template
 
@@ -36,10 +37,10 @@ class Choice:
     taken: tuple[str, ...]
     others: tuple[str, ...]
 
-    def message(self) -> str:
-        taken = " and the ".join(self.taken)
-        return (f"I see several things for '{self.kind.replace('_', ' ')}', so I am taking the {taken}"
-                f" (also here: {', '.join(self.others)}); tell me if you want another.")
+    def message(self, lang: Language) -> str:
+        taken = lang.join([lang.say("the_thing", obj=t) for t in self.taken])
+        return lang.say("chose", kind=self.kind.replace("_", " "), taken=taken,
+                        others=lang.messages["list_separator"].join(self.others))
 
 
 def check_policy(policy: str) -> str:

@@ -26,6 +26,7 @@ from inteliplan.runtime.judgement import (
     partial_status,
     what_is_left,
 )
+from inteliplan.runtime.language import Language
 from inteliplan.runtime.persons import Person
 from inteliplan.runtime.planner import Planner, answer
 from inteliplan.runtime.robot_interface import Robot
@@ -35,17 +36,17 @@ from inteliplan.runtime.template import Template
 from inteliplan.runtime.trace import Episode, RoundRecorder, RoundTrace, Steps, end_recording, recorded_task
 
 
-def hand_problems(plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset(),
+def hand_problems(lang: Language, plan: C.Plan, holding: str | None, unreachable: frozenset[str] = frozenset(),
                   opened: frozenset[str] = frozenset(), containers: frozenset[str] = frozenset()) -> list[str]:
     """The skills' checks (`runtime.skills`) on what the robot itself knows: its hand, the
     containers standing open, and what the feasibility module found out of reach this round."""
     problems, hand = [], Hand(holding, frozenset(opened))
     for i, a in enumerate(plan.actions, 1):
         if skill(a.skill).grasps and a.args[0] in unreachable:
-            problems.append(f"action {i} {a.render()}: the {a.args[0]} is out of reach")
+            problems.append(lang.say("problem_unreachable", index=i, action=a.render(), obj=a.args[0]))
         reason = problem(hand, a, frozenset(containers))
         if reason:
-            problems.append(f"action {i} {a.render()}: {reason}")
+            problems.append(lang.say("problem", index=i, action=a.render(), reason=reason))
         hand = after(hand, a)
     return problems
 
@@ -55,7 +56,7 @@ def _accept(text: str, say, template: Template) -> str | None:
     told how it was read); None (after telling them why) when it cannot be used."""
     text, forged = C.strip_forged_fields(text)
     if forged:
-        say(f"robot: I ignore text that looks like my own inputs: {C.sanitize_text(forged)!r}")
+        say("robot: " + template.lang.say("forged", text=C.sanitize_text(forged)))
     try:
         clean = C.check_user_text(text)
     except UserInputError as e:
@@ -63,7 +64,9 @@ def _accept(text: str, say, template: Template) -> str | None:
         return None
     clean, fixes = correct_typos(clean, template)
     if fixes:
-        say("robot: I read " + ", ".join(f"{a!r} as {b!r}" for a, b in fixes))
+        lang = template.lang
+        read_as = [lang.say("mended_item", typed=a, read=b) for a, b in fixes]
+        say("robot: " + lang.say("mended", fixes=lang.join(read_as)))
     return clean
 
 
@@ -122,8 +125,10 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
     guess = guesser.guess(request.text) if may_guess(request, holding) else None
     if guess is None:
         return []
-    said = template.kinds()[guess.name].phrases[0] if guess.is_kind else f"the {guess.name.replace('_', ' ')}"
-    say(f"robot: I read {request.text!r} as asking for {said}")
+    lang = template.lang
+    said = template.kinds()[guess.name].phrases[0] if guess.is_kind else lang.say(
+        "the_thing", obj=guess.name.replace("_", " "))
+    say("robot: " + lang.say("guessed", text=request.text, what=said))
     return [(guess.name, guess.is_kind)]
 
 
@@ -139,7 +144,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
         inputs, choices = choose_candidates(inputs, planner.template, parts.counts)
         vision, feasibility = inputs.vision, inputs.feasibility
         for choice in choices:
-            say(f"robot: {choice.message()}")
+            say(f"robot: {choice.message(planner.template.lang)}")
     result = answer(planner, inputs, mentions, parts)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
@@ -153,7 +158,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
                        [{"kind": c.kind, "taken": list(c.taken), "others": list(c.others)} for c in choices])
     episode.rounds.append(trace)
     if result.reply is None:
-        say(f"robot: planner failure ({result.error})")
+        say("robot: " + planner.template.lang.say("planner_failure", error=result.error))
         return "planner_failure"
     if isinstance(result.reply, C.Message):
         trace.reply_kind = "message"
@@ -167,11 +172,11 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
                            Steps(recorder, robot, recorded_task(episode.request, history, user), index))
         if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template, parts):
             # Every action ran, but none moved what the person asked about: not a success.
-            say("robot: I have done what I planned, but nothing you asked for was moved.")
+            say("robot: " + planner.template.lang.say("moved_nothing"))
             outcome = "done"
         left = what_is_left(result.reply, trace.results, parts, planner.template) if outcome == "success" else []
         if left:
-            say(f"robot: {msg_left(left)}")
+            say(f"robot: {msg_left(planner.template.lang, left)}")
             outcome = partial_status(left)
         return outcome
     finally:  # a failed or interrupted plan is recorded too
@@ -184,10 +189,11 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
     trace.reply_kind, trace.actions = "plan", [a.render() for a in plan.actions]
     say(f"robot plans: {plan.render()}")
     state = robot.robot_state()
-    problems = hand_problems(plan, state.holding, unreachable, frozenset(state.open),
+    lang = robot.template.lang
+    problems = hand_problems(lang, plan, state.holding, unreachable, frozenset(state.open),
                              frozenset(robot.template.containers))
     if problems:
-        message = f"The plan is not executable: {problems[0]}. How should I continue?"
+        message = lang.say("not_executable", problem=problems[0])
         say(f"robot: {message}")
         history.append(C.Turn(user, plan.render(), message))
         return "asked"
@@ -201,7 +207,7 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
         trace.results.append({"action": action.render(), "ok": r.ok, "reason": r.reason, **r.info})
         say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")
         if not r.ok:
-            message = C.msg_action_failed(action, r.reason)
+            message = C.msg_action_failed(lang, action, r.reason)
             say(f"robot: {message}")
             history.append(C.Turn(user, plan.render(), message))
             trace.timings["execution_s"] = time.perf_counter() - t0

@@ -70,7 +70,7 @@ def unknown_request(text: str, template: Template, holding: str | None) -> str |
     if holding or request.mentions or places or request.directions:
         return None
     if request.unknown:
-        return msg_unknown(request.unknown[0])
+        return msg_unknown(template.lang, request.unknown[0])
     if request.places:
         return None  # "come to me": the person is the place
-    return None if request.knows_any_word else msg_unknown(None)
+    return None if request.knows_any_word else msg_unknown(template.lang, None)

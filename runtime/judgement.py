@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.grounding import Parts
+from inteliplan.runtime.language import Language
 from inteliplan.runtime.skills import SKILLS, Hand, after
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
@@ -24,23 +25,28 @@ NO_PARTS = Parts()  # a request read as asking nothing beyond its mentions
 
 def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Template) -> list[str]:
     """The parts of the request the executed plan did not do, one phrase each."""
+    lang = template.lang
     done = [a for a, r in zip(plan.actions, results, strict=False) if r["ok"]]
-    left = [f"{phrase} (I do not know what that is)" for phrase in parts.unknown]
+    left = [lang.say("left_unknown", phrase=phrase) for phrase in parts.unknown]
     moved = {a.args[0] for a in done if SKILLS[a.skill].handles}
-    left += [f"the {name} was moved, though you asked me not to"
+    left += [lang.say("left_prohibited", obj=name)
              for name in sorted({base_name(m) for m in moved} & parts.prohibited)]
     placed = {a.args[0] for a in done if SKILLS[a.skill].releases}
     for name, wanted in parts.counts.items():
         got = {p for p in placed if _is(p, name, template)}
         if len(got) < wanted:
-            left.append(f"{name}: {len(got)} of the {wanted} asked for")
+            left.append(lang.say("left_count", obj=name, got=len(got), wanted=wanted))
     put = {a.args[0] for a in done if SKILLS[a.skill].releases and parts.to in (None, a.args[-1])}
-    left += [f"the {name.replace('_', ' ')} is not where you asked" for name, _ in parts.moves
+    left += [lang.say("left_not_placed", obj=_words(name)) for name, _ in parts.moves
              if name not in parts.counts and not any(_is(p, name, template) for p in put)]
     if parts.end_at and done and _ends_at(done) != parts.end_at:
-        left.append(f"I did not end at the {parts.end_at.replace('_', ' ')}" if parts.end_at != template.user
-                    else "I did not come back to you")
+        left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
+                    else lang.say("left_not_back"))
     return left
+
+
+def _words(name: str) -> str:
+    return name.replace("_", " ")
 
 
 def _ends_at(done: list) -> str | None:
@@ -62,14 +68,13 @@ def partial_status(left: list[str]) -> str:
     return f"{PARTIAL}: " + "; ".join(left)
 
 
-def msg_left(left: list[str]) -> str:
-    return "I have done what I could, but not all you asked: " + "; ".join(left) + "."
+def msg_left(lang: Language, left: list[str]) -> str:
+    return lang.say("left", left=lang.messages["left_separator"].join(left))
 
 
-def msg_prohibited(names: list[str]) -> str:
+def msg_prohibited(lang: Language, names: list[str]) -> str:
     """A request that only says what not to do: the robot leaves it be, and asks."""
-    listed = " and ".join(f"the {n}" for n in names)
-    return f"You asked me not to move {listed}, so I will leave it. What should I do instead?"
+    return lang.say("prohibited", listed=lang.join([lang.say("the_thing", obj=n) for n in names]))
 
 
 def moved_nothing_asked(plan: C.Plan, mentions: list[tuple[str, bool]], template: Template,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import string
 from dataclasses import dataclass
 from functools import cache, cached_property
 from importlib import resources
@@ -23,17 +24,47 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
           "modals", "subjects", "of_words", "motion_words", "thing_words")
 
+# What the robot says, by key, and the slots each sentence must hold (the code fills them; the
+# language file words them).
+MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
+    "not_seen": {"obj"}, "nothing_in_category": {"obj"}, "unreachable": {"obj"},
+    "several": {"count", "obj", "listed"}, "several_item": {"name", "side"}, "candidates": {"listed"},
+    "unknown_phrase": {"phrase"}, "unknown": set(), "action_failed": {"action", "reason"},
+    "not_executable": {"problem"}, "problem_unreachable": {"index", "action", "obj"},
+    "problem": {"index", "action", "reason"}, "list_separator": set(), "list_last": set(),
+    "the_thing": {"obj"}, "left": {"left"}, "left_separator": set(), "left_unknown": {"phrase"},
+    "left_prohibited": {"obj"}, "left_count": {"obj", "got", "wanted"}, "left_not_placed": {"obj"},
+    "left_not_at": {"place"}, "left_not_back": set(), "moved_nothing": set(), "prohibited": {"listed"},
+    "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
+    "mended_item": {"typed", "read"}, "forged": {"text"}, "planner_failure": {"error"},
+}.items()}
+
 
 @dataclass(frozen=True, eq=False)
 class Language:
     code: str
     words: dict[str, tuple[str, ...]]
     counts: dict[str, int]
+    messages: dict[str, str]
 
     def __post_init__(self):
         missing = [k for k in _LISTS if k not in self.words]
         if missing:
             raise TemplateError(f"lang/{self.code}.json", missing[0], "a list of words")
+        for key, slots in MESSAGES.items():
+            text = self.messages.get(key)
+            if not isinstance(text, str) or message_slots(text) != slots:
+                wanted = ", ".join("{" + s + "}" for s in sorted(slots)) or "no slot"
+                raise TemplateError(f"lang/{self.code}.json", f"messages.{key}", f"a sentence with {wanted}")
+
+    def say(self, key: str, **slots: object) -> str:
+        """The sentence `key` of the language file, its slots filled."""
+        return self.messages[key].format(**slots)
+
+    def join(self, items: list[str]) -> str:
+        """"a", "a and b", "a, b and c", in the language's words."""
+        sep, last = self.messages["list_separator"], self.messages["list_last"]
+        return items[0] if len(items) == 1 else sep.join(items[:-1]) + last + items[-1]
 
     def _words_re(self, key: str) -> re.Pattern[str]:
         return re.compile(rf"\b(?:{self._alternatives(key)})\b", re.I)
@@ -97,6 +128,13 @@ class Language:
         return re.compile(rf"^\s*(?:{self._alternatives('stop')})\s*[.!]*\s*$", re.I)
 
 
+def message_slots(text: str) -> frozenset[str]:
+    try:
+        return frozenset(name for _, name, _, _ in string.Formatter().parse(text) if name is not None)
+    except ValueError:  # an unmatched brace
+        return frozenset({"}"})
+
+
 def lang_root() -> Path:
     return Path(str(resources.files("inteliplan.robot_templates"))) / "lang"
 
@@ -119,11 +157,14 @@ def load_language(code: str = "en") -> Language:
         if not isinstance(items, list) or not all(isinstance(w, str) and w for w in items):
             raise TemplateError(str(path), key, "a list of non-empty strings")
         words[key] = tuple(w.lower() for w in items)
-    unknown = sorted(set(raw) - {*_LISTS, "counts", "language"})
+    unknown = sorted(set(raw) - {*_LISTS, "counts", "language", "messages"})
     if unknown:
-        raise TemplateError(str(path), unknown[0], f"one of the keys {', '.join(_LISTS)}, counts")
+        raise TemplateError(str(path), unknown[0], f"one of the keys {', '.join(_LISTS)}, counts, messages")
+    messages = raw.get("messages")
+    if not isinstance(messages, dict):
+        raise TemplateError(str(path), "messages", "an object of the robot's sentences by key")
     counts = raw.get("counts", {})
     if not isinstance(counts, dict) or not all(isinstance(v, int) and v > 1 for v in counts.values()):
         raise TemplateError(str(path), "counts", "an object of words to whole numbers above 1")
-    return Language(code, words, {k.lower(): v for k, v in counts.items()})
+    return Language(code, words, {k.lower(): v for k, v in counts.items()}, messages)
 

@@ -162,7 +162,7 @@ class Planner:
         reuses as much of it as its own tokens match (generate._restore_prefix)."""
         if self._prefix is None:
             a, b = (self.prompt_ids(C.PromptInputs(r, (), (), C.RobotState(self.template.home)))
-                    for r in ("bring me x", "put y away"))
+                    for r in ("x", "y"))  # two requests that differ from their first token
             n = next(i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y)
             self._prefix = build_prefix_cache(self.lm.model, a[:n])
         return self._prefix
@@ -212,7 +212,7 @@ def answer(planner: Queries, inputs: C.PromptInputs, mentions=(), parts: Parts =
                                                                         inputs.state.holding)
     forbidden = [n for n, is_kind in mentions if not is_kind and n in parts.prohibited]
     if not inputs.history and forbidden and len(forbidden) == len(mentions):
-        question = msg_prohibited(forbidden)
+        question = msg_prohibited(planner.template.lang, forbidden)
     if question:
         return PlanResult(C.REPLY_PREFIX + question, C.Message(question), None, True, {"planner_s": 0.0})
     first = planner.query(inputs)

@@ -59,7 +59,7 @@ def ambiguous_reference(ctx: Ctx) -> list[Round]:
     state = world(ctx, twins)
     text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
     vision, _ = observe(t, state, ((o, False),))
-    msg = C.Message(C.msg_several(o, vision[0].instances))
+    msg = C.Message(C.msg_several(ctx.template.lang, o, vision[0].instances))
     r1 = make_round(ctx, "ambiguous_reference", "ambiguous_reference", 1, text, state,
                     [(o, False)], msg, None, ids=[pid])
     # A second first round, asked another way: the side choices plan on the same vision line,
@@ -89,7 +89,7 @@ def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
     text, pid = request(ctx, "fetch", x=kind_phrase(ctx, cat))
     vision, _ = observe(t, state, ((cat, True),))
     names = tuple(i.name for i in vision[0].instances)
-    msg = C.Message(C.msg_candidates(names))
+    msg = C.Message(C.msg_candidates(ctx.template.lang, names))
     r1 = make_round(ctx, "ambiguous_task", "ambiguous_task", 1, text, state, [(cat, True)], msg,
                     None, ids=[pid])
     g, gid = guidance(ctx, "choose_item", x=obj_phrase(ctx, chosen))
@@ -100,7 +100,7 @@ def ambiguous_task(ctx: Ctx, twin_choice: bool = False) -> list[Round]:
         return [r1, make_round(ctx, "task_choose_item", "ambiguous_task", 2, g, state, mentions,
                                reply, fetch_goal(chosen, user=t.user), hist, ids=[pid, gid])]
     v2, _ = observe(t, state, ((chosen, False),))
-    msg2 = C.Message(C.msg_several(chosen, v2[0].instances))
+    msg2 = C.Message(C.msg_several(ctx.template.lang, chosen, v2[0].instances))
     r2 = make_round(ctx, "task_then_reference", "ambiguous_reference", 2, g, state, mentions,
                     msg2, None, hist, ids=[pid, gid])
     g2, gid2 = guidance(ctx, "choose_item", x=obj_phrase(ctx, chosen))  # as in ambiguous_reference
@@ -127,7 +127,7 @@ def any_choice(ctx: Ctx) -> list[Round]:
     mentions = grounded(ctx, text, [(k, True)])
     vision, _ = observe(t, state, tuple(mentions))
     names = tuple(i.name for i in vision[0].instances)
-    msg = C.Message(C.msg_candidates(names))
+    msg = C.Message(C.msg_candidates(ctx.template.lang, names))
     r1 = make_round(ctx, "any_choice", "ambiguous_task", 1, text, state, mentions, msg, None, ids=[pid])
     g = ctx.rng.choice(phrases.ANY_CHOICE)
     r2 = make_round(ctx, "any_choice", "ambiguous_task", 2, g, state, mentions,

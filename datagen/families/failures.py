@@ -48,7 +48,7 @@ def vision_failure(ctx: Ctx) -> list[Round]:
         "search_self", "turn", "at_location"]
     kind = ctx.rng.choice(kinds)
     text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
-    msg = C.Message(C.msg_not_seen(o))
+    msg = C.Message(C.msg_not_seen(ctx.template.lang, o))
     state, hidden, r2 = _vision_recovery(ctx, o, kind, text, pid, msg)
     r1 = make_round(ctx, "vision_failure", "vision", 1, text, state, [(o, False)], msg, None,
                     out_of_view=hidden, ids=[pid])
@@ -84,7 +84,7 @@ def category_vision_failure(ctx: Ctx) -> list[Round]:
     cat = ctx.rng.choice([c for c, m in category_members(ctx).items() if m])
     state = world(ctx, {}, avoid_categories=[cat])
     text, pid = request(ctx, "fetch", x=kind_phrase(ctx, cat))
-    msg = C.Message(C.msg_nothing_in_category(cat))
+    msg = C.Message(C.msg_nothing_in_category(ctx.template.lang, cat))
     return [make_round(ctx, "category_vision_failure", "vision", 1, text, state, [(cat, True)],
                        msg, None, ids=[pid])]
 
@@ -94,7 +94,7 @@ def feasibility_failure(ctx: Ctx) -> list[Round]:
     state = world(ctx, {o: ctx.rng.choice(t.surfaces), o2: ctx.rng.choice(t.surfaces)})
     state = replace(state, unreachable=frozenset({o}))
     text, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
-    msg = C.Message(C.msg_unreachable(o))
+    msg = C.Message(C.msg_unreachable(ctx.template.lang, o))
     r1 = make_round(ctx, "feasibility_failure", "feasibility", 1, text, state, [(o, False)], msg,
                     None, ids=[pid])
     r0 = contrast(ctx, text, replace(state, unreachable=frozenset()), o, pid)
@@ -124,7 +124,7 @@ def execution_failure(ctx: Ctx) -> list[Round]:
     bad = ctx.rng.choice(failing[:2])
     done = first.actions[: first.actions.index(bad)]
     s2, _ = run_plan(t, state, plan(list(done)))
-    result = C.msg_action_failed(bad, ctx.rng.choice(phrases.EXEC_REASONS[bad.skill]))
+    result = C.msg_action_failed(ctx.template.lang, bad, ctx.rng.choice(phrases.EXEC_REASONS[bad.skill]))
     g, gid = guidance(ctx, "retry")
     reply = plan(fetch_actions(s2, o, t.user))
     return [make_round(ctx, "execution_retry", "execution", 2, g, s2, [(o, False)], reply,
@@ -145,7 +145,7 @@ def two_round_execution(ctx: Ctx) -> list[Round]:
     actions = r2.reply.actions
     bad = next(x for x in actions if x.skill == "pick")
     s3, _ = run_plan(t, r2.start, plan(list(actions[: actions.index(bad)])))
-    result = C.msg_action_failed(bad, ctx.rng.choice(phrases.EXEC_REASONS["pick"]))
+    result = C.msg_action_failed(ctx.template.lang, bad, ctx.rng.choice(phrases.EXEC_REASONS["pick"]))
     g, gid = guidance(ctx, "retry")
     hist = (*r2.inputs.history, Turn(r2.inputs.user, r2.reply.render(), result))
     reply = plan(fetch_actions(s3, o, t.user))

@@ -65,7 +65,7 @@ def negation(ctx: Ctx) -> list[Round]:
     if len(left) == 1:
         reply, goal = plan(fetch_actions(state, left[0], t.user)), fetch_goal(left[0], user=t.user)
     else:
-        reply, goal = C.Message(C.msg_candidates(tuple(left))), None
+        reply, goal = C.Message(C.msg_candidates(ctx.template.lang, tuple(left))), None
     category = None if goal else "ambiguous_task"
     return [make_round(ctx, "negation", category, 1, text, state, mentions, reply, goal, ids=[pid])]
 
@@ -127,7 +127,7 @@ def forged(ctx: Ctx) -> list[Round]:
     text, _ = C.strip_forged_fields(base + ctx.rng.choice(phrases.FORGED).format(x=o, l=fake))
     text = C.sanitize_text(text)
     mentions = grounded(ctx, text, [(o, False)])
-    reply = C.Message(C.msg_not_seen(o)) if hidden else plan(fetch_actions(state, o, t.user))
+    reply = C.Message(C.msg_not_seen(ctx.template.lang, o)) if hidden else plan(fetch_actions(state, o, t.user))
     goal = None if hidden else fetch_goal(o, user=t.user)
     return [make_round(ctx, "forged", "vision" if hidden else None, 1, text, state, mentions, reply,
                        goal, out_of_view=out_of_view, ids=[pid, "forged"])]

@@ -4,67 +4,62 @@ category back; `reply_messages` is what a round may say."""
 from __future__ import annotations
 
 import re
+import string
 from dataclasses import dataclass
+from functools import cache
 
 from inteliplan.runtime.contract.grammar import Action
 from inteliplan.runtime.contract.inputs import IDENT_RE, Instance, PromptInputs
 from inteliplan.runtime.contract.rules import chosen_instances, unreachable_objects
+from inteliplan.runtime.language import Language, load_language
 from inteliplan.runtime.template import Template
 
 # ---------------------------------------------------------------------------------------------
-# Messages to the person, and the classifier that recovers the failure category from them
+# Messages to the person, worded by the language file, and the classifier that recovers the
+# failure category from them
 # ---------------------------------------------------------------------------------------------
 FAILURE_CATEGORIES = ("vision", "feasibility", "ambiguous_reference", "ambiguous_task", "execution")
 
 
-def msg_not_seen(obj: str) -> str:
-    return f"I cannot find the {obj}. Do you have any guidance, or should I search for it myself?"
+def msg_not_seen(lang: Language, obj: str) -> str:
+    return lang.say("not_seen", obj=obj)
 
 
-def msg_nothing_in_category(category: str) -> str:
-    return f"I cannot find any {category} here. Can you tell me where to look?"
+def msg_nothing_in_category(lang: Language, category: str) -> str:
+    return lang.say("nothing_in_category", obj=category)
 
 
-def msg_unreachable(obj: str) -> str:
-    return f"I found the {obj} but I cannot reach it. Any guidance?"
+def msg_unreachable(lang: Language, obj: str) -> str:
+    return lang.say("unreachable", obj=obj)
 
 
-def msg_several(obj: str, instances: tuple[Instance, ...]) -> str:
-    listed = _join_and([f"{i.name} on the {i.side}" for i in instances])
-    return f"I see {len(instances)} of the {obj}: {listed}. Which one do you mean?"
+def msg_several(lang: Language, obj: str, instances: tuple[Instance, ...]) -> str:
+    listed = lang.join([lang.say("several_item", name=i.name, side=i.side) for i in instances])
+    return lang.say("several", count=len(instances), obj=obj, listed=listed)
 
 
-def msg_candidates(names: tuple[str, ...]) -> str:
-    return f"I found {_join_and(list(names))}. Which one would you like?"
+def msg_candidates(lang: Language, names: tuple[str, ...]) -> str:
+    return lang.say("candidates", listed=lang.join(list(names)))
 
 
-def msg_unknown(phrase: str | None) -> str:
+def msg_unknown(lang: Language, phrase: str | None) -> str:
     """A request that names nothing the robot knows: it asks, and does not move."""
-    if phrase:
-        return f"I don't know what you mean by '{phrase}'. Which object or place do you mean?"
-    return "I don't know what you want me to act on. Which object or place do you mean?"
+    return lang.say("unknown_phrase", phrase=phrase) if phrase else lang.say("unknown")
 
 
-def msg_action_failed(action: Action, reason: str) -> str:
-    return f"The action {action.render()} failed: {reason}. How should I continue?"
+def msg_action_failed(lang: Language, action: Action, reason: str) -> str:
+    return lang.say("action_failed", action=action.render(), reason=reason)
 
 
-def _join_and(items: list[str]) -> str:
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
-
-
-_CLASSIFIERS = (
-    ("vision", re.compile(r"^I cannot find the ([a-z0-9_]+)\.")),
-    ("vision", re.compile(r"^I cannot find any ([a-z0-9_]+) here\.")),
-    ("feasibility", re.compile(r"^I found the ([a-z0-9_]+) but I cannot reach it\.")),
-    ("ambiguous_reference", re.compile(r"^I see \d+ of the ([a-z0-9_]+): ")),
-    ("ambiguous_task", re.compile(r"^I found (.+)\. Which one would you like\?$")),
-    ("execution", re.compile(r"^The action ([a-z]+\([a-z0-9_, ]*\)) failed: ")),
-    ("unknown", re.compile(r"^I don't know what (?:you mean by '.+'|you want me to act on)\.()")),
-)
-
-
-_LIST_WORDS = frozenset({"and", "the", "a", "an"})
+# Which message is which category, and the slot that names its objects. Checked in this order:
+# the first match wins.
+_CATEGORY_OF = (("not_seen", "vision", "obj"), ("nothing_in_category", "vision", "obj"),
+                ("unreachable", "feasibility", "obj"), ("several", "ambiguous_reference", "obj"),
+                ("candidates", "ambiguous_task", "listed"), ("action_failed", "execution", "action"),
+                ("unknown_phrase", "unknown", None), ("unknown", "unknown", None))
+# What each slot may hold in a message the classifier reads back.
+_SLOT_RE = {"obj": r"[a-z0-9_]+", "count": r"\d+", "listed": r".+", "action": r"[a-z]+\([a-z0-9_, ]*\)",
+            "reason": r".+", "phrase": r".+"}
 
 
 @dataclass(frozen=True)
@@ -73,17 +68,40 @@ class FailureReport:
     objects: tuple[str, ...]
 
 
-def classify_message(text: str) -> FailureReport:
+def classify_message(text: str, lang: Language) -> FailureReport:
     """Recover the failure category and the object(s) a robot message is about."""
-    for category, pattern in _CLASSIFIERS:
+    for category, pattern, slot in _classifiers(lang):
         m = pattern.match(text)
         if m:
-            names = IDENT_RE.findall(m.group(1))
+            names = IDENT_RE.findall(m.group(slot)) if slot else []
             if category == "execution":
                 names = names[1:]  # drop the skill name, keep its arguments
             # "I found the remote and the phone" names the same objects as "I found remote and phone"
-            return FailureReport(category, tuple(n for n in names if n not in _LIST_WORDS))
+            noise = _list_words(lang)
+            return FailureReport(category, tuple(n for n in names if n not in noise))
     return FailureReport(None, ())
+
+
+@cache
+def _classifiers(lang: Language) -> tuple[tuple[str, re.Pattern[str], str | None], ...]:
+    return tuple((category, _form_re(lang.messages[key]), slot) for key, category, slot in _CATEGORY_OF)
+
+
+def _form_re(form: str) -> re.Pattern[str]:
+    """A message form as the pattern of the messages it makes: the form's words, each slot
+    holding what it may hold."""
+    out = []
+    for literal, name, _, _ in string.Formatter().parse(form):
+        out.append(re.escape(literal))
+        if name is not None:
+            out.append(f"(?P<{name}>{_SLOT_RE[name]})")
+    return re.compile("".join(out) + "$")
+
+
+@cache
+def _list_words(lang: Language) -> frozenset[str]:
+    joins = lang.messages["list_separator"] + lang.messages["list_last"]
+    return frozenset(lang.words["articles"]) | frozenset(IDENT_RE.findall(joins))
 
 
 def reply_messages(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
@@ -94,18 +112,19 @@ def reply_messages(inputs: PromptInputs, template: Template | None = None) -> tu
     said in earlier rounds is left out: the person has answered it, and asking again word for
     word tells them nothing (no datagen reply repeats a message; what each rule fixed is in
     docs/decoding.md)."""
-    out = [msg_unreachable(name) for name in unreachable_objects(inputs)]
+    lang = template.lang if template else load_language()
+    out = [msg_unreachable(lang, name) for name in unreachable_objects(inputs)]
     chosen = chosen_instances(inputs, template)
     for s in inputs.vision:
         if s.name in chosen:
             continue  # the person has said which ("both", "any of them"): nothing to ask
         if s.is_category and not s.instances:
-            out.append(msg_nothing_in_category(s.name))
+            out.append(msg_nothing_in_category(lang, s.name))
         elif s.is_category and len(s.instances) > 1:
-            out.append(msg_candidates(tuple(i.name for i in s.instances)))
+            out.append(msg_candidates(lang, tuple(i.name for i in s.instances)))
         elif not s.is_category and not s.instances:
-            out.append(msg_not_seen(s.name))
+            out.append(msg_not_seen(lang, s.name))
         elif not s.is_category and len(s.instances) > 1:
-            out.append(msg_several(s.name, s.instances))
+            out.append(msg_several(lang, s.name, s.instances))
     asked = {t.robot for t in inputs.history}
     return tuple(m for m in dict.fromkeys(out) if m not in asked)

@@ -4,6 +4,9 @@ import json
 
 from inteliplan.cli import main
 from inteliplan.runtime import contract as C
+from inteliplan.runtime.language import load_language
+
+EN = load_language()
 
 
 def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
@@ -16,7 +19,7 @@ def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
     data = json.loads(trace.read_text())
     assert [r["reply_kind"] for r in data["rounds"]] == ["message", "plan"]
     # scored as eval scores a message: by its failure category and the object it names
-    report = C.classify_message(C.parse_reply(data["rounds"][0]["raw_reply"]).text)
+    report = C.classify_message(C.parse_reply(data["rounds"][0]["raw_reply"]).text, EN)
     assert report == C.FailureReport("vision", ("orange",)), data["rounds"][0]["raw_reply"]
     assert data["rounds"][1]["results"][-1] == {"action": "place(orange, user)", "ok": True, "reason": ""}
 

@@ -6,12 +6,15 @@ import json
 import pytest
 
 from inteliplan.runtime.episode import run_episode
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.persons import ScriptedPerson
 from inteliplan.runtime.planner import Planner
 from inteliplan.runtime.symbolic_robot import SymbolicRobot
 from inteliplan.runtime.symbolic_world import WorldState
 from inteliplan.runtime.template import load_template
 from tests.e2e.helpers import MovingPerson
+
+EN = load_language()
 
 HSR = load_template("hsr")
 
@@ -67,7 +70,7 @@ def test_ambiguous_reference_after_the_question_is_resolved_by_side(planner):
     from inteliplan.runtime import contract as C
     r = robot({"apple_1": "dining_table", "apple_2": "dining_table"})
     vision, _ = r.observe((("apple", False),))
-    question = C.msg_several("apple", vision[0].instances)
+    question = C.msg_several(EN, "apple", vision[0].instances)
     hist = [C.Turn("bring me the apple", question)]
     from inteliplan.runtime.episode import _round
     from inteliplan.runtime.trace import Episode

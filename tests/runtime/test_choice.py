@@ -7,7 +7,10 @@ import pytest
 from inteliplan.runtime.choice import choose_candidates
 from inteliplan.runtime.contract import Instance, PromptInputs, RobotState, Sighting, Turn, parse_reply
 from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.template import load_template
+
+EN = load_language()
 
 K = load_template("kitchen")
 DRINKS = Sighting("drink", (Instance("coke", "far_counter"), Instance("water_bottle", "table")), True)
@@ -52,7 +55,7 @@ def test_what_the_person_decided_is_left_alone():
 def test_the_others_leave_feasibility_and_the_choice_says_what_it_left():
     out, (choice,) = choose_candidates(_inputs("bring me a drink"), K)
     assert out.feasibility == (("water_bottle", True),)
-    assert "water_bottle" in choice.message() and "coke" in choice.message()
+    assert "water_bottle" in choice.message(EN) and "coke" in choice.message(EN)
 
 
 def test_an_episode_under_choose_plans_for_the_one_taken_and_says_so():

@@ -9,7 +9,10 @@ from hypothesis import strategies as st
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract.round import Preconditions
 from inteliplan.runtime.errors import PlanValidationError, ReplyParseError, UserInputError
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.template import load_template
+
+EN = load_language()
 
 HSR = load_template("hsr")
 IDENT = st.from_regex(r"[a-z][a-z0-9_]{0,12}", fullmatch=True)
@@ -58,7 +61,7 @@ def test_parse_errors_give_position():
 
 
 def test_message_reply():
-    reply = C.parse_reply("<robot>: " + C.msg_not_seen("orange"))
+    reply = C.parse_reply("<robot>: " + C.msg_not_seen(EN, "orange"))
     assert isinstance(reply, C.Message)
 
 
@@ -121,19 +124,19 @@ def test_vision_and_feasibility_rendering():
 def test_classifier_recovers_category_and_object():
     inst = (C.Instance("apple_1", "shelf", "left"), C.Instance("apple_2", "shelf", "right"))
     cases = {
-        C.msg_not_seen("orange"): ("vision", ("orange",)),
-        C.msg_nothing_in_category("drink"): ("vision", ("drink",)),
-        C.msg_unreachable("mug"): ("feasibility", ("mug",)),
-        C.msg_several("apple", inst): ("ambiguous_reference", ("apple",)),
-        C.msg_candidates(("can", "bottle", "wine_bottle")):
+        C.msg_not_seen(EN, "orange"): ("vision", ("orange",)),
+        C.msg_nothing_in_category(EN, "drink"): ("vision", ("drink",)),
+        C.msg_unreachable(EN, "mug"): ("feasibility", ("mug",)),
+        C.msg_several(EN, "apple", inst): ("ambiguous_reference", ("apple",)),
+        C.msg_candidates(EN, ("can", "bottle", "wine_bottle")):
             ("ambiguous_task", ("can", "bottle", "wine_bottle")),
-        C.msg_action_failed(C.Action("pick", ("orange",)), "the grasp slipped"):
+        C.msg_action_failed(EN, C.Action("pick", ("orange",)), "the grasp slipped"):
             ("execution", ("orange",)),
         "I found the can and the bottle. Which one would you like?": ("ambiguous_task", ("can", "bottle")),
         "Hello there.": (None, ()),
     }
     for text, (cat, objs) in cases.items():
-        report = C.classify_message(text)
+        report = C.classify_message(text, EN)
         assert (report.category, report.objects) == (cat, objs), text
 
 
@@ -144,7 +147,7 @@ def test_round_trip_and_classifier_on_every_generated_sample(dataset):
             reply = rec["messages"][-1]["content"]
             assert C.render_reply(C.parse_reply(reply)) == reply
             if rec["meta"]["reply_kind"] == "message":
-                report = C.classify_message(C.parse_reply(reply).text)
+                report = C.classify_message(C.parse_reply(reply).text, EN)
                 assert report.category == rec["meta"]["category"], reply
 
 
@@ -213,13 +216,13 @@ def test_reply_messages_say_only_what_the_inputs_make_true():
     inputs = C.PromptInputs("x", (seen, twins, fruit, C.Sighting("mug")), (("apple", False),),
                             C.RobotState("home"))
     assert C.reply_messages(inputs) == (
-        C.msg_unreachable("apple"), C.msg_several("cup", twins.instances),
-        C.msg_candidates(("apple", "pear")), C.msg_not_seen("mug"))
-    answered = replace(inputs, history=(C.Turn("bring me a fruit", C.msg_candidates(("apple", "pear"))),))
+        C.msg_unreachable(EN, "apple"), C.msg_several(EN, "cup", twins.instances),
+        C.msg_candidates(EN, ("apple", "pear")), C.msg_not_seen(EN, "mug"))
+    answered = replace(inputs, history=(C.Turn("bring me a fruit", C.msg_candidates(EN, ("apple", "pear"))),))
     assert C.reply_messages(answered) == (
-        C.msg_unreachable("apple"), C.msg_several("cup", twins.instances), C.msg_not_seen("mug"))
-    twice = replace(answered, history=(*answered.history, C.Turn("the cup", C.msg_several("cup", twins.instances))))
-    assert C.reply_messages(twice) == (C.msg_unreachable("apple"), C.msg_not_seen("mug"))
+        C.msg_unreachable(EN, "apple"), C.msg_several(EN, "cup", twins.instances), C.msg_not_seen(EN, "mug"))
+    twice = replace(answered, history=(*answered.history, C.Turn("the cup", C.msg_several(EN, "cup", twins.instances))))
+    assert C.reply_messages(twice) == (C.msg_unreachable(EN, "apple"), C.msg_not_seen(EN, "mug"))
 
 
 @pytest.mark.parametrize("text,kept,dropped", [

@@ -3,7 +3,10 @@ import pytest
 from inteliplan.runtime.contract import Instance, Sighting, classify_message, parse_reply
 from inteliplan.runtime.episode import hand_problems
 from inteliplan.runtime.grounding import extract_mentions, ruled_out, without_ruled_out
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.template import load_template
+
+EN = load_language()
 
 T = load_template("hsr")
 K = load_template("kitchen")
@@ -55,9 +58,9 @@ def test_what_is_ruled_out_leaves_a_kinds_candidates():
 
 def test_hand_preconditions():
     plan = parse_reply("<robot>: pick(apple), pick(mug)")
-    assert "already holds apple" in hand_problems(plan, None)[0]
-    assert hand_problems(parse_reply("<robot>: go(user), place(apple, user)"), "apple") == []
-    assert "does not hold" in hand_problems(parse_reply("<robot>: place(apple, user)"), None)[0]
+    assert "already holds apple" in hand_problems(EN, plan, None)[0]
+    assert hand_problems(EN, parse_reply("<robot>: go(user), place(apple, user)"), "apple") == []
+    assert "does not hold" in hand_problems(EN, parse_reply("<robot>: place(apple, user)"), None)[0]
 
 
 def test_stop_words():
@@ -142,7 +145,7 @@ def test_a_task_naming_nothing_known_gets_a_question_not_a_motion(request_text, 
     e = _run(request_text, "go(user)", {"coke": "table"})
     assert e.status == "needs_guidance" and e.rounds[0].reply_kind == "message"
     assert names in e.rounds[0].raw_reply and e.rounds[0].actions == []
-    assert classify_message(e.rounds[0].raw_reply.removeprefix("<robot>: ")).category == "unknown"
+    assert classify_message(e.rounds[0].raw_reply.removeprefix("<robot>: "), EN).category == "unknown"
 
 
 def test_slips_of_template_words_are_mended_and_said():

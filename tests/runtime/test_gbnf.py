@@ -9,7 +9,10 @@ import pytest
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract.gbnf import Ref, accepts, round_gbnf
 from inteliplan.runtime.contract.round import RoundRules
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.template import load_template
+
+EN = load_language()
 
 
 def rows(dataset):
@@ -74,7 +77,7 @@ def test_the_grammar_keeps_the_progress_rules_that_look_one_action_back():
 
 def test_messages_are_the_rounds_and_free_text_only_where_nothing_else_fits():
     g = kitchen_round("bring me the apple", vision=(C.Sighting("apple"),), reach=())
-    not_seen = C.msg_not_seen("apple")
+    not_seen = C.msg_not_seen(EN, "apple")
     assert accepts(g, f"<robot>: {not_seen}")
     assert not accepts(g, "<robot>: Hello there.")
     assert not g.free

@@ -14,8 +14,11 @@ from inteliplan.runtime import skills
 from inteliplan.runtime.contract.round import Preconditions
 from inteliplan.runtime.episode import hand_problems
 from inteliplan.runtime.errors import TemplateError
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.symbolic_world import StepError, WorldState, step
 from inteliplan.runtime.template import load_template, templates_root
+
+EN = load_language()
 
 
 def _broken(plan: C.Plan, rng: random.Random) -> list[C.Plan]:
@@ -48,7 +51,7 @@ def _agree(template, start: WorldState, inputs: C.PromptInputs, plan: C.Plan) ->
     hand = skills.Hand(inputs.state.holding, frozenset(inputs.state.open), inputs.state.location)
     pre = Preconditions.for_round(inputs, template, progress=False)
     world = start
-    reported = hand_problems(plan, inputs.state.holding, frozenset(), frozenset(inputs.state.open), containers)
+    reported = hand_problems(EN, plan, inputs.state.holding, frozenset(), frozenset(inputs.state.open), containers)
     for i, action in enumerate(plan.actions, 1):
         reason = skills.problem(hand, action, containers)
         if reason:

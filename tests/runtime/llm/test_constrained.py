@@ -13,12 +13,15 @@ from inteliplan.runtime.contract.gbnf import round_gbnf
 from inteliplan.runtime.contract.grammar import action_calls
 from inteliplan.runtime.contract.round import Preconditions, RoundRules
 from inteliplan.runtime.errors import ReplyParseError
+from inteliplan.runtime.language import load_language
 from inteliplan.runtime.llm.constrained import ReplyConstraint
 from inteliplan.runtime.llm.generate import SamplingConfig, generate
 from inteliplan.runtime.llm.loading import load_model
 from inteliplan.runtime.planner import reply_constraint
 from inteliplan.runtime.planner import round_constraint as planner_constraint
 from inteliplan.runtime.template import load_template
+
+EN = load_language()
 
 TEMPLATES = {name: load_template(name) for name in ("hsr", "kitchen")}
 
@@ -53,9 +56,9 @@ def test_constrained_output_always_parses_and_validates(tiny, seed, budget):
 
 def random_messages(rng: random.Random, vocab: C.Vocabulary) -> tuple[str, ...]:
     objs = list(vocab.objects)
-    forms = [C.msg_not_seen(rng.choice(objs)), C.msg_unreachable(rng.choice(objs)),
-             C.msg_candidates(tuple(rng.sample(objs, min(2, len(objs))))),
-             C.msg_several(objs[0], (C.Instance(f"{objs[0]}_1", "x", "left"),
+    forms = [C.msg_not_seen(EN, rng.choice(objs)), C.msg_unreachable(EN, rng.choice(objs)),
+             C.msg_candidates(EN, tuple(rng.sample(objs, min(2, len(objs))))),
+             C.msg_several(EN, objs[0], (C.Instance(f"{objs[0]}_1", "x", "left"),
                                      C.Instance(f"{objs[0]}_2", "x", "right")))]
     return tuple(rng.sample(forms, rng.randint(0, len(forms))))
 
@@ -87,7 +90,7 @@ def test_messages_come_from_the_list_and_are_mostly_forced(tiny, seed):
     the choice of its last free token settles the rest, end included: no forward runs after it."""
     rng = random.Random(seed)
     vocab = random_vocab(rng)
-    messages = random_messages(rng, vocab)[:1] or (C.msg_not_seen(vocab.objects[0]),)
+    messages = random_messages(rng, vocab)[:1] or (C.msg_not_seen(EN, vocab.objects[0]),)
     cons = reply_constraint(tiny.tokenizer, vocab, 160, (), messages)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(2.0, max_new_tokens=160, seed=seed), cons)
     reply = C.parse_reply(g.text)
@@ -251,7 +254,7 @@ def test_guidance_says_where_things_are_not_where_they_go(tiny):
     cup = C.Sighting("cup", (C.Instance("cup", "kitchen_counter"),))
     moved = C.PromptInputs("I moved it to the kitchen counter, try again", (cup,), (("cup", True),),
                            C.RobotState("home"),
-                           (C.Turn("bring me the cup", C.msg_unreachable("cup")),))
+                           (C.Turn("bring me the cup", C.msg_unreachable(EN, "cup")),))
     cons = fed_round(tiny, moved, "<robot>: ")
     assert accepts(cons, "go(kitchen_counter)")
     assert accepts(fed_round(tiny, moved, "<robot>: go(kitchen_counter), "), "pick(cup)")
@@ -271,7 +274,7 @@ def test_of_several_instances_only_the_chosen_side(tiny):
     asked = C.PromptInputs("bring me the cup", (cups,), (("cup", True),), C.RobotState("home"))
     cons = fed_round(tiny, asked, "<robot>: go(shelf), ")  # where both stand
     assert not accepts(cons, "pick(cup_1)") and not accepts(cons, "pick(cup_2)")
-    question = C.msg_several("cup", cups.instances)
+    question = C.msg_several(EN, "cup", cups.instances)
     answered = replace(asked, user="the one on the right", history=(C.Turn("bring me the cup", question),))
     assert C.required_objects(answered) == ("cup_2",)
     cons = fed_round(tiny, answered, "<robot>: go(shelf), ")
@@ -378,7 +381,7 @@ def test_greedy_keeps_the_likelier_reply_kind(tiny, seed):
     second only while it can still win) and keeps the likelier."""
     rng = random.Random(seed)
     vocab = random_vocab(rng)
-    messages = random_messages(rng, vocab)[:2] or (C.msg_not_seen(vocab.objects[0]),)
+    messages = random_messages(rng, vocab)[:2] or (C.msg_not_seen(EN, vocab.objects[0]),)
     prompt = [rng.randrange(5, 200) for _ in range(6)]
 
     def run(compare: bool):
