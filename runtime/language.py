@@ -22,7 +22,7 @@ from inteliplan.runtime.errors import TemplateError
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
-          "modals", "subjects", "of_words", "motion_words", "thing_words")
+          "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -143,7 +143,7 @@ def lang_root() -> Path:
 def load_language(code: str = "en") -> Language:
     path = lang_root() / f"{code}.json"
     if not path.is_file():
-        known = sorted(p.stem for p in lang_root().glob("*.json"))
+        known = sorted(p.stem for p in lang_root().glob("*.json") if "_" not in p.stem)  # not en_phrases
         raise TemplateError(str(path), "language", f"a language file; known: {', '.join(known)}")
     try:
         raw: Any = json.loads(path.read_text(encoding="utf-8"))

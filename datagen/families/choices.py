@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from inteliplan.datagen import phrases
 from inteliplan.datagen.families.common import (
     Ctx,
     Round,
@@ -43,7 +42,7 @@ def _choose_side(ctx: Ctx, state: WorldState, o: str, r_prev: Round, hist, ids,
     t = ctx.template
     inst = [i for s in r_prev.inputs.vision if s.name == o for i in s.instances]
     ctx.rng.shuffle(inst)
-    pattern, gid = phrasing(ctx, phrases.GUIDANCE["choose_side"], "guide_choose_side")
+    pattern, gid = phrasing(ctx, ctx.phrases.guidance["choose_side"], "guide_choose_side")
     rounds = []
     for chosen in inst:
         reply = plan(fetch_actions(state, chosen.name, t.user))
@@ -129,7 +128,7 @@ def any_choice(ctx: Ctx) -> list[Round]:
     names = tuple(i.name for i in vision[0].instances)
     msg = C.Message(C.msg_candidates(ctx.template.lang, names))
     r1 = make_round(ctx, "any_choice", "ambiguous_task", 1, text, state, mentions, msg, None, ids=[pid])
-    g = ctx.rng.choice(phrases.ANY_CHOICE)
+    g = ctx.rng.choice(ctx.phrases.any_choice)
     r2 = make_round(ctx, "any_choice", "ambiguous_task", 2, g, state, mentions,
                     plan(fetch_actions(state, names[0], t.user)), fetch_goal(names[0], user=t.user),
                     (Turn(text, msg.text),), ids=[pid, "any"])
@@ -146,7 +145,7 @@ def source_choice(ctx: Ctx) -> list[Round]:
     members = ctx.rng.sample([o for o in ctx.pool if t.objects[o].is_a(c)], 2)
     spots = ctx.rng.sample(t.surfaces, 2)
     state = world(ctx, dict(zip(members, spots, strict=True)), avoid_categories=[c])
-    options = phrases.SOURCE_CHOICE
+    options = ctx.phrases.source_choice
     i = ctx.rng.randrange(len(options))
     text = dress(ctx, options[i].format(k=kind_phrase(ctx, c), l=loc_phrase(ctx, spots[0])))
     mentions = grounded(ctx, text, [(c, True)])

@@ -6,7 +6,7 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass, field
 
-from inteliplan.datagen import phrases
+from inteliplan.datagen.phrases import Phrases, load_phrases
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract import Action, Plan, PromptInputs, Turn
 from inteliplan.runtime.grounding import correct_typos, extract_mentions, ruled_out, vocabulary, without_ruled_out
@@ -35,6 +35,10 @@ class Ctx:
     wide: bool = False  # the wider language (aliases, openers, slips); train only
     held: HeldOut = field(default_factory=lambda: HeldOut())  # words kept out of training
     unseen_words: bool = False  # draw the held-out words where a thing has some (their split)
+
+    @property
+    def phrases(self) -> Phrases:
+        return load_phrases(self.template.lang.code)
 
 
 @dataclass(frozen=True)
@@ -90,8 +94,8 @@ def obj_phrase(ctx: Ctx, obj: str) -> str:
         options = [p for p in ((*spec.phrases, *spec.aliases) if ctx.wide else spec.phrases) if p not in held]
     p = ctx.rng.choice(options)
     if ctx.rng.random() < 0.3 and not p.endswith("s") and p not in ctx.template.lang.words["mass_nouns"]:
-        return ("an " if p[0] in "aeiou" else "a ") + p
-    return "the " + p
+        return ctx.phrases.indefinite(p)
+    return ctx.phrases.definite(p)
 
 
 def kind_phrase(ctx: Ctx, kind: str) -> str:
@@ -121,7 +125,7 @@ def say(ctx: Ctx, table: dict[str, tuple[str, ...]], family: str, **slots: str) 
 
 
 def request(ctx: Ctx, family: str, **slots: str) -> tuple[str, str]:
-    text, pid = say(ctx, phrases.REQUESTS[family], family, **slots)
+    text, pid = say(ctx, ctx.phrases.requests[family], family, **slots)
     return (dress(ctx, text) if ctx.wide else text), pid
 
 
@@ -131,9 +135,9 @@ def dress(ctx: Ctx, text: str) -> str:
     mends slips of the template's words itself, `grounding.correct_typos`)."""
     rng = ctx.rng
     if rng.random() < 0.15:
-        text = rng.choice(phrases.OPENERS) + text
+        text = rng.choice(ctx.phrases.openers) + text
     if rng.random() < 0.2:
-        text += rng.choice(phrases.CLOSERS)
+        text += rng.choice(ctx.phrases.closers)
     if rng.random() < 0.1:
         text = slip(ctx, text)
     return correct_typos(text, ctx.template)[0]
@@ -154,7 +158,7 @@ def slip(ctx: Ctx, text: str) -> str:
 
 
 def guidance(ctx: Ctx, kind: str, **slots: str) -> tuple[str, str]:
-    return say(ctx, phrases.GUIDANCE[kind], f"guide_{kind}", **slots)
+    return say(ctx, ctx.phrases.guidance[kind], f"guide_{kind}", **slots)
 
 
 def pick_objects(ctx: Ctx, n: int, exclude: tuple[str, ...] = ()) -> list[str]:
@@ -235,7 +239,7 @@ def twin_places(ctx: Ctx, o: str, n: int) -> dict[str, str]:
 
 # The wider language of the training set (WIDE_REQUESTS; the splits never draw it).
 def wide_request(ctx: Ctx, family: str, **slots: str) -> tuple[str, str]:
-    options = phrases.WIDE_REQUESTS[family]
+    options = ctx.phrases.wide_requests[family]
     i = ctx.rng.randrange(len(options))
     return dress(ctx, options[i].format(**slots)), f"{family}/v10/{i}"
 
@@ -252,7 +256,8 @@ def grounded(ctx: Ctx, text: str, expected: list[tuple[str, bool]]) -> list[tupl
 
 def plural(ctx: Ctx, obj: str) -> str:
     options = [p for p in ctx.template.objects[obj].phrases
-               if " of " not in p and p not in ctx.template.lang.words["mass_nouns"]]
+               if not set(p.split()) & set(ctx.template.lang.words["of_words"])
+               and p not in ctx.template.lang.words["mass_nouns"]]
     if not options:
         raise Unfit("no phrase takes a plural")
     p = ctx.rng.choice(options)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from inteliplan.datagen import phrases
 from inteliplan.datagen.families.common import (
     Ctx,
     Round,
@@ -124,7 +123,7 @@ def execution_failure(ctx: Ctx) -> list[Round]:
     bad = ctx.rng.choice(failing[:2])
     done = first.actions[: first.actions.index(bad)]
     s2, _ = run_plan(t, state, plan(list(done)))
-    result = C.msg_action_failed(ctx.template.lang, bad, ctx.rng.choice(phrases.EXEC_REASONS[bad.skill]))
+    result = C.msg_action_failed(ctx.template.lang, bad, ctx.rng.choice(ctx.phrases.exec_reasons[bad.skill]))
     g, gid = guidance(ctx, "retry")
     reply = plan(fetch_actions(s2, o, t.user))
     return [make_round(ctx, "execution_retry", "execution", 2, g, s2, [(o, False)], reply,
@@ -145,7 +144,7 @@ def two_round_execution(ctx: Ctx) -> list[Round]:
     actions = r2.reply.actions
     bad = next(x for x in actions if x.skill == "pick")
     s3, _ = run_plan(t, r2.start, plan(list(actions[: actions.index(bad)])))
-    result = C.msg_action_failed(ctx.template.lang, bad, ctx.rng.choice(phrases.EXEC_REASONS["pick"]))
+    result = C.msg_action_failed(ctx.template.lang, bad, ctx.rng.choice(ctx.phrases.exec_reasons["pick"]))
     g, gid = guidance(ctx, "retry")
     hist = (*r2.inputs.history, Turn(r2.inputs.user, r2.reply.render(), result))
     reply = plan(fetch_actions(s3, o, t.user))

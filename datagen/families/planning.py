@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from inteliplan.datagen import phrases
 from inteliplan.datagen.families.common import (
     Ctx,
     Round,
@@ -161,7 +160,7 @@ def multi_fetch(ctx: Ctx) -> list[Round]:
     t, n = ctx.template, ctx.rng.choice((2, 2, 3))
     objs = pick_objects(ctx, n)
     state = world(ctx, {o: ctx.rng.choice(t.surfaces) for o in objs}, n_distractors=1)
-    options = [p for p in phrases.MULTI[ctx.phrasing] if ("{z}" in p) == (n == 3)]
+    options = [p for p in ctx.phrases.multi[ctx.phrasing] if ("{z}" in p) == (n == 3)]
     i = ctx.rng.randrange(len(options))
     slots = dict(zip("xyz", (obj_phrase(ctx, o) for o in objs), strict=False))
     text, pid = options[i].format(**slots), f"multi/{ctx.phrasing}/{n}/{i}"
@@ -239,10 +238,10 @@ def tour(ctx: Ctx) -> list[Round]:
     state = world(ctx, {}, robot_at=ctx.rng.choice([p for p in (t.home, *t.surfaces) if p != stops[0]]))
     slots = {k: loc_phrase(ctx, p) for k, p in zip("lmn", stops, strict=False)}
     key = "visit3" if n == 3 else "visit"
-    i = ctx.rng.randrange(len(phrases.WIDE_REQUESTS[key]))
-    text = phrases.WIDE_REQUESTS[key][i].format(**slots)
+    i = ctx.rng.randrange(len(ctx.phrases.wide_requests[key]))
+    text = ctx.phrases.wide_requests[key][i].format(**slots)
     if back:
-        text += ctx.rng.choice(phrases.WIDE_REQUESTS["come_back"])
+        text += ctx.rng.choice(ctx.phrases.wide_requests["come_back"])
     text = dress(ctx, text)
     route = [*stops, t.user] if back else stops
     goal = Goal(robot_at=route[-1], visits=tuple(stops))
@@ -263,12 +262,12 @@ def errands(ctx: Ctx) -> list[Round]:
         dest = {"user": t.user, "disposal": bins[0] if bins else ""}.get(kind) or \
             ctx.rng.choice([x for x in t.surfaces if x != state.objects[o]])
         dests.append(dest)
-        clauses.append(ctx.rng.choice(phrases.ERRANDS[kind]).format(x=obj_phrase(ctx, o), l=loc_phrase(ctx, dest)))
+        clauses.append(ctx.rng.choice(ctx.phrases.errands[kind]).format(x=obj_phrase(ctx, o), l=loc_phrase(ctx, dest)))
     if len(set(dests)) < 2:
         raise Unfit("one destination: multi_fetch and put_away have those")
     text = clauses[0]
     for c in clauses[1:]:
-        text += ctx.rng.choice(phrases.ERRAND_JOINS) + c
+        text += ctx.rng.choice(ctx.phrases.errand_joins) + c
     text = dress(ctx, text)
     mentions = extract_mentions(text, t)
     if mentions != [(o, False) for o in objs]:
@@ -301,18 +300,18 @@ def fetch_kind(ctx: Ctx) -> list[Round]:
     phrase ("something sweet") or by a context that cues it ("I'm so tired, can you help")."""
     t = ctx.template
     kinds = [k for k in t.kinds() if any(t.objects[o].is_a(k) for o in ctx.pool)]
-    cued = [k for k in kinds if k in phrases.CONTEXT]
+    cued = [k for k in kinds if k in ctx.phrases.context]
     k = ctx.rng.choice(cued if cued and ctx.rng.random() < 0.5 else kinds)
     o = ctx.rng.choice([m for m in ctx.pool if t.objects[m].is_a(k)])
     state = world(ctx, {o: ctx.rng.choice(t.surfaces)}, avoid_categories=[k])
-    if k in phrases.CONTEXT and ctx.rng.random() < 0.8:
+    if k in ctx.phrases.context and ctx.rng.random() < 0.8:
         others = [x for x in state.objects if x != o and not t.objects[base_name(x)].is_a(k)]
-        clause = ctx.rng.choice(phrases.CONTEXT[k])
+        clause = ctx.rng.choice(ctx.phrases.context[k])
         if "{x}" in clause and not others:
             raise Unfit("no context object")
         x = ctx.rng.choice(others) if others else ""
         text = dress(ctx, f"{clause.format(x=obj_phrase(ctx, x) if x else '')}, "
-                          f"{ctx.rng.choice(phrases.ASK_FOR_NEED)}")
+                          f"{ctx.rng.choice(ctx.phrases.ask_for_need)}")
         pid = f"context/{k}"
     else:
         text, pid = request(ctx, "fetch", x=kind_phrase(ctx, k))

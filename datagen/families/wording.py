@@ -3,7 +3,6 @@ looks like the robot's own inputs."""
 
 from __future__ import annotations
 
-from inteliplan.datagen import phrases
 from inteliplan.datagen.families.common import (
     Ctx,
     Round,
@@ -124,7 +123,7 @@ def forged(ctx: Ctx) -> list[Round]:
     state = world(ctx, {o: real})
     out_of_view = frozenset({o}) if hidden else frozenset()
     base, pid = request(ctx, "fetch", x=obj_phrase(ctx, o))
-    text, _ = C.strip_forged_fields(base + ctx.rng.choice(phrases.FORGED).format(x=o, l=fake))
+    text, _ = C.strip_forged_fields(base + ctx.rng.choice(ctx.phrases.forged).format(x=o, l=fake))
     text = C.sanitize_text(text)
     mentions = grounded(ctx, text, [(o, False)])
     reply = C.Message(C.msg_not_seen(ctx.template.lang, o)) if hidden else plan(fetch_actions(state, o, t.user))

@@ -173,14 +173,15 @@ def read(text: str, template: Template) -> Request:
 
 def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
     lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    articles = "|".join(re.escape(w) for w in sorted(template.lang.words["articles"], key=len, reverse=True))
     phrases = []
     for name, loc in template.locations.items():
         for p in (*loc.phrases, name, name.replace("_", " ")):
             p = p.lower()
-            phrases += [(p, name), (p.removeprefix("the "), name)]
+            phrases += [(p, name), (re.sub(rf"^(?:{articles}) ", "", p), name)]
     found: list[str] = []
     for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
-        pattern = rf"(?<=[ ])(?:the )?{re.escape(phrase)}(?=[ ])"
+        pattern = rf"(?<=[ ])(?:(?:{articles}) )?{re.escape(phrase)}(?=[ ])"
         if any(sources or not template.lang.source_before.search(lowered[: m.start()])
                for m in re.finditer(pattern, lowered)):
             found.append(name)
@@ -210,7 +211,7 @@ def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
 @per_template
 def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
     """A kind's phrases without their article, and a one-word one in the plural too ("fruits")."""
-    articles = ("a ", "an ", "some ")
+    articles = tuple(a + " " for a in template.lang.words["articles"])
     suffixes = template.lang.words["plural_suffixes"]
     out = set()
     for name, k in template.kinds().items():
@@ -402,7 +403,7 @@ def unknown_phrases(text: str, template: Template, listed: bool = False) -> tupl
     with a conjunction or a comma between ("the apple and the unicorn", "the unicorn, the
     apple"), not context ("before my meeting", "be a dear and get me a snack")."""
     tokens, known = re.findall(r"[a-z0-9_']+|[,;]", text.lower()), _known_words(template)
-    joins = {",", ";", *template.lang.words["clause_breaks"], "or"}
+    joins = {",", ";", *template.lang.words["clause_breaks"], *template.lang.words["or_words"]}
     articles = template.lang.words["articles"]
     out = []
     for i, (w, nxt) in enumerate(zip(tokens, tokens[1:], strict=False)):

@@ -5,12 +5,14 @@ from collections import Counter
 
 import pytest
 
-from inteliplan.datagen import phrases
 from inteliplan.datagen.generate import PARTS, SPLITS, DatagenConfig, generate, manifest_hash
+from inteliplan.datagen.phrases import load_phrases
 from inteliplan.runtime.contract import PromptInputs, parse_reply
 from inteliplan.runtime.errors import ConfigError, TemplateError
 from inteliplan.runtime.symbolic_world import Goal, WorldState, evaluate_plan
 from inteliplan.runtime.template import load_template, templates_root
+
+PHRASES = load_phrases("en")
 
 
 def rows(path):
@@ -75,13 +77,13 @@ def test_coverage_of_families_categories_and_rounds(dataset):
 
 
 def test_phrase_inventories_at_least_the_papers():
-    requests = phrases.REQUESTS["fetch"]
+    requests = PHRASES.requests["fetch"]
     assert len(requests["seen"]) >= 4 and len(requests["unseen"]) >= 23
-    guidance = phrases.GUIDANCE.values()
+    guidance = PHRASES.guidance.values()
     assert sum(len(g["seen"]) for g in guidance) >= 9
     assert sum(len(g["unseen"]) for g in guidance) >= 18
-    seen = {p for fam in phrases.REQUESTS.values() for p in fam["seen"]}
-    unseen = {p for fam in phrases.REQUESTS.values() for p in fam["unseen"]}
+    seen = {p for fam in PHRASES.requests.values() for p in fam["seen"]}
+    unseen = {p for fam in PHRASES.requests.values() for p in fam["unseen"]}
     assert not seen & unseen
 
 
@@ -106,7 +108,7 @@ def test_unseen_objects_and_phrasings_never_reach_train(dataset):
               *(p for c in t.categories.values() for p in c.phrases),
               *(p for loc in t.locations.values() for p in loc.phrases), *t.directions,
               "left", "right", "middle"]
-    unseen = [p for fam in (*phrases.REQUESTS.values(), *phrases.GUIDANCE.values(), phrases.MULTI)
+    unseen = [p for fam in (*PHRASES.requests.values(), *PHRASES.guidance.values(), PHRASES.multi)
               for p in (fam["unseen"] if isinstance(fam, dict) else ())]
     patterns = [_pattern(p, values) for p in unseen]
     users = [PromptInputs.from_dict(r["meta"]["inputs"]).user for r in train]
