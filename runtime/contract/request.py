@@ -21,7 +21,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cache, cached_property
 
 from inteliplan.runtime.language import Language
 from inteliplan.runtime.template import Template, per_template
@@ -173,20 +173,46 @@ def read(text: str, template: Template) -> Request:
 
 def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
     lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
-    articles = "|".join(re.escape(w) for w in sorted(template.lang.words["articles"], key=len, reverse=True))
-    phrases = []
+    articles = _articles(template)
+    found: list[str] = []
+    for phrase, name in _location_phrases(template):
+        if phrase not in lowered:
+            continue
+        pattern = _bounded(phrase, articles)
+        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
+               for m in pattern.finditer(lowered)):
+            found.append(name)
+        lowered = pattern.sub("#", lowered)
+    return tuple(dict.fromkeys(found))
+
+
+def _articles(template: Template) -> str:
+    return "|".join(re.escape(w) for w in sorted(template.lang.words["articles"], key=len, reverse=True))
+
+
+@per_template
+def _location_phrases(template: Template) -> tuple[tuple[str, str], ...]:
+    """Each place's phrases, its name, and each without its article; longest first."""
+    articles, phrases = _articles(template), set()
     for name, loc in template.locations.items():
         for p in (*loc.phrases, name, name.replace("_", " ")):
             p = p.lower()
-            phrases += [(p, name), (re.sub(rf"^(?:{articles}) ", "", p), name)]
-    found: list[str] = []
-    for phrase, name in sorted(set(phrases), key=lambda x: -len(x[0])):
-        pattern = rf"(?<=[ ])(?:(?:{articles}) )?{re.escape(phrase)}(?=[ ])"
-        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
-               for m in re.finditer(pattern, lowered)):
-            found.append(name)
-        lowered = re.sub(pattern, "#", lowered)
-    return tuple(dict.fromkeys(found))
+            phrases |= {(p, name), (re.sub(rf"^(?:{articles}) ", "", p), name)}
+    return tuple(sorted(phrases, key=lambda x: (-len(x[0]), x)))
+
+
+@cache
+def _bounded(phrase: str, articles: str = "") -> re.Pattern[str]:
+    """A phrase between spaces (after one of `articles`, where given); compiled once, not once
+    per request: the template's thousands of phrases overflow the `re` module's own cache."""
+    lead = f"(?:(?:{articles}) )?" if articles else ""
+    return re.compile(rf"(?<=[ ]){lead}{re.escape(phrase)}(?=[ ])")
+
+
+@cache
+def _cue_re(cue: str) -> re.Pattern[str]:
+    stem = re.escape(cue.lower().removesuffix("*")) + (r"\w*" if cue.endswith("*") else "")
+    return re.compile(rf"(?<=[ ']){stem}(?=[ '])")
 
 
 def _lower(text: str) -> str:
@@ -230,7 +256,9 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
     ends: dict[int, int] = {}
     for phrases, is_kind in ((_object_phrases(template), False), (_kind_phrases(template), True)):
         for phrase, name in phrases:
-            for m in re.finditer(rf"(?<=[ ]){re.escape(phrase)}(?=[ ])", lowered):
+            if phrase not in lowered:  # most phrases: no regex pass at all
+                continue
+            for m in _bounded(phrase).finditer(lowered):
                 lowered = lowered[:m.start()] + "#" * len(phrase) + lowered[m.end():]
                 found.append((m.start(), name, is_kind))
                 ends[m.start()] = m.end()
@@ -311,8 +339,9 @@ def _cued_kinds(lowered: str, template: Template) -> list[tuple[int, str]]:
     out = []
     for name, kind in template.kinds().items():
         for cue in kind.cues:
-            stem = re.escape(cue.lower().removesuffix("*")) + (r"\w*" if cue.endswith("*") else "")
-            m = re.search(rf"(?<=[ ']){stem}(?=[ '])", lowered)
+            if cue.lower().removesuffix("*") not in lowered:
+                continue
+            m = _cue_re(cue).search(lowered)
             if m:
                 out.append((m.start(), name))
                 break
