@@ -84,6 +84,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         episode.status = "refused"
         return episode
     request = read(user, planner.template)
+    episode.reading = request.to_dict()
     mentions, excluded, parts = list(request.mentions), request.excluded, request.parts
     if guesser is not None and not mentions:
         mentions = _guessed(guesser, request, robot.robot_state().holding, say)

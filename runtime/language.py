@@ -22,7 +22,8 @@ from inteliplan.runtime.errors import TemplateError
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
-          "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words")
+          "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words",
+          "opening", "closing")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -108,6 +109,25 @@ class Language:
     def count_word(self) -> re.Pattern[str]:
         return re.compile(rf"\b(?:{'|'.join(re.escape(w) for w in sorted(self.counts, key=len, reverse=True))})\b",
                           re.I)
+
+    @cached_property
+    def opening(self) -> re.Pattern[str]:
+        return self._words_re("opening")
+
+    @cached_property
+    def closing(self) -> re.Pattern[str]:
+        return self._words_re("closing")
+
+    @cached_property
+    def motion(self) -> re.Pattern[str]:
+        return self._words_re("motion_words")
+
+    @cached_property
+    def verb(self) -> re.Pattern[str]:
+        """A word that asks for an action or a motion: what starts a step of a request."""
+        return re.compile(rf"\b(?:{self._alternatives('action_verbs')}|{self._alternatives('motion_words')}"
+                          rf"|{self._alternatives('disposal')}|{self._alternatives('delivery_verbs')}"
+                          rf"|{self._alternatives('opening')}|{self._alternatives('closing')})\b", re.I)
 
     @cached_property
     def all_of(self) -> re.Pattern[str]:

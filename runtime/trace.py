@@ -32,9 +32,11 @@ class Episode:
     # named) | stopped | needs_guidance | round_limit | timeout | planner_failure | refused
     status: str = "running"
     rounds: list[RoundTrace] = field(default_factory=list)
+    reading: dict = field(default_factory=dict)  # how the reader read the request (`Request.to_dict`)
 
     def to_dict(self) -> dict:
-        return {"request": self.request, "status": self.status, "rounds": [asdict(r) for r in self.rounds]}
+        return {"request": self.request, "status": self.status, "reading": self.reading,
+                "rounds": [asdict(r) for r in self.rounds]}
 
 
 class RoundRecorder(Protocol):

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import cache, cached_property
 
 from inteliplan.runtime.language import Language
@@ -88,9 +88,9 @@ class Request:
         return read_cues(self.text, self.template.lang)
 
     @cached_property
-    def _scanned(self) -> tuple[tuple[tuple[str, bool], ...], frozenset[str]]:
-        found, excluded = _scan(self.text, self.template)
-        return tuple(found), excluded
+    def _scanned(self) -> tuple[tuple[tuple[str, bool], ...], frozenset[str], tuple[Span, ...]]:
+        found, excluded, spans = _scan(self.text, self.template)
+        return tuple(found), excluded, spans
 
     @property
     def mentions(self) -> tuple[tuple[str, bool], ...]:
@@ -152,6 +152,104 @@ class Request:
     def parts(self) -> Parts:
         return read_parts(self.text, self.template)
 
+    @cached_property
+    def spans(self) -> tuple[Span, ...]:
+        """Where the text names each thing, place and unknown phrase, in the text's order: the
+        mentions before the narrowest kind is taken, and not what a negation rules out."""
+        places = tuple(Span(a, b, name, "place") for name, a, b, _ in _location_hits(self.text, self.template))
+        lowered = self.text.lower()
+        unknown = tuple(Span(i, i + len(p), p, "unknown") for p in self.unknown
+                        for i in [lowered.find(p)] if i >= 0)
+        return tuple(sorted((*self._scanned[2], *places, *unknown), key=lambda s: (s.start, -s.end)))
+
+    @cached_property
+    def steps(self) -> tuple[Step, ...]:
+        """The request's clauses in order, each with its intent and what it names (`Step`)."""
+        return _steps(self)
+
+    def to_dict(self) -> dict:
+        """What the trace records of the reading."""
+        return {"mentions": [list(m) for m in self.mentions], "excluded": sorted(self.excluded),
+                "places": list(self.places), "destinations": list(self.destinations),
+                "spans": [asdict(s) for s in self.spans], "steps": [asdict(s) for s in self.steps],
+                "unknown": list(self.unknown)}
+
+
+@dataclass(frozen=True)
+class Span:
+    start: int  # characters of the text, end exclusive
+    end: int
+    name: str  # the object, kind or place; for an unknown phrase, the phrase
+    sort: str  # object | kind | place | unknown
+
+
+@dataclass(frozen=True)
+class Step:
+    """One clause of a request: its characters, what it asks, and the things and places it
+    names. The intent, from the clause's cues: `stop`, `choose` (it leaves the choice to the
+    robot), `open` or `close`, `dispose`, `put` (a thing to a place that is not the person),
+    `deliver` (to the person), `visit` (a place or a motion, and no thing), `name` (a thing and
+    no cue: "the apple, please"), else `other`. A clause with no verb of its own goes on the one
+    before ("bring the tea and the water bottle to the table" is one step)."""
+
+    start: int
+    end: int
+    intent: str
+    mentions: tuple[str, ...]
+    places: tuple[str, ...]
+
+
+def _steps(request: Request) -> tuple[Step, ...]:
+    text, template = request.text, request.template
+    inside = [(s.start, s.end) for s in request.spans]
+    cuts = [m for m in template.lang.clause_break.finditer(text)
+            if not any(a <= m.start() < b for a, b in inside)]  # "salt and vinegar chips" is one thing
+    bounds = [0, *(x for m in cuts for x in (m.start(), m.end())), len(text)]
+    clauses: list[tuple[int, int]] = []
+    for a, b in zip(bounds[::2], bounds[1::2], strict=True):
+        if not text[a:b].strip(" ,;.!?"):
+            continue
+        if clauses and not template.lang.verb.search(text[a:b]):
+            clauses[-1] = (clauses[-1][0], b)  # no verb of its own: it goes on ("the tea and the water")
+        else:
+            clauses.append((a, b))
+    out = []
+    for a, b in clauses:
+        while a < b and not text[a].isalnum():
+            a += 1
+        while b > a and not text[b - 1].isalnum():
+            b -= 1
+        spans = [s for s in request.spans if a <= s.start < b]
+        things = tuple(dict.fromkeys(s.name for s in spans if s.sort in ("object", "kind")))
+        places = tuple(dict.fromkeys(s.name for s in spans if s.sort == "place"))
+        intent = _intent(text[a:b], template, things, places)
+        if things or places or intent != "other":
+            out.append(Step(a, b, intent, things, places))
+    return tuple(out)
+
+
+def _intent(clause: str, template: Template, things: tuple[str, ...], places: tuple[str, ...]) -> str:
+    cues = read_cues(clause, template.lang)
+    to = [p for p in _locations(clause, template, sources=False) if template.locations[p].kind != "user"]
+    lang = template.lang
+    if cues.stop:
+        return "stop"
+    if cues.any_choice and not things:
+        return "choose"
+    if lang.opening.search(clause) or lang.closing.search(clause):
+        return "open" if lang.opening.search(clause) else "close"
+    if cues.disposal:
+        return "dispose"
+    if things and to:
+        return "put"
+    if cues.delivery_verb:
+        return "deliver"
+    if not things and (places or lang.motion.search(clause)):
+        return "visit"  # "come back to me", "come back" too
+    if cues.delivery:
+        return "deliver"
+    return "name" if things else "other"
+
 
 _CACHE = 4096  # texts per memo; a full memo starts again
 _READ: dict[tuple[str, str, str], Request] = {}
@@ -172,18 +270,25 @@ def read(text: str, template: Template) -> Request:
 
 
 def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
-    lowered = " " + re.sub(r"[^a-z0-9_' ]+", " ", text.lower()) + " "
+    return tuple(dict.fromkeys(name for name, _, _, source in _location_hits(text, template)
+                               if sources or not source))
+
+
+def _location_hits(text: str, template: Template) -> list[tuple[str, int, int, bool]]:
+    """Each place phrase the text holds, longest phrase first: (place, start, end, named as a
+    source). A shorter phrase inside a longer one is not found again."""
+    lowered = _lower(text)  # character for character: the positions are the text's, plus one
     articles = _articles(template)
-    found: list[str] = []
+    out = []
     for phrase, name in _location_phrases(template):
         if phrase not in lowered:
             continue
         pattern = _bounded(phrase, articles)
-        if any(sources or not template.lang.source_before.search(lowered[: m.start()])
-               for m in pattern.finditer(lowered)):
-            found.append(name)
-        lowered = pattern.sub("#", lowered)
-    return tuple(dict.fromkeys(found))
+        for m in pattern.finditer(lowered):
+            source = template.lang.source_before.search(lowered[: m.start()]) is not None
+            out.append((name, m.start() - 1, m.end() - 1, source))
+        lowered = pattern.sub(lambda m: "#" * len(m.group(0)), lowered)
+    return out
 
 
 def _articles(template: Template) -> str:
@@ -249,7 +354,7 @@ def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
     return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
 
 
-def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozenset[str]]:
+def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozenset[str], tuple[Span, ...]]:
     plain = _lower(text)
     lowered = _without_verb_senses(plain, template)
     found: list[tuple[int, str, bool]] = []
@@ -278,7 +383,9 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                   if not any(template.objects[o].is_a(c) for o in objects)
                   and c not in {n for _, n, k in found if k}]
     excluded = {o for n in out for o in (template.members(n) if n not in template.objects else (n,))}
-    return _narrowest(sorted(found), template), frozenset(excluded)
+    spans = tuple(Span(p - 1, (ends.get(p) or plain.index(" ", p)) - 1, name, "kind" if is_kind else "object")
+                  for p, name, is_kind in sorted(found))  # `plain` has one leading space
+    return _narrowest(sorted(found), template), frozenset(excluded), spans
 
 
 def _without_verb_senses(lowered: str, template: Template) -> str:

@@ -24,7 +24,7 @@ NOT_THE_REQUEST = {
     "llm/pretokenize.py": "a tokenizer file's field",
 }
 PATTERNS = {"delivery", "delivery_verb", "disposal", "any_choice", "negation", "clause_break", "prohibition",
-            "count_word", "all_of", "side", "source_before", "stop"}
+            "count_word", "all_of", "side", "source_before", "stop", "verb", "opening", "closing", "motion"}
 
 
 def _text_reads(path: Path) -> list[str]:
@@ -100,3 +100,28 @@ def test_cues_without_a_template(kitchen):
     cues = R.read_cues("bring me both cans, the left one", kitchen.lang)
     assert cues.count == 2 and cues.every and cues.side == "left" and cues.delivery and cues.delivery_verb
     assert R.read_cues("never mind", kitchen.lang).stop and not R.read_cues("never mind the cup", kitchen.lang).stop
+
+
+def test_spans_say_where_the_text_names_each_thing(kitchen):
+    text = "Bring me the coke can from the far counter, and the unicorn"
+    request = R.read(text, kitchen)
+    assert [(s.sort, s.name, text[s.start:s.end]) for s in request.spans] == [
+        ("place", "user", "me"), ("object", "coke", "coke can"), ("place", "far_counter", "the far counter"),
+        ("unknown", "the unicorn", "the unicorn")]
+    assert request.to_dict()["destinations"] == ["user"]
+
+
+@pytest.mark.parametrize(("text", "steps"), [
+    ("Put the mug in the bowl, then come back to me",
+     [("put", "Put the mug in the bowl", ("mug",), ("bowl",)), ("visit", "come back to me", (), ("user",))]),
+    # A clause with no verb of its own goes on the one before.
+    ("Bring the tea and the water bottle to the table",
+     [("put", "Bring the tea and the water bottle to the table", ("tea", "water_bottle"), ("table",))]),
+    ("throw away the coke and bring me a snack",
+     [("dispose", "throw away the coke", ("coke",), ()), ("deliver", "bring me a snack", ("food",), ("user",))]),
+    ("open the drawer", [("open", "open the drawer", (), ("drawer",))]),
+    ("you choose", [("choose", "you choose", (), ())]),
+])
+def test_steps_in_order_with_their_intent(kitchen, text, steps):
+    got = [(s.intent, text[s.start:s.end], s.mentions, s.places) for s in R.read(text, kitchen).steps]
+    assert got == steps
