@@ -36,9 +36,11 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         got = {p for p in placed if _is(p, name, template)}
         if len(got) < wanted:
             left.append(lang.say("left_count", obj=name, got=len(got), wanted=wanted))
-    put = {a.args[0] for a in done if SKILLS[a.skill].releases and parts.to in (None, a.args[-1])}
-    left += [lang.say("left_not_placed", obj=_words(name)) for name, _ in parts.moves
-             if name not in parts.counts and not any(_is(p, name, template) for p in put)]
+    released = [(a.args[0], a.args[-1]) for a in done if SKILLS[a.skill].releases]
+    for name, _ in parts.moves:
+        to = parts.targets.get(name, parts.to)
+        if name not in parts.counts and not any(_is(p, name, template) and to in (None, at) for p, at in released):
+            left.append(lang.say("left_not_placed", obj=_words(name)))
     if parts.end_at and done and _ends_at(done) != parts.end_at:
         left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
                     else lang.say("left_not_back"))

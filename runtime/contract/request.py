@@ -568,6 +568,9 @@ class Parts:
     # Where all of `moves` go, where the request names one destination: the bin where it asks to
     # throw things away, else the one place it names (the person's "me" included).
     to: str | None = None
+    # Where the step that names a thing sends it ("throw away the coke and bring me a snack": the
+    # coke to the bin, the snack to the person); `to` where no step says.
+    targets: dict[str, str] = field(default_factory=dict)
     # Where the robot must stand at the end: the one place a last clause of its own names, with no
     # thing in it ("put the mug in the bowl, then come back to me": the person).
     end_at: str | None = None
@@ -601,8 +604,23 @@ def read_parts(text: str, template: Template) -> Parts:
     else:
         to = places[0] if len(places) == 1 else None
     some_thing = not request.mentions and bool(set(request.words) & set(lang.words["thing_words"]))
+    targets = _step_targets(request, bins) if moves else {}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
-                 to if moves else None, _final_place(raw, template), some_thing)
+                 to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing)
+
+
+def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
+    """Each thing's place by the step that names it: a disposal's bin (the one bin), a put's one
+    place, a delivery's person."""
+    template, out = request.template, {}
+    for step in request.steps:
+        to = [p for p in step.places if p in request.destinations and template.locations[p].kind != "user"]
+        place = {"dispose": bins[0] if len(bins) == 1 else None, "put": to[0] if len(to) == 1 else None,
+                 "deliver": template.user}.get(step.intent)
+        for name in step.mentions:
+            if place and name not in out:
+                out[name] = place
+    return out
 
 
 def _final_place(raw: str, template: Template) -> str | None:

@@ -225,6 +225,23 @@ def test_every_thing_the_request_sends_somewhere_must_be_put_down():
     assert read_parts("I spilled the juice, bring me something to clean it", K).moves == (("cleaning", True),)
 
 
+def test_each_step_sends_its_things_to_its_own_place():
+    """"Throw away the coke and bring me a snack": the coke to the bin and the snack to the
+    person, not both to the bin (nor both to the person)."""
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.grounding import read_parts
+    from inteliplan.runtime.judgement import what_is_left
+
+    parts = read_parts("throw away the coke and bring me a snack", K)
+    assert parts.targets == {"coke": "trash", "food": "user"}
+    right = C.parse_reply("<robot>: go(table), pick(coke), go(trash), place(coke, trash), go(table), "
+                          "pick(energy_bar), go(user), place(energy_bar, user)")
+    assert what_is_left(right, [{"ok": True}] * 8, parts, K) == []
+    binned = C.parse_reply("<robot>: go(table), pick(coke), go(trash), place(coke, trash), go(table), "
+                           "pick(energy_bar), go(trash), place(energy_bar, trash)")
+    assert what_is_left(binned, [{"ok": True}] * 8, parts, K) == ["the food is not where you asked"]
+
+
 def test_a_last_clause_that_sends_the_robot_somewhere_is_a_part():
     """"Put the mug in the bowl, then come back to me" that ends at the bowl: partial."""
     from inteliplan.runtime import contract as C
