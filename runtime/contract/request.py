@@ -190,7 +190,8 @@ class Step:
     robot), `open` or `close`, `dispose`, `put` (a thing to a place that is not the person),
     `deliver` (to the person), `visit` (a place or a motion, and no thing), `name` (a thing and
     no cue: "the apple, please"), else `other`. A clause with no verb of its own goes on the one
-    before ("bring the tea and the water bottle to the table" is one step)."""
+    before ("bring the tea and the water bottle to the table" is one step), and a first one
+    leads into the next ("the chips on the table are stale, get rid of them")."""
 
     start: int
     end: int
@@ -209,8 +210,10 @@ def _steps(request: Request) -> tuple[Step, ...]:
     for a, b in zip(bounds[::2], bounds[1::2], strict=True):
         if not text[a:b].strip(" ,;.!?"):
             continue
-        if clauses and not template.lang.verb.search(text[a:b]):
-            clauses[-1] = (clauses[-1][0], b)  # no verb of its own: it goes on ("the tea and the water")
+        verbless = clauses and not template.lang.verb.search(text[a:b])
+        opening = clauses and len(clauses) == 1 and not template.lang.verb.search(text[slice(*clauses[0])])
+        if verbless or opening:  # no verb of its own: it goes on ("the tea and the water bottle")
+            clauses[-1] = (clauses[-1][0], b)  # or leads in ("the chips are stale, bin them")
         else:
             clauses.append((a, b))
     out = []
@@ -240,7 +243,7 @@ def _intent(clause: str, template: Template, things: tuple[str, ...], places: tu
         return "open" if lang.opening.search(clause) else "close"
     if cues.disposal:
         return "dispose"
-    if things and to:
+    if things and to and lang.verb.search(clause):  # "the chips on the table": where they stand
         return "put"
     if cues.delivery_verb:
         return "deliver"
@@ -615,8 +618,12 @@ def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
     template, out = request.template, {}
     for step in request.steps:
         to = [p for p in step.places if p in request.destinations and template.locations[p].kind != "user"]
+        # The person, where the step names them or brings ("my guest wants a coke at the table"
+        # has a word for the speaker, but sends the coke to the table)
+        person = template.user if template.user in step.places or read_cues(
+            request.text[step.start:step.end], template.lang).delivery_verb else None
         place = {"dispose": bins[0] if len(bins) == 1 else None, "put": to[0] if len(to) == 1 else None,
-                 "deliver": template.user}.get(step.intent)
+                 "deliver": person}.get(step.intent)
         for name in step.mentions:
             if place and name not in out:
                 out[name] = place
