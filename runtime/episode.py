@@ -110,6 +110,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if user is None:
             episode.status = "refused"
             return episode
+        if guesser is not None:
+            user = _as_choice(guesser, user, history[-1], planner.template, say)
         more = read(user, planner.template)
         mentions += [m for m in more.mentions if m not in mentions]
         excluded |= more.excluded
@@ -131,6 +133,21 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
         "the_thing", obj=guess.name.replace("_", " "))
     say("robot: " + lang.say("guessed", text=request.text, what=said))
     return [(guess.name, guess.is_kind)]
+
+
+def _as_choice(guesser: Guesser, answer: str, asked: C.Turn, template: Template, say) -> str:
+    """An answer to a question about a kind's candidates that leaves the choice to the robot in
+    words the language's `any_choice` lacks ("I really don't care") reads as the language's
+    own answer for it, and the robot says so; any other answer is as it was."""
+    lang, request = template.lang, read(answer, template)
+    if (asked.result is not None or C.classify_message(asked.robot, lang).category != "ambiguous_task"
+            or request.mentions or any(template.locations[p].kind != "user" for p in request.places)
+            or request.cues.any_choice or request.cues.side
+            or request.cues.stop or not guesser.leaves_choice(answer)):
+        return answer
+    meant = lang.say("choice_answer")
+    say("robot: " + lang.say("mended", fixes=lang.say("mended_item", typed=answer, read=meant)))
+    return meant
 
 
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,

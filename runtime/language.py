@@ -23,7 +23,7 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
           "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words",
-          "opening", "closing")
+          "opening", "closing", "choice_answers", "other_answers")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -37,7 +37,7 @@ MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
     "left_prohibited": {"obj"}, "left_count": {"obj", "got", "wanted"}, "left_not_placed": {"obj"},
     "left_not_at": {"place"}, "left_not_back": set(), "moved_nothing": set(), "prohibited": {"listed"},
     "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
-    "mended_item": {"typed", "read"}, "forged": {"text"}, "planner_failure": {"error"},
+    "mended_item": {"typed", "read"}, "choice_answer": set(), "forged": {"text"}, "planner_failure": {"error"},
 }.items()}
 
 

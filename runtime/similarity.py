@@ -160,10 +160,16 @@ class GuessConfig:
     # can you do?") stay below, or within the margin of a different answer.
     threshold: float = 0.42  # the best candidate's cosine at least this
     margin: float = 0.08  # and this far ahead of the best different answer
+    # An answer leaves the choice to the robot where it lies this close to one of the language's
+    # `choice_answers`, and this much closer than to any of its `other_answers` (tuned on
+    # examples/choice_answers_dev.jsonl).
+    choice_threshold: float = 0.40
+    choice_margin: float = 0.05
 
     def __post_init__(self):
-        if not (-1 <= self.threshold <= 1 and 0 <= self.margin <= 2):
-            raise ConfigError(f"guess: threshold in [-1, 1] and margin in [0, 2], got {self}")
+        for t, m in ((self.threshold, self.margin), (self.choice_threshold, self.choice_margin)):
+            if not (-1 <= t <= 1 and 0 <= m <= 2):
+                raise ConfigError(f"guess: thresholds in [-1, 1] and margins in [0, 2], got {self}")
 
 
 @dataclass(frozen=True)
@@ -186,6 +192,9 @@ class Guesser:
         # An encoder is blind to negation: "something without bubbles" lies closest to "something
         # with bubbles". Such phrases count only for a request with a negation of its own.
         self.negated = torch.tensor([read_cues(p, template.lang).negation for p in texts])
+        words = template.lang.words
+        self.choice = encoder.encode(list(words["choice_answers"]))
+        self.other = encoder.encode(list(words["other_answers"]))
 
     def scores(self, text: str) -> list[tuple[float, str, bool]]:
         """Each candidate's closest phrase's cosine to the text, best first."""
@@ -208,6 +217,14 @@ class Guesser:
         if best < self.cfg.threshold or best - other < self.cfg.margin:
             return None
         return Guess(name, is_kind, best, other)
+
+    def leaves_choice(self, answer: str) -> bool:
+        """Whether an answer to "which one would you like?" leaves the choice to the robot, in
+        whatever words ("I really don't care", "pick one for me"): nearer the language's
+        examples of such answers than its examples of others ("neither", "let me think")."""
+        v = self.encoder.encode([answer])[0]
+        yes, no = float((self.choice @ v).max()), float((self.other @ v).max())
+        return yes >= self.cfg.choice_threshold and yes - no >= self.cfg.choice_margin
 
     def _things(self, name: str, is_kind: bool) -> frozenset[str]:
         return frozenset(self.template.members(name)) if is_kind else frozenset((name,))

@@ -51,3 +51,33 @@ def test_what_a_guess_is_for(kitchen):
 def test_bad_config():
     with pytest.raises(ConfigError):
         GuessConfig(threshold=2.0)
+
+
+def test_an_answer_that_leaves_the_choice_in_other_words(guesser, kitchen):
+    """Words `any_choice` lacks still leave the choice; an answer that declines does not."""
+    from inteliplan.runtime.contract.request import read_cues
+
+    for text in ("makes no difference to me", "both are good, just pick"):
+        assert guesser.leaves_choice(text) and not read_cues(text, kitchen.lang).any_choice, text
+    for text in ("neither of those", "no, not that", "actually I want something else"):
+        assert not guesser.leaves_choice(text), text
+    # The language's own answer for it is one its cues read.
+    assert read_cues(kitchen.lang.say("choice_answer"), kitchen.lang).any_choice
+
+
+def test_the_episode_reads_such_an_answer_as_the_choice(kitchen):
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.episode import _as_choice
+
+    class Sure:
+        def leaves_choice(self, text):
+            return True
+
+    said = []
+    asked = C.Turn("bring me a drink", C.msg_candidates(kitchen.lang, ("coke", "water_bottle")))
+    assert _as_choice(Sure(), "makes no difference to me", asked, kitchen, said.append) == "you choose"
+    assert said == ["robot: I read 'makes no difference to me' as 'you choose'"]
+    # Not after another question, nor for an answer that names a thing.
+    other = C.Turn("bring me the coke", C.msg_not_seen(kitchen.lang, "coke"))
+    assert _as_choice(Sure(), "makes no difference to me", other, kitchen, said.append) == "makes no difference to me"
+    assert _as_choice(Sure(), "the coke", asked, kitchen, said.append) == "the coke"
