@@ -163,8 +163,8 @@ class GuessConfig:
     # An answer leaves the choice to the robot where it lies this close to one of the language's
     # `choice_answers`, and this much closer than to any of its `other_answers` (tuned on
     # examples/choice_answers_dev.jsonl).
-    choice_threshold: float = 0.40
-    choice_margin: float = 0.05
+    choice_threshold: float = 0.33
+    choice_margin: float = 0.02
 
     def __post_init__(self):
         for t, m in ((self.threshold, self.margin), (self.choice_threshold, self.choice_margin)):
