@@ -18,6 +18,9 @@ def test_plan_demo_shows_a_failure_and_a_recovery(tmp_path, capsys):
     assert "planner" in out and "vision" in out  # the Table V breakdown per round
     data = json.loads(trace.read_text())
     assert [r["reply_kind"] for r in data["rounds"]] == ["message", "plan"]
+    # the trace records how the request was read: one delivery step naming the orange
+    assert data["reading"]["mentions"] == [["orange", False]]
+    assert [(s["intent"], s["mentions"]) for s in data["reading"]["steps"]] == [("deliver", ["orange"])]
     # scored as eval scores a message: by its failure category and the object it names
     report = C.classify_message(C.parse_reply(data["rounds"][0]["raw_reply"]).text, EN)
     assert report == C.FailureReport("vision", ("orange",)), data["rounds"][0]["raw_reply"]
