@@ -68,7 +68,7 @@ class Preconditions:
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
       language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
-      cannot see into it; and none for what `<vision>` sees already;
+      cannot see into it;
     - a `pick` where its object stands (by `<vision>`) and a `place` at its target, as the
       strict world scores a plan (`skills.misplaced`): a pick leaves the robot where its
       object stood, a search where it found it; where that is not known, the rule waits for a
@@ -108,7 +108,6 @@ class Preconditions:
     max_steps: int = MAX_ACTIONS
     missing: frozenset[str] = frozenset()  # required objects no action of the plan has named yet
     stands: tuple[tuple[str, str], ...] = ()  # (object, where vision saw it): picks happen there
-    seen: frozenset[str] = frozenset()  # what vision sees: each instance, and an object seen as several
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -125,9 +124,7 @@ class Preconditions:
                              progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
                              missing=requested,
-                             stands=tuple(sorted({(i.name, i.location) for s in inputs.vision for i in s.instances})),
-                             seen=frozenset({i.name for s in inputs.vision for i in s.instances}
-                                            | {s.name for s in inputs.vision if s.instances and not s.is_category}))
+                             stands=tuple(sorted({(i.name, i.location) for s in inputs.vision for i in s.instances})))
 
     @staticmethod
     def hand_only(containers: frozenset[str], required: frozenset[str] = frozenset()) -> Preconditions:
@@ -196,8 +193,6 @@ class Preconditions:
             return False
         if self.stands and definition.drives and not self._drives_to_work(args[0]):
             return False
-        if definition.reveals == "object" and args[0] in self.seen:
-            return False  # vision sees it already: a search for it finds nothing new
         return not (definition.looks and self.at in self.containers - self.opened)
 
     def _drives_to_work(self, place: str) -> bool:
