@@ -67,12 +67,13 @@ class Language:
         sep, last = self.messages["list_separator"], self.messages["list_last"]
         return items[0] if len(items) == 1 else sep.join(items[:-1]) + last + items[-1]
 
-    def _words_re(self, key: str) -> re.Pattern[str]:
-        return re.compile(rf"\b(?:{self._alternatives(key)})\b", re.I)
+    def _words_re(self, *keys: str) -> re.Pattern[str]:
+        return re.compile(rf"\b(?:{self._alternatives(*keys)})\b", re.I)
 
-    def _alternatives(self, key: str) -> str:
+    def _alternatives(self, *keys: str) -> str:
+        words = {w for key in keys for w in self.words[key]}
         return "|".join(re.escape(w[:-1]) + r"\w*" if w.endswith("*") else re.escape(w)
-                        for w in sorted(self.words[key], key=len, reverse=True))
+                        for w in sorted(words, key=lambda w: (-len(w), w)))
 
     @cached_property
     def delivery(self) -> re.Pattern[str]:
@@ -125,9 +126,7 @@ class Language:
     @cached_property
     def verb(self) -> re.Pattern[str]:
         """A word that asks for an action or a motion: what starts a step of a request."""
-        return re.compile(rf"\b(?:{self._alternatives('action_verbs')}|{self._alternatives('motion_words')}"
-                          rf"|{self._alternatives('disposal')}|{self._alternatives('delivery_verbs')}"
-                          rf"|{self._alternatives('opening')}|{self._alternatives('closing')})\b", re.I)
+        return self._words_re("action_verbs", "motion_words", "disposal", "delivery_verbs", "opening", "closing")
 
     @cached_property
     def all_of(self) -> re.Pattern[str]:

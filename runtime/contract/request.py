@@ -198,6 +198,7 @@ class Step:
     intent: str
     mentions: tuple[str, ...]
     places: tuple[str, ...]
+    to: tuple[str, ...]  # the places it sends things to: not a source, not the person
 
 
 def _steps(request: Request) -> tuple[Step, ...]:
@@ -225,22 +226,24 @@ def _steps(request: Request) -> tuple[Step, ...]:
         spans = [s for s in request.spans if a <= s.start < b]
         things = tuple(dict.fromkeys(s.name for s in spans if s.sort in ("object", "kind")))
         places = tuple(dict.fromkeys(s.name for s in spans if s.sort == "place"))
-        intent = _intent(text[a:b], template, things, places)
+        to = tuple(p for p in _locations(text[a:b], template, sources=False) if template.locations[p].kind != "user")
+        intent = _intent(text[a:b], template, things, places, to)
         if things or places or intent != "other":
-            out.append(Step(a, b, intent, things, places))
+            out.append(Step(a, b, intent, things, places, to))
     return tuple(out)
 
 
-def _intent(clause: str, template: Template, things: tuple[str, ...], places: tuple[str, ...]) -> str:
-    cues = read_cues(clause, template.lang)
-    to = [p for p in _locations(clause, template, sources=False) if template.locations[p].kind != "user"]
-    lang = template.lang
+def _intent(clause: str, template: Template, things: tuple[str, ...], places: tuple[str, ...],
+            to: tuple[str, ...]) -> str:
+    cues, lang = read_cues(clause, template.lang), template.lang
     if cues.stop:
         return "stop"
     if cues.any_choice and not things:
         return "choose"
-    if lang.opening.search(clause) or lang.closing.search(clause):
-        return "open" if lang.opening.search(clause) else "close"
+    if lang.opening.search(clause):
+        return "open"
+    if lang.closing.search(clause):
+        return "close"
     if cues.disposal:
         return "dispose"
     if things and to and lang.verb.search(clause):  # "the chips on the table": where they stand
@@ -294,6 +297,7 @@ def _location_hits(text: str, template: Template) -> list[tuple[str, int, int, b
     return out
 
 
+@per_template
 def _articles(template: Template) -> str:
     return "|".join(re.escape(w) for w in sorted(template.lang.words["articles"], key=len, reverse=True))
 
@@ -617,12 +621,11 @@ def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
     place, a delivery's person."""
     template, out = request.template, {}
     for step in request.steps:
-        to = [p for p in step.places if p in request.destinations and template.locations[p].kind != "user"]
         # The person, where the step names them or brings ("my guest wants a coke at the table"
         # has a word for the speaker, but sends the coke to the table)
         person = template.user if template.user in step.places or read_cues(
             request.text[step.start:step.end], template.lang).delivery_verb else None
-        place = {"dispose": bins[0] if len(bins) == 1 else None, "put": to[0] if len(to) == 1 else None,
+        place = {"dispose": bins[0] if len(bins) == 1 else None, "put": step.to[0] if len(step.to) == 1 else None,
                  "deliver": person}.get(step.intent)
         for name in step.mentions:
             if place and name not in out:
