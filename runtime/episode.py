@@ -137,7 +137,7 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
 
 def _as_choice(guesser: Guesser, answer: str, asked: C.Turn, template: Template, say) -> str:
     """An answer to a question about a kind's candidates that leaves the choice to the robot in
-    words the language's `any_choice` lacks ("I really don't care") reads as the language's
+    words the language's `any_choice` lacks ("makes no difference to me") reads as the language's
     own answer for it, and the robot says so; any other answer is as it was."""
     lang, request = template.lang, read(answer, template)
     if (asked.result is not None or C.classify_message(asked.robot, lang).category != "ambiguous_task"

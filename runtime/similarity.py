@@ -220,7 +220,7 @@ class Guesser:
 
     def leaves_choice(self, answer: str) -> bool:
         """Whether an answer to "which one would you like?" leaves the choice to the robot, in
-        whatever words ("I really don't care", "pick one for me"): nearer the language's
+        whatever words ("makes no difference to me", "pick one for me"): nearer the language's
         examples of such answers than its examples of others ("neither", "let me think")."""
         v = self.encoder.encode([answer])[0]
         yes, no = float((self.choice @ v).max()), float((self.other @ v).max())
