@@ -23,7 +23,7 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
           "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words",
-          "opening", "closing", "choice_answers", "other_answers")
+          "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -127,6 +127,22 @@ class Language:
     def verb(self) -> re.Pattern[str]:
         """A word that asks for an action or a motion: what starts a step of a request."""
         return self._words_re("action_verbs", "motion_words", "disposal", "delivery_verbs", "opening", "closing")
+
+    @cached_property
+    def whereabouts(self) -> re.Pattern[str]:
+        """Words after which a place says where a thing is ("I left it in the drawer")."""
+        return self._words_re("whereabouts")
+
+    @cached_property
+    def where_or_verb(self) -> re.Pattern[str]:
+        """A word of being or a verb of an action: the last one before a place decides what it is."""
+        return self._words_re("whereabouts", "action_verbs", "motion_words", "disposal", "delivery_verbs",
+                              "opening", "closing")
+
+    @cached_property
+    def keeping(self) -> re.Pattern[str]:
+        """Words that ask the robot to keep a thing in its own hand ("get it in your gripper")."""
+        return self._words_re("keeping")
 
     @cached_property
     def all_of(self) -> re.Pattern[str]:

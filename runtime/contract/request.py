@@ -50,11 +50,21 @@ def read_cues(text: str, lang: Language) -> Cues:
 def _cues(text: str, lang: Language) -> Cues:
     sides = {a or b for a, b in lang.side.findall(text.lower())}
     disposal = lang.disposal.search(text) is not None
-    return Cues(lang.delivery.search(text) is not None, lang.delivery_verb.search(text) is not None,
+    verb = lang.delivery_verb.search(text) is not None
+    return Cues(_delivery(text, lang, verb), verb,
                 disposal, disposal and _speaker_only(text, lang), _count(text, lang),
                 lang.all_of.search(text) is not None, lang.any_choice.search(text) is not None,
                 sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None,
                 lang.negation.search(text) is not None)
+
+
+def _delivery(text: str, lang: Language, verb: bool) -> bool:
+    """A cue of delivery, but where the text asks the robot to keep the thing in its own hand,
+    only a verb of bringing or a word for the speaker is one: "get the cherry in your gripper"
+    asks for a pick ("get" and "hand" are delivery cues elsewhere), "hold it for me" a delivery."""
+    if lang.keeping.search(text) is None or verb:
+        return verb or lang.delivery.search(text) is not None
+    return any(m.group(0).lower() in lang.words["speaker"] for m in lang.delivery.finditer(text))
 
 
 def _count(text: str, lang: Language) -> int | None:
@@ -294,7 +304,27 @@ def _location_hits(text: str, template: Template) -> list[tuple[str, int, int, b
             source = template.lang.source_before.search(lowered[: m.start()]) is not None
             out.append((name, m.start() - 1, m.end() - 1, source))
         lowered = pattern.sub(lambda m: "#" * len(m.group(0)), lowered)
+    return _whereabouts(text, out, template.lang)
+
+
+def _whereabouts(text: str, hits: list[tuple[str, int, int, bool]], lang: Language) -> list[tuple[str, int, int, bool]]:
+    """A place is also a source where the words before it say where a thing is, not where it
+    goes: the last verb or word of being since the place named before ("I left the seven up in
+    the drawer", "the coke that is on the table"; but "put the can that is on the table in the
+    drawer" sends it to the drawer). The words are the language's `whereabouts`."""
+    ends = sorted(b for _, _, b, _ in hits)
+    out = []
+    for name, a, b, source in hits:
+        since = max((e for e in ends if e <= a), default=0)
+        out.append((name, a, b, source or _says_where(text[since:a], lang)))
     return out
+
+
+def _says_where(before: str, lang: Language) -> bool:
+    last = None
+    for m in lang.where_or_verb.finditer(before):
+        last = m
+    return last is not None and lang.whereabouts.fullmatch(last.group(0)) is not None
 
 
 @per_template

@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from inteliplan.runtime.contract.grammar import Action, Vocabulary
 from inteliplan.runtime.contract.inputs import PromptInputs
 from inteliplan.runtime.contract.messages import reply_messages
-from inteliplan.runtime.contract.request import read_cues
+from inteliplan.runtime.contract.request import read, read_cues
 from inteliplan.runtime.contract.rules import (
     RoundPlaces,
     asks_disposal,
@@ -108,6 +108,7 @@ class Preconditions:
     max_steps: int = MAX_ACTIONS
     missing: frozenset[str] = frozenset()  # required objects no action of the plan has named yet
     stands: tuple[tuple[str, str], ...] = ()  # (object, where vision saw it): picks happen there
+    blocked: bool = False  # all vision sees of something asked about is barred: only a message
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -124,7 +125,8 @@ class Preconditions:
                              progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
                              missing=requested,
-                             stands=tuple(sorted({(i.name, i.location) for s in inputs.vision for i in s.instances})))
+                             stands=_stands(inputs, template, requested),
+                             blocked=all_barred(inputs, frozenset(barred)))
 
     @staticmethod
     def hand_only(containers: frozenset[str], required: frozenset[str] = frozenset()) -> Preconditions:
@@ -155,6 +157,8 @@ class Preconditions:
         return not self.missing and not (self.release and self.fresh) and not owed
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
+        if self.blocked:
+            return False
         return self.keeps_preconditions(skill, args) and (not self.progress or self.makes_progress(skill, args))
 
     def makes_progress(self, skill: str, args: Sequence[str]) -> bool:
@@ -244,6 +248,31 @@ class Preconditions:
         if definition.releases:
             return replace(new, placed=self.placed | {args[0]}, fresh=False)
         return new
+
+
+def _stands(inputs: PromptInputs, template: Template, requested: frozenset[str]) -> tuple[tuple[str, str], ...]:
+    """Where each thing to pick stands: where vision saw it, or, for a required thing vision did
+    not see, the one place the request names as where it is ("I left the seven up in the
+    drawer, could you get it": the pick happens at the drawer). Only in a round with no history:
+    guidance may have moved it since ("I put it on the table")."""
+    seen = {(i.name, i.location) for s in inputs.vision for i in s.instances}
+    request = read(first_request(inputs), template)
+    sources = [p for p in request.places if p not in request.destinations and template.locations[p].kind != "user"]
+    if not inputs.history and len(sources) == 1:
+        placed = {name for name, _ in seen} | {inputs.state.holding}
+        seen |= {(o, sources[0]) for o in requested - placed}
+    return tuple(sorted(seen))
+
+
+def all_barred(inputs: PromptInputs, barred: frozenset[str]) -> bool:
+    """Is everything vision sees of what the round asks about a thing a plan may not pick (out
+    of reach, an instance nobody chose, a candidate nobody decided on), with the hand empty?
+    Then no plan can do what was asked, and every datagen reply to such a round is a message:
+    a plan could only search for what is in view (three searches for three bags of chips
+    nobody chose between). One thing in view that may be picked leaves plans open ("never
+    mind, bring me the apple instead" after the coke was out of reach)."""
+    seen = [s for s in inputs.vision if s.instances]
+    return bool(seen) and inputs.state.holding is None and all({i.name for i in s.instances} <= barred for s in seen)
 
 
 def visit_places(inputs: PromptInputs, template: Template) -> frozenset[str]:

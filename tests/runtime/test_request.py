@@ -24,7 +24,8 @@ NOT_THE_REQUEST = {
     "llm/pretokenize.py": "a tokenizer file's field",
 }
 PATTERNS = {"delivery", "delivery_verb", "disposal", "any_choice", "negation", "clause_break", "prohibition",
-            "count_word", "all_of", "side", "source_before", "stop", "verb", "opening", "closing", "motion"}
+            "count_word", "all_of", "side", "source_before", "stop", "verb", "opening", "closing", "motion",
+            "whereabouts", "where_or_verb", "keeping"}
 
 
 def _text_reads(path: Path) -> list[str]:
@@ -125,3 +126,24 @@ def test_spans_say_where_the_text_names_each_thing(kitchen):
 def test_steps_in_order_with_their_intent(kitchen, text, steps):
     got = [(s.intent, text[s.start:s.end], s.mentions, s.places) for s in R.read(text, kitchen).steps]
     assert got == steps
+
+
+@pytest.mark.parametrize(("text", "destinations"), [
+    ("I left the seven up in the drawer, could you get it", []),  # where it is, not where it goes
+    ("the mug is in the drawer, bring it to me", ["user"]),
+    ("put the coke that is on the table in the drawer", ["drawer"]),  # the drawer has its own verb
+    ("put the mug in the bowl", ["bowl"]),
+])
+def test_a_place_after_a_word_of_being_says_where_a_thing_is(kitchen, text, destinations):
+    request = R.read(text, kitchen)
+    assert list(request.destinations) == destinations
+    assert set(request.places) >= set(destinations)
+
+
+def test_a_thing_kept_in_the_robots_hand_is_no_delivery(kitchen):
+    lang = kitchen.lang
+    assert not R.read_cues("get the cherry in your gripper", lang).delivery  # a pick
+    assert not R.read_cues("take a mug in your hand", lang).delivery
+    assert R.read_cues("hold the mug for me", lang).delivery  # a word for the speaker
+    assert R.read_cues("keep it in your hand and bring it over", lang).delivery  # a verb of bringing
+    assert R.read_cues("get the cherry", lang).delivery

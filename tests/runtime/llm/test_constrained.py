@@ -268,12 +268,17 @@ def test_guidance_says_where_things_are_not_where_they_go(tiny):
 
 
 def test_of_several_instances_only_the_chosen_side(tiny):
-    """Two cups and no side named: no cup may be picked (the round calls for the question);
-    "the one on the right" leaves only the right cup, and requires it."""
+    """Two cups and no side named: no cup may be picked, and since nothing else is in view, no
+    plan may start (the round calls for the question); "the one on the right" leaves only the
+    right cup, and requires it."""
     cups = C.Sighting("cup", (C.Instance("cup_1", "shelf", "left"), C.Instance("cup_2", "shelf", "right")))
     asked = C.PromptInputs("bring me the cup", (cups,), (("cup", True),), C.RobotState("home"))
-    cons = fed_round(tiny, asked, "<robot>: go(shelf), ")  # where both stand
-    assert not accepts(cons, "pick(cup_1)") and not accepts(cons, "pick(cup_2)")
+    cons = fed_round(tiny, asked, "<robot>: ")
+    assert not accepts(cons, "go(shelf)") and not accepts(cons, "search(cup_1)") and accepts(cons, "Which one?")
+    with_pear = replace(asked, vision=(cups, C.Sighting("pear", (C.Instance("pear", "shelf"),))),
+                        feasibility=(("cup", True), ("pear", True)))
+    cons = fed_round(tiny, with_pear, "<robot>: go(shelf), ")  # a pear that may be picked: plans stay open
+    assert accepts(cons, "pick(pear)") and not accepts(cons, "pick(cup_1)") and not accepts(cons, "pick(cup_2)")
     question = C.msg_several(EN, "cup", cups.instances)
     answered = replace(asked, user="the one on the right", history=(C.Turn("bring me the cup", question),))
     assert C.required_objects(answered) == ("cup_2",)
@@ -298,8 +303,8 @@ def test_a_plan_for_a_destination_does_not_end_holding_and_candidates_wait_for_a
     assert cons.eos in cons.candidates().tolist()
     fruit = C.Sighting("fruit", (C.Instance("pear", "shelf"), C.Instance("apple", "shelf")), True)
     ask = C.PromptInputs("bring me a fruit", (fruit,), (("pear", True), ("apple", True)), C.RobotState("home"))
-    cons = fed_round(tiny, ask, "<robot>: go(shelf), ")
-    assert not accepts(cons, "pick(pear)") and not accepts(cons, "pick(apple)")
+    cons = fed_round(tiny, ask, "<robot>: ")
+    assert not accepts(cons, "go(shelf)") and not accepts(cons, "pick(pear)")  # only the question
 
 
 def test_what_the_rules_cut_stays_in_the_score(tiny):
@@ -669,3 +674,16 @@ def test_drives_go_where_the_work_is(tiny):
     assert accepts(held, "go(living_table)") and not accepts(held, "go(shelf)")
     unseen = replace(put, vision=(C.Sighting("pear"),), feasibility=(("pear", None),))
     assert accepts(fed_round(tiny, unseen, "<robot>: "), "go(living_table)")  # where is it? a search may tell
+
+
+def test_a_thing_vision_did_not_see_is_picked_where_the_request_says_it_is(tiny):
+    """"I left a strawberry in the drawer": vision has not seen it, but the pick happens at the
+    drawer, not at the person (a plan that opened the drawer and picked at the person ran before);
+    after guidance (a history), the rule waits for vision again."""
+    unseen = C.PromptInputs("I left a strawberry in the drawer, could you get it", (C.Sighting("strawberry"),),
+                            (("strawberry", None),), C.RobotState("home"))
+    cons = fed_round(tiny, unseen, "<robot>: go(drawer), open(drawer), ")
+    assert accepts(cons, "pick(strawberry)") and not accepts(cons, "go(user)")
+    assert Preconditions.for_round(unseen, TEMPLATES["hsr"]).stands == (("strawberry", "drawer"),)
+    later = replace(unseen, user="try again", history=(C.Turn(unseen.user, "<robot>: go(drawer)", "failed"),))
+    assert Preconditions.for_round(later, TEMPLATES["hsr"]).stands == ()
