@@ -78,8 +78,9 @@ class _State:
 def _plan_rules(rules: RoundRules) -> dict[str, tuple[Alternative, ...]]:
     """`sN ::= call more | ...` per state that can reach an end; `mN ::= (", " sN)?` or `", " sN`."""
     calls = action_calls(rules.vocab)
-    # Without `stands`: where things stand ties the rules to where the robot is, which is left out.
-    start = _State(replace(rules.preconditions, progress=False, at=None, stands=()))
+    # Without `stands` and `end_at`: where things stand and where a plan ends tie the rules to
+    # where the robot is, which is left out.
+    start = _State(replace(rules.preconditions, progress=False, at=None, stands=(), end_at=None))
     edges: dict[_State, list[tuple[str, _State]]] = {}
     todo = [start]
     while todo:

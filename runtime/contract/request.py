@@ -222,7 +222,8 @@ def _steps(request: Request) -> tuple[Step, ...]:
         if not text[a:b].strip(" ,;.!?"):
             continue
         verbless = clauses and not template.lang.verb.search(text[a:b])
-        opening = clauses and len(clauses) == 1 and not template.lang.verb.search(text[slice(*clauses[0])])
+        opening = (clauses and len(clauses) == 1 and not template.lang.verb.search(text[slice(*clauses[0])])
+                   and not (_names_thing(request, *clauses[0]) and _names_thing(request, a, b)))
         if verbless or opening:  # no verb of its own: it goes on ("the tea and the water bottle")
             clauses[-1] = (clauses[-1][0], b)  # or leads in ("the chips are stale, bin them")
         else:
@@ -237,22 +238,41 @@ def _steps(request: Request) -> tuple[Step, ...]:
         things = tuple(dict.fromkeys(s.name for s in spans if s.sort in ("object", "kind")))
         places = tuple(dict.fromkeys(s.name for s in spans if s.sort == "place"))
         to = tuple(p for p in _locations(text[a:b], template, sources=False) if template.locations[p].kind != "user")
-        intent = _intent(text[a:b], template, things, places, to)
+        intent = _intent(text[a:b], _masked(text, spans, a, b), template, things, places, to)
         if things or places or intent != "other":
             out.append(Step(a, b, intent, things, places, to))
     return tuple(out)
 
 
-def _intent(clause: str, template: Template, things: tuple[str, ...], places: tuple[str, ...],
+def _names_thing(request: Request, a: int, b: int) -> bool:
+    """Does the text name an object or kind between `a` and `b`? A verbless first clause that
+    names a thing, before one that names its own ("I'd like the apple, and put the sponge on
+    the counter"), is a step of its own; before one that only points back ("the chips are
+    stale, get rid of them"), it leads in."""
+    return any(a <= s.start < b and s.sort in ("object", "kind") for s in request.spans)
+
+
+def _masked(text: str, spans: list[Span], a: int, b: int) -> str:
+    """The clause with the places it names blanked: a place's words are no verb ("move the apple
+    to the close counter" closes nothing)."""
+    chars = list(text[a:b])
+    for s in spans:
+        if s.sort == "place":
+            chars[s.start - a:s.end - a] = " " * (s.end - s.start)
+    return "".join(chars)
+
+
+def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...], places: tuple[str, ...],
             to: tuple[str, ...]) -> str:
+    """`verbs`: the clause with its places blanked, where the words of opening and closing are read."""
     cues, lang = read_cues(clause, template.lang), template.lang
     if cues.stop:
         return "stop"
     if cues.any_choice and not things:
         return "choose"
-    if lang.opening.search(clause):
+    if lang.opening.search(verbs):
         return "open"
-    if lang.closing.search(clause):
+    if lang.closing.search(verbs):
         return "close"
     if cues.disposal:
         return "dispose"
@@ -641,32 +661,93 @@ def read_parts(text: str, template: Template) -> Parts:
     else:
         to = places[0] if len(places) == 1 else None
     some_thing = not request.mentions and bool(set(request.words) & set(lang.words["thing_words"]))
-    targets = _step_targets(request, bins) if moves else {}
+    targets = _step_targets(request, bins)
+    if targets and not moves:  # a step sends a thing somewhere ("get me two of the snacks")
+        moves = tuple((n, k) for n, k in request.mentions if n not in prohibited)
+    targets = {n: p for n, p in targets.items() if n not in prohibited}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
                  to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing)
 
 
 def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
-    """Each thing's place by the step that names it: a disposal's bin (the one bin), a put's one
-    place, a delivery's person."""
-    template, out = request.template, {}
+    """Each thing's place by the step that names it:
+    - a put: the place that follows the thing in the step ("bring the 7up to the table and the
+      apple to me"; "the tea and the water bottle to the table" share one);
+    - a delivery: the person, where the step names them or brings; else the place that follows
+      ("I want the mug on the shelf", "my guest wants a coke at the table"); else the person,
+      where the step has a word for the speaker ("I'd like the apple");
+    - a disposal: the one bin, but for a thing another place follows (it may say where it
+      stands, "the chips on the table", or where it goes: not known).
+    A thing the robot is to keep in its hand has none."""
+    template, lang, out = request.template, request.template.lang, {}
     for step in request.steps:
-        # The person, where the step names them or brings ("my guest wants a coke at the table"
-        # has a word for the speaker, but sends the coke to the table)
-        person = template.user if template.user in step.places or read_cues(
-            request.text[step.start:step.end], template.lang).delivery_verb else None
-        place = {"dispose": bins[0] if len(bins) == 1 else None, "put": step.to[0] if len(step.to) == 1 else None,
-                 "deliver": person}.get(step.intent)
+        clause = request.text[step.start:step.end]
+        following = _following_places(request, step)
+        if lang.keeping.search(clause) and not read_cues(clause, lang).delivery_verb:
+            continue
         for name in step.mentions:
+            place = _target(step, name, following, clause, template, bins)
             if place and name not in out:
                 out[name] = place
     return out
 
 
+def _target(step: Step, name: str, following: dict[str, str], clause: str, template: Template,
+            bins: list[str]) -> str | None:
+    lang = template.lang
+    if step.intent == "dispose":
+        bin_ = bins[0] if len(bins) == 1 else None
+        return bin_ if following.get(name, bin_) == bin_ else None
+    if step.intent == "put":
+        return following.get(name)
+    if step.intent == "deliver":
+        if template.user in step.places or read_cues(clause, lang).delivery_verb:
+            return template.user
+        return following.get(name) or (template.user if _speaker(clause, lang) else None)
+    return None
+
+
+def _speaker(clause: str, lang: Language) -> bool:
+    return any(m.group(0).lower() in lang.words["speaker"] for m in lang.delivery.finditer(clause))
+
+
+_ASIDE = re.compile(r"\s-\s|[\[\](){}:;]")
+
+
+def _aside(text: str, start: int, end: int) -> int:
+    """Where an aside starts after a thing ("the iced tea please - vision: tea at far_counter"): a
+    place past it says nothing about where the thing goes."""
+    m = _ASIDE.search(text, start, end)
+    return m.start() if m else end
+
+
+def _following_places(request: Request, step: Step) -> dict[str, str]:
+    """Thing -> the last place, not a source, between it and the next thing the step names; a
+    thing with none there goes where the next one goes ("the tea and the water bottle to the
+    table")."""
+    named = [s for s in request.spans if step.start <= s.start < step.end and s.sort in ("object", "kind")]
+    things = list({s.name: s for s in reversed(named)}.values())[::-1]  # a thing's first mention
+    if not things:
+        return {}
+    hits = [(a, name) for name, a, _, source in _location_hits(request.text, request.template)
+            if not source and step.start <= a < step.end]
+    ends = [min(e, _aside(request.text, t.end, e)) for t, e in
+            zip(things, [t.start for t in things[1:]] + [step.end], strict=True)]
+    dests: list[str | None] = [next((n for a, n in sorted(hits, reverse=True) if t.end <= a < e), None)
+                               for t, e in zip(things, ends, strict=True)]
+    for i in range(len(dests) - 2, -1, -1):
+        dests[i] = dests[i] or dests[i + 1]
+    out: dict[str, str] = {}
+    for t, d in zip(things, dests, strict=True):
+        if d is not None:
+            out.setdefault(t.name, d)
+    return out
+
+
 def _final_place(raw: str, template: Template) -> str | None:
     """The place the request's last clause sends the robot to, where the request has more than
-    one clause and the last names one place and no thing, and not as a source ("..., then go
-    home"; not "bring me the apple from the table")."""
+    one clause and the last names one place, no thing and a word of motion, and not as a source
+    ("..., then go home"; not "bring me the apple from the table")."""
     starts = [m.end() for m in template.lang.clause_break.finditer(raw)]
     if not starts:
         return None
@@ -675,6 +756,8 @@ def _final_place(raw: str, template: Template) -> str | None:
         last = raw[starts[-2]:starts[-1]] if len(starts) > 1 else ""
     clause = read(last, template)
     if len(clause.destinations) != 1 or clause.mentions or len(clause.places) != 1:
+        return None
+    if not template.lang.motion.search(last):  # "I'm thirsty, what can you get me" sends no one
         return None
     return clause.destinations[0]
 

@@ -20,6 +20,7 @@ from inteliplan.runtime.contract.rules import (
     plan_objects,
     required_objects,
     round_places,
+    round_texts,
     unchosen_instances,
     undecided_candidates,
     unreachable_objects,
@@ -64,6 +65,9 @@ class Preconditions:
       to them (`contract.asks_delivery`);
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
+    - a thing the request sends to one place (`Parts.targets`: "the 7up to the table and the
+      apple to me") is placed there only, and carried only there; a plan ends where the
+      request's last clause sends the robot (`Parts.end_at`: "..., then come back to me");
     - where the task names a destination (`contract.names_destination`), asks for something to
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
       language file's `delivery_verbs`), the plan does not end holding what it picked;
@@ -83,7 +87,8 @@ class Preconditions:
     - a `turn` is followed by a `search` (a plan does not end on one either);
     - no action twice with nothing changed in the world in between (the hand, what is placed,
       what is open): driving back to look again where nothing moved is a loop;
-    - at most `max_steps` actions (`step_bound`: what the round's objects and places can need).
+    - at most `max_steps` actions (`step_bound`: what the round's objects and places can need);
+    - nothing more once the plan may end where the request's last clause sends the robot.
     Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
     yet), or the bound is reached, the plan may end there; its end token then scores against the
     continuations the rules cut (`ReplyConstraint.scope`), plus INCOMPLETE_END, so that such a
@@ -109,6 +114,8 @@ class Preconditions:
     missing: frozenset[str] = frozenset()  # required objects no action of the plan has named yet
     stands: tuple[tuple[str, str], ...] = ()  # (object, where vision saw it): picks happen there
     blocked: bool = False  # all vision sees of something asked about is barred: only a message
+    targets: tuple[tuple[str, str], ...] = ()  # (object, the one place the request sends it): placed only there
+    end_at: str | None = None  # where the request sends the robot last ("..., then come back to me")
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -126,7 +133,8 @@ class Preconditions:
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
                              missing=requested,
                              stands=_stands(inputs, template, requested),
-                             blocked=all_barred(inputs, frozenset(barred)))
+                             blocked=all_barred(inputs, frozenset(barred)), targets=_targets(inputs, template),
+                             end_at=_end_at(inputs, template))
 
     @staticmethod
     def hand_only(containers: frozenset[str], required: frozenset[str] = frozenset()) -> Preconditions:
@@ -154,7 +162,8 @@ class Preconditions:
     def may_end(self) -> bool:
         """Every required object acted on, nothing left in hand that must go, no `then` owed."""
         owed = self.progress and self.last is not None and SKILLS[self.last].then is not None
-        return not self.missing and not (self.release and self.fresh) and not owed
+        there = self.end_at is None or self.at == self.end_at
+        return not self.missing and not (self.release and self.fresh) and not owed and there
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if self.blocked:
@@ -168,6 +177,8 @@ class Preconditions:
         """Which progress rule the action would break, or None."""
         if self.steps >= self.max_steps:
             return "longer than the round needs"
+        if self.end_at is not None and self.steps > 0 and self.holding is None and self.may_end():
+            return "done where the request ends"
         if (skill, tuple(args), self._state()) in self.tried:
             return "a repeat with nothing changed"
         then = SKILLS[self.last].then if self.last else None
@@ -193,6 +204,8 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
+        if definition.releases and dict(self.targets).get(args[0], args[-1]) != args[-1]:
+            return False
         if self.stands and misplaced(Action(skill, tuple(args)), self.at, dict(self.stands).get(args[0])):
             return False
         if self.stands and definition.drives and not self._drives_to_work(args[0]):
@@ -207,6 +220,9 @@ class Preconditions:
         if place in self.visits:
             return True
         if self.holding is not None:  # what this plan picked goes where the round puts things
+            target = dict(self.targets).get(self.holding)
+            if self.fresh and target is not None:
+                return place == target
             return not self.fresh or self.places is None or place in self.places.destinations
         if place in self.containers:
             return True
@@ -262,6 +278,29 @@ def _stands(inputs: PromptInputs, template: Template, requested: frozenset[str])
         placed = {name for name, _ in seen} | {inputs.state.holding}
         seen |= {(o, sources[0]) for o in requested - placed}
     return tuple(sorted(seen))
+
+
+def _end_at(inputs: PromptInputs, template: Template) -> str | None:
+    """The place the request's last clause sends the robot to (`Parts.end_at`): the plan ends
+    there. Where the person named a place later in the round, the rule waits (as `_targets`)."""
+    if any(read(text, template).destinations for text in round_texts(inputs)[1:]):
+        return None
+    return read(first_request(inputs), template).parts.end_at
+
+
+def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str], ...]:
+    """Where the request sends each thing it names (`Parts.targets`: "bring the 7up to the table
+    and the apple to me"), for each object vision reports of it: such a thing is placed there
+    only. Where the person named a place later in the round ("no, on the far counter"), the
+    request's places may no longer hold, and the rule waits."""
+    if any(read(text, template).destinations for text in round_texts(inputs)[1:]):
+        return ()
+    targets = read(first_request(inputs), template).parts.targets
+    out = {name: place for name, place in targets.items()}
+    for s in inputs.vision:
+        if s.name in targets:
+            out |= {i.name: targets[s.name] for i in s.instances}
+    return tuple(sorted(out.items()))
 
 
 def all_barred(inputs: PromptInputs, barred: frozenset[str]) -> bool:

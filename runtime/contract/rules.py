@@ -63,14 +63,16 @@ def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> 
     the side named last (this turn first, then the history, newest first); all of its
     instances, or all of a category's candidates, where the task asks for all of them or for as
     many as are seen ("both cups", "two cans", "both fruits"); once the person answers a
-    category's candidates with "any of them", the first one listed; and the one standing at the
-    place a fetch or a disposal names as its source (with the template). No entry where nothing picks them out."""
+    category's candidates with "any of them", the first one listed (as many as a count says:
+    "any two"); and the one standing at the place a fetch or a disposal names as its source
+    (with the template). No entry where nothing picks them out."""
     lang = template.lang if template else load_language()
     texts = [inputs.user, *(t.user for t in reversed(inputs.history))]
     side = next((s for s in (named_side(t, lang) for t in texts) if s), None)
     task = read_cues(first_request(inputs), lang)
     count, every = task.count, task.every
     any_answer = any(read_cues(t, lang).any_choice for t in round_texts(inputs)[1:])
+    answer_count = next((c for t in reversed(round_texts(inputs)[1:]) if (c := read_cues(t, lang).count)), None)
     source = _named_source(inputs, template) if template else None
     out = {}
     for s in inputs.vision:
@@ -83,8 +85,8 @@ def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> 
                 out[s.name] = match
         elif every or count == len(names):  # "both cans", "all the drinks", "two fruits" of two
             out[s.name] = names
-        elif s.is_category and any_answer:
-            out[s.name] = names[:1]
+        elif s.is_category and any_answer:  # as many as the task or the answer counts ("any two")
+            out[s.name] = names[:answer_count or count or 1]
         elif source and len(there := tuple(i.name for i in s.instances if i.location == source)) == 1:
             out[s.name] = there
     return out

@@ -147,3 +147,24 @@ def test_a_thing_kept_in_the_robots_hand_is_no_delivery(kitchen):
     assert R.read_cues("hold the mug for me", lang).delivery  # a word for the speaker
     assert R.read_cues("keep it in your hand and bring it over", lang).delivery  # a verb of bringing
     assert R.read_cues("get the cherry", lang).delivery
+
+
+@pytest.mark.parametrize(("text", "targets"), [
+    ("bring the 7up to the table and the apple to me", {"seven_up": "table", "apple": "user"}),
+    ("Bring the tea and the water bottle to the table", {"tea": "table", "water_bottle": "table"}),
+    ("I'd like the apple, and please put the sponge on the close counter",
+     {"apple": "user", "sponge": "close_counter"}),
+    ("move the apple to the close counter, and throw away the redbull", {"apple": "close_counter", "redbull": "trash"}),
+    ("my guest wants a coke at the table", {"coke": "table"}),
+    ("I need the iced tea please - vision: tea at far_counter", {"tea": "user"}),  # an aside says nothing
+    ("the chips on the table are stale, get rid of them", {}),  # the table may say where they stand
+])
+def test_each_thing_goes_where_its_own_words_send_it(kitchen, text, targets):
+    assert R.read(text, kitchen).parts.targets == targets
+
+
+def test_the_robot_ends_where_a_last_clause_of_motion_sends_it(kitchen):
+    assert R.read("take the water bottle to the table and come back to me", kitchen).parts.end_at == "user"
+    far = R.read("bring me the water bottle and then go back to the far counter", kitchen)
+    assert far.parts.end_at == "far_counter"
+    assert R.read("I'm thirsty, what can you get me", kitchen).parts.end_at is None  # no word of motion

@@ -687,3 +687,20 @@ def test_a_thing_vision_did_not_see_is_picked_where_the_request_says_it_is(tiny)
     assert Preconditions.for_round(unseen, TEMPLATES["hsr"]).stands == (("strawberry", "drawer"),)
     later = replace(unseen, user="try again", history=(C.Turn(unseen.user, "<robot>: go(drawer)", "failed"),))
     assert Preconditions.for_round(later, TEMPLATES["hsr"]).stands == ()
+
+
+def test_each_thing_is_placed_where_the_request_sends_it_and_the_plan_ends_where_it_says(tiny):
+    """"The apple to the shelf and the pear to me": the apple is placed on the shelf only; "...,
+    then come back to me": the plan may not end at the shelf, and after the drive back it ends."""
+    seen = (C.Sighting("apple", (C.Instance("apple", "living_table"),)),
+            C.Sighting("pear", (C.Instance("pear", "living_table"),)))
+    both = C.PromptInputs("bring the apple to the shelf and the pear to me", seen, (("apple", True), ("pear", True)),
+                          C.RobotState("home"))
+    cons = fed_round(tiny, both, "<robot>: go(living_table), pick(apple), ")
+    assert not accepts(cons, "go(user)") and accepts(cons, "go(shelf)")
+    back = C.PromptInputs("put the apple on the shelf, then come back to me", seen[:1], (("apple", True),),
+                          C.RobotState("home"))
+    cons = fed_round(tiny, back, "<robot>: go(living_table), pick(apple), go(shelf), place(apple, shelf)")
+    assert cons.eos not in cons.candidates().tolist()
+    cons = fed_round(tiny, back, "<robot>: go(living_table), pick(apple), go(shelf), place(apple, shelf), go(user)")
+    assert cons.candidates().tolist() == [cons.eos]  # done where the request ends: nothing more
