@@ -73,7 +73,7 @@ def step(template: Template, state: WorldState, action: Action, strict: bool = T
     a place at its target, where a `go`, an open or a close took the robot, or a search that found
     the object (it walks to what it finds). Not strict (the world before 2026-12-23;
     `bench/strict_world.py` measures what it let pass): a pick and a place walk there by
-    themselves, as MuJoCo's skills still do."""
+    themselves, as MuJoCo's skills do where `MujocoRobot.strict` is off."""
     if action.skill not in SKILLS:
         raise StepError(f"unknown skill {action.skill}")
     kinds = template.skills.get(action.skill)

@@ -38,6 +38,7 @@ from inteliplan.runtime.sim.vision import (
     object_geoms,
     start_capture,
 )
+from inteliplan.runtime.skills import SKILLS, Hand, after, misplaced
 from inteliplan.runtime.symbolic_world import HAND, SIDES, WorldState, base_name
 from inteliplan.runtime.template import Template
 
@@ -68,6 +69,10 @@ class MujocoRobot(Robot):
     detector: Detector | None = None
     last_timings: dict[str, float] = field(default_factory=dict)
     scene: dict = field(default_factory=dict)  # the scene dict it was built from: a recording's replay rebuilds it
+    # As the symbolic world scores a plan (`skills.misplaced`): a pick only where its object
+    # stands, a place only at its target. False: the skills walk there by themselves (the
+    # MuJoCo robot before 2026-12-24).
+    strict: bool = True
 
     def __post_init__(self):
         self.rng = random.Random(self.seed)
@@ -286,7 +291,28 @@ class MujocoRobot(Robot):
         registered = MOTIONS[action.skill]
         if action.skill in self.faults and not registered.physical_faults:
             return SkillResult(False, self.faults.pop(action.skill), "injected")
-        return registered.run(self, *args)
+        call = C.Action(action.skill, args)
+        reason = self._misplaced(call) if self.strict else None
+        if reason:
+            return SkillResult(False, reason, "precondition")
+        result = registered.run(self, *args)
+        if result.ok:
+            self.at = self._stands_after(call)
+        return result
+
+    def _stands_after(self, call: C.Action) -> str | None:
+        """Where the skill's definition leaves the robot: an open at the container, and a search
+        at what it found (it may have seen the apple on the table from beside the shelf; its
+        pick then walks the rest, as the symbolic world's search does)."""
+        if SKILLS[call.skill].reveals == "object" and call.args[0] in self.sim.objects:
+            return self.locate(self.sim.body_pos(call.args[0])) or self.at
+        return after(Hand(self.holding, frozenset(), self.at), call).at or self.at
+
+    def _misplaced(self, call: C.Action) -> str | None:
+        where = None
+        if SKILLS[call.skill].grasps and call.args[0] in self.sim.objects:
+            where = self.locate(self.sim.body_pos(call.args[0]))
+        return misplaced(call, self.at, where)
 
     def move_object(self, obj: str, to: str) -> MujocoRobot:
         """The person helps: they put the object on a free spot of `to`."""

@@ -144,8 +144,9 @@ def skill_pick(robot, obj: str) -> SkillResult:
     seen = robot.look()
     where = robot.last_seen.get(obj)
     if obj not in seen and where not in (None, robot.at):
-        # pick approaches what was seen elsewhere, as the symbolic skill does: a plan may leave out
-        # its go (or name another place) and still be the same plan (runtime/symbolic_world.py::_pick)
+        # pick approaches what was seen elsewhere: only a robot that is not strict gets here
+        # (`MujocoRobot.strict`; a strict one refuses a pick away from its object, as the
+        # symbolic world does)
         moved = skill_go(robot, where)
         if not moved.ok:
             return moved

@@ -113,7 +113,8 @@ def test_search_walks_the_room_when_the_local_look_fails(scene_file):
     r = hsr_robot(scene_file, [{"name": "apple", "at": "dining_table", "hidden": True}])
     result = act(r, "search(apple)")
     assert result.ok and result.info["places"] >= 1 and 0 < result.info["sim_s"] <= 60
-    assert r.at != "home" and result.reason == f"seen from the {r.at}"
+    assert result.reason.startswith("seen from the ") and result.reason != "seen from the home"
+    assert r.at == "dining_table"  # a search leaves the robot at what it found, as in the symbolic world
     assert act(r, "pick(apple)").ok and r.holding == "apple"
 
 
@@ -186,3 +187,18 @@ def test_a_tall_can_grasped_level_is_set_down_upright(scene_file):
     run(r, "go(far_counter)", "pick(tea)", "go(bowl)", "place(tea, bowl)")
     up = r.sim.data.xmat[r.sim.model.body("tea").id].reshape(3, 3)[2, 2]
     assert r.locate(r.sim.body_pos("tea")) == "bowl" and up > 0.95
+
+
+def test_a_strict_robot_picks_only_where_the_object_stands_and_places_only_at_the_target(scene_file):
+    """As the symbolic world scores a plan: a pick away from its object and a place away from its
+    target are refused (preconditions); the robot that is not strict walks there by itself."""
+    objects = [{"name": "apple", "at": "dining_table"}]
+    r = hsr_robot(scene_file, objects)
+    refused = act(r, "pick(apple)")
+    assert not refused.ok and refused.kind == "precondition" and "not at the dining_table" in refused.reason
+    run(r, "go(dining_table)", "pick(apple)")
+    refused = act(r, "place(apple, kitchen_counter)")
+    assert not refused.ok and refused.kind == "precondition" and r.holding == "apple"
+    walker = hsr_robot(scene_file, objects)
+    walker.strict = False
+    assert act(walker, "pick(apple)").ok and walker.holding == "apple"
