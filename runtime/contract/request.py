@@ -64,7 +64,7 @@ def _delivery(text: str, lang: Language, verb: bool) -> bool:
     asks for a pick ("get" and "hand" are delivery cues elsewhere), "hold it for me" a delivery."""
     if lang.keeping.search(text) is None or verb:
         return verb or lang.delivery.search(text) is not None
-    return any(m.group(0).lower() in lang.words["speaker"] for m in lang.delivery.finditer(text))
+    return _speaker(text, lang)
 
 
 def _count(text: str, lang: Language) -> int | None:
@@ -707,8 +707,9 @@ def _target(step: Step, name: str, following: dict[str, str], clause: str, templ
     return None
 
 
-def _speaker(clause: str, lang: Language) -> bool:
-    return any(m.group(0).lower() in lang.words["speaker"] for m in lang.delivery.finditer(clause))
+def _speaker(text: str, lang: Language) -> bool:
+    """Does the text hold a word for the speaker ("I'd like the apple", "hold it for me")?"""
+    return any(m.group(0).lower() in lang.words["speaker"] for m in lang.delivery.finditer(text))
 
 
 _ASIDE = re.compile(r"\s-\s|[\[\](){}:;]")
