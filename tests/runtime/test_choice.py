@@ -114,3 +114,17 @@ def test_a_counted_kind_takes_that_many_and_requires_them():
 
     assert [c.taken for c in choices] == [("water_bottle", "tea")]  # the one here, then the bowl: nearer
     assert set(required_objects(out, K)) == {"water_bottle", "tea"}
+
+
+def test_any_two_after_the_question_takes_two():
+    """"Get me two of the snacks", asked which, "any two": two of the three are chosen; "any of
+    them" takes as many as the task counts."""
+    from inteliplan.runtime.contract import chosen_instances
+
+    names = ("rice_chips", "energy_bar", "kettle_chips")
+    snacks = (Sighting("food", tuple(Instance(n, "table") for n in names), True),)
+    asked = Turn("get me two of the snacks", "I found rice_chips, energy_bar and kettle_chips. Which one?")
+    assert chosen_instances(_inputs("any two", history=[asked], vision=snacks), K)["food"] == names[:2]
+    assert chosen_instances(_inputs("any of them", history=[asked], vision=snacks), K)["food"] == names[:2]
+    one = Turn("get me a snack", asked.robot)
+    assert chosen_instances(_inputs("any of them", history=[one], vision=snacks), K)["food"] == names[:1]
