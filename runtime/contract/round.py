@@ -41,8 +41,10 @@ class RoundRules:
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> RoundRules:
         pre = Preconditions.for_round(inputs, template, progress)
-        return RoundRules(Vocabulary.for_scene(template, plan_objects(inputs)), tuple(pre.requested),
-                          reply_messages(inputs, template), pre)
+        messages = reply_messages(inputs, template)
+        if pre.blocked and not messages:  # nothing left to say (said in an earlier turn): a plan may try
+            pre = replace(pre, blocked=False)
+        return RoundRules(Vocabulary.for_scene(template, plan_objects(inputs)), tuple(pre.requested), messages, pre)
 
 
 @dataclass(frozen=True)

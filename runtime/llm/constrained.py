@@ -154,7 +154,10 @@ class ReplyConstraint:
         return self.budget - self.used >= self.longest + 3 and bool(self.root.children)
 
     def _message_fits(self) -> bool:
-        return bool(self.mroot.children) and self.budget - self.used >= self.longest_message + 2
+        # Where no plan may start (Preconditions.blocked), a listed message is the only reply, whatever
+        # the budget: the length budget may cut a long one, as it would cut free text.
+        fits = self.budget - self.used >= self.longest_message + 2 or not self.root.children
+        return bool(self.mroot.children) and fits
 
     def _free_ok(self) -> bool:
         """Free text: without a message list, or as the way out when nothing listed fits."""

@@ -652,14 +652,15 @@ def test_a_reply_out_of_time_is_a_planner_failure_never_a_plan(tiny_ckpt):
 def test_the_rounds_gbnf_accepts_every_complete_reply_of_the_decoder(tiny, dataset, seed):
     """llama.cpp under the exported grammar (runtime/contract/gbnf.py) may write whatever this
     decoder writes: a random model sampling hot, on datagen's rounds. Only a plan the decoder had
-    to end incomplete (a dead end or the budget: INCOMPLETE_END) is outside the grammar."""
+    to end incomplete (a dead end or the budget: INCOMPLETE_END), or a listed message the token
+    budget cut (the only reply of a round where no plan may start), is outside the grammar."""
     rng = random.Random(seed)
     template = load_template(json.loads((dataset / "manifest.json").read_text())["template"])
     lines = (dataset / "train.jsonl").read_text().splitlines()
     rules = RoundRules.for_round(C.PromptInputs.from_dict(json.loads(rng.choice(lines))["meta"]["inputs"]), template)
     cons = planner_constraint(tiny.tokenizer, rules, 160)
     g = generate(tiny.model, tiny.tokenizer, [5, 6, 7, 8], SamplingConfig(1.0, max_new_tokens=160, seed=seed), cons)
-    incomplete = cons.state[0] == "E" and not cons.pre.may_end()
+    incomplete = cons.state[0] == "E" and not cons.pre.may_end() or cons.state[0] == "M" and g.stopped == "length"
     assert accepts_gbnf(round_gbnf(rules), g.text) or incomplete, g.text
 
 
