@@ -282,10 +282,15 @@ def _stands(inputs: PromptInputs, template: Template, requested: frozenset[str])
     return tuple(sorted(seen))
 
 
+def _later_place(inputs: PromptInputs, template: Template) -> bool:
+    """Did the person name a destination after the task, in this round ("no, on the far counter")?"""
+    return any(read(text, template).destinations for text in round_texts(inputs)[1:])
+
+
 def _end_at(inputs: PromptInputs, template: Template) -> str | None:
     """The place the request's last clause sends the robot to (`Parts.end_at`): the plan ends
     there. Where the person named a place later in the round, the rule waits (as `_targets`)."""
-    if any(read(text, template).destinations for text in round_texts(inputs)[1:]):
+    if _later_place(inputs, template):
         return None
     return read(first_request(inputs), template).parts.end_at
 
@@ -295,7 +300,7 @@ def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str],
     and the apple to me"), for each object vision reports of it: such a thing is placed there
     only. Where the person named a place later in the round ("no, on the far counter"), the
     request's places may no longer hold, and the rule waits."""
-    if any(read(text, template).destinations for text in round_texts(inputs)[1:]):
+    if _later_place(inputs, template):
         return ()
     targets = read(first_request(inputs), template).parts.targets
     out = {name: place for name, place in targets.items()}
