@@ -9,11 +9,12 @@ One JSON object per line:
      "goal": {"at": [["coke", "drawer"]], "holding": null, "robot_at": null, "closed": ["drawer"]},
      "guidance": ["it's on the far counter"], "expect": "plan"}
 
-`guidance` (a list of the person's replies), `family` (a label the report groups by) and
-`expect` (plan, or a failure category) are optional. The goal may also list `visits` (places the
-plan must go to, in any order) and `any_of` (a list of goals, any one of which passes; the
-goal's own keys hold in each). Two of a kind are `coke_1`, `coke_2`. Errors give the line and
-field; unknown names and keys come with the closest valid ones, and nothing is silently dropped.
+`guidance` (a list of the person's replies), `family` (a label the report groups by) and `expect`
+(plan, or a failure category) are optional. The goal may also list `opened` (containers left open),
+`visits` (places the plan must go to, in any order) and `any_of` (a list of goals, any one of which
+passes; the goal's own keys hold in each). Two of a kind are `coke_1`, `coke_2`. Errors give the
+line and field; unknown names and keys come with the closest valid ones, and nothing is silently
+dropped.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from inteliplan.runtime.template import Template
 
 TASK_KEYS = {"id", "family", "instruction", "start", "goal", "guidance", "expect"}
 START_KEYS = ("robot", "objects", "open")
-GOAL_KEYS = {"at", "holding", "robot_at", "closed", "visits", "any_of"}
+GOAL_KEYS = {"at", "holding", "robot_at", "closed", "opened", "visits", "any_of"}
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,7 @@ def _parse_goals(goal: dict, objects: dict, template: Template, path: Path, line
         where = f"goal.any_of[{i}]."
         _keys(_object(option, path, line, where[:-1]), GOAL_KEYS - {"any_of"}, path, line, where)
         merged = {**common, **option}
-        for key in ("at", "closed", "visits"):  # lists add up; the rest the option settles
+        for key in ("at", "closed", "opened", "visits"):  # lists add up; the rest the option settles
             if key in common and key in option:
                 merged[key] = [*_list(common[key], path, line, f"goal.{key}"),
                                *_list(option[key], path, line, f"{where}{key}")]
@@ -139,12 +140,14 @@ def _parse_goal(goal: dict, objects: dict, template: Template, path: Path, line:
         _name(path, line, f"{where}robot_at", robot_at, template.locations, "location")
     closed = tuple(_name(path, line, f"{where}closed[{i}]", c, template.containers, "container")
                    for i, c in enumerate(_list(goal.get("closed", []), path, line, f"{where}closed")))
+    opened = tuple(_name(path, line, f"{where}opened[{i}]", c, template.containers, "container")
+                   for i, c in enumerate(_list(goal.get("opened", []), path, line, f"{where}opened")))
     visits = tuple(_name(path, line, f"{where}visits[{i}]", v, template.locations, "location")
                    for i, v in enumerate(_list(goal.get("visits", []), path, line, f"{where}visits")))
-    if not (pairs or holding or robot_at or closed or visits):
-        raise _field(path, line, where.rstrip("."), "at least one of at, holding, robot_at, closed, visits")
+    if not (pairs or holding or robot_at or closed or opened or visits):
+        raise _field(path, line, where.rstrip("."), "at least one of at, holding, robot_at, closed, opened, visits")
     touches = tuple(dict.fromkeys([o for o, _ in pairs] + ([holding] if holding else [])))
-    return Goal(tuple(pairs), holding, robot_at, closed, touches, visits)
+    return Goal(tuple(pairs), holding, robot_at, closed, touches, visits, opened)
 
 
 def _parse_expect(expect, path: Path, line: int) -> str | None:

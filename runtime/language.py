@@ -23,7 +23,8 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
           "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words",
-          "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping")
+          "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
+          "object_pronouns", "all_idioms", "accompanying", "politeness")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -147,6 +148,18 @@ class Language:
     @cached_property
     def all_of(self) -> re.Pattern[str]:
         return self._words_re("all_of")
+
+    @cached_property
+    def all_idiom(self) -> re.Pattern[str]:
+        """Phrases whose word for "all" counts no things ("I've been running all morning")."""
+        return self._words_re("all_idioms")
+
+    @cached_property
+    def accompanying(self) -> re.Pattern[str]:
+        """Words after which a thing is what the asked-for one goes with ("something salty to go
+        with my drink"), not a thing asked for."""
+        articles = self._alternatives("articles")
+        return re.compile(rf"\b(?:{self._alternatives('accompanying')})\s+(?:(?:{articles})\s+)?$", re.I)
 
     @cached_property
     def side(self) -> re.Pattern[str]:

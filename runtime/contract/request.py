@@ -53,7 +53,7 @@ def _cues(text: str, lang: Language) -> Cues:
     verb = lang.delivery_verb.search(text) is not None
     return Cues(_delivery(text, lang, verb), verb,
                 disposal, disposal and _speaker_only(text, lang), _count(text, lang),
-                lang.all_of.search(text) is not None, lang.any_choice.search(text) is not None,
+                lang.all_of.search(lang.all_idiom.sub(" ", text)) is not None, lang.any_choice.search(text) is not None,
                 sides.pop() if len(sides) == 1 else None, lang.stop.match(text) is not None,
                 lang.negation.search(text) is not None)
 
@@ -413,7 +413,7 @@ def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
 
 def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozenset[str], tuple[Span, ...]]:
     plain = _lower(text)
-    lowered = _without_verb_senses(plain, template)
+    lowered = _without_verb_senses(plain, _raw(text), template)
     found: list[tuple[int, str, bool]] = []
     ends: dict[int, int] = {}
     for phrases, is_kind in ((_object_phrases(template), False), (_kind_phrases(template), True)):
@@ -426,6 +426,7 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                 ends[m.start()] = m.end()
     found = _without_measures(found, ends, plain, template)
     found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
+    found = _without_accompaniments(found, plain, template.lang)
     inside = [(m.start(), m.end()) for m in template.lang.negation.finditer(plain)]
     cues, reach = _cued_kinds(lowered, template), _negations(inside, _raw(text), template, ends)
     # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
@@ -445,16 +446,35 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
     return _narrowest(sorted(found), template), frozenset(excluded), spans
 
 
-def _without_verb_senses(lowered: str, template: Template) -> str:
-    """The text with each modal that stands beside a subject blanked out: "can you bring me the
-    banana" and "if you can" ask, they name no `can` (the language's `modals`, `subjects`)."""
+def _without_verb_senses(lowered: str, raw: str, template: Template) -> str:
+    """The text with each word that stands as a verb blanked out, so that it names no thing:
+    - a modal beside a subject: "can you bring me the banana" and "if you can" ask, they name no
+      `can` (the language's `modals`, `subjects`);
+    - the first word of a clause, before an article or a pronoun of an object: "pop the orange
+      into the drawer" names no pop (`articles`, `object_pronouns`)."""
     words = template.lang.words
     tokens = list(re.finditer(r"[^ ]+", lowered))
     for i, m in enumerate(tokens):
         beside = {t.group(0) for t in tokens[max(i - 1, 0):i + 2] if t is not m}
-        if m.group(0) in words["modals"] and beside & set(words["subjects"]):
+        if (m.group(0) in words["modals"] and beside & set(words["subjects"])
+                or _verb_slot(tokens, i, raw, words)):
             lowered = lowered[:m.start()] + "#" * len(m.group(0)) + lowered[m.end():]
     return lowered
+
+
+def _verb_slot(tokens: list[re.Match[str]], i: int, raw: str, words: dict[str, tuple[str, ...]]) -> bool:
+    """Whether token i stands where an imperative's verb does: it opens the text or a clause (after
+    punctuation, a clause word, a word of politeness such as "please", or a modal and its subject),
+    and an article or a pronoun of an object follows it. `raw` keeps the punctuation that the
+    tokens' text has blanked, at the same indices."""
+    if i + 1 >= len(tokens) or tokens[i + 1].group(0) not in (*words["articles"], *words["object_pronouns"]):
+        return False
+    if i == 0 or raw[tokens[i - 1].end():tokens[i].start()].strip():  # punctuation between
+        return True
+    before = tokens[i - 1].group(0)
+    if before in words["clause_breaks"] or before in words["politeness"]:
+        return True
+    return i >= 2 and before in words["subjects"] and tokens[i - 2].group(0) in words["modals"]
 
 
 def _without_measures(found: list[tuple[int, str, bool]], ends: dict[int, int], plain: str,
@@ -471,6 +491,14 @@ def _without_measures(found: list[tuple[int, str, bool]], ends: dict[int, int], 
             continue
         out.append((p, name, is_kind))
     return out
+
+
+def _without_accompaniments(found: list[tuple[int, str, bool]], plain: str,
+                            lang: Language) -> list[tuple[int, str, bool]]:
+    """A thing named as what another goes with ("something salty to go with my drink") is no
+    mention: the person has it (the language's `accompanying`). The first thing named stays."""
+    first = min((p for p, _, _ in found), default=None)
+    return [f for f in found if f[0] == first or lang.accompanying.search(plain[:f[0]]) is None]
 
 
 def _negations(negations: list[tuple[int, int]], raw: str, template: Template,
