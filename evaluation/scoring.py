@@ -4,7 +4,8 @@ A plan is right when the symbolic executor of the skills (the one the planner va
 reaches the sample's goal from its start state without an invalid step and without side effects
 the request did not ask for. A message is right when the contract's classifier recovers the
 expected failure category and names the expected object(s). A task is scored two ways: without a
-person (its first round) and with its scripted person (its last plan), plan and execution.
+person (its first round, or the rounds it planned alone) and with its scripted person (its last
+plan), plan and execution.
 """
 
 from __future__ import annotations
@@ -115,8 +116,9 @@ def _task_robot(template, task, world: str):
 
 @dataclass
 class TaskScore:
-    """One task, scored two ways: `solo_*` without a person (the first round alone; a question
-    counts as no plan, as SayCan is scored), and `plan_ok`/`execute_ok` with the task's scripted
+    """One task, scored two ways: `solo_*` without a person (the first round, or the rounds
+    before the person's first answer: `_plan_alone`; a question counts as no plan, as SayCan is
+    scored), and `plan_ok`/`execute_ok` with the task's scripted
     person answering (the last plan)."""
 
     id: str
@@ -169,7 +171,7 @@ def score_task(planner: Planner, task, world: str = "mujoco", ambiguity: str = "
 
     A plan is scored by goal from the state it was planned in (read back from the physics in
     MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
-    Without a person the first round decides, under the `ambiguity` policy; with one, the last
+    Without a person the first round decides (`_plan_alone`), under the `ambiguity` policy; with one, the last
     plan, and the robot asks where a request fits several things (the person answers). Where the
     policies differ, the task runs twice: once with no person, once with the scripted one."""
     guided = _run_task(planner, task, world, list(task.guidance), "ask")
@@ -197,16 +199,31 @@ def score_task(planner: Planner, task, world: str = "mujoco", ambiguity: str = "
     plan_ok, why = planned(plans[-1], rounds, snapshots) if plans else (False, "no plan")
     execute_ok, exec_why = _execution(planner.template, task, snapshots, rounds, episode.status)
     solo_rounds = solo_episode.rounds
-    first_plans = bool(solo_rounds) and solo_rounds[0].reply_kind == "plan"
-    solo_ok, solo_why = planned(0, solo_rounds, solo_snapshots) if first_plans else (False, "no plan")
+    alone_plan = _plan_alone(solo_rounds[:solo_episode.alone])
+    solo_ok, solo_why = planned(alone_plan, solo_rounds, solo_snapshots) if alone_plan is not None else (
+        False, "no plan")
     solo_execute, solo_exec_why = (execute_ok, exec_why) if alone is guided else _execution(
         planner.template, task, solo_snapshots, solo_rounds, solo_episode.status)
-    # Without a person the episode ends after the first round: it executes only if that one did.
-    solo_execute = solo_execute and len(solo_rounds) == 1
+    # Without a person the episode ends before the person's first answer: it executes only if no
+    # answer was needed.
+    solo_execute = solo_execute and solo_episode.guided == 0
     return TaskScore(task.id, family, task.instruction, plan_ok, execute_ok, solo_ok, solo_execute,
                      episode.status, replies, why or exec_why, solo_why or ("" if solo_execute else solo_exec_why),
                      sum(queries), queries, *(("", []) if alone is guided else
                                               (solo_episode.status, [r.raw_reply for r in solo_rounds])))
+
+
+def _plan_alone(rounds) -> int | None:
+    """Of the rounds before the person's first answer, the one whose plan is scored without a
+    person: the last plan before the robot's first message (a question counts as no plan). That
+    is the first round, but where its plan opened a container to look in and the robot planned
+    again from what it saw (`runtime.episode`)."""
+    index = None
+    for i, r in enumerate(rounds):
+        if r.reply_kind != "plan":
+            break
+        index = i
+    return index
 
 
 def _run_task(planner: Planner, task, world: str, guidance: list[str], ambiguity: str):

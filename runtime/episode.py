@@ -95,6 +95,10 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             return episode
         outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded, parts,
                          policy)
+        opened = _opened(episode.rounds[-1]) if outcome == "done" and not history and index < max_rounds else None
+        if opened is not None:  # what it asked for may lie in there: plan the request anew from what is seen now
+            say("robot: " + planner.template.lang.say("look_inside", place=opened.replace("_", " ")))
+            continue
         if outcome in ("success", "done", "planner_failure") or outcome.startswith(PARTIAL):
             episode.status = outcome
             return episode
@@ -103,6 +107,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             episode.status = "needs_guidance"
             return episode
         say(f"person: {guidance}")
+        episode.alone = len(episode.rounds) if episode.alone is None else episode.alone
+        episode.guided += 1
         if read_cues(guidance, planner.template.lang).stop:
             episode.status = "stopped"
             return episode
@@ -118,6 +124,17 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         parts = replace(parts, prohibited=parts.prohibited | more.parts.prohibited)
     episode.status = "round_limit"
     return episode
+
+
+def _opened(trace: RoundTrace) -> str | None:
+    """The last container the round's executed plan opened, if any: a plan that opened one and
+    moved nothing asked for ("grab whatever soda is in the drawer": no soda was in view) is
+    followed by a round of the same request, from what the robot then sees (the first round's
+    only: a round after guidance has the person's words to go by)."""
+    plan = C.parse_reply(trace.raw_reply)
+    actions = plan.actions if isinstance(plan, C.Plan) else ()
+    opened = [a.args[0] for a, r in zip(actions, trace.results, strict=False) if r["ok"] and a.skill == "open"]
+    return opened[-1] if opened else None
 
 
 def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> list[tuple[str, bool]]:

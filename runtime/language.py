@@ -39,6 +39,7 @@ MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
     "left_not_at": {"place"}, "left_not_back": set(), "moved_nothing": set(), "prohibited": {"listed"},
     "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
     "mended_item": {"typed", "read"}, "choice_answer": set(), "forged": {"text"}, "planner_failure": {"error"},
+    "look_inside": {"place"},
 }.items()}
 
 

@@ -70,6 +70,7 @@ class Skill:
     # "room" (brings the whole room into view). None: sees nothing new.
     reveals: str | None = None
     then: str | None = None  # progress: the next action must be this skill (a turn before a search)
+    shuts: bool = False  # closes its container: the decoder closes one only with a reason to
 
     @property
     def handles(self) -> bool:
@@ -116,7 +117,7 @@ SKILLS: dict[str, Skill] = {
     "open": Skill(("container",), _open, lambda h, a: replace(h, open=h.open | {a[0]}, at=a[0]),
                   bound=("openable", 0)),
     "close": Skill(("container",), _close, lambda h, a: replace(h, open=h.open - {a[0]}, at=a[0]),
-                   bound=("openable", 0)),
+                   bound=("openable", 0), shuts=True),
     "search": Skill(("object",), _search, world="reachable", looks=True, reveals="object"),
     "turn": Skill(("direction",), reveals="room", then="search"),
     # Turn the head to a location from where the robot stands, to show the person what it looks

@@ -33,9 +33,12 @@ class Episode:
     status: str = "running"
     rounds: list[RoundTrace] = field(default_factory=list)
     reading: dict = field(default_factory=dict)  # how the reader read the request (`Request.to_dict`)
+    guided: int = 0  # the person's answers the episode went on with
+    alone: int | None = None  # the rounds planned before the person's first answer; None: no answer
 
     def to_dict(self) -> dict:
-        return {"request": self.request, "status": self.status, "reading": self.reading,
+        return {"request": self.request, "status": self.status, "reading": self.reading, "guided": self.guided,
+                "alone": self.alone,
                 "rounds": [asdict(r) for r in self.rounds]}
 
 

@@ -75,6 +75,8 @@ class Preconditions:
       language file's `delivery_verbs`), the plan does not end holding what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
+    - a `close` only where the person said to close something, or of a container this plan put
+      something in (Table III's put in the drawer): a drawer opened to look in stays open;
     - a `pick` where its object stands (by `<vision>`) and a `place` at its target, as the
       strict world scores a plan (`skills.misplaced`): a pick leaves the robot where its
       object stood, a search where it found it; where that is not known, the rule waits for a
@@ -118,6 +120,8 @@ class Preconditions:
     blocked: bool = False  # all vision sees of something asked about is barred: only a message
     targets: tuple[tuple[str, str], ...] = ()  # (object, the one place the request sends it): placed only there
     end_at: str | None = None  # where the request sends the robot last ("..., then come back to me")
+    may_shut: bool = True  # the person said to close something: any open container may be closed
+    filled: frozenset[str] = frozenset()  # containers this plan placed something in
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -136,7 +140,9 @@ class Preconditions:
                              missing=requested,
                              stands=_stands(inputs, template, requested),
                              blocked=all_barred(inputs, frozenset(barred)), targets=_targets(inputs, template),
-                             end_at=_end_at(inputs, template))
+                             end_at=_end_at(inputs, template),
+                             may_shut=any(s.intent == "close" for t in round_texts(inputs)
+                                          for s in read(t, template).steps))
 
     @staticmethod
     def hand_only(containers: frozenset[str], required: frozenset[str] = frozenset()) -> Preconditions:
@@ -208,6 +214,8 @@ class Preconditions:
             return False
         if definition.releases and dict(self.targets).get(args[0], args[-1]) != args[-1]:
             return False
+        if definition.shuts and not (self.may_shut or args[0] in self.filled):
+            return False
         if self.stands and misplaced(Action(skill, tuple(args)), self.at, dict(self.stands).get(args[0])):
             return False
         if self.stands and definition.drives and not self._drives_to_work(args[0]):
@@ -264,7 +272,8 @@ class Preconditions:
         if definition.grasps:
             return replace(new, fresh=True)  # the hand holds what this plan took
         if definition.releases:
-            return replace(new, placed=self.placed | {args[0]}, fresh=False)
+            filled = self.filled | ({args[-1]} & self.containers)
+            return replace(new, placed=self.placed | {args[0]}, fresh=False, filled=filled)
         return new
 
 

@@ -96,6 +96,16 @@ def test_visits_any_order(tmp_path):
     assert "did not go to far_counter" in evaluate_plan(K, task.start, parse_reply("<robot>: go(table)"), goal).reason
 
 
+def test_an_opened_goal_wants_the_container_left_open(tmp_path):
+    from inteliplan.runtime.contract import parse_reply
+    from inteliplan.runtime.symbolic_world import evaluate_plan
+
+    task = _one(tmp_path, goal={"opened": ["drawer"]})
+    assert task.goals[0].opened == ("drawer",)
+    assert evaluate_plan(K, task.start, parse_reply("<robot>: go(drawer), open(drawer)"), task.goals[0]).ok
+    assert not evaluate_plan(K, task.start, parse_reply("<robot>: go(drawer)"), task.goals[0]).ok
+
+
 def test_counts_are_instances_of_the_start_state(tmp_path):
     start = {"objects": [{"name": "coke_1", "at": "far_counter"}, {"name": "coke_2", "at": "table"}]}
     task = _one(tmp_path, start=start, goal={"at": [["coke_1", "user"], ["coke_2", "user"]]})

@@ -280,3 +280,43 @@ def test_plural_kinds_are_mentions():
 
     assert extract_mentions("Bring me both fruits", K) == [("fruit", True)]
     assert read_parts("Bring me both fruits", K).counts == {"fruit": 2}
+
+
+def test_a_plan_that_opened_a_container_and_moved_nothing_looks_again():
+    """"Grab whatever soda is in the drawer": no soda is in view until the drawer is open. The
+    round that opened it moved nothing asked for, so the robot plans the request again from what
+    it now sees, and the episode's status is the second round's. A round that opened nothing
+    stays `done`."""
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    said = []
+    robot = SymbolicRobot(K, WorldState("home", None, {"lime_soda": "drawer"}, frozenset(K.containers)))
+    e = run_episode(Replies(K, "go(drawer), open(drawer), go(user)",
+                            "go(drawer), pick(lime_soda), go(user), place(lime_soda, user)"),
+                    robot, "grab whatever soda is in the drawer and bring it over", ScriptedPerson([]),
+                    say=said.append)
+    assert e.status == "success" and len(e.rounds) == 2 and e.guided == 0 and e.alone is None
+    assert "lime_soda" in e.rounds[1].prompt_fields["vision"] and e.rounds[1].prompt_fields["history"] == \
+        e.rounds[0].prompt_fields["history"]
+    assert any("opened the drawer" in s for s in said)
+    assert _run("bring me the coke", "go(user), go(trash)", {"coke": "far_counter"}).status == "done"
+
+
+def test_a_plan_closes_a_container_only_with_a_reason():
+    """A drawer opened to look in stays open; it closes where the person says so, or after the
+    plan put something in it (Table III's put in the drawer)."""
+    from inteliplan.runtime.contract import PromptInputs, RobotState
+    from inteliplan.runtime.contract.round import Preconditions
+
+    def rules(text):
+        inputs = PromptInputs(text, (), (), RobotState("drawer", None, ("drawer",)), ())
+        return Preconditions.for_round(inputs, K)
+
+    pre = rules("grab whatever soda is in the drawer and bring it over")
+    assert not pre.keeps_preconditions("close", ["drawer"])
+    assert rules("get the soda out of the drawer, then shut it").keeps_preconditions("close", ["drawer"])
+    filled = rules("put the tea in the drawer").after("pick", ["tea"]).after("place", ["tea", "drawer"])
+    assert filled.keeps_preconditions("close", ["drawer"])

@@ -25,7 +25,7 @@ NOT_THE_REQUEST = {
 }
 PATTERNS = {"delivery", "delivery_verb", "disposal", "any_choice", "negation", "clause_break", "prohibition",
             "count_word", "all_of", "side", "source_before", "stop", "verb", "opening", "closing", "motion",
-            "whereabouts", "where_or_verb", "keeping"}
+            "whereabouts", "where_or_verb", "keeping", "all_idiom", "accompanying"}
 
 
 def _text_reads(path: Path) -> list[str]:
@@ -168,3 +168,27 @@ def test_the_robot_ends_where_a_last_clause_of_motion_sends_it(kitchen):
     far = R.read("bring me the water bottle and then go back to the far counter", kitchen)
     assert far.parts.end_at == "far_counter"
     assert R.read("I'm thirsty, what can you get me", kitchen).parts.end_at is None  # no word of motion
+
+
+@pytest.mark.parametrize(("text", "mentions"), [
+    # The first word of a clause, before an article or a pronoun, is the verb: no "some pop".
+    ("pop the orange into the drawer, then shut the drawer", (("orange", False),)),
+    ("could you pop it in the bin", ()),
+    ("I need juice this morning", (("juice", False),)),  # "juice" follows a verb: the thing
+    # A thing named as what the asked-for one goes with is what the person has.
+    ("I want something salty to go with my drink", (("salty", True),)),
+])
+def test_a_word_in_a_verbs_place_names_no_thing(kitchen, text, mentions):
+    assert R.read(text, kitchen).mentions == mentions
+
+
+def test_all_in_an_idiom_asks_for_nothing_all(kitchen):
+    assert not R.read_cues("I've been running all morning and I'm parched", kitchen.lang).every
+    assert R.read_cues("bring them all", kitchen.lang).every
+
+
+def test_take_it_away_throws_away_and_i_keep_says_where(kitchen):
+    away = R.read("I'm done with the pepsi, please take it away", kitchen)
+    assert away.cues.disposal and [s.intent for s in away.steps] == ["dispose"]
+    kept = R.read("I keep my snacks in the drawer, bring me one of them", kitchen)
+    assert "drawer" in kept.places and "drawer" not in kept.destinations
