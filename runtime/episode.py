@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
@@ -121,7 +120,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         more = read(user, planner.template)
         mentions += [m for m in more.mentions if m not in mentions]
         excluded |= more.excluded
-        parts = replace(parts, prohibited=parts.prohibited | more.parts.prohibited)
+        parts = parts.answered(more)
     episode.status = "round_limit"
     return episode
 

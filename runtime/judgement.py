@@ -37,10 +37,15 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         if len(got) < wanted:
             left.append(lang.say("left_count", obj=name, got=len(got), wanted=wanted))
     released = [(a.args[0], a.args[-1]) for a in done if SKILLS[a.skill].releases]
+    instead = {p for p, _ in released if base_name(p) in parts.instead}
     for name, _ in parts.moves:
         to = parts.targets.get(name, parts.to)
-        if name not in parts.counts and not any(_is(p, name, template) and to in (None, at) for p, at in released):
+        if name in parts.counts or any(_is(p, name, template) and to in (None, at) for p, at in released):
+            continue
+        stand_in = next((p for p, at in released if p in instead and to in (None, at)), None)
+        if stand_in is None:
             left.append(lang.say("left_not_placed", obj=_words(name)))
+        instead.discard(stand_in)
     if parts.end_at and done and _ends_at(done) != parts.end_at:
         left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
                     else lang.say("left_not_back"))

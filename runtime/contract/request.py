@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cache, cached_property
 
 from inteliplan.runtime.language import Language
@@ -662,6 +662,18 @@ class Parts:
     # The request asks for a thing it does not name ("bring me something"; the language's
     # `thing_words`): a plan that moves nothing has not done it.
     some_thing: bool = False
+    # Objects the person named in an answer that the request did not name, nor any kind of it
+    # ("I'd love a fizzy drink": "no soda here" - "the red bull"): each stands for one thing of
+    # `moves` that is not done.
+    instead: frozenset[str] = frozenset()
+
+    def answered(self, answer: Request) -> Parts:
+        """These parts after the person's answer: what it rules out, and what it names instead."""
+        template = answer.template
+        named = {n for n, k in answer.mentions if not k} - {n for n, _ in self.moves}
+        named = {o for o in named if not any(k and template.objects[o].is_a(n) for n, k in self.moves)}
+        return replace(self, prohibited=self.prohibited | answer.parts.prohibited,
+                       instead=self.instead | named - answer.parts.prohibited)
 
 
 def read_parts(text: str, template: Template) -> Parts:

@@ -320,3 +320,20 @@ def test_a_plan_closes_a_container_only_with_a_reason():
     assert rules("get the soda out of the drawer, then shut it").keeps_preconditions("close", ["drawer"])
     filled = rules("put the tea in the drawer").after("pick", ["tea"]).after("place", ["tea", "drawer"])
     assert filled.keeps_preconditions("close", ["drawer"])
+
+
+def test_a_thing_the_person_names_instead_stands_for_the_one_not_found():
+    """"I'd love a fizzy drink", no soda in view: after "the red bull" the red bull delivered is
+    the request done. A thing the request named itself stands for nothing else."""
+    from inteliplan.runtime.contract import parse_reply
+    from inteliplan.runtime.contract.request import read
+    from inteliplan.runtime.judgement import what_is_left
+
+    parts = read("bring me a soda", K).parts
+    plan = parse_reply("<robot>: go(table), pick(redbull), go(user), place(redbull, user)")
+    ok = [{"ok": True}] * 4
+    assert what_is_left(plan, ok, parts, K) == ["the soda is not where you asked"]
+    assert what_is_left(plan, ok, parts.answered(read("the red bull", K)), K) == []
+    both = read("bring me the coke and the apple", K).parts.answered(read("the apple is on the table", K))
+    apple = parse_reply("<robot>: go(table), pick(apple), go(user), place(apple, user)")
+    assert what_is_left(apple, ok, both, K) == ["the coke is not where you asked"]
