@@ -24,7 +24,7 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
           "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words",
           "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
-          "object_pronouns", "all_idioms", "accompanying", "politeness")
+          "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -154,6 +154,11 @@ class Language:
     def all_idiom(self) -> re.Pattern[str]:
         """Phrases whose word for "all" counts no things ("I've been running all morning")."""
         return self._words_re("all_idioms")
+
+    @cached_property
+    def benefactive(self) -> re.Pattern[str]:
+        """For whom, not where: "leave the tea on the table for me"."""
+        return self._words_re("benefactive")
 
     @cached_property
     def accompanying(self) -> re.Pattern[str]:

@@ -426,7 +426,6 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                 ends[m.start()] = m.end()
     found = _without_measures(found, ends, plain, template)
     found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
-    found = _without_accompaniments(found, plain, template.lang)
     inside = [(m.start(), m.end()) for m in template.lang.negation.finditer(plain)]
     cues, reach = _cued_kinds(lowered, template), _negations(inside, _raw(text), template, ends)
     # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
@@ -440,6 +439,7 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
         found += [(p, c, True) for p, c in cued
                   if not any(template.objects[o].is_a(c) for o in objects)
                   and c not in {n for _, n, k in found if k}]
+    found = _without_accompaniments(found, plain, template.lang)
     excluded = {o for n in out for o in (template.members(n) if n not in template.objects else (n,))}
     spans = tuple(Span(p - 1, (ends.get(p) or plain.index(" ", p)) - 1, name, "kind" if is_kind else "object")
                   for p, name, is_kind in sorted(found))  # `plain` has one leading space
@@ -495,10 +495,15 @@ def _without_measures(found: list[tuple[int, str, bool]], ends: dict[int, int], 
 
 def _without_accompaniments(found: list[tuple[int, str, bool]], plain: str,
                             lang: Language) -> list[tuple[int, str, bool]]:
-    """A thing named as what another goes with ("something salty to go with my drink") is no
-    mention: the person has it (the language's `accompanying`). The first thing named stays."""
-    first = min((p for p, _, _ in found), default=None)
-    return [f for f in found if f[0] == first or lang.accompanying.search(plain[:f[0]]) is None]
+    """A thing the person has or will make, where another thing is named, is no mention:
+    - one named as what another goes with or is for ("something salty to go with my drink", "I'd
+      like to make tea later, could you put the mug on the table"; the language's `accompanying`);
+    - a kind named after a word for the speaker that stands as an article, a possessive ("I
+      knocked over my drink, can you help me clean it": `speaker` and `articles`)."""
+    speaker = "|".join(map(re.escape, sorted(set(lang.words["speaker"]) & set(lang.words["articles"]))))
+    had = [f for f in found if lang.accompanying.search(plain[:f[0]]) is not None
+           or f[2] and re.search(rf"\b(?:{speaker})\s+$", plain[:f[0]]) is not None]
+    return [f for f in found if f not in had] if len(had) < len(found) else found
 
 
 def _negations(negations: list[tuple[int, int]], raw: str, template: Template,
@@ -741,9 +746,13 @@ def _target(step: Step, name: str, following: dict[str, str], clause: str, templ
     if step.intent == "put":
         return following.get(name)
     if step.intent == "deliver":
-        if template.user in step.places or read_cues(clause, lang).delivery_verb:
+        there = following.get(name)
+        # "for me" says for whom, not where, where a place follows the thing ("leave the tea on
+        # the table for me")
+        for_whom = there is not None and lang.benefactive.search(clause) is not None
+        if template.user in step.places and not for_whom or read_cues(clause, lang).delivery_verb:
             return template.user
-        return following.get(name) or (template.user if _speaker(clause, lang) else None)
+        return there or (template.user if _speaker(clause, lang) else None)
     return None
 
 
@@ -770,8 +779,10 @@ def _following_places(request: Request, step: Step) -> dict[str, str]:
     things = list({s.name: s for s in reversed(named)}.values())[::-1]  # a thing's first mention
     if not things:
         return {}
-    hits = [(a, name) for name, a, _, source in _location_hits(request.text, request.template)
-            if not source and step.start <= a < step.end]
+    lang = request.template.lang
+    benefit = [(m.start(), m.end()) for m in lang.benefactive.finditer(request.text)]
+    hits = [(a, name) for name, a, b, source in _location_hits(request.text, request.template)
+            if not source and step.start <= a < step.end and not any(x <= a and b <= y for x, y in benefit)]
     ends = [min(e, _aside(request.text, t.end, e)) for t, e in
             zip(things, [t.start for t in things[1:]] + [step.end], strict=True)]
     dests: list[str | None] = [next((n for a, n in sorted(hits, reverse=True) if t.end <= a < e), None)

@@ -192,3 +192,21 @@ def test_take_it_away_throws_away_and_i_keep_says_where(kitchen):
     assert away.cues.disposal and [s.intent for s in away.steps] == ["dispose"]
     kept = R.read("I keep my snacks in the drawer, bring me one of them", kitchen)
     assert "drawer" in kept.places and "drawer" not in kept.destinations
+
+
+def test_what_the_person_has_or_will_make_is_context(kitchen):
+    assert R.read("I'd like to make tea later, could you put the mug on the table", kitchen).mentions == (
+        ("mug", False),)
+    assert R.read("put my drink on the table and bring me a snack", kitchen).mentions == (("food", True),)
+    assert R.read("bring me my drink", kitchen).mentions == (("drink", True),)  # the one thing named stays
+
+
+def test_for_me_says_for_whom_where_a_place_follows(kitchen):
+    assert R.read("just leave the tea on the table for me", kitchen).parts.targets == {"tea": "table"}
+    assert R.read("could you get the apple for me", kitchen).parts.targets == {"apple": "user"}
+
+
+def test_a_thing_gone_bad_goes_to_the_bin_and_nothing_negates(kitchen):
+    assert R.read("the orange on the table has gone bad", kitchen).parts.to == "trash"
+    drink = R.read("I would like a drink, but nothing like a soda", kitchen)
+    assert drink.mentions == (("drink", True),) and drink.excluded >= {"coke", "pepsi"}
