@@ -109,11 +109,13 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     tasks = load_tasks(tasks_file, template)
     results: dict[str, list[TaskScore]] = {}
     wall: dict[str, float] = {}
+    adapters: dict[str, str] = {}
     shared = PlannerConfig(weights=weights, **(options or {}))
     for system in systems:
         started = time.perf_counter()
         cfg = replace(shared, constrained=system == "ours")
         planner = Planner.load(template, base, None if system == "prompt" else (adapter or "default"), cfg)
+        adapters[system] = _adapter_info(planner)
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
         for task in bar:
@@ -128,7 +130,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
                                                         summary, results, wall))
     (out / "tasks_summary.json").write_text(json.dumps(
         {"command": command, "weights": weights, "ambiguity": ambiguity, "search_seconds": shared.search_seconds,
-         "world": world, "wall_s": wall, "summary": summary,
+         "world": world, "adapters": adapters, "wall_s": wall, "summary": summary,
          "results": {s: [r.__dict__ for r in rows] for s, rows in results.items()}}, indent=2))
     return summary
 

@@ -37,4 +37,5 @@ def test_eval_on_a_task_file(tmp_path):
     assert summary["ours"]["n"] == 3
     data = json.loads((tmp_path / "t" / "tasks_summary.json").read_text())
     assert len(data["results"]["ours"]) == 3
+    assert "sha256" in data["adapters"]["ours"]  # which adapter planned, as the splits' report says
     assert summary["ours"]["plan"] >= 66.0  # plain fetch-me tasks: at most one miss
