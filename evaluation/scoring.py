@@ -118,8 +118,7 @@ def _task_robot(template, task, world: str):
 class TaskScore:
     """One task, scored two ways: `solo_*` without a person (the first round, or the rounds
     before the person's first answer: `_plan_alone`; a question counts as no plan, as SayCan is
-    scored), and `plan_ok`/`execute_ok` with the task's scripted
-    person answering (the last plan)."""
+    scored), and `plan_ok`/`execute_ok` with the task's scripted person answering (the last plan)."""
 
     id: str
     family: str
@@ -171,8 +170,8 @@ def score_task(planner: Planner, task, world: str = "mujoco", ambiguity: str = "
 
     A plan is scored by goal from the state it was planned in (read back from the physics in
     MuJoCo); execution counts when the episode succeeds and the final state meets the goal.
-    Without a person the first round decides (`_plan_alone`), under the `ambiguity` policy; with one, the last
-    plan, and the robot asks where a request fits several things (the person answers). Where the
+    Without a person the first round decides (`_plan_alone`), under the `ambiguity` policy; with
+    one, the last plan, and the robot asks where a request fits several things (the person answers). Where the
     policies differ, the task runs twice: once with no person, once with the scripted one."""
     guided = _run_task(planner, task, world, list(task.guidance), "ask")
     alone = guided if ambiguity == "ask" else _run_task(planner, task, world, [], ambiguity)
