@@ -45,7 +45,8 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         stand_in = next((p for p, at in released if p in instead and to in (None, at)), None)
         if stand_in is None:
             left.append(lang.say("left_not_placed", obj=_words(name)))
-        instead.discard(stand_in)
+        else:
+            instead.discard(stand_in)  # one part each
     if parts.end_at and done and _ends_at(done) != parts.end_at:
         left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
                     else lang.say("left_not_back"))

@@ -168,6 +168,12 @@ class Language:
         return re.compile(rf"\b(?:{self._alternatives('accompanying')})\s+(?:(?:{articles})\s+)?$", re.I)
 
     @cached_property
+    def after_possessive(self) -> re.Pattern[str]:
+        """A text that ends on a word for the speaker that stands as an article ("... over my")."""
+        possessives = sorted(set(self.words["speaker"]) & set(self.words["articles"]), key=len, reverse=True)
+        return re.compile(rf"\b(?:{'|'.join(map(re.escape, possessives))})\s+$", re.I)
+
+    @cached_property
     def side(self) -> re.Pattern[str]:
         sides = self._alternatives("sides")
         return re.compile(rf"\b(?:{self._alternatives('side_before')})\s+({sides})\b"

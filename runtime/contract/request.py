@@ -453,21 +453,23 @@ def _without_verb_senses(lowered: str, raw: str, template: Template) -> str:
     - the first word of a clause, before an article or a pronoun of an object: "pop the orange
       into the drawer" names no pop (`articles`, `object_pronouns`)."""
     words = template.lang.words
+    subjects, objects_follow = set(words["subjects"]), {*words["articles"], *words["object_pronouns"]}
     tokens = list(re.finditer(r"[^ ]+", lowered))
     for i, m in enumerate(tokens):
         beside = {t.group(0) for t in tokens[max(i - 1, 0):i + 2] if t is not m}
-        if (m.group(0) in words["modals"] and beside & set(words["subjects"])
-                or _verb_slot(tokens, i, raw, words)):
+        if (m.group(0) in words["modals"] and beside & subjects
+                or _verb_slot(tokens, i, raw, words, objects_follow)):
             lowered = lowered[:m.start()] + "#" * len(m.group(0)) + lowered[m.end():]
     return lowered
 
 
-def _verb_slot(tokens: list[re.Match[str]], i: int, raw: str, words: dict[str, tuple[str, ...]]) -> bool:
+def _verb_slot(tokens: list[re.Match[str]], i: int, raw: str, words: dict[str, tuple[str, ...]],
+               objects_follow: set[str]) -> bool:
     """Whether token i stands where an imperative's verb does: it opens the text or a clause (after
     punctuation, a clause word, a word of politeness such as "please", or a modal and its subject),
-    and an article or a pronoun of an object follows it. `raw` keeps the punctuation that the
-    tokens' text has blanked, at the same indices."""
-    if i + 1 >= len(tokens) or tokens[i + 1].group(0) not in (*words["articles"], *words["object_pronouns"]):
+    and an article or a pronoun of an object (`objects_follow`) follows it. `raw` keeps the
+    punctuation that the tokens' text has blanked, at the same indices."""
+    if i + 1 >= len(tokens) or tokens[i + 1].group(0) not in objects_follow:
         return False
     if i == 0 or raw[tokens[i - 1].end():tokens[i].start()].strip():  # punctuation between
         return True
@@ -500,9 +502,8 @@ def _without_accompaniments(found: list[tuple[int, str, bool]], plain: str,
       like to make tea later, could you put the mug on the table"; the language's `accompanying`);
     - a kind named after a word for the speaker that stands as an article, a possessive ("I
       knocked over my drink, can you help me clean it": `speaker` and `articles`)."""
-    speaker = "|".join(map(re.escape, sorted(set(lang.words["speaker"]) & set(lang.words["articles"]))))
     had = [f for f in found if lang.accompanying.search(plain[:f[0]]) is not None
-           or f[2] and re.search(rf"\b(?:{speaker})\s+$", plain[:f[0]]) is not None]
+           or f[2] and lang.after_possessive.search(plain[:f[0]]) is not None]
     return [f for f in found if f not in had] if len(had) < len(found) else found
 
 
