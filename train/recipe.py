@@ -83,7 +83,10 @@ def load_examples(cfg: TrainConfig, tok) -> tuple[list[D.Example], list[D.Exampl
         examples += D.encode(D.read_jsonl(f), tok, cfg.max_len, str(f), group=k)
         manifest = f.parent / "manifest.json"
         digest = hashlib.sha256((manifest if manifest.is_file() else f).read_bytes()).hexdigest()
-        datasets.append({"path": str(f.parent if manifest.is_file() else f), "manifest_sha256": digest})
+        # the bytes trained on: a template edit that leaves them as they were (a cue only the reader
+        # reads) changes the manifest's template hash, not what the adapter is valid for
+        datasets.append({"path": str(f.parent if manifest.is_file() else f), "manifest_sha256": digest,
+                         "train_sha256": hashlib.sha256(f.read_bytes()).hexdigest()})
     order = torch.randperm(len(examples), generator=torch.Generator().manual_seed(cfg.seed)).tolist()
     n_eval = round(len(examples) * cfg.eval_fraction)
     held = set(order[:n_eval])

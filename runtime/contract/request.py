@@ -698,7 +698,8 @@ def read_parts(text: str, template: Template) -> Parts:
     places = [loc for loc in request.destinations
               if not (cues.for_speaker and template.locations[loc].kind == "user")]
     binned = cues.disposal
-    sends = any(template.locations[loc].kind != "user" for loc in places) or binned or cues.delivery_verb
+    bare = _bare(request)
+    sends = any(template.locations[loc].kind != "user" for loc in places) or binned or cues.delivery_verb or bare
     moves = tuple((n, k) for n, k in request.mentions if n not in prohibited) if sends else ()
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
     if binned:  # into the bin, whatever other place describes where it stands ("the chips on the table")
@@ -707,12 +708,24 @@ def read_parts(text: str, template: Template) -> Parts:
     else:
         to = places[0] if len(places) == 1 else None
     some_thing = not request.mentions and bool(set(request.words) & set(lang.words["thing_words"]))
-    targets = _step_targets(request, bins)
+    targets = {n: template.user for n, _ in request.mentions} if bare else _step_targets(request, bins)
     if targets and not moves:  # a step sends a thing somewhere ("get me two of the snacks")
         moves = tuple((n, k) for n, k in request.mentions if n not in prohibited)
     targets = {n: p for n, p in targets.items() if n not in prohibited}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
                  to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing)
+
+
+def _bare(request: Request) -> bool:
+    """A request that only names what the person wants ("a coke, please", "something to eat that
+    isn't chips"): no place, no verb, only an article or a word of politeness before the first
+    thing. The person wants it brought."""
+    things = [s for s in request.spans if s.sort in ("object", "kind")]
+    if not things or request.places or any(step.intent != "name" for step in request.steps):
+        return False
+    words = request.template.lang.words
+    lead = set(words["articles"]) | set(words["politeness"])
+    return all(w in lead for w in re.findall(r"[\w']+", request.text[:things[0].start].lower()))
 
 
 def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:

@@ -114,11 +114,12 @@ def test_overlong_request_is_refused(planner):
 
 
 def test_shipped_adapter_matches_a_fresh_datagen_run(planner, tmp_path):
-    """The adapter is only valid for the prompt format and data it was trained on; its draft
-    table is the recipe's table of those training replies."""
+    """The adapter is only valid for the prompt format and data it was trained on: a fresh datagen
+    run writes the train files' bytes it was trained on, and its draft table is the recipe's table
+    of those training replies."""
     import dataclasses
 
-    from inteliplan.datagen.generate import DatagenConfig, generate, manifest_hash
+    from inteliplan.datagen.generate import DatagenConfig, generate
     from inteliplan.runtime.llm.adapter import DRAFTS, default_adapter_dir, read_manifest
     from inteliplan.runtime.llm.drafts import drafts_json
     from inteliplan.train.config import TrainConfig
@@ -126,8 +127,9 @@ def test_shipped_adapter_matches_a_fresh_datagen_run(planner, tmp_path):
     from inteliplan.train.recipe import load_examples
 
     manifest = read_manifest(default_adapter_dir())
-    fresh = {manifest_hash(generate(DatagenConfig(t, tmp_path / t))) for t in ("hsr", "kitchen")}
-    assert {d["manifest_sha256"] for d in manifest["datasets"]} == fresh
+    fresh = [generate(DatagenConfig(t, tmp_path / t)) / "manifest.json" for t in ("hsr", "kitchen")]
+    trained = {json.loads(m.read_text())["files"]["train.jsonl"] for m in fresh}
+    assert {d["train_sha256"] for d in manifest["datasets"]} == trained
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     cfg = TrainConfig(**{k: v for k, v in manifest["train_config"].items() if k in names})
     cfg = dataclasses.replace(cfg, data=[str(tmp_path / d.rsplit("/", 1)[-1]) for d in cfg.data])

@@ -211,3 +211,19 @@ def test_a_thing_gone_bad_goes_to_the_bin_and_nothing_negates(kitchen):
     assert R.read("the orange on the table has gone bad", kitchen).parts.to == "trash"
     drink = R.read("I would like a drink, but nothing like a soda", kitchen)
     assert drink.mentions == (("drink", True),) and drink.excluded >= {"coke", "pepsi"}
+
+
+def test_a_request_that_only_names_a_thing_asks_for_it_brought(kitchen):
+    """"Something to eat that isn't chips, please": brought to the person, so a plan that only
+    picks the apple up is partial, not success; a named verb or place still decides."""
+    assert R.read("something to eat that isn't chips, please", kitchen).parts.targets == {"food": "user"}
+    assert R.read("a coke please", kitchen).parts.moves == (("coke", False),)
+    assert R.read("could you lift the coke can?", kitchen).parts.moves == ()
+    assert R.read("the pepsi belongs on the table", kitchen).parts.targets == {}
+
+
+def test_there_should_be_says_where_and_cutting_down_rules_out(kitchen):
+    assert R.read("there should be some chips in the drawer, I'd like them", kitchen).destinations == ()
+    assert R.read("put the chips in the drawer", kitchen).destinations == ("drawer",)
+    request = R.read("I'm trying to cut down on caffeine, could I have something to drink", kitchen)
+    assert "coke" in request.excluded and request.mentions == (("drink", True),)

@@ -83,7 +83,7 @@ def test_tiny_model_overfits_8_samples_and_base_is_unchanged(tmp_path):
 def test_merged_equals_unmerged_and_round_trip(tiny_base, small_data, tmp_path):
     out = train(cfg(tiny_base, small_data, tmp_path / "a", max_steps=3))
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["datasets"][0]["manifest_sha256"]
+    assert manifest["datasets"][0]["manifest_sha256"] and manifest["datasets"][0]["train_sha256"]
     assert manifest["base"]["sha256"] and manifest["metrics"]["steps"] == 3
     lm = load_model(tiny_base)
     inject_lora(lm.model, 4, 8)
