@@ -16,7 +16,7 @@ from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
 from inteliplan.runtime.contract.request import Parts, Request, correct_typos, read, read_cues
 from inteliplan.runtime.errors import UserInputError
-from inteliplan.runtime.grounding import without_ruled_out
+from inteliplan.runtime.grounding import only_at_source, without_ruled_out
 from inteliplan.runtime.judgement import (
     NO_PARTS,
     PARTIAL,
@@ -170,6 +170,8 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
            excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS, policy: str = "ask") -> str:
     t0 = time.perf_counter()
     vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
+    if not history:  # guidance may have moved a thing since, or said where else to look
+        vision, feasibility = only_at_source(vision, feasibility, read(user, planner.template).source)
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")

@@ -60,6 +60,26 @@ def without_ruled_out(vision: tuple[Sighting, ...], feasibility: tuple[tuple[str
     return tuple(out), tuple(dict.fromkeys(lines))
 
 
+def only_at_source(vision: tuple[Sighting, ...], feasibility: tuple[tuple[str, bool | None], ...],
+                   source: str | None) -> tuple[tuple[Sighting, ...], tuple[tuple[str, bool | None], ...]]:
+    """A kind the request says where to find ("I keep my snacks in the drawer, bring me one"), of
+    which none is in view there, reads as not seen: one elsewhere is not what was asked for, and
+    the place may hold one out of view. A kind with a candidate there keeps them all, for the
+    planner to choose by the place."""
+    if source is None:
+        return vision, feasibility
+    elsewhere = {s.name for s in vision if s.is_category and s.instances
+                 and all(i.location != source for i in s.instances)}
+    if not elsewhere:
+        return vision, feasibility
+    out = tuple(replace(s, instances=()) if s.name in elsewhere else s for s in vision)
+    gone = {i.name for s in vision if s.name in elsewhere for i in s.instances}
+    kept = {i.name for s in out for i in s.instances}
+    lines = [(n, f) for n, f in feasibility if n not in gone or n in kept]
+    lines += [(k, None) for k in sorted(elsewhere) if (k, None) not in lines]
+    return out, tuple(dict.fromkeys(lines))
+
+
 def unknown_request(text: str, template: Template, holding: str | None) -> str | None:
     """The robot's question where a task names nothing it knows: no object, kind or place of the
     template, no direction, nothing in the hand to act on. It names the phrase it does not know

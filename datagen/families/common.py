@@ -9,7 +9,15 @@ from dataclasses import dataclass, field
 from inteliplan.datagen.phrases import Phrases, load_phrases
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract import Action, Plan, PromptInputs, Turn
-from inteliplan.runtime.grounding import correct_typos, extract_mentions, ruled_out, vocabulary, without_ruled_out
+from inteliplan.runtime.grounding import (
+    correct_typos,
+    extract_mentions,
+    only_at_source,
+    read,
+    ruled_out,
+    vocabulary,
+    without_ruled_out,
+)
 from inteliplan.runtime.symbolic_world import (
     HAND,
     Goal,
@@ -199,6 +207,8 @@ def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: st
     excluded = frozenset().union(*(ruled_out(x, ctx.template) for x in (*(h.user for h in history), user)))
     vision, feas = without_ruled_out(*observe(ctx.template, state, tuple(mentions), frozenset(out_of_view)),
                                      excluded)
+    if not history:  # as the runtime's episode does it
+        vision, feas = only_at_source(vision, feas, read(user, ctx.template).source)
     opened = tuple(c for c in ctx.template.containers if c not in state.closed)
     inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding, opened), history)
     if isinstance(reply, Plan) and goal is not None:

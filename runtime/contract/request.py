@@ -133,6 +133,13 @@ class Request:
         return _locations(self.text, self.template, sources=False)
 
     @cached_property
+    def source(self) -> str | None:
+        """The one place the text names only as where things are ("from the table", "I keep my
+        snacks in the drawer"), not as where one goes, nor the person; None for none or several."""
+        sources = [p for p in self.places if p not in self.destinations and self.template.locations[p].kind != "user"]
+        return sources[0] if len(sources) == 1 else None
+
+    @cached_property
     def words(self) -> tuple[str, ...]:
         return tuple(_lower(self.text).split())
 
@@ -707,7 +714,9 @@ def read_parts(text: str, template: Template) -> Parts:
         to = named_bins[0] if len(named_bins) == 1 else bins[0] if len(bins) == 1 and not named_bins else None
     else:
         to = places[0] if len(places) == 1 else None
-    some_thing = not request.mentions and bool(set(request.words) & set(lang.words["thing_words"]))
+    # "bring me something", or "hand it to me" with no thing named: some thing is to be moved
+    asked = set(lang.words["thing_words"]) | (set(lang.words["object_pronouns"]) if cues.delivery_verb else set())
+    some_thing = not request.mentions and bool(set(request.words) & asked)
     targets = {n: template.user for n, _ in request.mentions} if bare else _step_targets(request, bins)
     if targets and not moves:  # a step sends a thing somewhere ("get me two of the snacks")
         moves = tuple((n, k) for n, k in request.mentions if n not in prohibited)

@@ -284,10 +284,9 @@ def _stands(inputs: PromptInputs, template: Template, requested: frozenset[str])
     guidance may have moved it since ("I put it on the table")."""
     seen = {(i.name, i.location) for s in inputs.vision for i in s.instances}
     request = read(first_request(inputs), template)
-    sources = [p for p in request.places if p not in request.destinations and template.locations[p].kind != "user"]
-    if not inputs.history and len(sources) == 1:
+    if not inputs.history and request.source is not None:
         placed = {name for name, _ in seen} | {inputs.state.holding}
-        seen |= {(o, sources[0]) for o in requested - placed}
+        seen |= {(o, request.source) for o in requested - placed}
     return tuple(sorted(seen))
 
 

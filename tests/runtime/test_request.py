@@ -227,3 +227,18 @@ def test_there_should_be_says_where_and_cutting_down_rules_out(kitchen):
     assert R.read("put the chips in the drawer", kitchen).destinations == ("drawer",)
     request = R.read("I'm trying to cut down on caffeine, could I have something to drink", kitchen)
     assert "coke" in request.excluded and request.mentions == (("drink", True),)
+
+
+def test_a_kind_named_with_where_it_is_has_its_candidates_there(kitchen):
+    """"I keep my snacks in the drawer, bring me one": the snacks in view elsewhere are not what
+    was asked for, so the kind reads as not seen; with one there, every candidate stays."""
+    from inteliplan.runtime.contract import Instance, Sighting
+    from inteliplan.runtime.grounding import only_at_source
+
+    source = R.read("I keep my snacks in the drawer, bring me one of them", kitchen).source
+    assert source == "drawer" and R.read("put the chips in the drawer", kitchen).source is None
+    food = Sighting("food", (Instance("orange", "table"), Instance("banana", "far_counter")), True)
+    vision, feasibility = only_at_source((food,), (("orange", True), ("banana", True)), source)
+    assert vision == (Sighting("food", (), True),) and feasibility == (("food", None),)
+    there = Sighting("food", (Instance("orange", "table"), Instance("kettle_chips", "drawer")), True)
+    assert only_at_source((there,), (), source) == ((there,), ())
