@@ -228,11 +228,15 @@ def _steps(request: Request) -> tuple[Step, ...]:
     for a, b in zip(bounds[::2], bounds[1::2], strict=True):
         if not text[a:b].strip(" ,;.!?"):
             continue
-        verbless = clauses and not template.lang.verb.search(text[a:b])
-        opening = (clauses and len(clauses) == 1 and not template.lang.verb.search(text[slice(*clauses[0])])
+        verb = template.lang.verb.search  # in the clause with its places blanked: "the close counter"
+        verbless = clauses and (not verb(_masked(text, request.spans, a, b)) or _points_back(request, a, b))
+        opening = (clauses and len(clauses) == 1 and not verb(_masked(text, request.spans, *clauses[0]))
                    and not (_names_thing(request, *clauses[0]) and _names_thing(request, a, b)))
-        if verbless or opening:  # no verb of its own: it goes on ("the tea and the water bottle")
-            clauses[-1] = (clauses[-1][0], b)  # or leads in ("the chips are stale, bin them")
+        # no verb of its own, or no thing but the one before: it goes on ("the tea and the water
+        # bottle", "pick up the apple and put it in the bowl"), or leads in ("the chips are
+        # stale, bin them")
+        if verbless or opening:
+            clauses[-1] = (clauses[-1][0], b)
         else:
             clauses.append((a, b))
     out = []
@@ -251,6 +255,16 @@ def _steps(request: Request) -> tuple[Step, ...]:
     return tuple(out)
 
 
+def _points_back(request: Request, a: int, b: int) -> bool:
+    """Does the clause act on a thing only by a pronoun ("put it in the bowl"), and open or close
+    nothing ("close it" points back to a container)? Its thing is the clause's before."""
+    lang = request.template.lang
+    verbs = _masked(request.text, request.spans, a, b)
+    if _names_thing(request, a, b) or lang.opening.search(verbs) or lang.closing.search(verbs):
+        return False
+    return bool(set(re.findall(r"[\w']+", request.text[a:b].lower())) & set(lang.words["object_pronouns"]))
+
+
 def _names_thing(request: Request, a: int, b: int) -> bool:
     """Does the text name an object or kind between `a` and `b`? A verbless first clause that
     names a thing, before one that names its own ("I'd like the apple, and put the sponge on
@@ -264,14 +278,14 @@ def _masked(text: str, spans: list[Span], a: int, b: int) -> str:
     to the close counter" closes nothing)."""
     chars = list(text[a:b])
     for s in spans:
-        if s.sort == "place":
+        if s.sort == "place" and a <= s.start and s.end <= b:
             chars[s.start - a:s.end - a] = " " * (s.end - s.start)
     return "".join(chars)
 
 
 def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...], places: tuple[str, ...],
             to: tuple[str, ...]) -> str:
-    """`verbs`: the clause with its places blanked, where the words of opening and closing are read."""
+    """`verbs`: the clause with its places blanked, where its verbs are read ("the close counter" closes nothing)."""
     cues, lang = read_cues(clause, template.lang), template.lang
     if cues.stop:
         return "stop"
@@ -283,7 +297,7 @@ def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...]
         return "close"
     if cues.disposal:
         return "dispose"
-    if things and to and lang.verb.search(clause):  # "the chips on the table": where they stand
+    if things and to and lang.verb.search(verbs):  # "the chips on the table": where they stand
         return "put"
     if cues.delivery_verb:
         return "deliver"
@@ -405,7 +419,8 @@ def _object_phrases(template: Template) -> tuple[tuple[str, str], ...]:
 
 @per_template
 def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
-    """A kind's phrases without their article, and a one-word one in the plural too ("fruits")."""
+    """A kind's phrases without their article, and in the plural too where one word or an article
+    leads it ("fruits", "fizzy drinks" of "a fizzy drink"; not "something to drinks")."""
     articles = tuple(a + " " for a in template.lang.words["articles"])
     suffixes = template.lang.words["plural_suffixes"]
     out = set()
@@ -413,7 +428,7 @@ def _kind_phrases(template: Template) -> tuple[tuple[str, str], ...]:
         for p in k.phrases:
             p = p.lower()
             bare = next((p.removeprefix(a) for a in articles if p.startswith(a)), p)
-            endings = ("", *suffixes) if " " not in bare else ("",)
+            endings = ("", *suffixes) if " " not in bare or bare != p else ("",)
             out |= {(bare + x, name) for x in endings}
     return tuple(sorted(out, key=lambda x: (-len(x[0]), x)))
 

@@ -242,3 +242,21 @@ def test_a_kind_named_with_where_it_is_has_its_candidates_there(kitchen):
     assert vision == (Sighting("food", (), True),) and feasibility == (("food", None),)
     there = Sighting("food", (Instance("orange", "table"), Instance("kettle_chips", "drawer")), True)
     assert only_at_source((there,), (), source) == ((there,), ())
+
+
+@pytest.mark.parametrize(("text", "targets"), [
+    ("pick up the apple and put it in the bowl", {"apple": "bowl"}),  # "it": the thing before
+    ("grab the redbull from the table and throw it in the trash", {"redbull": "trash"}),
+    ("take the coke to the table and the energy bar to the close counter",  # "close": no verb
+     {"coke": "table", "energy_bar": "close_counter"}),
+    ("relocate the mug to the close counter", {"mug": "close_counter"}),  # a verb datagen says
+    ("the coke on the close counter has gone flat, get rid of it", {}),  # where it stands
+])
+def test_a_pronoun_points_back_and_a_places_words_are_no_verb(kitchen, text, targets):
+    assert R.read(text, kitchen).parts.targets == targets
+
+
+def test_a_kind_phrase_led_by_an_article_reads_in_the_plural(kitchen):
+    request = R.read("she can't have fizzy drinks, bring her something to drink", kitchen)
+    assert "coke" in request.excluded and "water_bottle" not in request.excluded
+    assert R.read("put the coke in the drawer and close it", kitchen).parts.targets == {"coke": "drawer"}
