@@ -140,6 +140,18 @@ class Request:
         return sources[0] if len(sources) == 1 else None
 
     @cached_property
+    def bare(self) -> bool:
+        """Does the text only name what the person wants ("a coke, please", "something to eat that
+        isn't chips")? No place, no verb, only an article or a word of politeness before the
+        first thing: the person wants it brought."""
+        things = [s for s in self.spans if s.sort in ("object", "kind")]
+        if not things or self.places or any(step.intent != "name" for step in self.steps):
+            return False
+        words = self.template.lang.words
+        lead = set(words["articles"]) | set(words["politeness"])
+        return all(w in lead for w in re.findall(r"[\w']+", self.text[:things[0].start].lower()))
+
+    @cached_property
     def words(self) -> tuple[str, ...]:
         return tuple(_lower(self.text).split())
 
@@ -720,7 +732,7 @@ def read_parts(text: str, template: Template) -> Parts:
     places = [loc for loc in request.destinations
               if not (cues.for_speaker and template.locations[loc].kind == "user")]
     binned = cues.disposal
-    bare = _bare(request)
+    bare = request.bare
     sends = any(template.locations[loc].kind != "user" for loc in places) or binned or cues.delivery_verb or bare
     moves = tuple((n, k) for n, k in request.mentions if n not in prohibited) if sends else ()
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
@@ -738,18 +750,6 @@ def read_parts(text: str, template: Template) -> Parts:
     targets = {n: p for n, p in targets.items() if n not in prohibited}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
                  to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing)
-
-
-def _bare(request: Request) -> bool:
-    """A request that only names what the person wants ("a coke, please", "something to eat that
-    isn't chips"): no place, no verb, only an article or a word of politeness before the first
-    thing. The person wants it brought."""
-    things = [s for s in request.spans if s.sort in ("object", "kind")]
-    if not things or request.places or any(step.intent != "name" for step in request.steps):
-        return False
-    words = request.template.lang.words
-    lead = set(words["articles"]) | set(words["politeness"])
-    return all(w in lead for w in re.findall(r"[\w']+", request.text[:things[0].start].lower()))
 
 
 def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:

@@ -196,7 +196,8 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
         if binned_for_speaker(text, template.lang):  # "toss it for me": "me" is no place
             mentions[i] = {n for n in mentions[i] if template.locations[n].kind != "user"}
     task, named = mentions[0], set().union(*mentions)
-    kinds = {"user"} if asks_delivery(inputs, template.lang) else set()
+    # a request that only names a thing ("a coke, please") asks for it to come to the person too
+    kinds = {"user"} if asks_delivery(inputs, template.lang) or read(texts[0], template).bare else set()
     kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()
     always = {n for n, loc in template.locations.items() if loc.kind in kinds}
     if inputs.state.holding and not task:
