@@ -148,8 +148,10 @@ class Request:
         if not things or self.places or any(step.intent != "name" for step in self.steps):
             return False
         words = self.template.lang.words
-        lead = set(words["articles"]) | set(words["politeness"])
-        return all(w in lead for w in re.findall(r"[\w']+", self.text[:things[0].start].lower()))
+        before = re.findall(r"[\w']+", self.text[:things[0].start].lower())
+        article = max((i for i, w in enumerate(before) if w in words["articles"]), default=len(before))
+        lead = " ".join(before[:article])  # "how about" of "how about a nice cold drink"
+        return all(w in words["politeness"] for w in lead.split()) or lead in words["bare_leads"]
 
     @cached_property
     def words(self) -> tuple[str, ...]:
@@ -401,7 +403,7 @@ def _bounded(phrase: str, articles: str = "") -> re.Pattern[str]:
     """A phrase between spaces (after one of `articles`, where given); compiled once, not once
     per request: the template's thousands of phrases overflow the `re` module's own cache."""
     lead = f"(?:(?:{articles}) )?" if articles else ""
-    return re.compile(rf"(?<=[ ]){lead}{re.escape(phrase)}(?=[ ])")
+    return re.compile(rf"(?<=[ ]){lead}{re.escape(phrase)}(?=[ ]|'s[ ])")  # "the banana's gone brown"
 
 
 @cache
@@ -742,7 +744,8 @@ def read_parts(text: str, template: Template) -> Parts:
     else:
         to = places[0] if len(places) == 1 else None
     # "bring me something", or "hand it to me" with no thing named: some thing is to be moved
-    asked = set(lang.words["thing_words"]) | (set(lang.words["object_pronouns"]) if cues.delivery_verb else set())
+    pointed = cues.delivery_verb or cues.disposal  # "bin it", with nothing named
+    asked = set(lang.words["thing_words"]) | (set(lang.words["object_pronouns"]) if pointed else set())
     some_thing = not request.mentions and bool(set(request.words) & asked)
     targets = {n: template.user for n, _ in request.mentions} if bare else _step_targets(request, bins)
     if targets and not moves:  # a step sends a thing somewhere ("get me two of the snacks")

@@ -260,3 +260,9 @@ def test_a_kind_phrase_led_by_an_article_reads_in_the_plural(kitchen):
     request = R.read("she can't have fizzy drinks, bring her something to drink", kitchen)
     assert "coke" in request.excluded and "water_bottle" not in request.excluded
     assert R.read("put the coke in the drawer and close it", kitchen).parts.targets == {"coke": "drawer"}
+
+
+def test_a_possessive_s_names_the_thing_and_bin_it_asks_for_a_thing(kitchen):
+    assert R.read("the banana's gone brown, bin it", kitchen).parts.targets == {"banana": "trash"}
+    assert R.read("throw it away", kitchen).parts.some_thing  # nothing named: a plan that moves nothing is no success
+    assert R.read("how about a nice cold drink", kitchen).parts.targets == {"drink": "user"}  # `bare_leads`
