@@ -24,6 +24,8 @@ from inteliplan.runtime.contract.request import (  # noqa: F401  (the reader's p
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
 
+Feasibility = tuple[tuple[str, bool | None], ...]  # (object or kind, reachable; None: not seen)
+
 
 def extract_mentions(text: str, template: Template) -> list[tuple[str, bool]]:
     """Objects and kinds the text names, in order (`Request.mentions`)."""
@@ -41,27 +43,20 @@ def ruled_out(text: str, template: Template) -> frozenset[str]:
     return read(text, template).excluded
 
 
-def without_ruled_out(vision: tuple[Sighting, ...], feasibility: tuple[tuple[str, bool | None], ...],
-                      excluded: frozenset[str]) -> tuple[tuple[Sighting, ...], tuple[tuple[str, bool | None], ...]]:
+def without_ruled_out(vision: tuple[Sighting, ...], feasibility: Feasibility,
+                      excluded: frozenset[str]) -> tuple[tuple[Sighting, ...], Feasibility]:
     """Vision and feasibility lines with what the person ruled out gone from each kind's
-    candidates; a kind left with none reads as not seen, as vision reports it."""
+    candidates."""
     if not excluded:
         return vision, feasibility
-    out, dropped = [], set()
-    for s in vision:
-        keep = tuple(i for i in s.instances if not (s.is_category and base_name(i.name) in excluded))
-        dropped |= {i.name for i in s.instances} - {i.name for i in keep}
-        out.append(replace(s, instances=keep))
-    kept = {i.name for s in out for i in s.instances}
-    lines = [(n, f) for n, f in feasibility if n not in dropped or n in kept]
-    for s in out:
-        if s.is_category and not s.instances and (s.name, None) not in lines:
-            lines.append((s.name, None))
-    return tuple(out), tuple(dict.fromkeys(lines))
+    out = tuple(replace(s, instances=tuple(i for i in s.instances
+                                           if not (s.is_category and base_name(i.name) in excluded)))
+                for s in vision)
+    return _with_fewer(vision, out, feasibility)
 
 
-def only_at_source(vision: tuple[Sighting, ...], feasibility: tuple[tuple[str, bool | None], ...],
-                   source: str | None) -> tuple[tuple[Sighting, ...], tuple[tuple[str, bool | None], ...]]:
+def only_at_source(vision: tuple[Sighting, ...], feasibility: Feasibility,
+                   source: str | None) -> tuple[tuple[Sighting, ...], Feasibility]:
     """A kind the request says where to find ("I keep my snacks in the drawer, bring me one"), of
     which none is in view there, reads as not seen: one elsewhere is not what was asked for, and
     the place may hold one out of view. A kind with a candidate there keeps them all, for the
@@ -72,11 +67,19 @@ def only_at_source(vision: tuple[Sighting, ...], feasibility: tuple[tuple[str, b
                  and all(i.location != source for i in s.instances)}
     if not elsewhere:
         return vision, feasibility
-    out = tuple(replace(s, instances=()) if s.name in elsewhere else s for s in vision)
-    gone = {i.name for s in vision if s.name in elsewhere for i in s.instances}
+    return _with_fewer(vision, tuple(replace(s, instances=()) if s.name in elsewhere else s for s in vision),
+                       feasibility)
+
+
+def _with_fewer(vision: tuple[Sighting, ...], out: tuple[Sighting, ...],
+                feasibility: Feasibility) -> tuple[tuple[Sighting, ...], Feasibility]:
+    """`out` (vision with some candidates gone) and its feasibility lines: a gone instance's line
+    goes, unless another sighting still holds it, and a kind left with none reads as not seen, as
+    vision reports it."""
     kept = {i.name for s in out for i in s.instances}
-    lines = [(n, f) for n, f in feasibility if n not in gone or n in kept]
-    lines += [(k, None) for k in sorted(elsewhere) if (k, None) not in lines]
+    gone = {i.name for s in vision for i in s.instances} - kept
+    lines = [(n, f) for n, f in feasibility if n not in gone]
+    lines += [(s.name, None) for s in out if s.is_category and not s.instances]
     return out, tuple(dict.fromkeys(lines))
 
 

@@ -239,11 +239,12 @@ def _steps(request: Request) -> tuple[Step, ...]:
             if not any(a <= m.start() < b for a, b in inside)]  # "salt and vinegar chips" is one thing
     bounds = [0, *(x for m in cuts for x in (m.start(), m.end())), len(text)]
     clauses: list[tuple[int, int]] = []
+    verb = template.lang.verb.search  # in a clause with its places blanked: "the close counter"
     for a, b in zip(bounds[::2], bounds[1::2], strict=True):
         if not text[a:b].strip(" ,;.!?"):
             continue
-        verb = template.lang.verb.search  # in the clause with its places blanked: "the close counter"
-        verbless = clauses and (not verb(_masked(text, request.spans, a, b)) or _points_back(request, a, b))
+        verbs = _masked(text, request.spans, a, b)
+        verbless = clauses and (not verb(verbs) or _points_back(request, a, b, verbs))
         opening = (clauses and len(clauses) == 1 and not verb(_masked(text, request.spans, *clauses[0]))
                    and not (_names_thing(request, *clauses[0]) and _names_thing(request, a, b)))
         # no verb of its own, or no thing but the one before: it goes on ("the tea and the water
@@ -269,11 +270,11 @@ def _steps(request: Request) -> tuple[Step, ...]:
     return tuple(out)
 
 
-def _points_back(request: Request, a: int, b: int) -> bool:
+def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:
     """Does the clause act on a thing only by a pronoun ("put it in the bowl"), and open or close
-    nothing ("close it" points back to a container)? Its thing is the clause's before."""
+    nothing ("close it" points back to a container)? Its thing is the clause's before. `verbs`:
+    the clause with its places blanked."""
     lang = request.template.lang
-    verbs = _masked(request.text, request.spans, a, b)
     if _names_thing(request, a, b) or lang.opening.search(verbs) or lang.closing.search(verbs):
         return False
     return bool(set(re.findall(r"[\w']+", request.text[a:b].lower())) & set(lang.words["object_pronouns"]))
