@@ -20,6 +20,7 @@ from inteliplan.runtime.grounding import only_at_source, without_ruled_out
 from inteliplan.runtime.judgement import (
     NO_PARTS,
     PARTIAL,
+    knocked,
     moved_nothing_asked,
     msg_left,
     partial_status,
@@ -202,7 +203,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
         history.append(C.Turn(user, result.reply.text))
         return "asked"
     unreachable = frozenset(n for n, f in feasibility if f is False)
-    outcome = "interrupted"
+    outcome, before = "interrupted", robot.placements()
     try:
         outcome = _execute(robot, result.reply, user, history, trace, say, unreachable,
                            Steps(recorder, robot, recorded_task(episode.request, history, user), index))
@@ -210,7 +211,11 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
             # Every action ran, but none moved what the person asked about: not a success.
             say("robot: " + planner.template.lang.say("moved_nothing"))
             outcome = "done"
-        left = what_is_left(result.reply, trace.results, parts, planner.template) if outcome == "success" else []
+        if outcome == "success":
+            moved = knocked(before, robot.placements(), result.reply, trace.results, robot.scene_name)
+            left = what_is_left(result.reply, trace.results, parts, planner.template, moved)
+        else:
+            left = []
         if left:
             say(f"robot: {msg_left(planner.template.lang, left)}")
             outcome = partial_status(left)

@@ -6,11 +6,14 @@ unicorn"), fewer things than the request counted ("two apples" with one delivere
 it moved though the request said not to ("don't bring me the apple"), or a thing the request
 sent somewhere that the plan did not put down ("put the sponge and the banana on the counter",
 the sponge still in hand), or a place the request's last clause sends the robot to that the plan
-did not end at ("..., then come back to me"). The request is read once
+did not end at ("..., then come back to me"), or a thing no action handled that left its place
+(the arm swept a bag off the table on the way to the banana). The request is read once
 for it, by the reader (`runtime.grounding.read_parts`).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.grounding import Parts
@@ -23,11 +26,14 @@ PARTIAL = "partial"
 NO_PARTS = Parts()  # a request read as asking nothing beyond its mentions
 
 
-def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Template) -> list[str]:
-    """The parts of the request the executed plan did not do, one phrase each."""
+def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Template,
+                 knocked: dict[str, str] | None = None) -> list[str]:
+    """The parts of the request the executed plan did not do, one phrase each. `knocked`: the
+    things no action handled that left their place, each with the place it left (`knocked`)."""
     lang = template.lang
     done = [a for a, r in zip(plan.actions, results, strict=False) if r["ok"]]
     left = [lang.say("left_unknown", phrase=phrase) for phrase in parts.unknown]
+    left += [lang.say("left_knocked", obj=_words(base_name(n)), place=_words(at)) for n, at in (knocked or {}).items()]
     moved = {a.args[0] for a in done if SKILLS[a.skill].handles}
     left += [lang.say("left_prohibited", obj=name)
              for name in sorted({base_name(m) for m in moved} & parts.prohibited)]
@@ -51,6 +57,16 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
                     else lang.say("left_not_back"))
     return left
+
+
+def knocked(before: dict[str, str | None], now: dict[str, str | None], plan: C.Plan, results: list[dict],
+            scene_name: Callable[[str], str]) -> dict[str, str]:
+    """The objects that left their place though no executed action handled them, each with the
+    place it left: the plan moved what the request did not ask for. `scene_name` maps the
+    plan's names (perception's, "apple_1") to the scene's, which `before` and `now` use."""
+    handled = {scene_name(a.args[0]) for a, r in zip(plan.actions, results, strict=False)
+               if r["ok"] and SKILLS[a.skill].handles}
+    return {n: at for n, at in before.items() if n not in handled and at is not None and now.get(n) != at}
 
 
 def _words(name: str) -> str:

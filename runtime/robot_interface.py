@@ -47,6 +47,12 @@ class Robot(ABC):
     def where(self, obj: str) -> str | None:
         """Where an object really is (a location, the hand, or None where it is not in the scene)."""
 
+    def placements(self) -> dict[str, str | None]:
+        """Where each object of the scene is, by its scene name (a location, the hand, or None off
+        every location), so that the episode sees a thing the plan knocked off its place. A robot
+        that cannot tell returns none, and nothing is checked."""
+        return {}
+
     def scene_name(self, name: str) -> str:
         """The scene's name for an instance perception named `name`."""
         return name

@@ -49,6 +49,9 @@ class SymbolicRobot(Robot):
     def where(self, obj: str) -> str | None:
         return self.world.objects.get(obj)
 
+    def placements(self) -> dict[str, str | None]:
+        return dict(self.world.objects)
+
     def execute(self, action: C.Action) -> SkillResult:
         if action.skill in self.faults:
             return SkillResult(False, self.faults.pop(action.skill))

@@ -245,12 +245,16 @@ def _steps(request: Request) -> tuple[Step, ...]:
             continue
         verbs = _masked(text, request.spans, a, b)
         verbless = clauses and (not verb(verbs) or _points_back(request, a, b, verbs))
-        opening = (clauses and len(clauses) == 1 and not verb(_masked(text, request.spans, *clauses[0]))
+        before = clauses and not verb(_masked(text, request.spans, *clauses[-1]))
+        opening = (before and len(clauses) == 1
                    and not (_names_thing(request, *clauses[0]) and _names_thing(request, a, b)))
+        # one verb, after the things of both ("I need the sponge and the water bottle brought
+        # to the counter"): the verbless clause before holds the first of its things
+        shared = before and _names_thing(request, *clauses[-1]) and _verb_follows_thing(request, a, b, verbs)
         # no verb of its own, or no thing but the one before: it goes on ("the tea and the water
         # bottle", "pick up the apple and put it in the bowl"), or leads in ("the chips are
         # stale, bin them")
-        if verbless or opening:
+        if verbless or opening or shared:
             clauses[-1] = (clauses[-1][0], b)
         else:
             clauses.append((a, b))
@@ -278,6 +282,14 @@ def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:
     if _names_thing(request, a, b) or lang.opening.search(verbs) or lang.closing.search(verbs):
         return False
     return bool(set(re.findall(r"[\w']+", request.text[a:b].lower())) & set(lang.words["object_pronouns"]))
+
+
+def _verb_follows_thing(request: Request, a: int, b: int, verbs: str) -> bool:
+    """Does the clause name a thing before its first verb ("the water bottle brought to the
+    table")? `verbs`: the clause with its places blanked."""
+    first = request.template.lang.verb.search(verbs)
+    return first is not None and any(a <= s.start < a + first.start() and s.sort in ("object", "kind")
+                                     for s in request.spans)
 
 
 def _names_thing(request: Request, a: int, b: int) -> bool:

@@ -358,6 +358,9 @@ class MujocoRobot(Robot):
     def where(self, obj: str) -> str | None:
         return HAND if self.holding == obj else self.locate(self.sim.body_pos(obj))
 
+    def placements(self) -> dict[str, str | None]:
+        return {n: self.where(n) for n in self.sim.objects}
+
     def close(self) -> None:
         self.sim.close()
 

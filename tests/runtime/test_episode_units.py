@@ -337,3 +337,30 @@ def test_a_thing_the_person_names_instead_stands_for_the_one_not_found():
     both = read("bring me the coke and the apple", K).parts.answered(read("the apple is on the table", K))
     apple = parse_reply("<robot>: go(table), pick(apple), go(user), place(apple, user)")
     assert what_is_left(apple, ok, both, K) == ["the coke is not where you asked"]
+
+
+def test_a_thing_knocked_off_its_place_is_no_success():
+    """A pick that sweeps the bag beside the banana off the table (as MuJoCo's arm can) ends
+    `partial`, and says what fell: the request did not ask for the bag to move."""
+    from dataclasses import replace
+
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    class Clumsy(SymbolicRobot):
+        def execute(self, action):
+            r = super().execute(action)
+            if action.skill == "pick":
+                self.world = replace(self.world, objects={**self.world.objects, "rice_chips": None})
+            return r
+
+    start = {"banana": "table", "rice_chips": "table"}
+    said = []
+    plan = "go(table), pick(banana), go(user), place(banana, user)"
+    for robot, status in ((SymbolicRobot, "success"), (Clumsy, "partial: I knocked the rice chips off the table")):
+        e = run_episode(Replies(K, plan), robot(K, WorldState("home", None, dict(start), frozenset(K.containers))),
+                        "bring me the banana", ScriptedPerson([]), say=said.append)
+        assert e.status == status
+    assert said[-1] == "robot: I have done what I could, but not all you asked: I knocked the rice chips off the table."
