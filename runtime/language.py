@@ -22,7 +22,7 @@ from inteliplan.runtime.errors import TemplateError
 _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "side_after", "source_before", "stop",
           "filler", "mass_nouns", "plural_suffixes", "any_choice", "all_of", "articles", "negation",
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
-          "modals", "subjects", "of_words", "or_words", "motion_words", "thing_words",
+          "modals", "subjects", "of_words", "or_words", "motion_words", "speaker_place", "thing_words",
           "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
           "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive", "bare_leads")
 

@@ -244,6 +244,11 @@ def _steps(request: Request) -> tuple[Step, ...]:
         if not text[a:b].strip(" ,;.!?"):
             continue
         verbs = _masked(text, request.spans, a, b)
+        # a clause led by a word of motion, with no thing of its own, moves the robot ("..., then
+        # go to the far counter"): a step of its own, whose place is none of the things' before
+        # it (not "... and move it to the table")
+        led = (template.lang.motion.match(text[a:b].lstrip(" ,;.!?")) is not None
+               and not _names_thing(request, a, b) and not _words_in(text[a:b], template.lang, "object_pronouns"))
         verbless = clauses and (not verb(verbs) or _points_back(request, a, b, verbs))
         before = clauses and not verb(_masked(text, request.spans, *clauses[-1]))
         opening = (before and len(clauses) == 1
@@ -254,7 +259,7 @@ def _steps(request: Request) -> tuple[Step, ...]:
         # no verb of its own, or no thing but the one before: it goes on ("the tea and the water
         # bottle", "pick up the apple and put it in the bowl"), or leads in ("the chips are
         # stale, bin them")
-        if verbless or opening or shared:
+        if (verbless or opening or shared) and not led:
             clauses[-1] = (clauses[-1][0], b)
         else:
             clauses.append((a, b))
@@ -853,19 +858,26 @@ def _following_places(request: Request, step: Step) -> dict[str, str]:
 def _final_place(raw: str, template: Template) -> str | None:
     """The place the request's last clause sends the robot to, where the request has more than
     one clause and the last names one place, no thing and a word of motion, and not as a source
-    ("..., then go home"; not "bring me the apple from the table")."""
+    ("..., then go home"; not "bring me the apple from the table"). A word for where the speaker
+    is (the language's `speaker_place`) is the person there ("..., then come back here")."""
     starts = [m.end() for m in template.lang.clause_break.finditer(raw)]
     if not starts:
         return None
     last = raw[starts[-1]:]
     if not last.strip(" .!?"):  # the text ends with punctuation: the clause before it
         last = raw[starts[-2]:starts[-1]] if len(starts) > 1 else ""
-    clause = read(last, template)
+    clause, lang = read(last, template), template.lang
+    if not lang.motion.search(last):  # "I'm thirsty, what can you get me" sends no one
+        return None
+    if not (clause.mentions or clause.places) and _words_in(last, lang, "speaker_place"):
+        return template.user
     if len(clause.destinations) != 1 or clause.mentions or len(clause.places) != 1:
         return None
-    if not template.lang.motion.search(last):  # "I'm thirsty, what can you get me" sends no one
-        return None
     return clause.destinations[0]
+
+
+def _words_in(text: str, lang: Language, key: str) -> bool:
+    return bool(set(re.findall(r"[\w']+", text.lower())) & set(lang.words[key]))
 
 
 def _clause(raw: str, start: int, template: Template, breaks: bool = True) -> str:

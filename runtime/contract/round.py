@@ -14,6 +14,7 @@ from inteliplan.runtime.contract.request import read, read_cues
 from inteliplan.runtime.contract.rules import (
     RoundPlaces,
     asks_disposal,
+    chosen_instances,
     first_request,
     mentioned_locations,
     names_destination,
@@ -93,7 +94,10 @@ class Preconditions:
     - no action twice with nothing changed in the world in between (the hand, what is placed,
       what is open): driving back to look again where nothing moved is a loop;
     - at most `max_steps` actions (`step_bound`: what the round's objects and places can need);
-    - nothing more once the plan may end where the request's last clause sends the robot.
+    - nothing more once the plan may end where the request's last clause sends the robot;
+    - no drive, look or pick once every thing the round asks for is placed, where the round asks
+      for nothing else (`asks_only_for`): a plan that has done it all can only wander on (it
+      drove back to search for the energy bar it had just put down).
     Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
     yet), or the bound is reached, the plan may end there; its end token then scores against the
     continuations the rules cut (`ReplyConstraint.scope`), plus INCOMPLETE_END, so that such a
@@ -123,6 +127,7 @@ class Preconditions:
     end_at: str | None = None  # where the request sends the robot last ("..., then come back to me")
     may_shut: bool = True  # the person said to close something: any open container may be closed
     filled: frozenset[str] = frozenset()  # containers this plan placed something in
+    only_requested: bool = False  # the round asks for nothing beyond `requested` (`asks_only_for`)
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -143,6 +148,7 @@ class Preconditions:
                              stands=_stands(inputs, template, requested),
                              blocked=all_barred(inputs, frozenset(barred)), targets=_targets(inputs, template),
                              end_at=_end_at(inputs, template),
+                             only_requested=asks_only_for(inputs, template, requested),
                              may_shut=any(s.intent == "close" for t in round_texts(inputs)
                                           for s in read(t, template).steps))
 
@@ -191,6 +197,8 @@ class Preconditions:
             return "done where the request ends"
         if (skill, tuple(args), self._state()) in self.tried:
             return "a repeat with nothing changed"
+        if self._all_placed() and (SKILLS[skill].drives or SKILLS[skill].looks or SKILLS[skill].grasps):
+            return "every thing asked for is placed"
         then = SKILLS[self.last].then if self.last else None
         if then and skill != then:
             return f"a {self.last} no {then} follows"
@@ -218,7 +226,9 @@ class Preconditions:
             return False
         if definition.shuts and not (self.may_shut or args[0] in self.filled):
             return False
-        if self.stands and misplaced(Action(skill, tuple(args)), self.at, dict(self.stands).get(args[0])):
+        # a place's target is known wherever the robot stands; a pick's place only from vision
+        if (self.stands or definition.releases) and misplaced(Action(skill, tuple(args)), self.at,
+                                                             dict(self.stands).get(args[0])):
             return False
         if self.stands and definition.drives and not self._drives_to_work(args[0]):
             return False
@@ -241,6 +251,10 @@ class Preconditions:
         where = dict(self.stands)
         todo = (self.missing or frozenset(where) - self.barred) - self.placed
         return not todo or any(where.get(o) in (None, place) for o in todo)
+
+    def _all_placed(self) -> bool:
+        # a tour's places (`visits`) are those of its things here: each thing placed, it is done
+        return self.only_requested and self.requested <= self.placed and self.holding is None and self.end_at is None
 
     def _requested(self, obj: str) -> bool:
         return not self.requested or obj in self.requested
@@ -329,6 +343,21 @@ def all_barred(inputs: PromptInputs, barred: frozenset[str]) -> bool:
     mind, bring me the apple instead" after the coke was out of reach)."""
     seen = [s for s in inputs.vision if s.instances]
     return bool(seen) and inputs.state.holding is None and all({i.name for i in s.instances} <= barred for s in seen)
+
+
+def asks_only_for(inputs: PromptInputs, template: Template, requested: frozenset[str]) -> bool:
+    """Does the round ask for nothing beyond the `requested` objects: each thing vision reports
+    is one of them (the one instance it sees, or those the person chose), none is a kind or
+    several things to choose among, and no count? Then a plan that has placed them all is done."""
+    if not requested or read(first_request(inputs), template).parts.counts:
+        return False
+    chosen = chosen_instances(inputs, template)
+    for s in inputs.vision:
+        one = [s.instances[0].name] if not s.is_category and len(s.instances) == 1 else []
+        names = list(chosen.get(s.name, ())) or one
+        if not names or not set(names) <= requested:
+            return False
+    return True
 
 
 def visit_places(inputs: PromptInputs, template: Template) -> frozenset[str]:

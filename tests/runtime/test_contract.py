@@ -275,3 +275,38 @@ def test_a_pick_waits_until_a_named_container_is_open():
     assert pre.allows("pick", ["coke"])
     opened = C.PromptInputs(inputs.user, inputs.vision, inputs.feasibility, C.RobotState("table", None, ("drawer",)))
     assert Preconditions.for_round(opened, kitchen).allows("pick", ["coke"])
+
+
+def test_a_plan_that_placed_all_it_was_asked_for_goes_nowhere_more():
+    """Both things at their places: a drive back to search for one of them can only wander (it
+    did, and a blocked way then failed a done task). Where vision sees a kind, the rule waits."""
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("coke", (C.Instance("coke", "close_counter"),)),
+            C.Sighting("energy_bar", (C.Instance("energy_bar", "far_counter"),)))
+    inputs = C.PromptInputs("take the coke to the table and the energy bar to the close counter", seen,
+                            (("coke", True), ("energy_bar", True)), C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    for skill, args in (("go", ["close_counter"]), ("pick", ["coke"]), ("go", ["table"]), ("place", ["coke", "table"]),
+                        ("go", ["far_counter"]), ("pick", ["energy_bar"]), ("go", ["close_counter"])):
+        assert pre.allows(skill, args), skill
+        pre = pre.after(skill, args)
+    assert not pre.allows("place", ["energy_bar", "table"])  # its one place
+    pre = pre.after("place", ["energy_bar", "close_counter"])
+    assert pre.may_end() and not pre.allows("go", ["far_counter"]) and not pre.allows("search", ["energy_bar"])
+    kind = C.PromptInputs("bring me a soda", (C.Sighting("soda", (C.Instance("coke", "table"),), True),),
+                          (("coke", True),), C.RobotState("home"))
+    assert not Preconditions.for_round(kind, kitchen).only_requested
+
+
+def test_a_place_happens_at_its_target_where_vision_saw_nothing():
+    """The apple lies in the closed drawer, so vision reports none: the pick's place is not known,
+    but the place's is, and a drive back to the drawer cannot put the apple on the table."""
+    kitchen = load_template("kitchen")
+    inputs = C.PromptInputs("take the apple out of the drawer and put it on the table", (C.Sighting("apple", ()),),
+                            (("apple", None),), C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    for skill, args in (("go", ["drawer"]), ("open", ["drawer"]), ("pick", ["apple"])):
+        assert pre.allows(skill, args), skill
+        pre = pre.after(skill, args)
+    assert not pre.allows("place", ["apple", "table"])
+    assert pre.allows("go", ["table"]) and pre.after("go", ["table"]).allows("place", ["apple", "table"])

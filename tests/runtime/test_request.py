@@ -266,3 +266,25 @@ def test_a_possessive_s_names_the_thing_and_bin_it_asks_for_a_thing(kitchen):
     assert R.read("the banana's gone brown, bin it", kitchen).parts.targets == {"banana": "trash"}
     assert R.read("throw it away", kitchen).parts.some_thing  # nothing named: a plan that moves nothing is no success
     assert R.read("how about a nice cold drink", kitchen).parts.targets == {"drink": "user"}  # `bare_leads`
+
+
+@pytest.mark.parametrize("text, targets, end_at", [
+    # one verb after both things: one step, one place for both
+    ("I need the sponge and the water bottle brought to the close counter",
+     {"sponge": "close_counter", "water_bottle": "close_counter"}, None),
+    # a clause led by a word of motion is a step of its own: its place is no thing's
+    ("bin the rice chips and the sprite, then go to the far counter",
+     {"rice_chips": "trash", "sprite": "trash"}, "far_counter"),
+    ("pick up the sponge and move it to the table", {"sponge": "table"}, "table"),  # "move it": a put
+    # "here", after a word of motion, is where the person is (`speaker_place`)
+    ("move the coke from the table to the far counter and then come back here", {"coke": "far_counter"}, "user"),
+    ("grab me the juice that's in the drawer", {"juice": "user"}, None),  # where it is, not where it goes
+])
+def test_steps_share_a_late_verb_and_a_motion_clause_stands_alone(kitchen, text, targets, end_at):
+    parts = R.read(text, kitchen).parts
+    assert (parts.targets, parts.end_at) == (targets, end_at)
+
+
+def test_whatever_asks_for_a_thing(kitchen):
+    assert R.read("can you fetch me whatever is in the drawer", kitchen).parts.some_thing
+    assert not R.read("fetch me the apple", kitchen).parts.some_thing
