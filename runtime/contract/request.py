@@ -136,7 +136,10 @@ class Request:
     def source(self) -> str | None:
         """The one place the text names only as where things are ("from the table", "I keep my
         snacks in the drawer"), not as where one goes, nor the person; None for none or several."""
-        sources = [p for p in self.places if p not in self.destinations and self.template.locations[p].kind != "user"]
+        named = [p for p in self.places if self.template.locations[p].kind != "user"]
+        sources = [p for p in named if p not in self.destinations]
+        if not sources and len(named) == 1 and _from_pronoun(self.text, self.template.lang):
+            return named[0]  # "check the drawer and bring me a fruit from it"
         return sources[0] if len(sources) == 1 else None
 
     @cached_property
@@ -287,6 +290,15 @@ def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:
     if _names_thing(request, a, b) or lang.opening.search(verbs) or lang.closing.search(verbs):
         return False
     return bool(set(re.findall(r"[\w']+", request.text[a:b].lower())) & set(lang.words["object_pronouns"]))
+
+
+def _from_pronoun(text: str, lang: Language) -> bool:
+    """Does the text take a thing from a place by a pronoun ("from it", "out of it")? The
+    language's `source_before` and `object_pronouns`."""
+    words = lang.words
+    either = lambda key: "|".join(map(re.escape, sorted(words[key], key=len, reverse=True)))  # noqa: E731
+    return re.search(rf"(?<![\w'])(?:{either('source_before')})\s+(?:{either('object_pronouns')})(?![\w'])",
+                     text.lower()) is not None
 
 
 def _verb_follows_thing(request: Request, a: int, b: int, verbs: str) -> bool:

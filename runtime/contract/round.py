@@ -96,8 +96,9 @@ class Preconditions:
     - at most `max_steps` actions (`step_bound`: what the round's objects and places can need);
     - nothing more once the plan may end where the request's last clause sends the robot;
     - no drive, look or pick once every thing the round asks for is placed, where the round asks
-      for nothing else (`asks_only_for`): a plan that has done it all can only wander on (it
-      drove back to search for the energy bar it had just put down).
+      for nothing else (`asks_only_for`), but a drive to where the request ends: a plan that has
+      done it all can only wander on (it drove back to search for the energy bar it had just
+      put down).
     Where the rules leave no next action (a dead end: the hand holds what may be placed nowhere
     yet), or the bound is reached, the plan may end there; its end token then scores against the
     continuations the rules cut (`ReplyConstraint.scope`), plus INCOMPLETE_END, so that such a
@@ -197,7 +198,10 @@ class Preconditions:
             return "done where the request ends"
         if (skill, tuple(args), self._state()) in self.tried:
             return "a repeat with nothing changed"
-        if self._all_placed() and (SKILLS[skill].drives or SKILLS[skill].looks or SKILLS[skill].grasps):
+        definition = SKILLS[skill]
+        # but a drive to where the request ends ("..., then come back here")
+        wanders = definition.drives and args[0] != self.end_at or definition.looks or definition.grasps
+        if wanders and self._all_placed():
             return "every thing asked for is placed"
         then = SKILLS[self.last].then if self.last else None
         if then and skill != then:
@@ -254,7 +258,7 @@ class Preconditions:
 
     def _all_placed(self) -> bool:
         # a tour's places (`visits`) are those of its things here: each thing placed, it is done
-        return self.only_requested and self.requested <= self.placed and self.holding is None and self.end_at is None
+        return self.only_requested and self.requested <= self.placed and self.holding is None
 
     def _requested(self, obj: str) -> bool:
         return not self.requested or obj in self.requested

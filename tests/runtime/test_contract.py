@@ -310,3 +310,17 @@ def test_a_place_happens_at_its_target_where_vision_saw_nothing():
         pre = pre.after(skill, args)
     assert not pre.allows("place", ["apple", "table"])
     assert pre.allows("go", ["table"]) and pre.after("go", ["table"]).allows("place", ["apple", "table"])
+
+
+def test_all_placed_a_plan_still_drives_to_where_the_request_ends():
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("coke", (C.Instance("coke", "table"),)),)
+    inputs = C.PromptInputs("move the coke from the table to the far counter and then come back here", seen,
+                            (("coke", True),), C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    for skill, args in (("go", ["table"]), ("pick", ["coke"]), ("go", ["far_counter"]),
+                        ("place", ["coke", "far_counter"])):
+        assert pre.allows(skill, args), skill
+        pre = pre.after(skill, args)
+    assert not pre.may_end() and not pre.allows("go", ["table"]) and pre.allows("go", ["user"])
+    assert pre.after("go", ["user"]).may_end()

@@ -288,3 +288,8 @@ def test_steps_share_a_late_verb_and_a_motion_clause_stands_alone(kitchen, text,
 def test_whatever_asks_for_a_thing(kitchen):
     assert R.read("can you fetch me whatever is in the drawer", kitchen).parts.some_thing
     assert not R.read("fetch me the apple", kitchen).parts.some_thing
+
+
+def test_from_it_takes_from_the_one_place_named(kitchen):
+    assert R.read("check the drawer and bring me a fruit from it", kitchen).source == "drawer"
+    assert R.read("check the drawer and bring me a fruit", kitchen).source is None
