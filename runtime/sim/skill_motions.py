@@ -204,6 +204,8 @@ def _place_targets(robot, obj: str, location: str) -> list[list[float]]:
     others = [p for n, p in robot.sim.objects.items() if n != obj and robot.locate(robot.sim.body_pos(n)) == location]
     others = [p.__class__(**{**p.__dict__, "pos": tuple(robot.sim.body_pos(p.name))}) for p in others]
     spots = free_spots(robot.template, piece, obj, others, robot.rng, back=False, spread=True)
+    if not spots and piece.type == "bin":  # no room on the bin's floor: it drops onto what lies there
+        spots = free_spots(robot.template, piece, obj, [], robot.rng, back=False, spread=True)
     return [_aim(robot, piece, obj, spot) for spot in spots[:PLACE_TRIES]]
 
 

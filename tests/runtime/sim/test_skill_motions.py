@@ -202,3 +202,16 @@ def test_a_strict_robot_picks_only_where_the_object_stands_and_places_only_at_th
     walker = hsr_robot(scene_file, objects)
     walker.strict = False
     assert act(walker, "pick(apple)").ok and walker.holding == "apple"
+
+
+def test_two_things_fit_on_the_persons_tray_and_a_bin_takes_one_on_another(scene_file):
+    """The tray held the coke in its middle and had no room left for a bag of chips; a bin's
+    floor, with the sponge on it, had none for the paper towel, which drops onto it instead."""
+    objects = [("coke", "table"), ("rice_chips", "table"), ("sponge", "far_counter"), ("paper_towel", "far_counter")]
+    r = kitchen_robot(scene_file, [{"name": n, "at": at} for n, at in objects])
+    run(r, "go(table)", "pick(coke)", "go(user)", "place(coke, user)",
+        "go(table)", "pick(rice_chips)", "go(user)", "place(rice_chips, user)")
+    assert {r.where("coke"), r.where("rice_chips")} == {"user"}
+    run(r, "go(far_counter)", "pick(sponge)", "go(trash)", "place(sponge, trash)",
+        "go(far_counter)", "pick(paper_towel)", "go(trash)", "place(paper_towel, trash)")
+    assert {r.where("sponge"), r.where("paper_towel")} == {"trash"}
