@@ -98,6 +98,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         opened = _opened(episode.rounds[-1]) if outcome == "done" and not history and index < max_rounds else None
         if opened is not None:  # what it asked for may lie in there: plan the request anew from what is seen now
             say("robot: " + planner.template.lang.say("look_inside", place=opened.replace("_", " ")))
+            if not mentions and parts.some_thing:  # "what's in the drawer? hand it to me": what lies there
+                mentions = _inside(robot, opened, planner.template)
             continue
         if outcome in ("success", "done", "planner_failure") or outcome.startswith(PARTIAL):
             episode.status = outcome
@@ -124,6 +126,13 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         parts = parts.answered(more)
     episode.status = "round_limit"
     return episode
+
+
+def _inside(robot: Robot, container: str, template: Template) -> list[tuple[str, bool]]:
+    """What the robot sees in a container it opened, as mentions: the things a request that named
+    none asked for from there."""
+    vision, _ = robot.observe(tuple((name, False) for name in template.objects))
+    return [(s.name, False) for s in vision if any(i.location == container for i in s.instances)]
 
 
 def _opened(trace: RoundTrace) -> str | None:

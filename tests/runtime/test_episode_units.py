@@ -364,3 +364,20 @@ def test_a_thing_knocked_off_its_place_is_no_success():
                         "bring me the banana", ScriptedPerson([]), say=said.append)
         assert e.status == status
     assert said[-1] == "robot: I have done what I could, but not all you asked: I knocked the rice chips off the table."
+
+
+def test_what_lies_in_an_opened_drawer_is_the_thing_a_request_named_none_of():
+    """'What's in the drawer? hand it to me': the plan opens the drawer and moves nothing; the
+    next round looks for every known thing, and what lies in the drawer is what was asked for."""
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    robot = SymbolicRobot(K, WorldState("home", None, {"lime_soda": "drawer", "apple": "table"},
+                                        frozenset(K.containers)))
+    replies = Replies(K, "go(drawer), open(drawer), go(user)",
+                      "go(drawer), pick(lime_soda), go(user), place(lime_soda, user)")
+    e = run_episode(replies, robot, "what's in the drawer? hand it to me", ScriptedPerson([]), say=lambda s: None)
+    assert e.status == "success" and "lime_soda seen at drawer" in e.rounds[1].prompt_fields["vision"]
+    assert "apple" not in e.rounds[1].prompt_fields["vision"]
