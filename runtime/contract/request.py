@@ -276,10 +276,19 @@ def _steps(request: Request) -> tuple[Step, ...]:
         things = tuple(dict.fromkeys(s.name for s in spans if s.sort in ("object", "kind")))
         places = tuple(dict.fromkeys(s.name for s in spans if s.sort == "place"))
         to = tuple(p for p in _locations(text[a:b], template, sources=False) if template.locations[p].kind != "user")
-        intent = _intent(text[a:b], _masked(text, spans, a, b), template, things, places, to)
+        intent = _intent(text[a:b], _masked(text, spans, a, b), template, things, places, _after_thing(spans, to))
         if things or places or intent != "other":
             out.append(Step(a, b, intent, things, places, to))
     return tuple(out)
+
+
+def _after_thing(spans: list[Span], to: tuple[str, ...]) -> tuple[str, ...]:
+    """The places of `to` named after the clause's first thing: a put's place follows what it puts
+    ("check the drawer for an energy bar and bring it over" puts nothing in the drawer)."""
+    first = min((s.start for s in spans if s.sort in ("object", "kind")), default=None)
+    if first is None:
+        return to
+    return tuple(p for p in to if any(s.name == p and s.sort == "place" and s.start > first for s in spans))
 
 
 def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:

@@ -279,6 +279,8 @@ def test_a_possessive_s_names_the_thing_and_bin_it_asks_for_a_thing(kitchen):
     # "here", after a word of motion, is where the person is (`speaker_place`)
     ("move the coke from the table to the far counter and then come back here", {"coke": "far_counter"}, "user"),
     ("grab me the juice that's in the drawer", {"juice": "user"}, None),  # where it is, not where it goes
+    # a put's place follows its thing: the drawer before it is where to look
+    ("can you check the drawer for an energy bar and bring it over", {"energy_bar": "user"}, None),
 ])
 def test_steps_share_a_late_verb_and_a_motion_clause_stands_alone(kitchen, text, targets, end_at):
     parts = R.read(text, kitchen).parts
