@@ -253,6 +253,8 @@ def skill_place(robot, obj: str, location: str) -> SkillResult:
     if robot.holding != obj:
         return SkillResult(False, f"the hand does not hold the {obj}", "precondition")
     piece = robot.layout.furniture[location]
+    if piece.region is None:  # a dock: a place to stand, with nothing to put things on
+        return SkillResult(False, f"there is no surface to put the {obj} on at the {location}", "blocked")
     if piece.parts and not robot.is_open(location):
         return SkillResult(False, f"the {location} is closed", "precondition")
     if not object_fits(robot.template, robot.layout, obj, location):

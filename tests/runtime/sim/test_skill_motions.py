@@ -180,6 +180,14 @@ def test_a_bag_taller_than_the_drawer_is_refused_with_the_reason(scene_file):
     assert not result.ok and result.reason == "the pretzels does not fit in the drawer" and r.holding == "pretzels"
 
 
+def test_a_place_where_nothing_stands_is_refused_with_the_reason(scene_file):
+    r = kitchen_robot(scene_file, [{"name": "apple", "at": "table"}])
+    run(r, "go(table)", "pick(apple)", "go(home)")
+    result = act(r, "place(apple, home)")
+    assert not result.ok and r.holding == "apple"
+    assert result.reason == "there is no surface to put the apple on at the home"
+
+
 def test_a_tall_can_grasped_level_is_set_down_upright(scene_file):
     """Released 1.5 cm up, the tea (20 cm tall) needed a lift past the level posture's limit:
     the hand tilted 30 degrees and the can fell over on the counter, or out of the bowl."""
