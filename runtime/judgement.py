@@ -38,6 +38,7 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
     left += [lang.say("left_prohibited", obj=name)
              for name in sorted({base_name(m) for m in moved} & parts.prohibited)]
     placed = {a.args[0] for a in done if SKILLS[a.skill].releases}
+    left += [lang.say("left_kept", obj=_words(name)) for name in sorted({base_name(p) for p in placed} & parts.kept)]
     for name, wanted in parts.counts.items():
         got = {p for p in placed if _is(p, name, template)}
         if len(got) < wanted:

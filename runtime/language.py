@@ -36,7 +36,7 @@ MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
     "problem": {"index", "action", "reason"}, "list_separator": set(), "list_last": set(),
     "the_thing": {"obj"}, "left": {"left"}, "left_separator": set(), "left_unknown": {"phrase"},
     "left_prohibited": {"obj"}, "left_count": {"obj", "got", "wanted"}, "left_not_placed": {"obj"},
-    "left_not_at": {"place"}, "left_not_back": set(), "left_knocked": {"obj", "place"},
+    "left_not_at": {"place"}, "left_not_back": set(), "left_knocked": {"obj", "place"}, "left_kept": {"obj"},
     "moved_nothing": set(), "prohibited": {"listed"},
     "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
     "mended_item": {"typed", "read"}, "choice_answer": set(), "forged": {"text"}, "planner_failure": {"error"},

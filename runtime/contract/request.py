@@ -151,7 +151,8 @@ class Request:
         if not things or self.places or any(step.intent != "name" for step in self.steps):
             return False
         words = self.template.lang.words
-        before = re.findall(r"[\w']+", self.text[:things[0].start].lower())
+        # words before a comma address the robot or give context ("hey robot, a bottle of water")
+        before = re.findall(r"[\w']+", self.text[:things[0].start].rsplit(",", 1)[-1].lower())
         article = max((i for i, w in enumerate(before) if w in words["articles"]), default=len(before))
         lead = " ".join(before[:article])  # "how about" of "how about a nice cold drink"
         return all(w in words["politeness"] for w in lead.split()) or lead in words["bare_leads"]
@@ -747,6 +748,9 @@ class Parts:
     # ("I'd love a fizzy drink": "no soda here" - "the red bull"): each stands for one thing of
     # `moves` that is not done.
     instead: frozenset[str] = frozenset()
+    # Objects a step asks the robot to keep in its hand ("you have the juice, keep holding it"):
+    # never put down, nor sent where the request sends the rest.
+    kept: frozenset[str] = frozenset()
 
     def answered(self, answer: Request) -> Parts:
         """These parts after the person's answer: what it rules out, and what it names instead."""
@@ -771,11 +775,12 @@ def read_parts(text: str, template: Template) -> Parts:
             counts.setdefault(named[0][0], lang.counts[m.group(0).lower()])
     request, cues = read(text, template), read_cues(text, lang)
     places = [loc for loc in request.destinations
-              if not (cues.for_speaker and template.locations[loc].kind == "user")]
+              if not (cues.for_speaker and template.locations[loc].kind == "user") and loc not in _left_open(request)]
     binned = cues.disposal
     bare = request.bare
     sends = any(template.locations[loc].kind != "user" for loc in places) or binned or cues.delivery_verb or bare
-    moves = tuple((n, k) for n, k in request.mentions if n not in prohibited) if sends else ()
+    kept = _kept(request)
+    moves = tuple((n, k) for n, k in request.mentions if n not in prohibited | kept) if sends else ()
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
     if binned:  # into the bin, whatever other place describes where it stands ("the chips on the table")
         named_bins = [p for p in places if p in bins]
@@ -788,10 +793,39 @@ def read_parts(text: str, template: Template) -> Parts:
     some_thing = not request.mentions and bool(set(request.words) & asked)
     targets = {n: template.user for n, _ in request.mentions} if bare else _step_targets(request, bins)
     if targets and not moves:  # a step sends a thing somewhere ("get me two of the snacks")
-        moves = tuple((n, k) for n, k in request.mentions if n not in prohibited)
+        moves = tuple((n, k) for n, k in request.mentions if n not in prohibited | kept)
     targets = {n: p for n, p in targets.items() if n not in prohibited}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
-                 to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing)
+                 to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing,
+                 kept=kept)
+
+
+def _left_open(request: Request) -> set[str]:
+    """Containers only a step after every step with a thing opens or closes ("get the apple
+    from the drawer and leave the drawer open"): no place a thing goes to."""
+    steps = request.steps
+    last = max((i for i, s in enumerate(steps) if s.mentions), default=len(steps))
+    after = {p for s in steps[last + 1:] if s.intent in ("open", "close") for p in s.places}
+    return after - {p for s in steps[:last + 1] for p in s.to}  # not where an earlier step sends a thing
+
+
+def _kept(request: Request) -> frozenset[str]:
+    """The objects of each step that asks the robot to keep them in its hand: a word of keeping
+    with its object after it (an article or a pronoun: "keep holding it"), no verb or place that
+    sends them somewhere and no cue of delivery (not "hold it for me", nor "put the apple you're
+    holding on the table", nor "swap the coke you're holding for the seven up", nor "keep the
+    seven up in the drawer")."""
+    template, lang = request.template, request.template.lang
+    follow = {*lang.words["articles"], *lang.words["object_pronouns"]}
+    out: set[str] = set()
+    for step in request.steps:
+        clause = request.text[step.start:step.end]
+        if step.intent not in ("name", "other") or step.to or read_cues(clause, lang).delivery:
+            continue  # "keep the seven up in the drawer" stores it
+        if any(clause[m.end():].split()[:1] and clause[m.end():].split()[0].lower() in follow
+               for m in lang.keeping.finditer(clause)):
+            out |= {n for n in step.mentions if n in template.objects}
+    return frozenset(out)
 
 
 def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:

@@ -129,6 +129,7 @@ class Preconditions:
     may_shut: bool = True  # the person said to close something: any open container may be closed
     filled: frozenset[str] = frozenset()  # containers this plan placed something in
     only_requested: bool = False  # the round asks for nothing beyond `requested` (`asks_only_for`)
+    kept: frozenset[str] = frozenset()  # never put down: the request asks to keep them in hand (`Parts.kept`)
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -150,6 +151,7 @@ class Preconditions:
                              blocked=all_barred(inputs, frozenset(barred)), targets=_targets(inputs, template),
                              end_at=_end_at(inputs, template),
                              only_requested=asks_only_for(inputs, template, requested),
+                             kept=_kept(inputs, template),
                              may_shut=any(s.intent == "close" for t in round_texts(inputs)
                                           for s in read(t, template).steps))
 
@@ -226,7 +228,7 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
-        if definition.releases and dict(self.targets).get(args[0], args[-1]) != args[-1]:
+        if definition.releases and (dict(self.targets).get(args[0], args[-1]) != args[-1] or args[0] in self.kept):
             return False
         if definition.shuts and not (self.may_shut or args[0] in self.filled):
             return False
@@ -300,13 +302,18 @@ class Preconditions:
 def _stands(inputs: PromptInputs, template: Template, requested: frozenset[str]) -> tuple[tuple[str, str], ...]:
     """Where each thing to pick stands: where vision saw it, or, for a required thing vision did
     not see, the one place the request names as where it is ("I left the seven up in the
-    drawer, could you get it": the pick happens at the drawer). Only in a round with no history:
-    guidance may have moved it since ("I put it on the table")."""
+    drawer, could you get it": the pick happens at the drawer), else the one container it names
+    that it sends nothing to ("close the drawer after taking out the granola bar"). Only in a
+    round with no history: guidance may have moved it since ("I put it on the table")."""
     seen = {(i.name, i.location) for s in inputs.vision for i in s.instances}
     request = read(first_request(inputs), template)
-    if not inputs.history and request.source is not None:
+    parts = request.parts
+    sent = {parts.to, *parts.targets.values()}
+    inside = [p for p in request.places if p in template.containers and p not in sent]
+    where = request.source or (inside[0] if len(inside) == 1 else None)
+    if not inputs.history and where is not None:
         placed = {name for name, _ in seen} | {inputs.state.holding}
-        seen |= {(o, request.source) for o in requested - placed}
+        seen |= {(o, where) for o in requested - placed}
     return tuple(sorted(seen))
 
 
@@ -336,6 +343,14 @@ def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str],
         if s.name in targets:
             out |= {i.name: targets[s.name] for i in s.instances}
     return tuple(sorted(out.items()))
+
+
+def _kept(inputs: PromptInputs, template: Template) -> frozenset[str]:
+    """The objects the request asks to keep in hand (`Parts.kept`), by the names of the round's
+    vision and hand."""
+    kept = read(first_request(inputs), template).parts.kept
+    seen = {i.name for s in inputs.vision if s.name in kept for i in s.instances}
+    return frozenset(kept | seen | ({inputs.state.holding} & kept))
 
 
 def all_barred(inputs: PromptInputs, barred: frozenset[str]) -> bool:

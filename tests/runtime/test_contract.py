@@ -324,3 +324,17 @@ def test_all_placed_a_plan_still_drives_to_where_the_request_ends():
         pre = pre.after(skill, args)
     assert not pre.may_end() and not pre.allows("go", ["table"]) and pre.allows("go", ["user"])
     assert pre.after("go", ["user"]).may_end()
+
+
+def test_a_thing_to_keep_is_never_put_down_and_one_in_a_named_drawer_is_picked_there():
+    kitchen = load_template("kitchen")
+    held = C.PromptInputs("you have the juice, keep holding it and go to the table", (), (),
+                          C.RobotState("home", "juice"))
+    pre = Preconditions.for_round(held, kitchen)
+    assert pre.allows("go", ["table"]) and not pre.after("go", ["table"]).allows("place", ["juice", "table"])
+    unseen = C.PromptInputs("could you close the drawer after taking out the granola bar for me",
+                            (C.Sighting("granola_bar", ()),), (("granola_bar", None),), C.RobotState("home"))
+    pre = Preconditions.for_round(unseen, kitchen)
+    for skill, args in (("go", ["drawer"]), ("open", ["drawer"])):
+        pre = pre.after(skill, args)
+    assert pre.allows("pick", ["granola_bar"]) and not pre.after("go", ["user"]).allows("pick", ["granola_bar"])

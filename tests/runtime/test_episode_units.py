@@ -381,3 +381,14 @@ def test_what_lies_in_an_opened_drawer_is_the_thing_a_request_named_none_of():
     e = run_episode(replies, robot, "what's in the drawer? hand it to me", ScriptedPerson([]), say=lambda s: None)
     assert e.status == "success" and "lime_soda seen at drawer" in e.rounds[1].prompt_fields["vision"]
     assert "apple" not in e.rounds[1].prompt_fields["vision"]
+
+
+def test_a_thing_asked_to_be_kept_in_hand_and_put_down_is_no_success():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.contract.request import read
+    from inteliplan.runtime.judgement import what_is_left
+
+    parts = read("you have the juice, keep holding it and go to the table", K).parts
+    put = C.parse_reply("<robot>: go(table), place(juice, table)")
+    assert what_is_left(put, [{"ok": True}] * 2, parts, K) == ["I put the juice down, though you asked me to hold it"]
+    assert what_is_left(C.parse_reply("<robot>: go(table)"), [{"ok": True}], parts, K) == []

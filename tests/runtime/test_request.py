@@ -295,3 +295,19 @@ def test_whatever_asks_for_a_thing(kitchen):
 def test_from_it_takes_from_the_one_place_named(kitchen):
     assert R.read("check the drawer and bring me a fruit from it", kitchen).source == "drawer"
     assert R.read("check the drawer and bring me a fruit", kitchen).source is None
+
+
+def test_a_thing_to_keep_in_hand_goes_nowhere(kitchen):
+    parts = R.read("you have the juice, keep holding it and go to the table", kitchen).parts
+    assert parts.kept == {"juice"} and parts.moves == () and parts.end_at == "table"
+    for text in ("put the apple you're holding on the table", "hold the apple for me",
+                 "swap the coke you're holding for the seven up", "keep the seven up in the drawer"):
+        assert R.read(text, kitchen).parts.kept == frozenset(), text
+
+
+def test_words_before_a_comma_address_the_robot_and_a_drawer_left_open_is_no_destination(kitchen):
+    assert R.read("hey robot, a bottle of water would be great right now", kitchen).parts.targets == {
+        "water_bottle": "user"}
+    parts = R.read("get the apple from the drawer and leave the drawer open", kitchen).parts
+    assert parts.to is None  # "get" sends it nowhere the reader knows
+    assert R.read("put the apple in the drawer and close the drawer", kitchen).parts.to == "drawer"
