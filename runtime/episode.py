@@ -222,7 +222,8 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
             outcome = "done"
         if outcome == "success":
             moved = knocked(before, robot.placements(), result.reply, trace.results, robot.scene_name)
-            left = what_is_left(result.reply, trace.results, parts, planner.template, moved)
+            left = what_is_left(result.reply, trace.results, parts, planner.template, moved,
+                                frozenset(robot.robot_state().open))
         else:
             left = []
         if left:

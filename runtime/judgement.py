@@ -27,9 +27,11 @@ NO_PARTS = Parts()  # a request read as asking nothing beyond its mentions
 
 
 def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Template,
-                 knocked: dict[str, str] | None = None) -> list[str]:
+                 knocked: dict[str, str] | None = None, open_now: frozenset[str] | None = None) -> list[str]:
     """The parts of the request the executed plan did not do, one phrase each. `knocked`: the
-    things no action handled that left their place, each with the place it left (`knocked`)."""
+    things no action handled that left their place, each with the place it left (`knocked`);
+    `open_now`: the containers open after the plan, for the request's closes and opens (None: not
+    checked)."""
     lang = template.lang
     done = [a for a, r in zip(plan.actions, results, strict=False) if r["ok"]]
     left = [lang.say("left_unknown", phrase=phrase) for phrase in parts.unknown]
@@ -54,6 +56,9 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
             left.append(lang.say("left_not_placed", obj=_words(name)))
         else:
             instead.discard(stand_in)  # one part each
+    if open_now is not None:
+        left += [lang.say("left_still_open", place=_words(c)) for c in sorted(parts.shut & open_now)]
+        left += [lang.say("left_still_closed", place=_words(c)) for c in sorted(parts.left_open - open_now)]
     if parts.end_at and done and _ends_at(done) != parts.end_at:
         left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
                     else lang.say("left_not_back"))

@@ -37,6 +37,7 @@ MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
     "the_thing": {"obj"}, "left": {"left"}, "left_separator": set(), "left_unknown": {"phrase"},
     "left_prohibited": {"obj"}, "left_count": {"obj", "got", "wanted"}, "left_not_placed": {"obj"},
     "left_not_at": {"place"}, "left_not_back": set(), "left_knocked": {"obj", "place"}, "left_kept": {"obj"},
+    "left_still_open": {"place"}, "left_still_closed": {"place"},
     "moved_nothing": set(), "prohibited": {"listed"},
     "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
     "mended_item": {"typed", "read"}, "choice_answer": set(), "forged": {"text"}, "planner_failure": {"error"},

@@ -751,6 +751,10 @@ class Parts:
     # Objects a step asks the robot to keep in its hand ("you have the juice, keep holding it"):
     # never put down, nor sent where the request sends the rest.
     kept: frozenset[str] = frozenset()
+    # Containers a step closes ("..., and close it"), and those a step opens with no thing after
+    # it ("open the drawer", "..., and leave the drawer open"): so they must be at the end.
+    shut: frozenset[str] = frozenset()
+    left_open: frozenset[str] = frozenset()
 
     def answered(self, answer: Request) -> Parts:
         """These parts after the person's answer: what it rules out, and what it names instead."""
@@ -797,7 +801,21 @@ def read_parts(text: str, template: Template) -> Parts:
     targets = {n: p for n, p in targets.items() if n not in prohibited}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
                  to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing,
-                 kept=kept)
+                 kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True))
+
+
+def _containers_of(request: Request, intent: str, last: bool = False) -> frozenset[str]:
+    """The containers the request's steps of this intent name, a pronoun's the one container the
+    request names ("put the apple in the drawer and close it"); with `last`, only the steps
+    after every step with a thing ("open the drawer and put the apple in it" may close it)."""
+    template, steps = request.template, request.steps
+    after = max((i for i, s in enumerate(steps) if s.mentions), default=-1) if last else -1
+    named = [p for p in request.places if p in template.containers]
+    out: set[str] = set()
+    for s in steps[after + 1:]:
+        if s.intent == intent:
+            out |= {p for p in s.places if p in template.containers} or (set(named) if len(named) == 1 else set())
+    return frozenset(out)
 
 
 def _left_open(request: Request) -> set[str]:

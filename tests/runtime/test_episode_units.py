@@ -392,3 +392,19 @@ def test_a_thing_asked_to_be_kept_in_hand_and_put_down_is_no_success():
     put = C.parse_reply("<robot>: go(table), place(juice, table)")
     assert what_is_left(put, [{"ok": True}] * 2, parts, K) == ["I put the juice down, though you asked me to hold it"]
     assert what_is_left(C.parse_reply("<robot>: go(table)"), [{"ok": True}], parts, K) == []
+
+
+def test_a_drawer_the_request_closes_or_leaves_open_is_so_at_the_end():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.contract.request import read
+    from inteliplan.runtime.judgement import what_is_left
+
+    parts = read("could you close the drawer after taking out the granola bar for me", K).parts
+    plan = C.parse_reply("<robot>: go(drawer), open(drawer), pick(granola_bar), go(user), place(granola_bar, user)")
+    ok = [{"ok": True}] * 5
+    assert what_is_left(plan, ok, parts, K, open_now=frozenset({"drawer"})) == ["the drawer is still open"]
+    assert what_is_left(plan, ok, parts, K, open_now=frozenset()) == []
+    left_open = read("get the apple from the drawer and leave the drawer open", K).parts
+    assert what_is_left(plan, ok, left_open, K, open_now=frozenset()) == ["the drawer is still closed"]
+    # opened on the way to putting something in: it may be closed again
+    assert read("open the drawer and put the apple in it", K).parts.left_open == frozenset()
