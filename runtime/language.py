@@ -186,6 +186,12 @@ class Language:
         return re.compile(rf"(?:{self._alternatives('source_before')})\s+$", re.I)
 
     @cached_property
+    def from_pronoun(self) -> re.Pattern[str]:
+        """A thing taken from a place by a pronoun: "from it", "out of it"."""
+        sources, pronouns = self._alternatives("source_before"), self._alternatives("object_pronouns")
+        return re.compile(rf"\b(?:{sources})\s+(?:{pronouns})\b", re.I)
+
+    @cached_property
     def stop(self) -> re.Pattern[str]:
         return re.compile(rf"^\s*(?:{self._alternatives('stop')})\s*[.!]*\s*$", re.I)
 

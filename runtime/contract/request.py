@@ -138,7 +138,7 @@ class Request:
         snacks in the drawer"), not as where one goes, nor the person; None for none or several."""
         named = [p for p in self.places if self.template.locations[p].kind != "user"]
         sources = [p for p in named if p not in self.destinations]
-        if not sources and len(named) == 1 and _from_pronoun(self.text, self.template.lang):
+        if not sources and len(named) == 1 and self.template.lang.from_pronoun.search(self.text):
             return named[0]  # "check the drawer and bring me a fruit from it"
         return sources[0] if len(sources) == 1 else None
 
@@ -299,16 +299,7 @@ def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:
     lang = request.template.lang
     if _names_thing(request, a, b) or lang.opening.search(verbs) or lang.closing.search(verbs):
         return False
-    return bool(set(re.findall(r"[\w']+", request.text[a:b].lower())) & set(lang.words["object_pronouns"]))
-
-
-def _from_pronoun(text: str, lang: Language) -> bool:
-    """Does the text take a thing from a place by a pronoun ("from it", "out of it")? The
-    language's `source_before` and `object_pronouns`."""
-    words = lang.words
-    either = lambda key: "|".join(map(re.escape, sorted(words[key], key=len, reverse=True)))  # noqa: E731
-    return re.search(rf"(?<![\w'])(?:{either('source_before')})\s+(?:{either('object_pronouns')})(?![\w'])",
-                     text.lower()) is not None
+    return _words_in(request.text[a:b], lang, "object_pronouns")
 
 
 def _verb_follows_thing(request: Request, a: int, b: int, verbs: str) -> bool:
@@ -778,8 +769,9 @@ def read_parts(text: str, template: Template) -> Parts:
         if named and (named[0][1] or _plural_next(rest, template)):
             counts.setdefault(named[0][0], lang.counts[m.group(0).lower()])
     request, cues = read(text, template), read_cues(text, lang)
+    left_open = _left_open(request)
     places = [loc for loc in request.destinations
-              if not (cues.for_speaker and template.locations[loc].kind == "user") and loc not in _left_open(request)]
+              if not (cues.for_speaker and template.locations[loc].kind == "user") and loc not in left_open]
     binned = cues.disposal
     bare = request.bare
     sends = any(template.locations[loc].kind != "user" for loc in places) or binned or cues.delivery_verb or bare
@@ -809,7 +801,7 @@ def _containers_of(request: Request, intent: str, last: bool = False) -> frozens
     request names ("put the apple in the drawer and close it"); with `last`, only the steps
     after every step with a thing ("open the drawer and put the apple in it" may close it)."""
     template, steps = request.template, request.steps
-    after = max((i for i, s in enumerate(steps) if s.mentions), default=-1) if last else -1
+    after = _last_thing_step(steps) if last else -1
     named = [p for p in request.places if p in template.containers]
     out: set[str] = set()
     for s in steps[after + 1:]:
@@ -822,9 +814,16 @@ def _left_open(request: Request) -> set[str]:
     """Containers only a step after every step with a thing opens or closes ("get the apple
     from the drawer and leave the drawer open"): no place a thing goes to."""
     steps = request.steps
-    last = max((i for i, s in enumerate(steps) if s.mentions), default=len(steps))
+    last = _last_thing_step(steps)
+    if last < 0:  # no step with a thing: "open the drawer" is all it asks
+        return set()
     after = {p for s in steps[last + 1:] if s.intent in ("open", "close") for p in s.places}
     return after - {p for s in steps[:last + 1] for p in s.to}  # not where an earlier step sends a thing
+
+
+def _last_thing_step(steps: tuple[Step, ...]) -> int:
+    """The index of the last step that names a thing; -1 for none."""
+    return max((i for i, s in enumerate(steps) if s.mentions), default=-1)
 
 
 def _kept(request: Request) -> frozenset[str]:
@@ -840,8 +839,8 @@ def _kept(request: Request) -> frozenset[str]:
         clause = request.text[step.start:step.end]
         if step.intent not in ("name", "other") or step.to or read_cues(clause, lang).delivery:
             continue  # "keep the seven up in the drawer" stores it
-        if any(clause[m.end():].split()[:1] and clause[m.end():].split()[0].lower() in follow
-               for m in lang.keeping.finditer(clause)):
+        after = (clause[m.end():].lower().split()[:1] for m in lang.keeping.finditer(clause))
+        if any(word and word[0] in follow for word in after):
             out |= {n for n in step.mentions if n in template.objects}
     return frozenset(out)
 
