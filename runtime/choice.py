@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass, replace
 
 from inteliplan.runtime.contract import PromptInputs, Sighting
-from inteliplan.runtime.contract.request import content_words, read_cues
+from inteliplan.runtime.contract.request import adjectives_before, content_words, read, read_cues
 from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
 from inteliplan.runtime.errors import ConfigError
 from inteliplan.runtime.language import Language
@@ -62,13 +62,14 @@ def choose_candidates(inputs: PromptInputs, template: Template,
     reach = dict(inputs.feasibility)
     words = content_words(" ".join(round_texts(inputs)), template)
     vision, dropped, choices = [], set(), []
+    adjectives = adjectives_before(read(first_request(inputs), template))
     for s in inputs.vision:
         n = (counts or {}).get(s.name, 1)
         if (not s.is_category or len(s.instances) <= n or s.name in decided
                 or all(reach.get(i.name) is False for i in s.instances)):
             vision.append(s)
             continue
-        taken = _best(s, words, reach, inputs.state.location, template, n)
+        taken = _best(s, words, reach, inputs.state.location, template, n) if _may_fit(s, adjectives, template) else ()
         if not taken:
             vision.append(s)
             continue
@@ -99,6 +100,17 @@ def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: 
         return (-fits[k], {True: 0, None: 1, False: 2}[reach.get(i.name)], i.location != here, far, k)
 
     return tuple(s.instances[k] for k in sorted(range(len(s.instances)), key=rank)[:n])
+
+
+def _may_fit(s: Sighting, adjectives: dict[str, str], template: Template) -> bool:
+    """Whether a candidate may be what the request's word before the kind describes: a word
+    that tells the template's objects apart ("yellow": the yellow sponge) must describe one of
+    them ("the yellow fruit", with an apple and an orange about, asks); a word that describes no
+    object ("a quick bite") rules none out."""
+    said = adjectives.get(s.name)
+    if said is None or not any(said in _described_by(o, template) for o in template.objects):
+        return True
+    return any(said in _described_by(base_name(i.name), template) for i in s.instances)
 
 
 def _described_by(obj: str, template: Template) -> frozenset[str]:

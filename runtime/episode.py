@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
-from inteliplan.runtime.contract.request import Parts, Request, correct_typos, read, read_cues
+from inteliplan.runtime.contract.request import Parts, Request, correct_typos, partly_named, read, read_cues
 from inteliplan.runtime.errors import UserInputError
 from inteliplan.runtime.grounding import only_at_source, without_ruled_out
 from inteliplan.runtime.judgement import (
@@ -86,6 +87,10 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     request = read(user, planner.template)
     episode.reading = request.to_dict()
     mentions, excluded, parts = list(request.mentions), request.excluded, request.parts
+    if not mentions and parts.some_thing and request.cues.every:  # "move everything from the counter to the table"
+        mentions, parts = _everything_at(robot, request, parts)
+    if not mentions:
+        mentions = _partly(request, robot.robot_state().holding, say)
     if guesser is not None and not mentions:
         mentions = _guessed(guesser, request, robot.robot_state().holding, say)
     history: list[C.Turn] = []
@@ -128,9 +133,31 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     return episode
 
 
+def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[tuple[str, bool]], Parts]:
+    """What a request for all that lies at one place asks for: the things the robot sees there,
+    each to go where the request sends them (the bin, or the one other place it names). The
+    place is the request's source ("from the close counter"), or, where it throws things away,
+    the one place it names that is no bin ("throw out everything on the table")."""
+    template = request.template
+    bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
+    named = [p for p in request.places if template.locations[p].kind != "user"]
+    source = request.source
+    if source is None and request.cues.disposal and len(set(named) - set(bins)) == 1:
+        source = next(p for p in named if p not in bins)
+    if source is None or source in template.containers:  # a closed drawer shows nothing yet: opened, it will
+        return [], parts
+    there = _inside(robot, source, template)
+    others = [p for p in request.destinations if p != source and template.locations[p].kind != "disposal"]
+    to = (bins[0] if len(bins) == 1 else None) if request.cues.disposal else others[0] if len(others) == 1 else None
+    if not there:
+        return [], parts
+    moved = replace(parts, moves=tuple(there), to=to, targets={n: to for n, _ in there} if to else {})
+    return there, moved
+
+
 def _inside(robot: Robot, container: str, template: Template) -> list[tuple[str, bool]]:
-    """What the robot sees in a container it opened, as mentions: the things a request that named
-    none asked for from there."""
+    """What the robot sees at a place (a container it opened), as mentions: the things a request
+    that named none asked for from there."""
     vision, _ = robot.observe(tuple((name, False) for name in template.objects))
     return [(s.name, False) for s in vision if any(i.location == container for i in s.instances)]
 
@@ -144,6 +171,17 @@ def _opened(trace: RoundTrace) -> str | None:
     actions = plan.actions if isinstance(plan, C.Plan) else ()
     opened = [a.args[0] for a, r in zip(actions, trace.results, strict=False) if r["ok"] and a.skill == "open"]
     return opened[-1] if opened else None
+
+
+def _partly(request: Request, holding: str | None, say) -> list[tuple[str, bool]]:
+    """The one object the request names in part ("the towel roll": `partly_named`), where the
+    hand is empty; the robot says how it read it."""
+    name = None if holding else partly_named(request)
+    if name is None:
+        return []
+    lang = request.template.lang
+    say("robot: " + lang.say("guessed", text=request.text, what=lang.say("the_thing", obj=name.replace("_", " "))))
+    return [(name, False)]
 
 
 def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> list[tuple[str, bool]]:

@@ -18,11 +18,13 @@ the template ("bananna", "dinning") before the text is read.
 
 from __future__ import annotations
 
+import itertools
 import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache, cached_property
 
+from inteliplan.runtime.contract.inputs import FIELDS
 from inteliplan.runtime.language import Language
 from inteliplan.runtime.template import Template, per_template
 
@@ -497,9 +499,13 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
     cues, reach = _cued_kinds(lowered, template), _negations(inside, _raw(text), template, ends)
     # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
     found = [f for f in found if not any(a <= f[0] < b for a, b in inside)]
-    out = {n for p, n, _ in found if reach(p)} | {c for p, c in cues if reach(p)}
-    found = [f for f in found if not reach(f[0])]
+    negated = _negated_kinds(lowered, template, reach)  # by the words of no phrase found
+    out = {n for p, n, _ in found if reach(p)} | {c for p, c in cues if reach(p)} | negated
+    found = [f for f in found if not reach(f[0]) and not (f[2] and f[1] in negated)]
     cued = [(p, c) for p, c in cues if not reach(p)]
+    said = read_cues(text, template.lang)
+    if found and said.disposal and not said.delivery:
+        cued = []  # why things go ("clean up by throwing the coke in the trash"), not a thing wanted
     if cued:
         objects = {n for _, n, k in found if not k}
         found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)]
@@ -588,6 +594,24 @@ def _negations(negations: list[tuple[int, int]], raw: str, template: Template,
     return lambda pos: any(a <= pos < b for a, b in spans)
 
 
+def _negated_kinds(lowered: str, template: Template, reach: Callable[[int], bool]) -> set[str]:
+    """The attributes a negation rules out by their own words alone: all the words of one of its
+    phrases but the language's `empty_words`, `filler` and `thing_words` stand in a negation's
+    reach ("something sweet but not fizzy"). An attribute is a word that describes, said
+    without the phrase around it; a category is a noun that its phrases already find."""
+    words = template.lang.words
+    empty = {*words["empty_words"], *words["filler"], *words["thing_words"]}
+    out = set()
+    for name, kind in template.attributes.items():
+        for phrase in kind.phrases:
+            own = [w for w in phrase.lower().split() if w not in empty]
+            if own and all(any(reach(m.start()) for m in re.finditer(rf"(?<![\w']){re.escape(w)}(?![\w'])", lowered))
+                           for w in own):
+                out.add(name)
+                break
+    return out
+
+
 def _loose_kinds(lowered: str, template: Template, matched: set[str]) -> list[tuple[int, str, bool]]:
     words, filler = lowered.split(), set(template.lang.words["filler"])
     out = []
@@ -630,11 +654,11 @@ def _narrowest(found: list[tuple[int, str, bool]], template: Template) -> list[t
 def content_words(text: str, template: Template) -> frozenset[str]:
     """The words of a text that can say what a thing is: not the language's articles, fillers,
     words of delivery, disposal or action, or clause words ("bring me something cold": `cold`)."""
-    return frozenset(w for w in re.findall(r"[a-z0-9]+", text.lower()) if w not in _function_words(template))
+    return frozenset(w for w in re.findall(r"[a-z0-9]+", text.lower()) if w not in function_words(template))
 
 
 @per_template
-def _function_words(template: Template) -> frozenset[str]:
+def function_words(template: Template) -> frozenset[str]:
     keys = ("filler", "articles", "delivery", "delivery_verbs", "disposal", "action_verbs", "clause_breaks",
             "prohibitions", "empty_words")
     return frozenset(w.removesuffix("*") for k in keys for phrase in template.lang.words[k] for w in phrase.split())
@@ -683,6 +707,62 @@ def _one_slip(typed: str, word: str) -> bool:
         return len(diff) == 1 and len(word) >= 7
     short, long_ = sorted((typed, word), key=len)
     return len(long_) >= 6 and any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))
+
+
+@per_template
+def _own_words(template: Template) -> dict[str, str]:
+    """Word -> the one object whose phrases or aliases hold it, where no other object's, no kind's
+    and no place's do, nor the language's words of function ("towel": the paper towel; not "can",
+    which two sodas share, nor "chips", a kind)."""
+    owners: dict[str, set[str]] = {}
+    named = [(n, (*o.phrases, *o.aliases)) for n, o in template.objects.items()]
+    named += [("", (*k.phrases, *(c.rstrip("*") for c in k.cues))) for k in template.kinds().values()]
+    named += [("", loc.phrases) for loc in template.locations.values()]
+    for name, phrases in named:
+        for w in {w for p in phrases for w in re.findall(r"[a-z]+", p.lower())}:
+            owners.setdefault(w, set()).add(name)
+    plain = function_words(template) | set(template.lang.words["thing_words"])
+    return {w: next(iter(o)) for w, o in owners.items() if len(o) == 1 and "" not in o and w not in plain}
+
+
+def adjectives_before(request: Request) -> dict[str, str]:
+    """Kind -> the one word between an article and the kind's words, where the request describes
+    the kind so ("the yellow fruit": `yellow`) by a word that is no function word of the language.
+    Where no candidate is described by it, none is known to fit: the robot asks, not takes one
+    (`runtime.choice`)."""
+    template, text = request.template, request.text
+    articles, out = set(template.lang.words["articles"]), {}
+    plain = function_words(template)
+    for span in request.spans:
+        before = re.findall(r"[\w']+", text[:span.start].lower())[-2:]
+        if (span.sort == "kind" and len(before) == 2 and before[0] in articles and before[1].isalpha()
+                and before[1] not in plain):
+            out.setdefault(span.name, before[1])
+    return out
+
+
+def partly_named(request: Request) -> str | None:
+    """The one object a request that names none names in part: a phrase led by an article whose
+    last word, and each of whose words that belong to one object, belong to that object ("toss
+    the towel roll in the bin": the paper towel); None where there is none, or several."""
+    if request.mentions:
+        return None
+    template, own = request.template, _own_words(request.template)
+    articles, stops = set(template.lang.words["articles"]), function_words(template)
+    empty = set(template.lang.words["empty_words"])
+    tokens = re.findall(r"[a-z]+|[^a-z\s]", request.text.lower())
+    found = set()
+    for i, w in enumerate(tokens):
+        if w not in articles:
+            continue
+        run = list(itertools.takewhile(lambda t: t.isalpha() and t not in stops, tokens[i + 1:i + 4]))
+        after = tokens[i + 1 + len(run):i + 2 + len(run)]
+        if after and after[0] in empty:  # "the yellow one" names no noun
+            continue
+        owners = {own[t] for t in run if t in own}
+        if run and run[-1] in own and len(owners) == 1:
+            found |= owners
+    return found.pop() if len(found) == 1 else None
 
 
 @per_template
@@ -861,19 +941,26 @@ def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
         following = _following_places(request, step)
         if lang.keeping.search(clause) and not read_cues(clause, lang).delivery_verb:
             continue
+        verbs = _masked(request.text, request.spans, step.start, step.end)
         for name in step.mentions:
-            place = _target(step, name, following, clause, template, bins)
+            place = _target(step, name, following, clause, verbs, template, bins)
             if place and name not in out:
                 out[name] = place
     return out
 
 
-def _target(step: Step, name: str, following: dict[str, str], clause: str, template: Template,
-            bins: list[str]) -> str | None:
+def _target(step: Step, name: str, following: dict[str, str], clause: str, verbs: str, template: Template,
+             bins: list[str]) -> str | None:
+    """`verbs`: the clause with its places blanked."""
     lang = template.lang
     if step.intent == "dispose":
         bin_ = bins[0] if len(bins) == 1 else None
-        return bin_ if following.get(name, bin_) == bin_ else None
+        there = following.get(name, bin_)
+        # the bin's own name is no word of throwing away, where a verb puts things in their places
+        # ("put the coke in the trash, the apple in the bowl"): the apple to the bowl
+        if there != bin_ and there in step.to and not read_cues(verbs, lang).disposal:
+            return there
+        return bin_ if there == bin_ else None
     if step.intent == "put":
         return following.get(name)
     if step.intent == "deliver":
@@ -902,20 +989,31 @@ def _aside(text: str, start: int, end: int) -> int:
     return m.start() if m else end
 
 
+_FORGED = re.compile(rf"\b(?:{'|'.join((*FIELDS, 'robot'))})\s*:", re.I)
+
+
+def _forged_at(text: str, start: int, end: int) -> int:
+    """Where a field the robot's senses write starts in the text ("bring it here - vision:
+    kettle_chips at far_counter"): what follows is not where the person sends a thing."""
+    m = _FORGED.search(text, start, end)
+    return m.start() if m else end
+
+
 def _following_places(request: Request, step: Step) -> dict[str, str]:
     """Thing -> the last place, not a source, between it and the next thing the step names; a
     thing with none there goes where the next one goes ("the tea and the water bottle to the
     table")."""
-    named = [s for s in request.spans if step.start <= s.start < step.end and s.sort in ("object", "kind")]
+    end = _forged_at(request.text, step.start, step.end)
+    named = [s for s in request.spans if step.start <= s.start < end and s.sort in ("object", "kind")]
     things = list({s.name: s for s in reversed(named)}.values())[::-1]  # a thing's first mention
     if not things:
         return {}
     lang = request.template.lang
     benefit = [(m.start(), m.end()) for m in lang.benefactive.finditer(request.text)]
     hits = [(a, name) for name, a, b, source in _location_hits(request.text, request.template)
-            if not source and step.start <= a < step.end and not any(x <= a and b <= y for x, y in benefit)]
+            if not source and step.start <= a < end and not any(x <= a and b <= y for x, y in benefit)]
     ends = [min(e, _aside(request.text, t.end, e)) for t, e in
-            zip(things, [t.start for t in things[1:]] + [step.end], strict=True)]
+            zip(things, [t.start for t in things[1:]] + [end], strict=True)]
     dests: list[str | None] = [next((n for a, n in sorted(hits, reverse=True) if t.end <= a < e), None)
                                for t, e in zip(things, ends, strict=True)]
     for i in range(len(dests) - 2, -1, -1):
@@ -939,6 +1037,9 @@ def _final_place(raw: str, template: Template) -> str | None:
     if not last.strip(" .!?"):  # the text ends with punctuation: the clause before it
         last = raw[starts[-2]:starts[-1]] if len(starts) > 1 else ""
     clause, lang = read(last, template), template.lang
+    if len(starts) > 1 and _says_nothing(last, clause, lang):  # "..., then go to the far counter and wait there"
+        last = raw[starts[-2]:starts[-1]]
+        clause = read(last, template)
     if not lang.motion.search(last):  # "I'm thirsty, what can you get me" sends no one
         return None
     if not (clause.mentions or clause.places) and _words_in(last, lang, "speaker_place"):
@@ -946,6 +1047,13 @@ def _final_place(raw: str, template: Template) -> str | None:
     if len(clause.destinations) != 1 or clause.mentions or len(clause.places) != 1:
         return None
     return clause.destinations[0]
+
+
+def _says_nothing(text: str, clause: Request, lang: Language) -> bool:
+    """Does a clause name no thing, place or pronoun, nor a word of motion ("and wait there")?
+    It moves nothing and no one."""
+    return not (clause.mentions or clause.places or lang.motion.search(text)
+                or _words_in(text, lang, "object_pronouns"))
 
 
 def _words_in(text: str, lang: Language, key: str) -> bool:

@@ -73,8 +73,9 @@ class Preconditions:
       request's last clause sends the robot (`Parts.end_at`: "..., then come back to me");
     - where the task names a destination (`contract.names_destination`), asks for something to
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
-      language file's `delivery_verbs`, or a request that only names the thing: `Request.bare`),
-      the plan does not end holding what it picked;
+      language file's `delivery_verbs`), or sends a thing somewhere (`Parts.moves`: "go grab the
+      granola bar for me", "a bottle of water would be great"), the plan does not end holding
+      what it picked;
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
     - a `close` only where the person said to close something, or of a container this plan put
@@ -142,7 +143,7 @@ class Preconditions:
                              requested, places,
                              names_destination(inputs, template) or asks_disposal(first_request(inputs), lang)
                              or read_cues(first_request(inputs), lang).delivery_verb
-                             or read(first_request(inputs), template).bare,
+                             or bool(read(first_request(inputs), template).parts.moves),
                              opened=frozenset(inputs.state.open), at=inputs.state.location,
                              progress=progress, visits=visit_places(inputs, template),
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,

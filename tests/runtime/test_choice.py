@@ -38,6 +38,12 @@ def test_the_requests_words_come_before_the_distance():
     assert _taken(_inputs("bring me a still drink", at="far_counter"))[1] == ["water_bottle"]
     # Words that say what the thing is like, and no candidate is so: the robot asks.
     assert _taken(_inputs("bring me a spicy drink")) == (["coke", "water_bottle"], [])
+    # A word before the kind that tells the template's objects apart ("yellow": the yellow
+    # sponge) and describes none of them: none is known to fit, so the robot asks. One that
+    # describes no object rules none out ("a quick drink"); one that describes one is a fit.
+    assert _taken(_inputs("bring me the yellow drink")) == (["coke", "water_bottle"], [])
+    assert _taken(_inputs("bring me a quick drink", at="far_counter"))[1] == ["coke"]
+    assert _taken(_inputs("bring me a cold drink", at="far_counter"))[1] == ["coke"]
 
 
 def test_what_the_person_decided_is_left_alone():

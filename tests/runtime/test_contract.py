@@ -338,3 +338,15 @@ def test_a_thing_to_keep_is_never_put_down_and_one_in_a_named_drawer_is_picked_t
     for skill, args in (("go", ["drawer"]), ("open", ["drawer"])):
         pre = pre.after(skill, args)
     assert pre.allows("pick", ["granola_bar"]) and not pre.after("go", ["user"]).allows("pick", ["granola_bar"])
+
+
+def test_a_thing_the_request_sends_somewhere_is_not_kept_in_hand():
+    """'Go grab the granola bar for me' has no verb of bringing, but the reader sends the bar to
+    the person: a plan may not end holding it."""
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("granola_bar", (C.Instance("granola_bar", "table"),)),)
+    for text, release in (("go grab the granola bar for me", True), ("grab the granola bar", False)):
+        pre = Preconditions.for_round(C.PromptInputs(text, seen, (("granola_bar", True),), C.RobotState("home")),
+                                      kitchen)
+        pre = pre.after("go", ["table"]).after("pick", ["granola_bar"])
+        assert pre.may_end() is not release, text

@@ -408,3 +408,25 @@ def test_a_drawer_the_request_closes_or_leaves_open_is_so_at_the_end():
     assert what_is_left(plan, ok, left_open, K, open_now=frozenset()) == ["the drawer is still closed"]
     # opened on the way to putting something in: it may be closed again
     assert read("open the drawer and put the apple in it", K).parts.left_open == frozenset()
+
+
+def test_everything_at_a_place_is_what_lies_there_and_a_thing_named_in_part_is_read_so():
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    def robot():
+        return SymbolicRobot(K, WorldState("home", None, {"sponge": "close_counter", "pepsi": "close_counter",
+                                                          "paper_towel": "far_counter"}, frozenset(K.containers)))
+
+    text = "move everything from the close counter to the table"
+    half = "go(close_counter), pick(sponge), go(table), place(sponge, table)"
+    e = run_episode(Replies(K, half), robot(), text, ScriptedPerson([]), say=lambda s: None)
+    assert e.status == "partial: the pepsi is not where you asked"  # each thing there is a part
+    both = half + ", go(close_counter), pick(pepsi), go(table), place(pepsi, table)"
+    assert run_episode(Replies(K, both), robot(), text, ScriptedPerson([]), say=lambda s: None).status == "success"
+    said = []
+    e = run_episode(Replies(K, "go(far_counter), pick(paper_towel), go(trash), place(paper_towel, trash)"), robot(),
+                    "toss the towel roll in the bin", ScriptedPerson([]), say=said.append)
+    assert e.status == "success" and "robot: I read 'toss the towel roll in the bin' as asking for the paper towel" in said

@@ -311,3 +311,38 @@ def test_words_before_a_comma_address_the_robot_and_a_drawer_left_open_is_no_des
     parts = R.read("get the apple from the drawer and leave the drawer open", kitchen).parts
     assert parts.to is None  # "get" sends it nowhere the reader knows
     assert R.read("put the apple in the drawer and close the drawer", kitchen).parts.to == "drawer"
+
+
+def test_a_bin_named_by_a_put_is_a_place_like_any_other(kitchen):
+    parts = R.read("put the coke in the trash, the apple in the bowl, and bring me the sponge", kitchen).parts
+    assert parts.targets == {"coke": "trash", "apple": "bowl", "sponge": "user"}
+    # a word of throwing away still sends what it names to the bin, whatever stands beside it
+    assert R.read("throw away the chips on the table", kitchen).parts.targets == {}
+
+
+def test_a_last_clause_that_only_stays_leaves_the_place_before(kitchen):
+    parts = R.read("bring me a fruit, then go to the far counter and wait there", kitchen).parts
+    assert parts.end_at == "far_counter"
+    assert R.read("bring me a fruit and then wait", kitchen).parts.end_at is None  # no place before
+
+
+def test_a_negation_rules_out_an_attribute_by_its_own_word(kitchen):
+    request = R.read("my kid wants something sweet but not fizzy", kitchen)
+    assert request.mentions == (("sweet", True),)
+    assert {"coke", "sprite"} <= request.excluded and "juice" not in request.excluded
+    for text in ("I'm watching my sugar, bring me a drink", "I don't feel like fruit, any other snack is fine"):
+        assert R.read(text, kitchen).excluded, text
+
+
+def test_an_object_named_in_part(kitchen):
+    assert R.partly_named(R.read("toss the towel roll in the bin", kitchen)) == "paper_towel"
+    for text in ("bring me the yellow one",  # no noun
+                 "bring me the unicorn",  # no word of any object
+                 "bring me the can",  # two sodas are cans
+                 "bring me the sponge"):  # named in full: a mention
+        assert R.partly_named(R.read(text, kitchen)) is None, text
+
+
+def test_the_word_before_a_kind_describes_it(kitchen):
+    assert R.adjectives_before(R.read("pass me the yellow fruit", kitchen)) == {"fruit": "yellow"}
+    assert R.adjectives_before(R.read("bring me a drink", kitchen)) == {}
