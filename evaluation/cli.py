@@ -12,7 +12,7 @@ from inteliplan.runtime.plan_cli import add_ambiguity_flag, add_weights_flag, pl
 SYSTEMS = ("ours", "ours-unconstrained", "prompt")
 EVAL_KIND = "inteliplan-eval"
 # An eval folder written before eval wrote a manifest holds one of these.
-EVAL_FILES = ("report.md", "summary.json", "tasks_report.md", "tasks_summary.json")
+EVAL_FILES = ("report.md", "summary.json", "tasks_report.md", "tasks_summary.json", "errors.txt")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -61,6 +61,9 @@ def run(args: argparse.Namespace) -> int:
                   f"max={t['max']:.2f} ({t['n']} queries)")
             print(f"{system:10s} status success with a failed goal: {len(s['false_success'])} (must be 0)"
                   + (f": {', '.join(s['false_success'])}" if s["false_success"] else ""))
+            if s["errors"]:
+                print(f"{system:10s} tasks that raised an error: {len(s['errors'])}: {', '.join(s['errors'])} "
+                      f"(tracebacks: {args.out / 'errors.txt'})")
         print(f"report: {args.out / 'tasks_report.md'}")
         return 0
     summary = evaluate(args.data, args.out, args.systems, args.base, args.adapter, args.limit,

@@ -7,15 +7,16 @@ import hashlib
 import json
 import sys
 import time
+import traceback
 from dataclasses import replace
 from pathlib import Path
 
 from tqdm import tqdm
 
 from inteliplan.evaluation.reports import mark_eval_folder, summarize_tasks, tasks_markdown, write_outputs
-from inteliplan.evaluation.scoring import PARTS, SPLITS, Scored, TaskScore, rate_tasks, score, score_task
+from inteliplan.evaluation.scoring import ERROR, PARTS, SPLITS, Scored, TaskScore, rate_tasks, score, score_task
 from inteliplan.runtime import contract as C
-from inteliplan.runtime.errors import ConfigError, DataError
+from inteliplan.runtime.errors import ConfigError, DataError, InteLiPlanError
 from inteliplan.runtime.planner import Planner, PlannerConfig
 from inteliplan.runtime.template import load_template
 
@@ -97,6 +98,22 @@ def _adapter_info(planner: Planner | None) -> str:
     return f"{planner.adapter.folder} sha256 {digest}"
 
 
+def _scored(planner: Planner, task, world: str, ambiguity: str, crashes: list[str]) -> TaskScore:
+    """The task's score; where a task raises (a skill's bug in one scene), it fails with the error
+    as its status, its traceback goes to `errors.txt`, and the other tasks still run. Bad input
+    and the toolkit's own typed errors stop the run."""
+    try:
+        return score_task(planner, task, world, ambiguity)
+    except InteLiPlanError:
+        raise
+    except Exception as e:  # noqa: BLE001 - one task's crash is that task's failure
+        status = f"{ERROR}: {type(e).__name__}: {e}"
+        crashes.append(f"task {task.id}: {status}\n{traceback.format_exc()}")
+        tqdm.write(f"task {task.id} raised {type(e).__name__}: {e} (traceback in errors.txt)", file=sys.stderr)
+        return TaskScore(task.id, task.family or "tasks", task.instruction, False, False, False, False, status, [],
+                         status, status, 0.0, [], status)
+
+
 def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: list[str], base, adapter,
                    command: str, world: str = "mujoco", weights: str = "int4", options: dict | None = None,
                    ambiguity: str | None = None) -> dict:
@@ -111,6 +128,7 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
     wall: dict[str, float] = {}
     adapters: dict[str, str] = {}
     shared = PlannerConfig(weights=weights, **(options or {}))
+    crashes: list[str] = []
     for system in systems:
         started = time.perf_counter()
         cfg = replace(shared, constrained=system == "ours")
@@ -119,12 +137,14 @@ def evaluate_tasks(tasks_file: Path, template_name: str, out: Path, systems: lis
         bar = tqdm(tasks, desc=f"tasks {system}", unit="task", file=sys.stderr)
         rows = []
         for task in bar:
-            rows.append(score_task(planner, task, world, ambiguity))
+            rows.append(_scored(planner, task, world, ambiguity, crashes))
             bar.set_postfix(plan=f"{rate_tasks(rows, 'solo_plan_ok'):.0f}%")
         results[system] = rows
         wall[system] = time.perf_counter() - started
     out.mkdir(parents=True, exist_ok=True)
     mark_eval_folder(out)
+    if crashes:
+        (out / "errors.txt").write_text("\n".join(crashes))
     summary = summarize_tasks(results, ambiguity)
     (out / "tasks_report.md").write_text(tasks_markdown(tasks_file, template_name, command, world, weights,
                                                         summary, results, wall))

@@ -11,7 +11,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from inteliplan.evaluation.plots import plot_categories
-from inteliplan.evaluation.scoring import SPLITS, Scored, TaskScore, rate, rate_tasks
+from inteliplan.evaluation.scoring import ERROR, SPLITS, Scored, TaskScore, rate, rate_tasks
 
 
 def summarize(results: dict[str, list[Scored]]) -> dict:
@@ -136,6 +136,7 @@ def summarize_tasks(results: dict[str, list[TaskScore]], ambiguity: str = "ask")
                           for f, g in groups.items()},
             "planner_query_s": percentiles([q for r in rows for q in r.queries_s]),
             "false_success": false_success(rows),
+            "errors": [r.id for r in rows if r.status.startswith(ERROR)],
         }
     return summary
 
@@ -171,6 +172,10 @@ def tasks_markdown(tasks_file: Path, template_name: str, command: str, world: st
     lines += ["", "Tasks whose status is `success` but whose goal failed (must be none): " + "; ".join(
         f"{s} {len(v['false_success'])}" + (f" ({', '.join(v['false_success'])})" if v["false_success"] else "")
         for s, v in summary.items())]
+    for s, v in summary.items():
+        if v.get("errors"):
+            lines += ["", f"Tasks that raised an error (tracebacks in errors.txt): {s} {len(v['errors'])} "
+                          f"({', '.join(v['errors'])})"]
     lines += ["", ANCHORS, "", "## Planner time per query (s)", "",
               "| system | queries | p50 | p90 | p99 | max |", "|---|---:|---:|---:|---:|---:|"]
     lines += [f"| {s} | {t['n']} | {t['p50']:.2f} | {t['p90']:.2f} | {t['p99']:.2f} | {t['max']:.2f} |"

@@ -114,6 +114,9 @@ def _task_robot(template, task, world: str):
     return robot, snapshots
 
 
+ERROR = "error"  # the status of a task that raised: it failed, and the others still ran
+
+
 @dataclass
 class TaskScore:
     """One task, scored two ways: `solo_*` without a person (the first round, or the rounds

@@ -46,6 +46,8 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
         if len(got) < wanted:
             left.append(lang.say("left_count", obj=name, got=len(got), wanted=wanted))
     released = [(a.args[0], a.args[-1]) for a in done if SKILLS[a.skill].releases]
+    left += [lang.say("left_not_placed", obj=_words(base_name(p))) for p, at in released
+             if at == parts.taken_from and base_name(p) not in parts.kept]  # taken out, then put back
     instead = {p for p, _ in released if base_name(p) in parts.instead}
     for name, _ in parts.moves:
         to = parts.targets.get(name, parts.to)

@@ -826,6 +826,9 @@ class Parts:
     # it ("open the drawer", "..., and leave the drawer open"): so they must be at the end.
     shut: frozenset[str] = frozenset()
     left_open: frozenset[str] = frozenset()
+    # The container the request takes its things out of ("take out the lime soda from the
+    # drawer"): a thing put back in is not done.
+    taken_from: str | None = None
 
     def answered(self, answer: Request) -> Parts:
         """These parts after the person's answer: what it rules out, and what it names instead."""
@@ -873,7 +876,8 @@ def read_parts(text: str, template: Template) -> Parts:
     targets = {n: p for n, p in targets.items() if n not in prohibited}
     return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
                  to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing,
-                 kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True))
+                 kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True),
+                 taken_from=request.source if request.source in template.containers else None)
 
 
 def _containers_of(request: Request, intent: str, last: bool = False) -> frozenset[str]:

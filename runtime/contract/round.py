@@ -69,7 +69,8 @@ class Preconditions:
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
     - a thing the request sends to one place (`Parts.targets`: "the 7up to the table and the
-      apple to me") is placed there only, and carried only there; a plan ends where the
+      apple to me") is placed there only, and carried only there; nothing is placed in the
+      container the request takes things out of ("take out the lime soda from the drawer"); a plan ends where the
       request's last clause sends the robot (`Parts.end_at`: "..., then come back to me");
     - where the task names a destination (`contract.names_destination`), asks for something to
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
@@ -131,6 +132,7 @@ class Preconditions:
     filled: frozenset[str] = frozenset()  # containers this plan placed something in
     only_requested: bool = False  # the round asks for nothing beyond `requested` (`asks_only_for`)
     kept: frozenset[str] = frozenset()  # never put down: the request asks to keep them in hand (`Parts.kept`)
+    taken_from: str | None = None  # the container the request takes things out of: nothing goes back in
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -152,7 +154,7 @@ class Preconditions:
                              blocked=all_barred(inputs, frozenset(barred)), targets=_targets(inputs, template),
                              end_at=_end_at(inputs, template),
                              only_requested=asks_only_for(inputs, template, requested),
-                             kept=_kept(inputs, template),
+                             kept=_kept(inputs, template), taken_from=_taken_from(inputs, template),
                              may_shut=any(s.intent == "close" for t in round_texts(inputs)
                                           for s in read(t, template).steps))
 
@@ -229,7 +231,8 @@ class Preconditions:
             return False
         if definition.bound and not self._may(definition.bound[0], args[definition.bound[1]]):
             return False
-        if definition.releases and (dict(self.targets).get(args[0], args[-1]) != args[-1] or args[0] in self.kept):
+        if definition.releases and (dict(self.targets).get(args[0], args[-1]) != args[-1] or args[0] in self.kept
+                                    or args[-1] == self.taken_from):
             return False
         if definition.shuts and not (self.may_shut or args[0] in self.filled):
             return False
@@ -344,6 +347,14 @@ def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str],
         if s.name in targets:
             out |= {i.name: targets[s.name] for i in s.instances}
     return tuple(sorted(out.items()))
+
+
+def _taken_from(inputs: PromptInputs, template: Template) -> str | None:
+    """The container the request takes its things out of (`Request.source`: "take out the lime
+    soda from the drawer"): a plan that put one back in has undone the task. Where the person
+    named a place later in the round, the rule waits (as `_targets`)."""
+    source = None if _later_place(inputs, template) else read(first_request(inputs), template).source
+    return source if source in template.containers else None
 
 
 def _kept(inputs: PromptInputs, template: Template) -> frozenset[str]:

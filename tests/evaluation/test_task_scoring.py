@@ -122,3 +122,29 @@ def test_under_choose_the_run_without_a_person_is_its_own_and_the_person_is_aske
     assert summary["ours"]["ambiguity"] == {"solo": "choose", "person": "ask"}
     assert "without a person `choose`" in tasks_markdown(tmp_path / "t.jsonl", "kitchen", "cmd", "symbolic",
                                                           "int4", summary, {"ours": [s]}, {"ours": 1.0})
+
+
+def test_a_task_that_raises_fails_alone_and_its_traceback_is_kept(tmp_path):
+    """A bug in one scene's skill is that task's failure, with the error named; the run goes on.
+    The toolkit's own typed errors (bad input) still stop it."""
+    import pytest
+
+    from inteliplan.evaluation.evaluate import _scored
+    from inteliplan.runtime.errors import ConfigError
+
+    class Raising(Scripted):
+        def __init__(self, error):
+            super().__init__()
+            self.error = error
+
+        def query(self, inputs, constrained=None, on_text=None):
+            raise self.error
+
+    crashes = []
+    s = _scored(Raising(ZeroDivisionError("in a skill")), task(tmp_path), "symbolic", "ask", crashes)
+    assert s.status == "error: ZeroDivisionError: in a skill" and not (s.plan_ok or s.solo_plan_ok)
+    assert len(crashes) == 1 and "Traceback" in crashes[0] and crashes[0].startswith("task soda")
+    summary = summarize_tasks({"ours": [s]})
+    assert summary["ours"]["errors"] == ["soda"] and summary["ours"]["false_success"] == []
+    with pytest.raises(ConfigError):
+        _scored(Raising(ConfigError("bad")), task(tmp_path), "symbolic", "ask", [])

@@ -350,3 +350,17 @@ def test_a_thing_the_request_sends_somewhere_is_not_kept_in_hand():
                                       kitchen)
         pre = pre.after("go", ["table"]).after("pick", ["granola_bar"])
         assert pre.may_end() is not release, text
+
+
+def test_nothing_goes_back_into_the_container_the_request_takes_it_out_of():
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("lime_soda", (C.Instance("lime_soda", "drawer"),)),)
+    inputs = C.PromptInputs("take out the lime soda from the drawer", seen, (("lime_soda", True),),
+                            C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    for skill, args in (("go", ["drawer"]), ("open", ["drawer"]), ("pick", ["lime_soda"])):
+        assert pre.allows(skill, args), skill
+        pre = pre.after(skill, args)
+    assert not pre.allows("place", ["lime_soda", "drawer"]) and pre.may_end()  # taken out, in hand
+    put_in = C.PromptInputs("put the lime soda in the drawer", seen, (("lime_soda", True),), C.RobotState("home"))
+    assert Preconditions.for_round(put_in, kitchen).taken_from is None

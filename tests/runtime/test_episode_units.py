@@ -429,4 +429,17 @@ def test_everything_at_a_place_is_what_lies_there_and_a_thing_named_in_part_is_r
     said = []
     e = run_episode(Replies(K, "go(far_counter), pick(paper_towel), go(trash), place(paper_towel, trash)"), robot(),
                     "toss the towel roll in the bin", ScriptedPerson([]), say=said.append)
-    assert e.status == "success" and "robot: I read 'toss the towel roll in the bin' as asking for the paper towel" in said
+    assert e.status == "success"
+    assert "robot: I read 'toss the towel roll in the bin' as asking for the paper towel" in said
+
+
+def test_a_thing_taken_out_of_a_container_and_put_back_is_not_done():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.contract.request import read
+    from inteliplan.runtime.judgement import what_is_left
+
+    parts = read("take out the lime soda from the drawer", K).parts
+    back = C.parse_reply("<robot>: go(drawer), open(drawer), pick(lime_soda), place(lime_soda, drawer)")
+    assert what_is_left(back, [{"ok": True}] * 4, parts, K) == ["the lime soda is not where you asked"]
+    held = C.parse_reply("<robot>: go(drawer), open(drawer), pick(lime_soda)")
+    assert what_is_left(held, [{"ok": True}] * 3, parts, K) == []
