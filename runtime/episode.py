@@ -15,7 +15,15 @@ from dataclasses import replace
 
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.choice import check_policy, choose_candidates
-from inteliplan.runtime.contract.request import Parts, Request, correct_typos, partly_named, read, read_cues
+from inteliplan.runtime.contract.request import (
+    Parts,
+    Request,
+    correct_typos,
+    partly_named,
+    parts_with_held,
+    read,
+    read_cues,
+)
 from inteliplan.runtime.errors import UserInputError
 from inteliplan.runtime.grounding import only_at_source, without_ruled_out
 from inteliplan.runtime.judgement import (
@@ -33,6 +41,7 @@ from inteliplan.runtime.planner import Planner, answer
 from inteliplan.runtime.robot_interface import Robot
 from inteliplan.runtime.similarity import Guesser, may_guess
 from inteliplan.runtime.skills import Hand, after, problem, skill
+from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import Template
 from inteliplan.runtime.trace import Episode, RoundRecorder, RoundTrace, Steps, end_recording, recorded_task
 
@@ -86,7 +95,9 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         return episode
     request = read(user, planner.template)
     episode.reading = request.to_dict()
-    mentions, excluded, parts = list(request.mentions), request.excluded, request.parts
+    held = robot.robot_state().holding
+    mentions, excluded = list(request.mentions), request.excluded
+    parts = parts_with_held(request, base_name(held) if held else None)  # "throw these away": what is in hand
     if not mentions and parts.some_thing and request.cues.every:  # "move everything from the counter to the table"
         mentions, parts = _everything_at(robot, request, parts)
     if not mentions:

@@ -680,7 +680,7 @@ def correct_typos(text: str, template: Template) -> tuple[str, list[tuple[str, s
     real word rarely lies one letter away: "could" slipped to "cuold" is not "cold"), replaced
     by it; and
     the (typed, read) pairs, so that the robot can say how it read them."""
-    vocab = vocabulary(template)
+    vocab = vocabulary(template) - _suffixed_function_words(template)
     fixes = []
 
     def fix(m: re.Match[str]) -> str:
@@ -695,6 +695,14 @@ def correct_typos(text: str, template: Template) -> tuple[str, list[tuple[str, s
         return near[0]
 
     return re.sub(r"[A-Za-z]+", fix, text), fixes
+
+
+@per_template
+def _suffixed_function_words(template: Template) -> frozenset[str]:
+    """The vocabulary's plurals of its phrases' function words ("thees" of "the"): no word to mend
+    a slip to ("these" stays)."""
+    words = function_words(template)
+    return frozenset(w + s for w in words for s in template.lang.words["plural_suffixes"] if s)
 
 
 def _one_slip(typed: str, word: str) -> bool:
@@ -861,11 +869,7 @@ def read_parts(text: str, template: Template) -> Parts:
     kept = _kept(request)
     moves = tuple((n, k) for n, k in request.mentions if n not in prohibited | kept) if sends else ()
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
-    if binned:  # into the bin, whatever other place describes where it stands ("the chips on the table")
-        named_bins = [p for p in places if p in bins]
-        to = named_bins[0] if len(named_bins) == 1 else bins[0] if len(bins) == 1 and not named_bins else None
-    else:
-        to = places[0] if len(places) == 1 else None
+    to = _sent_to(places, bins, binned)
     # "bring me something", or "hand it to me" with no thing named: some thing is to be moved
     pointed = cues.delivery_verb or cues.disposal  # "bin it", with nothing named
     asked = set(lang.words["thing_words"]) | (set(lang.words["object_pronouns"]) if pointed else set())
@@ -878,6 +882,32 @@ def read_parts(text: str, template: Template) -> Parts:
                  to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing,
                  kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True),
                  taken_from=request.source if request.source in template.containers else None)
+
+
+def _sent_to(places: list[str], bins: list[str], binned: bool) -> str | None:
+    """Where all of a request's things go, where it names one destination (`Parts.to`)."""
+    if binned:  # into the bin, whatever other place describes where it stands ("the chips on the table")
+        named_bins = [p for p in places if p in bins]
+        return named_bins[0] if len(named_bins) == 1 else bins[0] if len(bins) == 1 and not named_bins else None
+    return places[0] if len(places) == 1 else None
+
+
+def parts_with_held(request: Request, held: str | None) -> Parts:
+    """The request's parts, where it names no thing but points at the one in the hand with a verb
+    of bringing or throwing away ("throw these away", "give me that"): the thing held is what it
+    sends, where its words send things."""
+    parts = request.parts
+    if (held is None or request.mentions or parts.moves or not parts.some_thing
+            or not set(request.words) & set(request.template.lang.words["object_pronouns"])):
+        return parts
+    template, cues = request.template, request.cues
+    places = [loc for loc in request.destinations
+              if not (cues.for_speaker and template.locations[loc].kind == "user")]
+    bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
+    to = _sent_to(places, bins, cues.disposal)
+    if to is None and not cues.disposal:
+        return parts
+    return replace(parts, moves=((held, False),), to=to, targets={held: to} if to else {}, some_thing=False)
 
 
 def _containers_of(request: Request, intent: str, last: bool = False) -> frozenset[str]:

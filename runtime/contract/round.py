@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from inteliplan.runtime.contract.grammar import Action, Vocabulary
 from inteliplan.runtime.contract.inputs import PromptInputs
 from inteliplan.runtime.contract.messages import reply_messages
-from inteliplan.runtime.contract.request import read, read_cues
+from inteliplan.runtime.contract.request import parts_with_held, read, read_cues
 from inteliplan.runtime.contract.rules import (
     RoundPlaces,
     asks_disposal,
@@ -341,7 +341,7 @@ def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str],
     request's places may no longer hold, and the rule waits."""
     if _later_place(inputs, template):
         return ()
-    targets = read(first_request(inputs), template).parts.targets
+    targets = parts_with_held(read(first_request(inputs), template), inputs.state.holding).targets
     out = {name: place for name, place in targets.items()}
     for s in inputs.vision:
         if s.name in targets:

@@ -346,3 +346,13 @@ def test_an_object_named_in_part(kitchen):
 def test_the_word_before_a_kind_describes_it(kitchen):
     assert R.adjectives_before(R.read("pass me the yellow fruit", kitchen)) == {"fruit": "yellow"}
     assert R.adjectives_before(R.read("bring me a drink", kitchen)) == {}
+
+
+def test_a_pronoun_is_no_slip_and_a_thing_in_hand_is_what_a_pointing_request_sends(kitchen):
+    assert R.correct_typos("throw these away", kitchen) == ("throw these away", [])  # not "thees" ("the" + "es")
+    assert R.correct_typos("bring me the bananna", kitchen)[0] == "bring me the banana"
+    held = R.parts_with_held(R.read("throw these away", kitchen), "jalapeno_chips")
+    assert held.moves == (("jalapeno_chips", False),) and held.targets == {"jalapeno_chips": "trash"}
+    assert R.parts_with_held(R.read("give me that", kitchen), "coke").targets == {"coke": "user"}
+    for text in ("bring me something", "bring me the apple"):  # no pointing, or a thing named
+        assert R.parts_with_held(R.read(text, kitchen), "coke") == R.read(text, kitchen).parts, text
