@@ -366,7 +366,9 @@ def test_real_tokenizer_masks(tmp_path):
 @given(seed=st.integers(0, 2**31 - 1))
 def test_a_plan_ends_only_once_it_uses_every_required_object(tiny, seed):
     """A random model stops where it likes; with required objects, a plan ends only after all of
-    them appear as arguments (or when the budget forces the end)."""
+    them appear as arguments, or where the budget or the rules leave no next action (a dead end:
+    "pick(tool_2), go(cupboard)", the hand full at a closed cupboard, where the end token pays
+    the constraint's penalty)."""
     rng = random.Random(seed)
     vocab = random_vocab(rng)
     required = tuple(rng.sample(vocab.objects, min(2, len(vocab.objects))))
@@ -375,7 +377,7 @@ def test_a_plan_ends_only_once_it_uses_every_required_object(tiny, seed):
     reply = C.parse_reply(g.text)
     if isinstance(reply, C.Plan):
         used = {arg for a in reply.actions for arg in a.args}
-        forced_end = cons.budget - cons.used < cons.longest + 4  # no room left for another action
+        forced_end = not cons._may_continue()  # no room, or no action the rules allow
         assert set(required) <= used or forced_end, g.text
 
 
