@@ -95,15 +95,8 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         return episode
     request = read(user, planner.template)
     episode.reading = request.to_dict()
-    held = robot.robot_state().holding
-    mentions, excluded = list(request.mentions), request.excluded
-    parts = parts_with_held(request, base_name(held) if held else None)  # "throw these away": what is in hand
-    if not mentions and parts.some_thing and request.cues.every:  # "move everything from the counter to the table"
-        mentions, parts = _everything_at(robot, request, parts)
-    if not mentions:
-        mentions = _partly(request, robot.robot_state().holding, say)
-    if guesser is not None and not mentions:
-        mentions = _guessed(guesser, request, robot.robot_state().holding, say)
+    excluded = request.excluded
+    mentions, parts = _first_reading(robot, request, guesser, say)
     history: list[C.Turn] = []
     for index in range(1, max_rounds + 1):
         if time.perf_counter() - start > timeout_s:
@@ -144,6 +137,23 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     return episode
 
 
+def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
+                   say) -> tuple[list[tuple[str, bool]], Parts]:
+    """The request's mentions and parts before the first round: the thing in hand where it points
+    at it ("throw these away"), what lies at a place it asks all of, a thing named in part, or
+    the encoder's guess, where it names none itself."""
+    held = robot.robot_state().holding
+    mentions = list(request.mentions)
+    parts = parts_with_held(request, base_name(held) if held else None)
+    if not mentions and parts.some_thing and request.cues.every:  # "move everything from the counter to the table"
+        mentions, parts = _everything_at(robot, request, parts)
+    if not mentions:
+        mentions = _partly(request, held, say)
+    if guesser is not None and not mentions:
+        mentions = _guessed(guesser, request, held, say)
+    return mentions, parts
+
+
 def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[tuple[str, bool]], Parts]:
     """What a request for all that lies at one place asks for: the things the robot sees there,
     each to go where the request sends them (the bin, or the one other place it names). The
@@ -158,10 +168,10 @@ def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[t
     if source is None or source in template.containers:  # a closed drawer shows nothing yet: opened, it will
         return [], parts
     there = _inside(robot, source, template)
-    others = [p for p in request.destinations if p != source and template.locations[p].kind != "disposal"]
-    to = (bins[0] if len(bins) == 1 else None) if request.cues.disposal else others[0] if len(others) == 1 else None
     if not there:
         return [], parts
+    others = [p for p in request.destinations if p != source and template.locations[p].kind != "disposal"]
+    to = (bins[0] if len(bins) == 1 else None) if request.cues.disposal else others[0] if len(others) == 1 else None
     moved = replace(parts, moves=tuple(there), to=to, targets={n: to for n, _ in there} if to else {})
     return there, moved
 
