@@ -19,8 +19,9 @@ from inteliplan.runtime.contract.request import (
     Parts,
     Request,
     correct_typos,
+    named_among,
     partly_named,
-    parts_with_held,
+    parts_in_view,
     read,
     read_cues,
 )
@@ -127,6 +128,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if user is None:
             episode.status = "refused"
             return episode
+        user = _as_candidate(user, history[-1], planner.template, say)
         if guesser is not None:
             user = _as_choice(guesser, user, history[-1], planner.template, say)
         more = read(user, planner.template)
@@ -144,9 +146,9 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
     the encoder's guess, where it names none itself."""
     held = robot.robot_state().holding
     mentions = list(request.mentions)
-    parts = parts_with_held(request, base_name(held) if held else None)
-    if not mentions and parts.some_thing and request.cues.every:  # "move everything from the counter to the table"
-        mentions, parts = _everything_at(robot, request, parts)
+    parts = parts_in_view(request, base_name(held) if held else None, _seen(robot, request))
+    if not mentions and parts.some_thing and (request.cues.every or request.source):
+        mentions, parts = _everything_at(robot, request, parts)  # "move everything from the counter to the table"
     if not mentions:
         mentions = _partly(request, held, say)
     if guesser is not None and not mentions:
@@ -154,9 +156,20 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
     return mentions, parts
 
 
+def _seen(robot: Robot, request: Request) -> dict[str, frozenset[str]]:
+    """Where vision sees each thing the request sends to a place other than the person (a place
+    that may say which thing it means: `parts_in_view`); none looked at where it sends none."""
+    user = request.template.user
+    if all(t == user for t in request.parts.targets.values()):
+        return {}
+    vision, _ = robot.observe(request.mentions)
+    return {s.name: frozenset(i.location for i in s.instances) for s in vision}
+
+
 def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[tuple[str, bool]], Parts]:
     """What a request for all that lies at one place asks for: the things the robot sees there,
-    each to go where the request sends them (the bin, or the one other place it names). The
+    each to go where the request sends them (the bin, or the one other place it names); for a
+    thing it does not name ("hand me whatever is on the close counter"), the one thing there. The
     place is the request's source ("from the close counter"), or, where it throws things away,
     the one place it names that is no bin ("throw out everything on the table")."""
     template = request.template
@@ -168,7 +181,7 @@ def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[t
     if source is None or source in template.containers:  # a closed drawer shows nothing yet: opened, it will
         return [], parts
     there = _inside(robot, source, template)
-    if not there:
+    if not there or not request.cues.every and len(there) > 1:  # "whatever is on the counter": the one thing there
         return [], parts
     others = [p for p in request.destinations if p != source and template.locations[p].kind != "disposal"]
     to = (bins[0] if len(bins) == 1 else None) if request.cues.disposal else others[0] if len(others) == 1 else None
@@ -218,6 +231,22 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
         "the_thing", obj=guess.name.replace("_", " "))
     say("robot: " + lang.say("guessed", text=request.text, what=said))
     return [(guess.name, guess.is_kind)]
+
+
+def _as_candidate(answer: str, asked: C.Turn, template: Template, say) -> str:
+    """An answer to a question about a kind's candidates that names one of them by a word of its
+    own among them, and no thing in full ("the jalapeno ones"), reads as that candidate's name,
+    and the robot says so; any other answer is as it was."""
+    report = C.classify_message(asked.robot, template.lang)
+    if asked.result is not None or report.category != "ambiguous_task":
+        return answer
+    chosen = named_among(read(answer, template), [base_name(n) for n in report.objects])
+    if chosen is None:
+        return answer
+    lang = template.lang
+    meant = lang.say("the_thing", obj=template.objects[chosen].phrases[0])
+    say("robot: " + lang.say("mended", fixes=lang.say("mended_item", typed=answer, read=meant)))
+    return meant
 
 
 def _as_choice(guesser: Guesser, answer: str, asked: C.Turn, template: Template, say) -> str:

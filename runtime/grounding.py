@@ -85,11 +85,15 @@ def _with_fewer(vision: tuple[Sighting, ...], out: tuple[Sighting, ...],
 
 def unknown_request(text: str, template: Template, holding: str | None) -> str | None:
     """The robot's question where a task names nothing it knows: no object, kind or place of the
-    template, no direction, nothing in the hand to act on. It names the phrase it does not know
-    where an article leads one ("bring me the unicorn"); text with no word of the template or of
-    the language file at all (another language, markup) gets the question without one."""
+    template, no direction, nothing in the hand to act on; or where it sends away things it names
+    by no word the robot knows ("toss the empty cans in the trash": `Parts.unknown`). It names
+    the phrase it does not know where an article leads one ("bring me the unicorn"); text with no
+    word of the template or of the language file at all (another language, markup) gets the
+    question without one."""
     request = read(text, template)
     places = [loc for loc in request.places if template.locations[loc].kind != "user"]
+    if not holding and not request.mentions and request.parts.unknown:  # "toss the empty cans in the trash"
+        return msg_unknown(template.lang, request.parts.unknown[0])
     if holding or request.mentions or places or request.directions:
         return None
     if request.unknown:

@@ -41,11 +41,12 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
              for name in sorted({base_name(m) for m in moved} & parts.prohibited)]
     placed = {a.args[0] for a in done if SKILLS[a.skill].releases}
     left += [lang.say("left_kept", obj=_words(name)) for name in sorted({base_name(p) for p in placed} & parts.kept)]
+    released = [(a.args[0], a.args[-1]) for a in done if SKILLS[a.skill].releases]
     for name, wanted in parts.counts.items():
-        got = {p for p in placed if _is(p, name, template)}
+        to = parts.targets.get(name, parts.to)
+        got = {p for p, at in released if _is(p, name, template) and to in (None, at)}
         if len(got) < wanted:
             left.append(lang.say("left_count", obj=name, got=len(got), wanted=wanted))
-    released = [(a.args[0], a.args[-1]) for a in done if SKILLS[a.skill].releases]
     left += [lang.say("left_not_placed", obj=_words(base_name(p))) for p, at in released
              if at == parts.taken_from and base_name(p) not in parts.kept]  # taken out, then put back
     instead = {p for p, _ in released if base_name(p) in parts.instead}

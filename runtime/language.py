@@ -24,7 +24,8 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "clause_breaks", "prohibitions", "action_verbs", "empty_words", "speaker",
           "modals", "subjects", "of_words", "or_words", "motion_words", "speaker_place", "thing_words",
           "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
-          "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive", "bare_leads")
+          "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive", "bare_leads",
+          "others", "third_persons", "held_words")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import itertools
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache, cached_property
 
@@ -51,7 +51,8 @@ def read_cues(text: str, lang: Language) -> Cues:
 
 def _cues(text: str, lang: Language) -> Cues:
     sides = {a or b for a, b in lang.side.findall(text.lower())}
-    disposal = lang.disposal.search(text) is not None
+    # a throw aimed at the speaker ("toss me the kitchen roll") hands the thing over
+    disposal = any(not _aimed_at_speaker(text, m, lang) for m in lang.disposal.finditer(text))
     verb = lang.delivery_verb.search(text) is not None
     return Cues(_delivery(text, lang, verb), verb,
                 disposal, disposal and _speaker_only(text, lang), _count(text, lang),
@@ -60,12 +61,18 @@ def _cues(text: str, lang: Language) -> Cues:
                 lang.negation.search(text) is not None)
 
 
+def _aimed_at_speaker(text: str, m: re.Match[str], lang: Language) -> bool:
+    """Is the word of throwing at `m` followed by a word for the speaker ("toss me", "chuck us")?"""
+    after = text[m.end():].split()[:1]
+    return bool(after) and after[0].lower() in lang.words["speaker"]
+
+
 def _delivery(text: str, lang: Language, verb: bool) -> bool:
     """A cue of delivery, but where the text asks the robot to keep the thing in its own hand,
     only a verb of bringing or a word for the speaker is one: "get the cherry in your gripper"
     asks for a pick ("get" and "hand" are delivery cues elsewhere), "hold it for me" a delivery."""
-    if lang.keeping.search(text) is None or verb:
-        return verb or lang.delivery.search(text) is not None
+    if lang.keeping.search(text) is None or verb:  # someone else's wish is brought too ("the kids want a treat")
+        return verb or lang.delivery.search(text) is not None or _words_in(text, lang, "others")
     return _speaker(text, lang)
 
 
@@ -218,6 +225,7 @@ class Span:
     end: int
     name: str  # the object, kind or place; for an unknown phrase, the phrase
     sort: str  # object | kind | place | unknown
+    cued: bool = False  # a kind read from a cue word ("spilled": cleaning), not from its name
 
 
 @dataclass(frozen=True)
@@ -255,7 +263,8 @@ def _steps(request: Request) -> tuple[Step, ...]:
         # it (not "... and move it to the table")
         led = (template.lang.motion.match(text[a:b].lstrip(" ,;.!?")) is not None
                and not _names_thing(request, a, b) and not _words_in(text[a:b], template.lang, "object_pronouns"))
-        verbless = clauses and (not verb(verbs) or _points_back(request, a, b, verbs))
+        verbless = clauses and (not verb(verbs) or _points_back(request, a, b, verbs)
+                                or _particles_only(request, a, b, verbs) and not _names_place(request, *clauses[-1]))
         before = clauses and not verb(_masked(text, request.spans, *clauses[-1]))
         opening = (before and len(clauses) == 1
                    and not (_names_thing(request, *clauses[0]) and _names_thing(request, a, b)))
@@ -302,6 +311,24 @@ def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:
     if _names_thing(request, a, b) or lang.opening.search(verbs) or lang.closing.search(verbs):
         return False
     return _words_in(request.text[a:b], lang, "object_pronouns")
+
+
+def _particles_only(request: Request, a: int, b: int, verbs: str) -> bool:
+    """Is each verb word of the clause a word of motion right after one of its things ("bring the
+    seven up and the pepsi over to the table": "over" is the verb's particle, not a verb)? The
+    clause goes on with the verb before, where that names no place of its own ("bring me the
+    apple and the pepsi back to the table" sends the apple to the person). `verbs`: the clause
+    with its places blanked."""
+    lang = request.template.lang
+    ends = {s.end for s in request.spans if a <= s.start < b and s.sort in ("object", "kind")}
+    words = list(lang.verb.finditer(verbs))
+    return bool(words) and all(lang.motion.fullmatch(m.group(0)) and a + len(verbs[:m.start()].rstrip()) in ends
+                               for m in words)
+
+
+def _names_place(request: Request, a: int, b: int) -> bool:
+    """Does the text name a place between `a` and `b` ("bring me the apple": the person)?"""
+    return any(a <= s.start < b and s.sort == "place" for s in request.spans)
 
 
 def _verb_follows_thing(request: Request, a: int, b: int, verbs: str) -> bool:
@@ -514,7 +541,9 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                   and c not in {n for _, n, k in found if k}]
     found = _without_accompaniments(found, plain, template.lang)
     excluded = {o for n in out for o in (template.members(n) if n not in template.objects else (n,))}
-    spans = tuple(Span(p - 1, (ends.get(p) or plain.index(" ", p)) - 1, name, "kind" if is_kind else "object")
+    by_cue = set(cued)
+    spans = tuple(Span(p - 1, (ends.get(p) or plain.index(" ", p)) - 1, name, "kind" if is_kind else "object",
+                       (p, name) in by_cue)
                   for p, name, is_kind in sorted(found))  # `plain` has one leading space
     return _narrowest(sorted(found), template), frozenset(excluded), spans
 
@@ -668,7 +697,19 @@ def function_words(template: Template) -> frozenset[str]:
 def vocabulary(template: Template) -> frozenset[str]:
     texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
     texts += [p for k in template.kinds().values() for p in k.phrases]
-    texts += [p for loc in template.locations.values() for p in loc.phrases]
+    return _words_of(template, texts + [p for loc in template.locations.values() for p in loc.phrases])
+
+
+@per_template
+def thing_vocabulary(template: Template) -> frozenset[str]:
+    """The words of the template's objects and kinds, and their plurals, but its places' ("the
+    table" of "something to wipe the table")."""
+    texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
+    things = _words_of(template, texts + [p for k in template.kinds().values() for p in k.phrases])
+    return things - _words_of(template, [p for loc in template.locations.values() for p in loc.phrases])
+
+
+def _words_of(template: Template, texts: list[str]) -> frozenset[str]:
     words = {w for t in texts for w in re.findall(r"[a-z]+", t.lower())}
     return frozenset(w + s for w in words for s in ("", *template.lang.words["plural_suffixes"]))
 
@@ -773,6 +814,20 @@ def partly_named(request: Request) -> str | None:
     return found.pop() if len(found) == 1 else None
 
 
+def named_among(request: Request, candidates: Sequence[str]) -> str | None:
+    """The one of `candidates` (objects the robot asked the person to choose among) that an answer
+    naming no thing names by a word of its own among them ("the jalapeno ones": the jalapeno
+    chips, of those and the kettle chips); None where it names none of them so, or several."""
+    if request.mentions:
+        return None
+    template, plain = request.template, function_words(request.template)
+    words = {c: {w for p in (*template.objects[c].phrases, *template.objects[c].aliases)
+                 for w in re.findall(r"[a-z]+", p.lower())} for c in candidates if c in template.objects}
+    said = set(re.findall(r"[a-z]+", request.text.lower())) - plain
+    owned = {c for c, ws in words.items() for w in said & ws if sum(w in v for v in words.values()) == 1}
+    return owned.pop() if len(owned) == 1 else None
+
+
 @per_template
 def _known_words(template: Template) -> frozenset[str]:
     lang = template.lang
@@ -787,15 +842,20 @@ def unknown_phrases(text: str, template: Template, listed: bool = False) -> tupl
     tokens, known = re.findall(r"[a-z0-9_']+|[,;]", text.lower()), _known_words(template)
     joins = {",", ";", *template.lang.words["clause_breaks"], *template.lang.words["or_words"]}
     articles = template.lang.words["articles"]
+    words, plain, things = vocabulary(template), function_words(template), thing_vocabulary(template)
     out = []
     for i, (w, nxt) in enumerate(zip(tokens, tokens[1:], strict=False)):
         if w not in articles or nxt in known or not nxt.isalpha():
             continue
-        before = i >= 2 and tokens[i - 1] in joins and tokens[i - 2] in known
-        after = tokens[i + 2:i + 5]
+        run = list(itertools.takewhile(lambda t: t.isalpha() and t not in known, tokens[i + 1:]))
+        # and the template's words that end the phrase ("the empty cans": no one thing's name)
+        run += itertools.takewhile(lambda t: t in words and t not in plain, tokens[i + 1 + len(run):])
+        # listed beside a thing ("the apple and the unicorn"), not a place ("at the table and my hands")
+        before = i >= 2 and tokens[i - 1] in joins and tokens[i - 2] in things
+        after = tokens[i + 2:i + 5]  # a list's next item follows a one-word name ("the unicorn and the apple")
         after_ok = len(after) == 3 and after[0] in joins and after[1] in articles and after[2] in known
         if not listed or before or after_ok:
-            out.append(f"{w} {nxt}")
+            out.append(" ".join((w, *run)))  # "the empty cans", the whole run of words it does not know
     return tuple(out)
 
 
@@ -843,8 +903,12 @@ class Parts:
         template = answer.template
         named = {n for n, k in answer.mentions if not k} - {n for n, _ in self.moves}
         named = {o for o in named if not any(k and template.objects[o].is_a(n) for n, k in self.moves)}
-        return replace(self, prohibited=self.prohibited | answer.parts.prohibited,
-                       instead=self.instead | named - answer.parts.prohibited)
+        named -= answer.parts.prohibited
+        if self.unknown and not self.moves and named:  # "the empty cans" - "the coke and the sprite": those
+            moves = tuple((n, False) for n in sorted(named))
+            return replace(self, prohibited=self.prohibited | answer.parts.prohibited, unknown=(), moves=moves,
+                           targets={n: self.to for n, _ in moves} if self.to else {})
+        return replace(self, prohibited=self.prohibited | answer.parts.prohibited, instead=self.instead | named)
 
 
 def read_parts(text: str, template: Template) -> Parts:
@@ -878,8 +942,15 @@ def read_parts(text: str, template: Template) -> Parts:
     if targets and not moves:  # a step sends a thing somewhere ("get me two of the snacks")
         moves = tuple((n, k) for n, k in request.mentions if n not in prohibited | kept)
     targets = {n: p for n, p in targets.items() if n not in prohibited}
-    return Parts(counts, frozenset(prohibited), unknown_phrases(text, template, listed=True), moves,
-                 to if moves else None, targets=targets, end_at=_final_place(raw, template), some_thing=some_thing,
+    # a request that sends what it names by no word the robot knows ("toss the empty cans in the
+    # trash"), and not "something", asks for each thing it does not know; else only those listed
+    # beside a known one (not "bring me something to rebuild my muscles")
+    listed = bool(request.mentions) or some_thing or not (sends or binned)
+    pronouns = set(lang.words["object_pronouns"])  # "I don't want that anymore" points, it names nothing
+    unknown = tuple(p for p in unknown_phrases(text, template, listed=listed) if listed or p.split()[0] not in pronouns)
+    return Parts(counts, frozenset(prohibited), unknown, moves,
+                 to if moves or not listed else None, targets=targets, end_at=_final_place(raw, template),
+                 some_thing=some_thing,
                  kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True),
                  taken_from=request.source if request.source in template.containers else None)
 
@@ -894,20 +965,40 @@ def _sent_to(places: list[str], bins: list[str], binned: bool) -> str | None:
 
 def parts_with_held(request: Request, held: str | None) -> Parts:
     """The request's parts, where it names no thing but points at the one in the hand with a verb
-    of bringing or throwing away ("throw these away", "give me that"): the thing held is what it
+    of bringing or throwing away ("throw these away", "give me that"), or by the hand itself
+    (the language's `held_words`: "I'll take what's in your gripper"): the thing held is what it
     sends, where its words send things."""
-    parts = request.parts
-    if (held is None or request.mentions or parts.moves or not parts.some_thing
-            or not set(request.words) & set(request.template.lang.words["object_pronouns"])):
+    parts, lang = request.parts, request.template.lang
+    in_hand = any(re.search(rf"\b{re.escape(p)}\b", request.text.lower()) for p in lang.words["held_words"])
+    pointed = parts.some_thing and bool(set(request.words) & set(lang.words["object_pronouns"]))
+    if held is None or request.mentions or parts.moves or not (pointed or in_hand):
         return parts
     template, cues = request.template, request.cues
     places = [loc for loc in request.destinations
               if not (cues.for_speaker and template.locations[loc].kind == "user")]
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
     to = _sent_to(places, bins, cues.disposal)
+    if to is None and in_hand and _speaker(request.text, lang):  # "I'll take what's in your gripper"
+        to = template.user
     if to is None and not cues.disposal:
         return parts
     return replace(parts, moves=((held, False),), to=to, targets={held: to} if to else {}, some_thing=False)
+
+
+def parts_in_view(request: Request, held: str | None, seen: dict[str, frozenset[str]]) -> Parts:
+    """`parts_with_held`, where a step that brings a thing names the one place vision sees it
+    stand at (`seen`: a mention's name -> the places of its instances): the place says which
+    things ("could I have a couple of the drinks on the table"), not where they go, and the
+    person is their target. A thing cannot be brought to where it already is."""
+    parts = parts_with_held(request, held)
+    user = request.template.user
+    brought = {n for s in request.steps if s.intent == "deliver" for n in s.mentions}
+    there = {n for n, t in parts.targets.items() if n in brought and t != user and seen.get(n) == frozenset({t})}
+    if not there:
+        return parts
+    targets = {n: user if n in there else t for n, t in parts.targets.items()}
+    to = user if parts.to is not None and parts.to in {parts.targets[n] for n in there} else parts.to
+    return replace(parts, targets=targets, to=to)
 
 
 def _containers_of(request: Request, intent: str, last: bool = False) -> frozenset[str]:
@@ -947,16 +1038,22 @@ def _kept(request: Request) -> frozenset[str]:
     holding on the table", nor "swap the coke you're holding for the seven up", nor "keep the
     seven up in the drawer")."""
     template, lang = request.template, request.template.lang
-    follow = {*lang.words["articles"], *lang.words["object_pronouns"]}
     out: set[str] = set()
     for step in request.steps:
         clause = request.text[step.start:step.end]
         if step.intent not in ("name", "other") or step.to or read_cues(clause, lang).delivery:
             continue  # "keep the seven up in the drawer" stores it
-        after = (clause[m.end():].lower().split()[:1] for m in lang.keeping.finditer(clause))
-        if any(word and word[0] in follow for word in after):
+        if _keeps(clause, lang):
             out |= {n for n in step.mentions if n in template.objects}
     return frozenset(out)
+
+
+def _keeps(clause: str, lang: Language) -> bool:
+    """Does a word of keeping have its object after it, an article or a pronoun ("keep holding
+    it", "hold the apple"; not "a drink that won't keep me up")?"""
+    follow = {*lang.words["articles"], *lang.words["object_pronouns"]}
+    after = (clause[m.end():].lower().split()[:1] for m in lang.keeping.finditer(clause))
+    return any(word and word[0] in follow for word in after)
 
 
 def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
@@ -973,7 +1070,7 @@ def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
     for step in request.steps:
         clause = request.text[step.start:step.end]
         following = _following_places(request, step)
-        if lang.keeping.search(clause) and not read_cues(clause, lang).delivery_verb:
+        if _keeps(clause, lang) and not read_cues(clause, lang).delivery_verb:
             continue
         verbs = _masked(request.text, request.spans, step.start, step.end)
         for name in step.mentions:
@@ -1002,10 +1099,26 @@ def _target(step: Step, name: str, following: dict[str, str], clause: str, verbs
         # "for me" says for whom, not where, where a place follows the thing ("leave the tea on
         # the table for me")
         for_whom = there is not None and lang.benefactive.search(clause) is not None
-        if template.user in step.places and not for_whom or read_cues(clause, lang).delivery_verb:
+        if template.user in step.places and not for_whom:
             return template.user
-        return there or (template.user if _speaker(clause, lang) else None)
+        other = _person_at(clause, template)  # "bring the apple to my wife, she is at the far counter"
+        if other is not None or read_cues(clause, lang).delivery_verb:
+            return other or template.user
+        return there or (template.user if _speaker(clause, lang) or _words_in(clause, lang, "others") else None)
     return None
+
+
+def _person_at(clause: str, template: Template) -> str | None:
+    """The one place the step says someone else is at ("my friend wants the granola bar, she's
+    sitting at the table": the language's `others` or `third_persons` before the place, in its
+    part of the clause), where a thing brought goes to them."""
+    at = set()
+    for name, a, _, _ in _location_hits(clause, template):
+        part = re.split(r"[,;.!?]", clause[:a])[-1]
+        if template.locations[name].kind != "user" and (_words_in(part, template.lang, "others")
+                                                         or _words_in(part, template.lang, "third_persons")):
+            at.add(name)
+    return at.pop() if len(at) == 1 else None
 
 
 def _speaker(text: str, lang: Language) -> bool:
@@ -1036,7 +1149,7 @@ def _forged_at(text: str, start: int, end: int) -> int:
 def _following_places(request: Request, step: Step) -> dict[str, str]:
     """Thing -> the last place, not a source, between it and the next thing the step names; a
     thing with none there goes where the next one goes ("the tea and the water bottle to the
-    table")."""
+    table"). A kind read from a cue has none."""
     end = _forged_at(request.text, step.start, step.end)
     named = [s for s in request.spans if step.start <= s.start < end and s.sort in ("object", "kind")]
     things = list({s.name: s for s in reversed(named)}.values())[::-1]  # a thing's first mention
@@ -1054,7 +1167,8 @@ def _following_places(request: Request, step: Step) -> dict[str, str]:
         dests[i] = dests[i] or dests[i + 1]
     out: dict[str, str] = {}
     for t, d in zip(things, dests, strict=True):
-        if d is not None:
+        # a place after a cue tells of the scene ("spilled milk on the table"), not where a thing goes
+        if d is not None and not t.cued:
             out.setdefault(t.name, d)
     return out
 

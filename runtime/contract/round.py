@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from inteliplan.runtime.contract.grammar import Action, Vocabulary
 from inteliplan.runtime.contract.inputs import PromptInputs
 from inteliplan.runtime.contract.messages import reply_messages
-from inteliplan.runtime.contract.request import parts_with_held, read, read_cues
+from inteliplan.runtime.contract.request import parts_in_view, read, read_cues
 from inteliplan.runtime.contract.rules import (
     RoundPlaces,
     asks_disposal,
@@ -76,7 +76,8 @@ class Preconditions:
       be thrown away (`contract.asks_disposal`) or to be brought (a verb of bringing, the
       language file's `delivery_verbs`), or sends a thing somewhere (`Parts.moves`: "go grab the
       granola bar for me", "a bottle of water would be great"), the plan does not end holding
-      what it picked;
+      what it picked; nor, held before the plan, a thing the request sends to a place ("bring it
+      to me": `Parts.targets` by `parts_in_view`);
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
     - a `close` only where the person said to close something, or of a container this plan put
@@ -92,6 +93,8 @@ class Preconditions:
     - no `go` to where the robot already stands (but as the first action: a recovery may
       re-approach the surface it looked at), and no two `go` in a row, but from one place the
       task names to the next (`visit_places`);
+    - no `go` with a full hand to a closed container: the hand can neither open it nor place
+      into it (a plan that drove there had no next action);
     - a `turn` is followed by a `search` (a plan does not end on one either);
     - no action twice with nothing changed in the world in between (the hand, what is placed,
       what is open): driving back to look again where nothing moved is a loop;
@@ -185,7 +188,9 @@ class Preconditions:
         """Every required object acted on, nothing left in hand that must go, no `then` owed."""
         owed = self.progress and self.last is not None and SKILLS[self.last].then is not None
         there = self.end_at is None or self.at == self.end_at
-        return not self.missing and not (self.release and self.fresh) and not owed and there
+        # a thing held before the plan that the request sends somewhere ("bring it to me") goes there too
+        sent = self.holding is not None and self.holding in dict(self.targets)
+        return not self.missing and not (self.release and self.fresh) and not sent and not owed and there
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if self.blocked:
@@ -216,6 +221,8 @@ class Preconditions:
             return f"two {skill} in a row"
         if drives and args[0] == self.at and self.steps > 0:  # a first drive may re-approach
             return f"a {skill} to where it stands"
+        if drives and self.holding is not None and args[0] in self.containers - self.opened:
+            return f"a {skill} with a full hand to a closed container"  # it can neither open nor fill it
         return None
 
     def _state(self) -> tuple:
@@ -295,8 +302,8 @@ class Preconditions:
         definition = SKILLS[skill]
         if self.stands and (definition.grasps or definition.reveals == "object"):  # where the object stood
             new = replace(new, at=dict(self.stands).get(args[0], new.at))
-        if definition.grasps:
-            return replace(new, fresh=True)  # the hand holds what this plan took
+        if definition.grasps:  # the hand holds what this plan took; the strict world picks where the robot stands
+            return replace(new, fresh=True, at=new.at or self.at)
         if definition.releases:
             filled = self.filled | ({args[-1]} & self.containers)
             return replace(new, placed=self.placed | {args[0]}, fresh=False, filled=filled)
@@ -341,7 +348,11 @@ def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str],
     request's places may no longer hold, and the rule waits."""
     if _later_place(inputs, template):
         return ()
-    targets = parts_with_held(read(first_request(inputs), template), inputs.state.holding).targets
+    seen: dict[str, set[str]] = {}
+    for sighting in inputs.vision:
+        seen.setdefault(sighting.name, set()).update(i.location for i in sighting.instances)
+    targets = parts_in_view(read(first_request(inputs), template), inputs.state.holding,
+                            {n: frozenset(p) for n, p in seen.items()}).targets
     out = {name: place for name, place in targets.items()}
     for s in inputs.vision:
         if s.name in targets:

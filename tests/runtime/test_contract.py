@@ -364,3 +364,28 @@ def test_nothing_goes_back_into_the_container_the_request_takes_it_out_of():
     assert not pre.allows("place", ["lime_soda", "drawer"]) and pre.may_end()  # taken out, in hand
     put_in = C.PromptInputs("put the lime soda in the drawer", seen, (("lime_soda", True),), C.RobotState("home"))
     assert Preconditions.for_round(put_in, kitchen).taken_from is None
+
+
+def test_a_thing_held_before_the_plan_goes_where_the_request_sends_it():
+    """'I'll take what's in your gripper': the orange in hand goes to the person; a plan that
+    only drives there may not end."""
+    kitchen = load_template("kitchen")
+    inputs = C.PromptInputs("I'll take what's in your gripper", (), (), C.RobotState("close_counter", "orange"))
+    pre = Preconditions.for_round(inputs, kitchen).after("go", ["user"])
+    assert not pre.may_end() and pre.allows("place", ["orange", "user"])
+    assert pre.after("place", ["orange", "user"]).may_end()
+
+
+def test_a_full_hand_does_not_drive_to_a_closed_container_nor_back_to_where_it_picked():
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("apple", (C.Instance("apple", "table"),)),)
+    inputs = C.PromptInputs("bring me the apple", seen, (("apple", True),), C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen).after("go", ["table"]).after("pick", ["apple"])
+    assert pre.progress_problem("go", ["drawer"]) == "a go with a full hand to a closed container"
+    unseen = C.PromptInputs("take the tea out of the drawer and leave it on the table", (), (),
+                            C.RobotState("home"), (C.Turn("take the tea out of the drawer and leave it on the table",
+                                                          "I cannot find the tea."),))
+    pre = Preconditions.for_round(unseen, kitchen)
+    for skill, args in (("go", ["drawer"]), ("open", ["drawer"]), ("pick", ["tea"])):
+        pre = pre.after(skill, args)
+    assert pre.at == "drawer" and not pre.allows("go", ["drawer"])  # the pick happened where it stood

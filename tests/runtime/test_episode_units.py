@@ -194,6 +194,10 @@ def test_what_is_left_of_a_plan():
     assert what_is_left(plan, ok, Parts(counts={"apple": 1}), hsr) == []
     assert what_is_left(plan, ok[:3] + [{"ok": False}], Parts(counts={"apple": 1}), hsr) == [
         "apple: 0 of the 1 asked for"]
+    # a count goes where the request sends the things: put back where it stood, it is not done
+    back = C.parse_reply("<robot>: go(dining_table), pick(apple), place(apple, dining_table)")
+    assert what_is_left(back, ok[:3], Parts(counts={"apple": 1}, targets={"apple": "user"}), hsr) == [
+        "apple: 0 of the 1 asked for"]
     assert what_is_left(plan, ok, Parts(prohibited=frozenset({"apple"})), hsr) == [
         "the apple was moved, though you asked me not to"]
     assert what_is_left(plan, ok, Parts(unknown=("the unicorn",)), hsr) == [
@@ -443,3 +447,17 @@ def test_a_thing_taken_out_of_a_container_and_put_back_is_not_done():
     assert what_is_left(back, [{"ok": True}] * 4, parts, K) == ["the lime soda is not where you asked"]
     held = C.parse_reply("<robot>: go(drawer), open(drawer), pick(lime_soda)")
     assert what_is_left(held, [{"ok": True}] * 3, parts, K) == []
+
+
+def test_an_answer_that_names_a_candidate_in_part_reads_as_its_name():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.episode import _as_candidate
+    from inteliplan.runtime.template import load_template
+
+    kitchen, said = load_template("kitchen"), []
+    asked = C.Turn("fetch the crisps", C.msg_candidates(kitchen.lang, ("jalapeno_chips", "kettle_chips")))
+    assert _as_candidate("the jalapeno ones", asked, kitchen, said.append) == "the jalapeno chips"
+    assert said == ["robot: I read 'the jalapeno ones' as 'the jalapeno chips'"]
+    assert _as_candidate("either is fine", asked, kitchen, said.append) == "either is fine"
+    other = C.Turn("bring me the coke", C.msg_not_seen(kitchen.lang, "coke"))
+    assert _as_candidate("the jalapeno ones", other, kitchen, said.append) == "the jalapeno ones"

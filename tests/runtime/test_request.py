@@ -356,3 +356,69 @@ def test_a_pronoun_is_no_slip_and_a_thing_in_hand_is_what_a_pointing_request_sen
     assert R.parts_with_held(R.read("give me that", kitchen), "coke").targets == {"coke": "user"}
     for text in ("bring me something", "bring me the apple"):  # no pointing, or a thing named
         assert R.parts_with_held(R.read(text, kitchen), "coke") == R.read(text, kitchen).parts, text
+
+
+def test_a_particle_after_a_thing_is_no_verb_of_its_own(kitchen):
+    both = R.read("bring the seven up and the pepsi over to the table", kitchen).parts
+    assert both.targets == {"seven_up": "table", "pepsi": "table"}
+    # the clause before names its own place: the apple to the person
+    apart = R.read("bring me the apple and the pepsi back to the table", kitchen).parts
+    assert apart.targets == {"apple": "user", "pepsi": "table"}
+
+
+def test_a_place_after_a_cue_tells_of_the_scene(kitchen):
+    parts = R.read("my little one spilled milk on the table", kitchen).parts
+    assert parts.targets == {"cleaning": "user"}
+    assert R.read("could you put something sweet on the table", kitchen).parts.targets == {"sweet": "table"}
+
+
+def test_a_place_where_the_thing_already_stands_says_which_things(kitchen):
+    request = R.read("could I have a couple of the drinks on the table", kitchen)
+    assert request.parts.targets == {"drink": "table"}  # by the words alone
+    assert R.parts_in_view(request, None, {"drink": frozenset({"table"})}).targets == {"drink": "user"}
+    assert R.parts_in_view(request, None, {"drink": frozenset({"table", "far_counter"})}).targets == {"drink": "table"}
+
+
+def test_a_thing_sent_by_words_the_robot_does_not_know_is_unknown(kitchen):
+    parts = R.read("toss the empty cans in the trash", kitchen).parts
+    assert parts.unknown == ("the empty cans",) and parts.to == "trash"
+    assert unknown_request("toss the empty cans in the trash", kitchen, None) is not None
+    answered = parts.answered(R.read("the coke and the sprite", kitchen))
+    assert answered.unknown == () and answered.targets == {"coke": "trash", "sprite": "trash"}
+    for text in ("bring me something to rebuild my muscles",  # "something" is what it asks for
+                 "actually I don't want that anymore, put it back on the table",  # a pronoun points
+                 "we're out of napkins at the table and my hands are greasy"):  # beside a place, not a thing
+        assert R.read(text, kitchen).parts.unknown == (), text
+
+
+def test_a_throw_aimed_at_the_speaker_hands_the_thing_over(kitchen):
+    request = R.read("toss me the kitchen roll", kitchen)
+    assert not request.cues.disposal and request.parts.targets == {"paper_towel": "user"}
+    assert R.read("toss the sponge for me", kitchen).parts.targets == {"sponge": "trash"}
+    assert R.read("after you've binned the banana, bring me a tea", kitchen).parts.targets == {
+        "banana": "trash", "tea": "user"}
+
+
+def test_someone_elses_wish_goes_to_them(kitchen):
+    assert R.read("the kids want a treat", kitchen).parts.targets == {"sweet": "user"}
+    assert R.read("my friend wants the granola bar, she's sitting at the table", kitchen).parts.targets == {
+        "granola_bar": "table"}
+    assert R.read("bring the apple to my wife, she is at the far counter", kitchen).parts.targets == {
+        "apple": "far_counter"}
+    assert R.read("she wants the coke, bring it to me", kitchen).parts.targets == {"coke": "user"}
+
+
+def test_the_hand_named_by_its_words_and_a_keep_with_no_object(kitchen):
+    held = R.parts_with_held(R.read("I'll take what's in your gripper", kitchen), "orange")
+    assert held.targets == {"orange": "user"}
+    assert R.parts_with_held(R.read("keep it in your hand", kitchen), "orange").moves == ()
+    request = R.read("get me something to drink that won't keep me up at night", kitchen)
+    assert request.parts.targets == {"drink": "user"} and {"coke", "tea"} <= request.excluded
+    assert R.read("you have the juice, keep holding it and bring me the apple", kitchen).parts.kept == {"juice"}
+
+
+def test_an_answer_names_a_candidate_by_a_word_of_its_own_among_them(kitchen):
+    assert R.named_among(R.read("the jalapeno ones", kitchen), ["jalapeno_chips", "kettle_chips"]) == "jalapeno_chips"
+    assert R.named_among(R.read("the yellow one", kitchen), ["sponge", "paper_towel"]) == "sponge"
+    assert R.named_among(R.read("the chips one", kitchen), ["jalapeno_chips", "kettle_chips"]) is None  # both
+    assert R.named_among(R.read("the kettle chips", kitchen), ["jalapeno_chips", "kettle_chips"]) is None  # named
