@@ -18,6 +18,7 @@ from inteliplan.runtime.choice import check_policy, choose_candidates
 from inteliplan.runtime.contract.request import (
     Parts,
     Request,
+    alternatives,
     correct_typos,
     named_among,
     partly_named,
@@ -153,7 +154,28 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
         mentions = _partly(request, held, say)
     if guesser is not None and not mentions:
         mentions = _guessed(guesser, request, held, say)
+    for names, words in alternatives(request):
+        mentions, parts = _one_of(robot, names, words, mentions, parts, say)
     return mentions, parts
+
+
+def _one_of(robot: Robot, names: tuple[str, ...], words: str, mentions: list[tuple[str, bool]], parts: Parts,
+            say) -> tuple[list[tuple[str, bool]], Parts]:
+    """Of things the request names as alternatives ("an apple or a banana"), the first the robot
+    sees is what it asks for; the robot says so where it sees another too. Where it sees none,
+    all stay asked about."""
+    asked = [m for m in mentions if m[0] in names]
+    vision, _ = robot.observe(tuple(asked))
+    seen = [s.name for s in vision if s.instances and s.name in names]
+    if not seen:
+        return mentions, parts
+    taken, others = seen[0], [n for n in names if n != seen[0]]
+    if len(seen) > 1:
+        lang = robot.template.lang
+        say("robot: " + lang.say("chose", kind=words, taken=taken, others=lang.join(seen[1:])))
+    moves = tuple(m for m in parts.moves if m[0] not in others)
+    targets = {n: t for n, t in parts.targets.items() if n not in others}
+    return [m for m in mentions if m[0] not in others], replace(parts, moves=moves, targets=targets)
 
 
 def _seen(robot: Robot, request: Request) -> dict[str, frozenset[str]]:

@@ -164,7 +164,10 @@ class Request:
         before = re.findall(r"[\w']+", self.text[:things[0].start].rsplit(",", 1)[-1].lower())
         article = max((i for i, w in enumerate(before) if w in words["articles"]), default=len(before))
         lead = " ".join(before[:article])  # "how about" of "how about a nice cold drink"
-        return all(w in words["politeness"] for w in lead.split()) or lead in words["bare_leads"]
+        # a count and its measure ("two cans of soda please") say how many, as an article would
+        measures = {*words["politeness"], *self.template.lang.counts, *words["of_words"]} | _measure_words(
+            self.template)
+        return all(w in measures for w in lead.split()) or lead in words["bare_leads"]
 
     @cached_property
     def words(self) -> tuple[str, ...]:
@@ -709,6 +712,15 @@ def thing_vocabulary(template: Template) -> frozenset[str]:
     return things - _words_of(template, [p for loc in template.locations.values() for p in loc.phrases])
 
 
+@per_template
+def _measure_words(template: Template) -> frozenset[str]:
+    """The words before an "of" in the objects' phrases ("can" of "can of coke", "bag" of "bag of
+    pretzels"), and their plurals: what a count measures in."""
+    of = set(template.lang.words["of_words"])
+    texts = [p.lower().split() for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
+    return _words_of(template, [a for t in texts for a, b in zip(t, t[1:], strict=False) if b in of])
+
+
 def _words_of(template: Template, texts: list[str]) -> frozenset[str]:
     words = {w for t in texts for w in re.findall(r"[a-z]+", t.lower())}
     return frozenset(w + s for w in words for s in ("", *template.lang.words["plural_suffixes"]))
@@ -812,6 +824,23 @@ def partly_named(request: Request) -> str | None:
         if run and run[-1] in own and len(owners) == 1:
             found |= owners
     return found.pop() if len(found) == 1 else None
+
+
+def alternatives(request: Request) -> tuple[tuple[tuple[str, ...], str], ...]:
+    """Each run of things the request joins by a word of choosing between them ("an apple or a
+    banana"): their names, and the text's own words for it. Any one of them is what it asks for."""
+    lang = request.template.lang
+    ors, articles = set(lang.words["or_words"]), set(lang.words["articles"])
+    things = sorted((s for s in request.spans if s.sort in ("object", "kind")), key=lambda s: s.start)
+    runs: list[list[Span]] = []
+    for a, b in zip(things, things[1:], strict=False):
+        between = [w for w in re.findall(r"[\w']+", request.text[a.end:b.start].lower()) if w not in articles]
+        if len(between) == 1 and between[0] in ors:
+            if runs and runs[-1][-1] is a:
+                runs[-1].append(b)
+            else:
+                runs.append([a, b])
+    return tuple((tuple(s.name for s in run), request.text[run[0].start:run[-1].end]) for run in runs)
 
 
 def named_among(request: Request, candidates: Sequence[str]) -> str | None:

@@ -136,6 +136,7 @@ class Preconditions:
     only_requested: bool = False  # the round asks for nothing beyond `requested` (`asks_only_for`)
     kept: frozenset[str] = frozenset()  # never put down: the request asks to keep them in hand (`Parts.kept`)
     taken_from: str | None = None  # the container the request takes things out of: nothing goes back in
+    sends: bool = False  # the request sends things somewhere (`Parts.moves`): a plan puts one down
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -158,6 +159,7 @@ class Preconditions:
                              end_at=_end_at(inputs, template),
                              only_requested=asks_only_for(inputs, template, requested),
                              kept=_kept(inputs, template), taken_from=_taken_from(inputs, template),
+                             sends=bool(read(first_request(inputs), template).parts.moves),
                              may_shut=any(s.intent == "close" for t in round_texts(inputs)
                                           for s in read(t, template).steps))
 
@@ -190,7 +192,10 @@ class Preconditions:
         there = self.end_at is None or self.at == self.end_at
         # a thing held before the plan that the request sends somewhere ("bring it to me") goes there too
         sent = self.holding is not None and self.holding in dict(self.targets)
-        return not self.missing and not (self.release and self.fresh) and not sent and not owed and there
+        # a request that sends things is not done by a plan that put none down ("help me clean up
+        # the spill": a drive to the sponge, and an end)
+        idle = self.sends and not self.placed
+        return not self.missing and not (self.release and self.fresh) and not sent and not idle and not owed and there
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if self.blocked:

@@ -389,3 +389,17 @@ def test_a_full_hand_does_not_drive_to_a_closed_container_nor_back_to_where_it_p
     for skill, args in (("go", ["drawer"]), ("open", ["drawer"]), ("pick", ["tea"])):
         pre = pre.after(skill, args)
     assert pre.at == "drawer" and not pre.allows("go", ["drawer"])  # the pick happened where it stood
+
+
+def test_a_plan_that_puts_nothing_down_has_not_sent_anything():
+    """'Could you help me clean up the spill': a drive to the sponge is no plan's end."""
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("cleaning", (C.Instance("sponge", "table"),), True),)
+    inputs = C.PromptInputs("could you help me clean up the spill on the close counter", seen, (("sponge", True),),
+                            C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen).after("go", ["table"])
+    assert pre.sends and not pre.may_end()
+    pre = pre.after("pick", ["sponge"]).after("go", ["user"]).after("place", ["sponge", "user"])
+    assert pre.may_end()
+    visit = C.PromptInputs("make your way to the far counter", (), (), C.RobotState("home"))
+    assert Preconditions.for_round(visit, kitchen).after("go", ["far_counter"]).may_end()

@@ -422,3 +422,17 @@ def test_an_answer_names_a_candidate_by_a_word_of_its_own_among_them(kitchen):
     assert R.named_among(R.read("the yellow one", kitchen), ["sponge", "paper_towel"]) == "sponge"
     assert R.named_among(R.read("the chips one", kitchen), ["jalapeno_chips", "kettle_chips"]) is None  # both
     assert R.named_among(R.read("the kettle chips", kitchen), ["jalapeno_chips", "kettle_chips"]) is None  # named
+
+
+def test_things_joined_by_or_are_alternatives(kitchen):
+    request = R.read("I'd like an apple or a banana", kitchen)
+    assert R.alternatives(request) == ((("apple", "banana"), "apple or a banana"),)
+    assert R.alternatives(R.read("bring me the apple and the banana", kitchen)) == ()
+
+
+def test_a_count_and_its_measure_only_name_what_is_wanted(kitchen):
+    assert R.read("two cans of soda please", kitchen).parts.targets == {"soda": "user"}
+    assert R.read("pick up the pepsi", kitchen).parts.targets == {}  # a verb: not only named
+    # "it's in the drawer" says where the tea is, not where it goes
+    parts = R.read("fetch the tea, it's in the drawer", kitchen).parts
+    assert parts.targets == {"tea": "user"} and parts.taken_from == "drawer"
