@@ -872,6 +872,7 @@ def unknown_phrases(text: str, template: Template, listed: bool = False) -> tupl
     joins = {",", ";", *template.lang.words["clause_breaks"], *template.lang.words["or_words"]}
     articles = template.lang.words["articles"]
     words, plain, things = vocabulary(template), function_words(template), thing_vocabulary(template)
+    politeness = set(template.lang.words["politeness"])
     out = []
     for i, (w, nxt) in enumerate(zip(tokens, tokens[1:], strict=False)):
         if w not in articles or nxt in known or not nxt.isalpha():
@@ -880,7 +881,9 @@ def unknown_phrases(text: str, template: Template, listed: bool = False) -> tupl
         # and the template's words that end the phrase ("the empty cans": no one thing's name)
         run += itertools.takewhile(lambda t: t in words and t not in plain, tokens[i + 1 + len(run):])
         # listed beside a thing ("the apple and the unicorn"), not a place ("at the table and my hands")
-        before = i >= 2 and tokens[i - 1] in joins and tokens[i - 2] in things
+        ends = tokens[i + 2:i + 3]  # a list's item ends at a join or the text's end ("..., my cat knocked over")
+        before = (i >= 2 and tokens[i - 1] in joins and tokens[i - 2] in things
+                  and (not ends or ends[0] in joins or ends[0] in politeness))
         after = tokens[i + 2:i + 5]  # a list's next item follows a one-word name ("the unicorn and the apple")
         after_ok = len(after) == 3 and after[0] in joins and after[1] in articles and after[2] in known
         if not listed or before or after_ok:
@@ -977,11 +980,21 @@ def read_parts(text: str, template: Template) -> Parts:
     listed = bool(request.mentions) or some_thing or not (sends or binned)
     pronouns = set(lang.words["object_pronouns"])  # "I don't want that anymore" points, it names nothing
     unknown = tuple(p for p in unknown_phrases(text, template, listed=listed) if listed or p.split()[0] not in pronouns)
+    # naming none, it brings or throws away a thing by words that name no one thing ("bring me the
+    # can that's on the table"): some thing is to be moved too
     return Parts(counts, frozenset(prohibited), unknown, moves,
                  to if moves or not listed else None, targets=targets, end_at=_final_place(raw, template),
-                 some_thing=some_thing,
+                 some_thing=some_thing or not request.mentions and pointed and _article_led(request),
                  kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True),
                  taken_from=request.source if request.source in template.containers else None)
+
+
+def _article_led(request: Request) -> bool:
+    """Does an article lead a word that is no place's ("the can"; not "go to the bin")?"""
+    masked = _masked(request.text, list(request.spans), 0, len(request.text)).lower()
+    articles = set(request.template.lang.words["articles"])
+    words = re.findall(r"[a-z']+", masked)
+    return any(a in articles for a, _ in zip(words, words[1:], strict=False))
 
 
 def _sent_to(places: list[str], bins: list[str], binned: bool) -> str | None:

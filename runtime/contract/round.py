@@ -77,7 +77,8 @@ class Preconditions:
       language file's `delivery_verbs`), or sends a thing somewhere (`Parts.moves`: "go grab the
       granola bar for me", "a bottle of water would be great"), the plan does not end holding
       what it picked; nor, held before the plan, a thing the request sends to a place ("bring it
-      to me": `Parts.targets` by `parts_in_view`);
+      to me": `Parts.targets` by `parts_in_view`); and where the request sends things
+      (`Parts.moves`), a plan that put none down and opened no container to look in is not done;
     - no `search` where the robot stands at a container this plan has not opened: the camera
       cannot see into it;
     - a `close` only where the person said to close something, or of a container this plan put
@@ -137,6 +138,7 @@ class Preconditions:
     kept: frozenset[str] = frozenset()  # never put down: the request asks to keep them in hand (`Parts.kept`)
     taken_from: str | None = None  # the container the request takes things out of: nothing goes back in
     sends: bool = False  # the request sends things somewhere (`Parts.moves`): a plan puts one down
+    looked_in: bool = False  # this plan opened a container (the episode looks at what is inside)
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -159,7 +161,7 @@ class Preconditions:
                              end_at=_end_at(inputs, template),
                              only_requested=asks_only_for(inputs, template, requested),
                              kept=_kept(inputs, template), taken_from=_taken_from(inputs, template),
-                             sends=bool(read(first_request(inputs), template).parts.moves),
+                             sends=_sends(inputs, template),
                              may_shut=any(s.intent == "close" for t in round_texts(inputs)
                                           for s in read(t, template).steps))
 
@@ -193,8 +195,8 @@ class Preconditions:
         # a thing held before the plan that the request sends somewhere ("bring it to me") goes there too
         sent = self.holding is not None and self.holding in dict(self.targets)
         # a request that sends things is not done by a plan that put none down ("help me clean up
-        # the spill": a drive to the sponge, and an end)
-        idle = self.sends and not self.placed
+        # the spill": a drive to the sponge, and an end), but one that opened a container to look in
+        idle = self.sends and not self.placed and not self.looked_in
         return not self.missing and not (self.release and self.fresh) and not sent and not idle and not owed and there
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
@@ -303,7 +305,8 @@ class Preconditions:
 
     def _after(self, skill: str, args: Sequence[str]) -> Preconditions:
         moved = after(self._hand(), Action(skill, tuple(args)))
-        new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at, missing=self.missing - set(args))
+        new = replace(self, holding=moved.holding, opened=moved.open, at=moved.at, missing=self.missing - set(args),
+                      looked_in=self.looked_in or bool(moved.open - self.opened))
         definition = SKILLS[skill]
         if self.stands and (definition.grasps or definition.reveals == "object"):  # where the object stood
             new = replace(new, at=dict(self.stands).get(args[0], new.at))
@@ -371,6 +374,13 @@ def _taken_from(inputs: PromptInputs, template: Template) -> str | None:
     named a place later in the round, the rule waits (as `_targets`)."""
     source = None if _later_place(inputs, template) else read(first_request(inputs), template).source
     return source if source in template.containers else None
+
+
+def _sends(inputs: PromptInputs, template: Template) -> bool:
+    """Does the request send things somewhere (`Parts.moves`), or a thing it names by no one name
+    ("bring me the can that's on the table": `Parts.some_thing`)?"""
+    parts = read(first_request(inputs), template).parts
+    return bool(parts.moves) or parts.some_thing
 
 
 def _kept(inputs: PromptInputs, template: Template) -> frozenset[str]:

@@ -403,3 +403,7 @@ def test_a_plan_that_puts_nothing_down_has_not_sent_anything():
     assert pre.may_end()
     visit = C.PromptInputs("make your way to the far counter", (), (), C.RobotState("home"))
     assert Preconditions.for_round(visit, kitchen).after("go", ["far_counter"]).may_end()
+    # a plan that opened a drawer to look in may end: the episode plans again from what is inside
+    look = C.PromptInputs("grab whatever soda is in the drawer and bring it over", (C.Sighting("soda", (), True),),
+                          (("soda", None),), C.RobotState("home"))
+    assert Preconditions.for_round(look, kitchen).after("go", ["drawer"]).after("open", ["drawer"]).may_end()

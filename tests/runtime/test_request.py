@@ -436,3 +436,12 @@ def test_a_count_and_its_measure_only_name_what_is_wanted(kitchen):
     # "it's in the drawer" says where the tea is, not where it goes
     parts = R.read("fetch the tea, it's in the drawer", kitchen).parts
     assert parts.targets == {"tea": "user"} and parts.taken_from == "drawer"
+
+
+def test_a_thing_brought_by_words_that_name_no_one_thing_is_still_asked_for(kitchen):
+    parts = R.read("bring me the can that's on the table", kitchen).parts
+    assert parts.some_thing and parts.moves == ()
+    assert not R.read("go to the bin", kitchen).parts.some_thing  # the bin's name is a place
+    # context after a comma is no item of a list
+    listed = R.read("I need the sponge and the paper towels, my cat knocked over a glass", kitchen).parts
+    assert listed.unknown == ()
