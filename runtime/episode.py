@@ -154,6 +154,8 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
         mentions = _partly(request, held, say)
     if guesser is not None and not mentions:
         mentions = _guessed(guesser, request, held, say)
+    if mentions and not request.mentions:  # read in part or guessed: the words it did not know name it
+        parts = replace(parts, unknown=())
     for names, words in alternatives(request):
         mentions, parts = _one_of(robot, names, words, mentions, parts, say)
     return mentions, parts
@@ -207,7 +209,7 @@ def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[t
         return [], parts
     others = [p for p in request.destinations if p != source and template.locations[p].kind != "disposal"]
     to = (bins[0] if len(bins) == 1 else None) if request.cues.disposal else others[0] if len(others) == 1 else None
-    moved = replace(parts, moves=tuple(there), to=to, targets={n: to for n, _ in there} if to else {})
+    moved = replace(parts, moves=tuple(there), to=to, targets={n: to for n, _ in there} if to else {}, unknown=())
     return there, moved
 
 

@@ -980,6 +980,8 @@ def read_parts(text: str, template: Template) -> Parts:
     listed = bool(request.mentions) or some_thing or not (sends or binned)
     pronouns = set(lang.words["object_pronouns"])  # "I don't want that anymore" points, it names nothing
     unknown = tuple(p for p in unknown_phrases(text, template, listed=listed) if listed or p.split()[0] not in pronouns)
+    if not listed and not unknown:  # "toss the empty cans in the trash": words the robot knows, no thing's name
+        unknown = _unnamed_phrases(request)
     # naming none, it brings or throws away a thing by words that name no one thing ("bring me the
     # can that's on the table"): some thing is to be moved too
     return Parts(counts, frozenset(prohibited), unknown, moves,
@@ -987,6 +989,21 @@ def read_parts(text: str, template: Template) -> Parts:
                  some_thing=some_thing or not request.mentions and pointed and _article_led(request),
                  kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True),
                  taken_from=request.source if request.source in template.containers else None)
+
+
+def _unnamed_phrases(request: Request) -> tuple[str, ...]:
+    """Each phrase an article leads, of words that are no function word and no place's ("the
+    empty cans"): what a request that names no thing sends, in its own words."""
+    masked = _masked(request.text, list(request.spans), 0, len(request.text)).lower()
+    lang, plain = request.template.lang, function_words(request.template)
+    ends = {*lang.words["filler"], *lang.words["clause_breaks"], *lang.words["whereabouts"]}
+    tokens = re.findall(r"[a-z']+", masked)
+    out = []
+    for i, w in enumerate(tokens):
+        run = list(itertools.takewhile(lambda t: t not in ends, tokens[i + 1:]))
+        if w in lang.words["articles"] and w not in lang.words["object_pronouns"] and set(run) - plain:
+            out.append(" ".join((w, *run)))
+    return tuple(out)
 
 
 def _article_led(request: Request) -> bool:
