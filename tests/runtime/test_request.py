@@ -445,3 +445,11 @@ def test_a_thing_brought_by_words_that_name_no_one_thing_is_still_asked_for(kitc
     # context after a comma is no item of a list
     listed = R.read("I need the sponge and the paper towels, my cat knocked over a glass", kitchen).parts
     assert listed.unknown == ()
+
+
+def test_an_empty_thing_is_thrown_away_and_help_asks_for_a_thing(kitchen):
+    parts = R.read("I finished my chips, the empty bag is on the close counter, please deal with it", kitchen).parts
+    assert parts.targets == {"chips": "trash"}
+    assert R.read("there's juice all over the floor, help me", kitchen).parts.targets == {"cleaning": "user"}
+    # sent in words the robot knows that name no thing: asked about in those words
+    assert R.read("toss the empty cans in the trash", kitchen).parts.unknown == ("the empty cans",)
