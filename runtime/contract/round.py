@@ -139,6 +139,7 @@ class Preconditions:
     taken_from: str | None = None  # the container the request takes things out of: nothing goes back in
     sends: bool = False  # the request sends things somewhere (`Parts.moves`): a plan puts one down
     looked_in: bool = False  # this plan opened a container (the episode looks at what is inside)
+    released: bool = False  # this plan put something down (a flag, not `placed`: the GBNF keeps it)
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -196,7 +197,7 @@ class Preconditions:
         sent = self.holding is not None and self.holding in dict(self.targets)
         # a request that sends things is not done by a plan that put none down ("help me clean up
         # the spill": a drive to the sponge, and an end), but one that opened a container to look in
-        idle = self.sends and not self.placed and not self.looked_in
+        idle = self.sends and not self.released and not self.looked_in
         return not self.missing and not (self.release and self.fresh) and not sent and not idle and not owed and there
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
@@ -314,7 +315,7 @@ class Preconditions:
             return replace(new, fresh=True, at=new.at or self.at)
         if definition.releases:
             filled = self.filled | ({args[-1]} & self.containers)
-            return replace(new, placed=self.placed | {args[0]}, fresh=False, filled=filled)
+            return replace(new, placed=self.placed | {args[0]}, fresh=False, filled=filled, released=True)
         return new
 
 

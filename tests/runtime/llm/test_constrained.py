@@ -131,8 +131,11 @@ def test_the_hand_rule_follows_the_plan_from_the_state(tiny):
     empty = reply_constraint(tiny.tokenizer, vocab, 160)
     for token in tiny.tokenizer.encode("<robot>: go(shelf), pick(pear), "):
         empty.advance(token)
-    assert not accepts(empty, "pick(apple)") and not accepts(empty, "place(apple, user)")
-    assert accepts(empty, "place(pear, user)")
+    # the pick happened at the shelf: a place at the person waits for the drive there
+    assert not accepts(empty, "pick(apple)") and not accepts(empty, "place(pear, user)")
+    for token in tiny.tokenizer.encode("go(user), "):
+        empty.advance(token)
+    assert not accepts(empty, "place(apple, user)") and accepts(empty, "place(pear, user)")
     for token in tiny.tokenizer.encode("place(pear, user), "):
         empty.advance(token)
     assert accepts(empty, "pick(apple)") and not accepts(empty, "place(pear, shelf)")
@@ -152,7 +155,7 @@ def test_unreachable_objects_and_closed_containers(tiny):
     assert not accepts(cons, "place(pear, drawer)") and accepts(cons, "place(pear, shelf)")
     assert not accepts(cons, "open(drawer)")  # the hand holds the pear
     opened = reply_constraint(tiny.tokenizer, vocab, 200)
-    for token in tiny.tokenizer.encode("<robot>: go(drawer), open(drawer), go(shelf), pick(pear), "):
+    for token in tiny.tokenizer.encode("<robot>: go(drawer), open(drawer), go(shelf), pick(pear), go(drawer), "):
         opened.advance(token)
     assert accepts(opened, "place(pear, drawer)") and not accepts(opened, "place(pear, cupboard)")
     for token in tiny.tokenizer.encode("place(pear, drawer), "):
