@@ -3,8 +3,9 @@ exported adapter in llama.cpp passes as `grammar=`, so that its replies keep to 
 
 The grammar is a finite automaton written out as rules. Its states follow what the skills'
 preconditions need through a plan (`round.Preconditions`): what the hand holds, which containers
-stand open, whether the hand holds what this plan picked, which of the round's required objects
-the plan has not acted on yet, and, of the progress rules, those that look one action back: no
+stand open, whether the hand holds what this plan picked, whether it has put anything down or
+opened a container yet, which of the round's required objects the plan has not acted on yet,
+and, of the progress rules, those that look one action back: no
 `go` to where the last `go` went, no two `go` in a row but between the places the task names in
 turn, and a `turn` followed by a `search` (without them a greedy reply can repeat `go(user)` to
 the token budget). From each state, the actions the rules allow lead on to the state after them;
