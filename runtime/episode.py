@@ -146,8 +146,9 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
     at it ("throw these away"), what lies at a place it asks all of, a thing named in part, or
     the encoder's guess, where it names none itself."""
     held = robot.robot_state().holding
-    mentions = list(request.mentions)
-    parts = parts_in_view(request, base_name(held) if held else None, _seen(robot, request))
+    mentions, groups = list(request.mentions), alternatives(request)
+    seen = _seen(robot, request, bool(groups))
+    parts = parts_in_view(request, base_name(held) if held else None, seen)
     if not mentions and parts.some_thing and (request.cues.every or request.source):
         mentions, parts = _everything_at(robot, request, parts)  # "move everything from the counter to the table"
     if not mentions:
@@ -156,35 +157,34 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
         mentions = _guessed(guesser, request, held, say)
     if mentions and not request.mentions:  # read in part or guessed: the words it did not know name it
         parts = replace(parts, unknown=())
-    for names, words in alternatives(request):
-        mentions, parts = _one_of(robot, names, words, mentions, parts, say)
+    for names, words in groups:
+        mentions, parts = _one_of(names, words, mentions, parts, seen, request.template.lang, say)
     return mentions, parts
 
 
-def _one_of(robot: Robot, names: tuple[str, ...], words: str, mentions: list[tuple[str, bool]], parts: Parts,
-            say) -> tuple[list[tuple[str, bool]], Parts]:
+def _one_of(names: tuple[str, ...], words: str, mentions: list[tuple[str, bool]], parts: Parts,
+            seen: dict[str, frozenset[str]], lang: Language, say) -> tuple[list[tuple[str, bool]], Parts]:
     """Of things the request names as alternatives ("an apple or a banana"), the first the robot
     sees is what it asks for; the robot says so where it sees another too. Where it sees none,
     all stay asked about."""
-    asked = [m for m in mentions if m[0] in names]
-    vision, _ = robot.observe(tuple(asked))
-    seen = [s.name for s in vision if s.instances and s.name in names]
-    if not seen:
+    asked = {n for n, _ in mentions}
+    found = [n for n in names if n in asked and seen.get(n)]
+    if not found:
         return mentions, parts
-    taken, others = seen[0], [n for n in names if n != seen[0]]
-    if len(seen) > 1:
-        lang = robot.template.lang
-        say("robot: " + lang.say("chose", kind=words, taken=taken, others=lang.join(seen[1:])))
+    taken, others = found[0], [n for n in names if n != found[0]]
+    if len(found) > 1:
+        say("robot: " + lang.say("chose", kind=words, taken=taken, others=lang.join(found[1:])))
     moves = tuple(m for m in parts.moves if m[0] not in others)
     targets = {n: t for n, t in parts.targets.items() if n not in others}
     return [m for m in mentions if m[0] not in others], replace(parts, moves=moves, targets=targets)
 
 
-def _seen(robot: Robot, request: Request) -> dict[str, frozenset[str]]:
-    """Where vision sees each thing the request sends to a place other than the person (a place
-    that may say which thing it means: `parts_in_view`); none looked at where it sends none."""
+def _seen(robot: Robot, request: Request, alternatives: bool) -> dict[str, frozenset[str]]:
+    """Where vision sees each thing the request names (its instances' places; none where it is
+    not seen), looked at once and only where the reading needs it: a place other than the
+    person that may say which thing the request means (`parts_in_view`), or alternatives."""
     user = request.template.user
-    if all(t == user for t in request.parts.targets.values()):
+    if not alternatives and all(t == user for t in request.parts.targets.values()):
         return {}
     vision, _ = robot.observe(request.mentions)
     return {s.name: frozenset(i.location for i in s.instances) for s in vision}

@@ -150,6 +150,11 @@ class Language:
         return self._words_re("keeping")
 
     @cached_property
+    def held(self) -> re.Pattern[str]:
+        """Words for the robot's hand and what it holds ("what's in your gripper")."""
+        return self._words_re("held_words")
+
+    @cached_property
     def all_of(self) -> re.Pattern[str]:
         return self._words_re("all_of")
 

@@ -698,18 +698,25 @@ def function_words(template: Template) -> frozenset[str]:
 
 @per_template
 def vocabulary(template: Template) -> frozenset[str]:
-    texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
-    texts += [p for k in template.kinds().values() for p in k.phrases]
-    return _words_of(template, texts + [p for loc in template.locations.values() for p in loc.phrases])
+    return _thing_words(template) | _place_words(template)
 
 
 @per_template
 def thing_vocabulary(template: Template) -> frozenset[str]:
     """The words of the template's objects and kinds, and their plurals, but its places' ("the
     table" of "something to wipe the table")."""
+    return _thing_words(template) - _place_words(template)
+
+
+@per_template
+def _thing_words(template: Template) -> frozenset[str]:
     texts = [p for o in template.objects.values() for p in (*o.phrases, *o.aliases)]
-    things = _words_of(template, texts + [p for k in template.kinds().values() for p in k.phrases])
-    return things - _words_of(template, [p for loc in template.locations.values() for p in loc.phrases])
+    return _words_of(template, texts + [p for k in template.kinds().values() for p in k.phrases])
+
+
+@per_template
+def _place_words(template: Template) -> frozenset[str]:
+    return _words_of(template, [p for loc in template.locations.values() for p in loc.phrases])
 
 
 @per_template
@@ -994,10 +1001,9 @@ def read_parts(text: str, template: Template) -> Parts:
 def _unnamed_phrases(request: Request) -> tuple[str, ...]:
     """Each phrase an article leads, of words that are no function word and no place's ("the
     empty cans"): what a request that names no thing sends, in its own words."""
-    masked = _masked(request.text, list(request.spans), 0, len(request.text)).lower()
     lang, plain = request.template.lang, function_words(request.template)
     ends = {*lang.words["filler"], *lang.words["clause_breaks"], *lang.words["whereabouts"]}
-    tokens = re.findall(r"[a-z']+", masked)
+    tokens = _unplaced_words(request)
     out = []
     for i, w in enumerate(tokens):
         run = list(itertools.takewhile(lambda t: t not in ends, tokens[i + 1:]))
@@ -1008,10 +1014,13 @@ def _unnamed_phrases(request: Request) -> tuple[str, ...]:
 
 def _article_led(request: Request) -> bool:
     """Does an article lead a word that is no place's ("the can"; not "go to the bin")?"""
-    masked = _masked(request.text, list(request.spans), 0, len(request.text)).lower()
-    articles = set(request.template.lang.words["articles"])
-    words = re.findall(r"[a-z']+", masked)
+    articles, words = set(request.template.lang.words["articles"]), _unplaced_words(request)
     return any(a in articles for a, _ in zip(words, words[1:], strict=False))
+
+
+def _unplaced_words(request: Request) -> list[str]:
+    """The request's words, lower case, with the places it names left out."""
+    return re.findall(r"[a-z']+", _masked(request.text, list(request.spans), 0, len(request.text)).lower())
 
 
 def _sent_to(places: list[str], bins: list[str], binned: bool) -> str | None:
@@ -1028,7 +1037,7 @@ def parts_with_held(request: Request, held: str | None) -> Parts:
     (the language's `held_words`: "I'll take what's in your gripper"): the thing held is what it
     sends, where its words send things."""
     parts, lang = request.parts, request.template.lang
-    in_hand = any(re.search(rf"\b{re.escape(p)}\b", request.text.lower()) for p in lang.words["held_words"])
+    in_hand = lang.held.search(request.text) is not None
     pointed = parts.some_thing and bool(set(request.words) & set(lang.words["object_pronouns"]))
     if held is None or request.mentions or parts.moves or not (pointed or in_hand):
         return parts

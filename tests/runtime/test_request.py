@@ -26,7 +26,7 @@ NOT_THE_REQUEST = {
 PATTERNS = {"delivery", "delivery_verb", "disposal", "any_choice", "negation", "clause_break", "prohibition",
             "count_word", "all_of", "side", "source_before", "stop", "verb", "opening", "closing", "motion",
             "whereabouts", "where_or_verb", "keeping", "all_idiom", "accompanying", "benefactive",
-            "after_possessive"}
+            "after_possessive", "held"}
 
 
 def _text_reads(path: Path) -> list[str]:
