@@ -159,7 +159,10 @@ def _first_reading(robot: Robot, request: Request, guesser: Guesser | None,
         parts = replace(parts, unknown=())
     for names, words in groups:
         mentions, parts = _one_of(names, words, mentions, parts, seen, request.template.lang, say)
-    return mentions, parts
+    # "don't bring the coke, bring the sprite": what not to move is not looked for, so no plan
+    # can name it; a request that names only such things gets its question (`planner.answer`)
+    allowed = [m for m in mentions if m[1] or m[0] not in parts.prohibited]
+    return (allowed or mentions), parts
 
 
 def _one_of(names: tuple[str, ...], words: str, mentions: list[tuple[str, bool]], parts: Parts,

@@ -88,8 +88,8 @@ def unknown_request(text: str, template: Template, holding: str | None) -> str |
     template, no direction, nothing in the hand to act on; or where it sends away things it names
     by no word the robot knows ("toss the empty cans in the trash": `Parts.unknown`). It names
     the phrase it does not know where an article leads one ("bring me the unicorn"); text with no
-    word of the template or of the language file at all (another language, markup) gets the
-    question without one."""
+    word of the template or of the language file at all (another language, markup), or with no
+    verb nor word of motion, gets the question without one."""
     request = read(text, template)
     places = [loc for loc in request.places if template.locations[loc].kind != "user"]
     if not holding and not request.mentions and request.parts.unknown:  # "toss the empty cans in the trash"
@@ -100,4 +100,6 @@ def unknown_request(text: str, template: Template, holding: str | None) -> str |
         return msg_unknown(template.lang, request.unknown[0])
     if request.places:
         return None  # "come to me": the person is the place
-    return None if request.knows_any_word else msg_unknown(template.lang, None)
+    # no word the robot knows, or no act it knows and nothing named ("I need to stay sharp"): it
+    # asks, where a plan would only drive to the person
+    return None if request.knows_any_word and request.asks_an_act else msg_unknown(template.lang, None)

@@ -5,7 +5,8 @@ The episode loop asks this after every action of a plan ran. What is left makes 
 unicorn"), fewer things than the request counted ("two apples" with one delivered), a thing
 it moved though the request said not to ("don't bring me the apple"), or a thing the request
 sent somewhere that the plan did not put down ("put the sponge and the banana on the counter",
-the sponge still in hand), or a place the request's last clause sends the robot to that the plan
+the sponge still in hand), or a thing the plan picked and carried off without putting it down
+where the request names no place to end at, or a place the request's last clause sends the robot to that the plan
 did not end at ("..., then come back to me"), or a thing no action handled that left its place
 (the arm swept a bag off the table on the way to the banana). The request is read once
 for it, by the reader (`runtime.grounding.read_parts`).
@@ -62,7 +63,11 @@ def what_is_left(plan: C.Plan, results: list[dict], parts: Parts, template: Temp
     if open_now is not None:
         left += [lang.say("left_still_open", place=_words(c)) for c in sorted(parts.shut & open_now)]
         left += [lang.say("left_still_closed", place=_words(c)) for c in sorted(parts.left_open - open_now)]
-    if parts.end_at and done and _ends_at(done) != parts.end_at:
+    carried, judged = _carried(done, parts.holds), {*parts.kept, *(n for n, _ in parts.moves), *parts.counts}
+    end = _ends_at(done)
+    if carried and not any(_is(carried, n, template) for n in judged) and end != parts.end_at:
+        left.append(lang.say("left_carried", obj=_words(base_name(carried))))
+    if parts.end_at and done and end != parts.end_at:
         left.append(lang.say("left_not_at", place=_words(parts.end_at)) if parts.end_at != template.user
                     else lang.say("left_not_back"))
     return left
@@ -80,6 +85,22 @@ def knocked(before: dict[str, str | None], now: dict[str, str | None], plan: C.P
 
 def _words(name: str) -> str:
     return name.replace("_", " ")
+
+
+def _carried(done: list, holds: bool) -> str | None:
+    """The thing the plan picked and then drove somewhere without putting it down: it was taken
+    for someone or somewhere, and none got it ("need the paper towels" driven to the person and
+    kept in hand). A thing picked and held where it was picked is, where the request has no word
+    of taking into the hand (`holds`: "pick up the apple" has)."""
+    held, drove = None, False
+    for action in done:
+        definition = SKILLS[action.skill]
+        if definition.releases:
+            held = None
+        elif definition.grasps:
+            held, drove = action.args[0], False
+        drove = drove or held is not None and definition.drives
+    return held if drove or not holds else None
 
 
 def _ends_at(done: list) -> str | None:

@@ -25,7 +25,8 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "modals", "subjects", "of_words", "or_words", "motion_words", "speaker_place", "thing_words",
           "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
           "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive", "bare_leads",
-          "others", "third_persons", "held_words")
+          "others", "third_persons", "held_words", "corrections", "fallbacks",
+          "place_pronouns", "grasping", "verb_leads")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -38,7 +39,7 @@ MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
     "the_thing": {"obj"}, "left": {"left"}, "left_separator": set(), "left_unknown": {"phrase"},
     "left_prohibited": {"obj"}, "left_count": {"obj", "got", "wanted"}, "left_not_placed": {"obj"},
     "left_not_at": {"place"}, "left_not_back": set(), "left_knocked": {"obj", "place"}, "left_kept": {"obj"},
-    "left_still_open": {"place"}, "left_still_closed": {"place"},
+    "left_carried": {"obj"}, "left_still_open": {"place"}, "left_still_closed": {"place"},
     "moved_nothing": set(), "prohibited": {"listed"},
     "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
     "mended_item": {"typed", "read"}, "choice_answer": set(), "forged": {"text"}, "planner_failure": {"error"},
@@ -150,9 +151,33 @@ class Language:
         return self._words_re("keeping")
 
     @cached_property
+    def grasping(self) -> re.Pattern[str]:
+        """Verbs that take a thing into the hand and no further ("pick up the apple")."""
+        return self._words_re("grasping")
+
+    @cached_property
     def held(self) -> re.Pattern[str]:
         """Words for the robot's hand and what it holds ("what's in your gripper")."""
         return self._words_re("held_words")
+
+    @cached_property
+    def fallback(self) -> re.Pattern[str]:
+        """A fallback that ends the words between two things ("the coke, or else a pepsi")."""
+        return re.compile(rf"\b(?:{self._alternatives('fallbacks')})$", re.I)
+
+    @cached_property
+    def speaker_place(self) -> re.Pattern[str]:
+        """Words for where the speaker is, or for coming back to them ("come back here"), as whole
+        words ("here's" is none)."""
+        return re.compile(rf"(?<![\w'])(?:{self._alternatives('speaker_place')})(?![\w'])", re.I)
+
+    @cached_property
+    def correction(self) -> re.Pattern[str]:
+        """Words that take back the thing just named for the next one ("the apple, no wait, the
+        banana"); a comma may stand between their words ("sorry, I mean")."""
+        phrases = sorted(self.words["corrections"], key=lambda w: (-len(w), w))
+        return re.compile(r"\b(?:" + "|".join(r"[\s,]+".join(map(re.escape, p.split())) for p in phrases) + r")\b",
+                          re.I)
 
     @cached_property
     def all_of(self) -> re.Pattern[str]:

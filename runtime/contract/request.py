@@ -144,9 +144,12 @@ class Request:
     @cached_property
     def source(self) -> str | None:
         """The one place the text names only as where things are ("from the table", "I keep my
-        snacks in the drawer"), not as where one goes, nor the person; None for none or several."""
+        snacks in the drawer"), not as where one goes, nor the person, nor where someone else is;
+        None for none or several."""
         named = [p for p in self.places if self.template.locations[p].kind != "user"]
-        sources = [p for p in named if p not in self.destinations]
+        # where someone else is ("my son is at the table and wants a snack") is where a thing goes
+        someone = _person_at(self.text, self.template)
+        sources = [p for p in named if p not in self.destinations and p != someone]
         if not sources and len(named) == 1 and self.template.lang.from_pronoun.search(self.text):
             return named[0]  # "check the drawer and bring me a fruit from it"
         return sources[0] if len(sources) == 1 else None
@@ -164,10 +167,13 @@ class Request:
         before = re.findall(r"[\w']+", self.text[:things[0].start].rsplit(",", 1)[-1].lower())
         article = max((i for i, w in enumerate(before) if w in words["articles"]), default=len(before))
         lead = " ".join(before[:article])  # "how about" of "how about a nice cold drink"
-        # a count and its measure ("two cans of soda please") say how many, as an article would
-        measures = {*words["politeness"], *self.template.lang.counts, *words["of_words"]} | _measure_words(
-            self.template)
-        return all(w in measures for w in lead.split()) or lead in words["bare_leads"]
+        # a count and its measure ("two cans of soda please") say how many, as an article would;
+        # a word of wanting with no one to want it ("need the paper towels asap") leads in as well
+        measures = {*words["politeness"], *words["empty_words"], *self.template.lang.counts,
+                    *words["of_words"]} | _measure_words(self.template)
+        # "something to wipe up this mess": a thing wanted for what the cue after it tells
+        for_cue = things[0].cued and bool(before) and before[0] in words["thing_words"]
+        return all(w in measures for w in lead.split()) or lead in words["bare_leads"] or for_cue
 
     @cached_property
     def words(self) -> tuple[str, ...]:
@@ -189,6 +195,14 @@ class Request:
         """Whether any word is one of the template's or the language file's (not so for another
         language, or markup)."""
         return any(w in _known_words(self.template) for w in self.words)
+
+    @cached_property
+    def asks_an_act(self) -> bool:
+        """Whether the text has a verb or a word of motion ("bring me something", "come over"), or
+        says stop or leaves a choice: a text with none ("I'm studying late and need to stay
+        sharp") asks no act the robot knows, where it names no thing or place either."""
+        cues = self.cues
+        return bool(self.template.lang.verb.search(self.text) or cues.stop or cues.any_choice)
 
     @cached_property
     def directions(self) -> bool:
@@ -257,6 +271,7 @@ def _steps(request: Request) -> tuple[Step, ...]:
     bounds = [0, *(x for m in cuts for x in (m.start(), m.end())), len(text)]
     clauses: list[tuple[int, int]] = []
     verb = template.lang.verb.search  # in a clause with its places blanked: "the close counter"
+    hits = _location_hits(text, template)
     for a, b in zip(bounds[::2], bounds[1::2], strict=True):
         if not text[a:b].strip(" ,;.!?"):
             continue
@@ -290,20 +305,28 @@ def _steps(request: Request) -> tuple[Step, ...]:
         spans = [s for s in request.spans if a <= s.start < b]
         things = tuple(dict.fromkeys(s.name for s in spans if s.sort in ("object", "kind")))
         places = tuple(dict.fromkeys(s.name for s in spans if s.sort == "place"))
-        to = tuple(p for p in _locations(text[a:b], template, sources=False) if template.locations[p].kind != "user")
-        intent = _intent(text[a:b], _masked(text, spans, a, b), template, things, places, _after_thing(spans, to))
+        # the request's places, not the clause's alone: "there" points back before the clause
+        sent = [(p, start) for p, start, _, source in hits
+                if a <= start < b and not source and template.locations[p].kind != "user"]
+        to = tuple(dict.fromkeys(p for p, _ in sent))
+        verbs = _masked(text, spans, a, b)
+        first_verb = template.lang.verb.search(verbs)
+        after = _after_thing(spans, sent, a + first_verb.start() if first_verb else a)
+        intent = _intent(text[a:b], verbs, template, things, places, after)
         if things or places or intent != "other":
             out.append(Step(a, b, intent, things, places, to))
     return tuple(out)
 
 
-def _after_thing(spans: list[Span], to: tuple[str, ...]) -> tuple[str, ...]:
-    """The places of `to` named after the clause's first thing: a put's place follows what it puts
-    ("check the drawer for an energy bar and bring it over" puts nothing in the drawer)."""
+def _after_thing(spans: list[Span], sent: list[tuple[str, int]], verb: int) -> tuple[str, ...]:
+    """The places the clause sends to (`sent`: each with where it is named) named after its first
+    thing and after its first verb (at `verb`): a put's place follows what it puts ("check the
+    drawer for an energy bar and bring it over" puts nothing in the drawer) and the verb that puts
+    it ("see the tea on the table? bring it here": the table is where the tea stands)."""
     first = min((s.start for s in spans if s.sort in ("object", "kind")), default=None)
     if first is None:
-        return to
-    return tuple(p for p in to if any(s.name == p and s.sort == "place" and s.start > first for s in spans))
+        return tuple(dict.fromkeys(p for p, _ in sent))
+    return tuple(dict.fromkeys(p for p, start in sent if start > max(first, verb)))
 
 
 def _points_back(request: Request, a: int, b: int, verbs: str) -> bool:
@@ -368,14 +391,19 @@ def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...]
         return "stop"
     if cues.any_choice and not things:
         return "choose"
-    if lang.opening.search(verbs):
+    if _asks(lang.opening, verbs, lang):
         return "open"
-    if lang.closing.search(verbs):
+    if _asks(lang.closing, verbs, lang):
         return "close"
     if cues.disposal:
-        return "dispose"
+        # "the bowl looks empty": a state of a place that is no bin, with no thing to throw away
+        told = not things and places and not _words_in(clause, lang, "object_pronouns") and not any(
+            template.locations[p].kind == "disposal" for p in places)
+        return "other" if told else "dispose"
     if things and to and lang.verb.search(verbs):  # "the chips on the table": where they stand
         return "put"
+    if things and template.user in places and lang.verb.search(verbs):  # "take the apple to the user"
+        return "deliver"
     if cues.delivery_verb:
         return "deliver"
     if not things and (places or lang.motion.search(clause)):
@@ -383,6 +411,13 @@ def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...]
     if cues.delivery:
         return "deliver"
     return "name" if things else "other"
+
+
+def _asks(pattern: re.Pattern[str], verbs: str, lang: Language) -> bool:
+    """Does a word of `pattern` in the clause ask for its action, not tell a state after a word
+    of being ("close the drawer, it's been left open": the drawer is open now)?"""
+    being = set(lang.words["whereabouts"])
+    return any(not set(verbs[:m.start()].lower().split()[-1:]) & being for m in pattern.finditer(verbs))
 
 
 _CACHE = 4096  # texts per memo; a full memo starts again
@@ -399,8 +434,27 @@ def _memo(cache: dict, key, make: Callable):
 
 
 def read(text: str, template: Template) -> Request:
-    """The text read by the template; the same object for the same text and template."""
-    return _memo(_READ, (template.name, template.sha256, text), lambda: Request(text, template))
+    """The text read by the template, as corrected (`corrected`); the same object for the same
+    text and template."""
+    return _memo(_READ, (template.name, template.sha256, text), lambda: Request(corrected(text, template), template))
+
+
+def corrected(text: str, template: Template) -> str:
+    """The text with each thing taken back dropped: from the last thing named before a word of
+    correction to the first thing named after it ("bring me the apple, no wait, the banana" reads
+    as "bring me the banana"); where a verb follows the correction, what follows is the request
+    ("throw the sponge away... actually just bring me the paper towels"). A correction with no
+    thing on both sides changes nothing ("the apple, actually make that two")."""
+    for m in template.lang.correction.finditer(text):
+        spans = [s for s in _scan(text, template)[2] if s.sort in ("object", "kind")]
+        before = [s for s in spans if s.end <= m.start()]
+        after = [s for s in spans if s.start >= m.end()]
+        if not (before and after):
+            continue
+        if template.lang.verb.search(text, m.end(), after[0].start):  # "... actually just bring me the towels"
+            return corrected(text[m.end():].lstrip(" ,"), template)  # a request of its own, in place of all
+        return corrected(text[:before[-1].start] + text[after[0].start:], template)
+    return text
 
 
 def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
@@ -422,7 +476,31 @@ def _location_hits(text: str, template: Template) -> list[tuple[str, int, int, b
             source = template.lang.source_before.search(lowered[: m.start()]) is not None
             out.append((name, m.start() - 1, m.end() - 1, source))
         lowered = pattern.sub(lambda m: "#" * len(m.group(0)), lowered)
-    return _whereabouts(text, out, template.lang)
+    return _whereabouts(text, _pointed_places(_lower(text), out, template), template.lang)
+
+
+def _pointed_places(lowered: str, hits: list[tuple[str, int, int, bool]],
+                    template: Template) -> list[tuple[str, int, int, bool]]:
+    """`hits`, and each word that points back to the last place named before it, not the person
+    ("we need drinks at the table, bring the coke there"); not where it says that a thing is
+    ("is there any coke", "there's a banana"). Where a word for the speaker stands between, the
+    thing is brought to them from there ("you're at the far counter, grab me the coke there")."""
+    lang, out = template.lang, list(hits)
+    being = set(lang.words["whereabouts"])
+    for word in lang.words["place_pronouns"]:
+        for m in _bounded(word).finditer(lowered):
+            words_before, words_after = lowered[:m.start()].split(), lowered[m.end():].split()
+            if (words_before and words_before[-1] in being or words_after and words_after[0] in being
+                    or lowered[m.end()] == "'"):
+                continue
+            named = [h for h in hits if h[2] < m.start() and template.locations[h[0]].kind != "user"]
+            if not named:
+                continue
+            last = max(named, key=lambda h: h[2])
+            # "..., grab me the coke there": brought to the speaker, the thing is there, not sent there
+            told = bool(set(lowered[last[2] + 1:m.start()].split()) & set(lang.words["speaker"]))
+            out.append((last[0], m.start() - 1, m.end() - 1, told))
+    return sorted(out, key=lambda h: h[1])
 
 
 def _whereabouts(text: str, hits: list[tuple[str, int, int, bool]], lang: Language) -> list[tuple[str, int, int, bool]]:
@@ -439,10 +517,16 @@ def _whereabouts(text: str, hits: list[tuple[str, int, int, bool]], lang: Langua
 
 
 def _says_where(before: str, lang: Language) -> bool:
+    """Is the last word of being or verb before a place one of being, or a verb the speaker did
+    ("I put it in the drawer yesterday": where it is, not where it goes)?"""
     last = None
     for m in lang.where_or_verb.finditer(before):
         last = m
-    return last is not None and lang.whereabouts.fullmatch(last.group(0)) is not None
+    if last is None:
+        return False
+    subject = before[:last.start()].split()[-1:]
+    did = bool(subject) and subject[0].lower() in set(lang.words["speaker"]) & set(lang.words["subjects"])
+    return did or lang.whereabouts.fullmatch(last.group(0)) is not None
 
 
 @per_template
@@ -571,7 +655,8 @@ def _without_verb_senses(lowered: str, raw: str, template: Template) -> str:
 def _verb_slot(tokens: list[re.Match[str]], i: int, raw: str, words: dict[str, tuple[str, ...]],
                objects_follow: set[str]) -> bool:
     """Whether token i stands where an imperative's verb does: it opens the text or a clause (after
-    punctuation, a clause word, a word of politeness such as "please", or a modal and its subject),
+    punctuation, a clause word, a word of politeness such as "please", a word such as "now" that
+    leads a verb, or a modal and its subject),
     and an article or a pronoun of an object (`objects_follow`) follows it. `raw` keeps the
     punctuation that the tokens' text has blanked, at the same indices."""
     if i + 1 >= len(tokens) or tokens[i + 1].group(0) not in objects_follow:
@@ -579,7 +664,7 @@ def _verb_slot(tokens: list[re.Match[str]], i: int, raw: str, words: dict[str, t
     if i == 0 or raw[tokens[i - 1].end():tokens[i].start()].strip():  # punctuation between
         return True
     before = tokens[i - 1].group(0)
-    if before in words["clause_breaks"] or before in words["politeness"]:
+    if before in words["clause_breaks"] or before in words["politeness"] or before in words["verb_leads"]:
         return True
     return i >= 2 and before in words["subjects"] and tokens[i - 2].group(0) in words["modals"]
 
@@ -842,7 +927,9 @@ def alternatives(request: Request) -> tuple[tuple[tuple[str, ...], str], ...]:
     runs: list[list[Span]] = []
     for a, b in zip(things, things[1:], strict=False):
         between = [w for w in re.findall(r"[\w']+", request.text[a.end:b.start].lower()) if w not in articles]
-        if len(between) == 1 and between[0] in ors:
+        # "the coke, or else a pepsi"; "any coke bring me one, otherwise a pepsi": a fallback ends
+        # what stands between them
+        if len(between) == 1 and between[0] in ors or lang.fallback.search(" ".join(between)):
             if runs and runs[-1][-1] is a:
                 runs[-1].append(b)
             else:
@@ -936,6 +1023,9 @@ class Parts:
     # The container the request takes its things out of ("take out the lime soda from the
     # drawer"): a thing put back in is not done.
     taken_from: str | None = None
+    # The request has a word of taking into the hand ("pick up the apple", "hold the tea"): a
+    # thing the plan picks may stay in hand at the end.
+    holds: bool = True
 
     def answered(self, answer: Request) -> Parts:
         """These parts after the person's answer: what it rules out, and what it names instead."""
@@ -951,6 +1041,7 @@ class Parts:
 
 
 def read_parts(text: str, template: Template) -> Parts:
+    text = corrected(text, template)
     lang, raw = template.lang, _raw(text)
     prohibited: set[str] = set()
     for m in lang.prohibition.finditer(raw):
@@ -995,7 +1086,8 @@ def read_parts(text: str, template: Template) -> Parts:
                  to if moves or not listed else None, targets=targets, end_at=_final_place(raw, template),
                  some_thing=some_thing or not request.mentions and pointed and _article_led(request),
                  kept=kept, shut=_containers_of(request, "close"), left_open=_containers_of(request, "open", last=True),
-                 taken_from=request.source if request.source in template.containers else None)
+                 taken_from=request.source if request.source in template.containers else None,
+                 holds=bool(lang.grasping.search(raw) or lang.keeping.search(raw)))
 
 
 def _unnamed_phrases(request: Request) -> tuple[str, ...]:
@@ -1046,6 +1138,10 @@ def parts_with_held(request: Request, held: str | None) -> Parts:
               if not (cues.for_speaker and template.locations[loc].kind == "user")]
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
     to = _sent_to(places, bins, cues.disposal)
+    hand = lang.held.search(request.text)
+    step = next((s for s in request.steps if hand and s.start <= hand.start() < s.end), None)
+    if step is not None and len(step.to) == 1:  # "leave what you're holding on the counter and come to me"
+        to = step.to[0]
     if to is None and in_hand and _speaker(request.text, lang):  # "I'll take what's in your gripper"
         to = template.user
     if to is None and not cues.disposal:
@@ -1141,8 +1237,14 @@ def _step_targets(request: Request, bins: list[str]) -> dict[str, str]:
         if _keeps(clause, lang) and not read_cues(clause, lang).delivery_verb:
             continue
         verbs = _masked(request.text, request.spans, step.start, step.end)
+        cued = {s.name for s in request.spans if s.cued and step.start <= s.start < step.end}
+        # the words after the scene's places: who wants the cued thing
+        after_places = request.text[max((s.end for s in request.spans if s.sort == "place"
+                                         and step.start <= s.start < step.end), default=step.start):step.end]
         for name in step.mentions:
             place = _target(step, name, following, clause, verbs, template, bins)
+            if place is None and name in cued and step.intent == "put" and _speaker(after_places, lang):
+                place = template.user  # "the juice tipped over on the table, I need something to soak it up"
             if place and name not in out:
                 out[name] = place
     return out
@@ -1245,7 +1347,8 @@ def _final_place(raw: str, template: Template) -> str | None:
     """The place the request's last clause sends the robot to, where the request has more than
     one clause and the last names one place, no thing and a word of motion, and not as a source
     ("..., then go home"; not "bring me the apple from the table"). A word for where the speaker
-    is (the language's `speaker_place`) is the person there ("..., then come back here")."""
+    is (the language's `speaker_place`) is the person there ("..., then come back here"), and so
+    is coming back to no place named ("..., then come back")."""
     starts = [m.end() for m in template.lang.clause_break.finditer(raw)]
     if not starts:
         return None
@@ -1258,7 +1361,7 @@ def _final_place(raw: str, template: Template) -> str | None:
         clause = read(last, template)
     if not lang.motion.search(last):  # "I'm thirsty, what can you get me" sends no one
         return None
-    if not (clause.mentions or clause.places) and _words_in(last, lang, "speaker_place"):
+    if not (clause.mentions or clause.places) and lang.speaker_place.search(last):
         return template.user
     if len(clause.destinations) != 1 or clause.mentions or len(clause.places) != 1:
         return None

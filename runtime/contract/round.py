@@ -65,7 +65,8 @@ class Preconditions:
       (`contract.unchosen_instances`);
     - `place`, `go`, `open` and `close` only where the round gives a reason
       (`contract.round_places`); the person is one only where they asked for something to come
-      to them (`contract.asks_delivery`);
+      to them (`contract.asks_delivery`), or where the request's last clause sends the robot
+      back ("..., then come back": `Parts.end_at`);
     - of several candidates for a category, `pick` none the person has not chosen
       (`contract.undecided_candidates`);
     - a thing the request sends to one place (`Parts.targets`: "the 7up to the table and the

@@ -189,7 +189,8 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     are, the task where they go: "I moved it to the close counter" is no destination for a fetch.
     With something in hand, a
     task that names no place may put it down where the robot stands ("put it down here": "here"
-    is a cue of delivery too, so the person stays a place as well)."""
+    is a cue of delivery too, so the person stays a place as well). The place the request's last
+    clause sends the robot to is one too ("..., then come back": the plan must end there)."""
     texts = round_texts(inputs)
     mentions = [set(mentioned_locations(text, template)) for text in texts]
     for i, text in enumerate(texts):
@@ -200,6 +201,8 @@ def round_places(inputs: PromptInputs, template: Template) -> RoundPlaces:
     kinds = {"user"} if asks_delivery(inputs, template.lang) or read(texts[0], template).bare else set()
     kinds |= {"disposal"} if asks_disposal(texts[0], template.lang) else set()
     always = {n for n, loc in template.locations.items() if loc.kind in kinds}
+    end_at = read(texts[0], template).parts.end_at  # "..., then come back": where the plan must end
+    always |= {end_at} if end_at else set()
     if inputs.state.holding and not task:
         always.add(inputs.state.location)  # "put down the can": where the robot stands
     seen = {i.location for s in inputs.vision for i in s.instances}

@@ -194,6 +194,14 @@ def test_what_is_left_of_a_plan():
     assert what_is_left(plan, ok, Parts(counts={"apple": 1}), hsr) == []
     assert what_is_left(plan, ok[:3] + [{"ok": False}], Parts(counts={"apple": 1}), hsr) == [
         "apple: 0 of the 1 asked for"]
+    # a thing carried off and never put down is left; so is one picked with no word of taking
+    carried = C.parse_reply("<robot>: go(dining_table), pick(apple), go(user)")
+    assert what_is_left(carried, ok[:3], Parts(), hsr) == ["I still hold the apple: I did not put it down anywhere"]
+    assert what_is_left(carried, ok[:3], Parts(end_at="user"), hsr) == []  # "..., and come back to me"
+    picked = C.parse_reply("<robot>: go(dining_table), pick(apple)")
+    assert what_is_left(picked, ok[:2], Parts(), hsr) == []
+    assert what_is_left(picked, ok[:2], Parts(holds=False), hsr) == [
+        "I still hold the apple: I did not put it down anywhere"]
     # a count goes where the request sends the things: put back where it stood, it is not done
     back = C.parse_reply("<robot>: go(dining_table), pick(apple), place(apple, dining_table)")
     assert what_is_left(back, ok[:3], Parts(counts={"apple": 1}, targets={"apple": "user"}), hsr) == [
@@ -461,3 +469,35 @@ def test_an_answer_that_names_a_candidate_in_part_reads_as_its_name():
     assert _as_candidate("either is fine", asked, kitchen, said.append) == "either is fine"
     other = C.Turn("bring me the coke", C.msg_not_seen(kitchen.lang, "coke"))
     assert _as_candidate("the jalapeno ones", other, kitchen, said.append) == "the jalapeno ones"
+
+
+def test_what_not_to_move_is_not_looked_for_beside_what_is_asked():
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    robot = SymbolicRobot(K, WorldState("home", None, {"coke": "table", "sprite": "far_counter"},
+                                        frozenset(K.containers)))
+    e = run_episode(Replies(K, "go(far_counter), pick(sprite), go(user), place(sprite, user)"), robot,
+                    "don't bring the coke, bring the sprite", ScriptedPerson([]), say=lambda s: None)
+    assert e.status == "success"
+    vision = e.rounds[0].prompt_fields["vision"]
+    assert "sprite" in vision and "coke" not in vision
+
+
+def test_the_place_a_request_ends_at_is_a_place_to_go():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.contract.round import Preconditions
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    text = "grab the apple. put it on the table. then come back."
+    robot = SymbolicRobot(K, WorldState("home", None, {"apple": "far_counter"}, frozenset(K.containers)))
+    vision, feasibility = robot.observe((("apple", False),))
+    pre = Preconditions.for_round(C.PromptInputs(text, vision, feasibility, robot.robot_state(), ()), K)
+    for call in ("go(far_counter)", "pick(apple)", "go(table)", "place(apple, table)"):
+        action = C.parse_reply("<robot>: " + call).actions[0]
+        pre = pre.after(action.skill, tuple(action.args))
+    assert not pre.may_end() and pre.allows("go", ["user"])  # "come back": to the person, then done
+    assert pre.after("go", ("user",)).may_end()

@@ -26,7 +26,7 @@ NOT_THE_REQUEST = {
 PATTERNS = {"delivery", "delivery_verb", "disposal", "any_choice", "negation", "clause_break", "prohibition",
             "count_word", "all_of", "side", "source_before", "stop", "verb", "opening", "closing", "motion",
             "whereabouts", "where_or_verb", "keeping", "all_idiom", "accompanying", "benefactive",
-            "after_possessive", "held"}
+            "after_possessive", "held", "correction", "grasping", "fallback", "speaker_place"}
 
 
 def _text_reads(path: Path) -> list[str]:
@@ -453,3 +453,79 @@ def test_an_empty_thing_is_thrown_away_and_help_asks_for_a_thing(kitchen):
     assert R.read("there's juice all over the floor, help me", kitchen).parts.targets == {"cleaning": "user"}
     # sent in words the robot knows that name no thing: asked about in those words
     assert R.read("toss the empty cans in the trash", kitchen).parts.unknown == ("the empty cans",)
+
+
+def test_a_thing_taken_back_is_not_asked_for(kitchen):
+    request = R.read("bring me the apple, no wait, the banana", kitchen)
+    assert request.mentions == (("banana", False),) and request.parts.targets == {"banana": "user"}
+    assert R.read("get me the pepsi, sorry, I mean the coke", kitchen).mentions == (("coke", False),)
+    # a verb after it: what follows is the whole request
+    text = "throw the sponge away and then bring me a new one... actually just bring me the paper towels"
+    assert R.read(text, kitchen).mentions == (("paper_towel", False),)
+    # no thing after the correction: nothing is taken back
+    assert R.corrected("bring me the apple, actually make that two", kitchen) == (
+        "bring me the apple, actually make that two")
+
+
+def test_a_fallback_is_an_alternative(kitchen):
+    request = R.read("if there's any coke bring me one, otherwise a pepsi", kitchen)
+    assert R.alternatives(request)[0][0] == ("coke", "pepsi")
+
+
+def test_there_points_back_to_the_place_named_before(kitchen):
+    parts = R.read("we need more fizzy drinks at the table, bring the coke there", kitchen).parts
+    assert parts.targets["coke"] == "table"
+    # "there" of being names no place
+    assert R.read("is there any coke on the table? bring it to me", kitchen).parts.targets == {"coke": "user"}
+
+
+def test_a_place_before_the_verb_is_where_the_thing_stands(kitchen):
+    assert R.read("See the tea on the table? Bring it here, please.", kitchen).parts.targets == {"tea": "user"}
+
+
+def test_a_want_with_no_one_wanting_and_a_thing_for_a_cue_are_brought(kitchen):
+    assert R.read("need the paper towels asap", kitchen).parts.targets == {"paper_towel": "user"}
+    assert R.read("something to wipe up this mess please", kitchen).parts.targets == {"cleaning": "user"}
+    assert R.read("pick up the apple", kitchen).parts.holds and not R.read("the apple", kitchen).parts.holds
+
+
+def test_a_thing_taken_to_the_person_and_a_state_told(kitchen):
+    assert R.read("take the apple to the user", kitchen).parts.targets == {"apple": "user"}
+    parts = R.read("close the drawer, it's been left open", kitchen).parts
+    assert parts.shut == {"drawer"} and parts.left_open == frozenset()
+    assert R.read("leave the drawer open", kitchen).parts.left_open == {"drawer"}
+
+
+def test_a_place_by_pronoun_a_told_state_and_what_the_speaker_did(kitchen):
+    parts = R.read("the bowl looks empty, put an orange in it", kitchen).parts
+    assert parts.targets == {"orange": "bowl"}  # "empty" tells of the bowl: nothing to throw away
+    parts = R.read("fetch me the granola bar, I put it in the drawer yesterday", kitchen).parts
+    assert parts.targets == {"granola_bar": "user"} and parts.taken_from == "drawer"
+    # "now" leads the verb: "pop" names no soda
+    assert R.read("you've got the apple, now pop it in the bowl", kitchen).mentions == (("apple", False),)
+    assert R.read("grab the apple. put it on the table. then come back.", kitchen).parts.end_at == "user"
+
+
+def test_a_text_that_asks_no_act_and_names_nothing_is_asked_about(kitchen):
+    assert unknown_request("I'm studying late tonight and need to stay sharp", kitchen, None)
+    assert unknown_request("come here", kitchen, None) is None
+    assert unknown_request("bring me something", kitchen, None) is None
+    assert unknown_request("stop", kitchen, None) is None
+
+
+def test_a_cued_thing_the_speaker_wants_after_the_scene_is_brought(kitchen):
+    text = "my glass of juice tipped over on the table, I need something to soak it up"
+    assert R.read(text, kitchen).parts.targets == {"cleaning": "user"}
+
+
+def test_where_someone_else_is_is_no_source(kitchen):
+    request = R.read("my son is at the table doing homework and wants a snack", kitchen)
+    assert request.source is None and request.parts.targets == {"food": "table"}
+    assert R.read("bring me the apple from the table", kitchen).source == "table"
+
+
+def test_the_held_thing_goes_where_its_step_sends_it(kitchen):
+    request = R.read("leave what you're holding on the close counter and come to me", kitchen)
+    parts = R.parts_with_held(request, "mug")
+    assert parts.targets == {"mug": "close_counter"} and parts.end_at == "user"
+    assert R.read("time to recycle the sprite can", kitchen).parts.targets == {"sprite": "trash"}
