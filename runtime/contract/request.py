@@ -160,8 +160,16 @@ class Request:
         isn't chips")? No place, no verb, only an article or a word of politeness before the
         first thing: the person wants it brought."""
         things = [s for s in self.spans if s.sort in ("object", "kind")]
-        if not things or self.places or any(step.intent != "name" for step in self.steps):
+        # a place named only as where the thing is, in a clause of its own ("sponge please, it's
+        # on the table"), sends nothing; in the thing's clause it may say where it belongs ("the
+        # pretzels should be kept in the drawer")
+        breaks = self.template.lang.clause_break
+        apart = all(breaks.search(self.text, things[-1].end if things else 0, s.start)
+                    for s in self.spans if s.sort == "place")
+        if not things or self.destinations or not apart or any(step.intent != "name" for step in self.steps):
             return False
+        if all(s.cued for s in things) and not self.template.lang.verb.search(self.text):
+            return True  # a need told with no act ("there are crumbs everywhere"): it is brought
         words = self.template.lang.words
         # words before a comma address the robot or give context ("hey robot, a bottle of water")
         before = re.findall(r"[\w']+", self.text[:things[0].start].rsplit(",", 1)[-1].lower())
@@ -452,9 +460,27 @@ def corrected(text: str, template: Template) -> str:
         if not (before and after):
             continue
         if template.lang.verb.search(text, m.end(), after[0].start):  # "... actually just bring me the towels"
-            return corrected(text[m.end():].lstrip(" ,"), template)  # a request of its own, in place of all
+            # a request of its own, in place of the last step before it: of "bin the chips and
+            # then wipe the table, actually just bring me the sponge" the chips stay binned
+            start = _last_step_start(text, before, m.start(), template)
+            return corrected(f"{text[:start]} {text[m.end():].lstrip(' ,')}".lstrip(), template)
         return corrected(text[:before[-1].start] + text[after[0].start:], template)
     return text
+
+
+def _last_step_start(text: str, things: list[Span], end: int, template: Template) -> int:
+    """Where the last step before `end` begins (`things`: those named before `end`): after the
+    last clause break with a thing named before it and a word of its own after it, besides
+    things and function words ("..., and then wipe the table with the sponge"); 0 where the text
+    before is one step ("bring me the apple and the banana, actually just bring me the coke")."""
+    plain, blank = function_words(template), list(text)
+    for a, b in [(s.start, s.end) for s in things] + [(a, b) for _, a, b, _ in _location_hits(text, template)]:
+        blank[a:b] = " " * (b - a)
+    for m in reversed(list(template.lang.clause_break.finditer(text, 0, things[-1].start))):
+        own = set(re.findall(r"[a-z']+", "".join(blank[m.end():end]).lower())) - plain
+        if any(s.end <= m.start() for s in things) and own:
+            return m.end()
+    return 0
 
 
 def _locations(text: str, template: Template, sources: bool) -> tuple[str, ...]:
@@ -473,10 +499,21 @@ def _location_hits(text: str, template: Template) -> list[tuple[str, int, int, b
             continue
         pattern = _bounded(phrase, articles)
         for m in pattern.finditer(lowered):
+            if template.locations[name].kind != "user" and _infinitive_object(lowered[: m.start()], template.lang):
+                continue  # "something to clean the table with": the table is no place of the request
             source = template.lang.source_before.search(lowered[: m.start()]) is not None
             out.append((name, m.start() - 1, m.end() - 1, source))
         lowered = pattern.sub(lambda m: "#" * len(m.group(0)), lowered)
     return _whereabouts(text, _pointed_places(_lower(text), out, template), template.lang)
+
+
+def _infinitive_object(before: str, lang: Language) -> bool:
+    """Is a place what an infinitive acts on, neither where a thing goes nor where it is
+    ("something to clean the table with": the table is wiped, the sponge brought)? Not after a
+    word of motion ("to go to the table" has its own "to")."""
+    words = before.split()
+    return (len(words) >= 2 and words[-2] in lang.words["infinitives"]
+            and words[-1] not in lang.words["motion_words"] and words[-1] not in lang.words["filler"])
 
 
 def _pointed_places(lowered: str, hits: list[tuple[str, int, int, bool]],
@@ -609,6 +646,7 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                 ends[m.start()] = m.end()
     found = _without_measures(found, ends, plain, template)
     found += _loose_kinds(lowered, template, {n for _, n, k in found if k})
+    found = [f for f in found if not (f[2] and _as_verb(plain, f[0], ends.get(f[0]), template.lang))]
     inside = [(m.start(), m.end()) for m in template.lang.negation.finditer(plain)]
     cues, reach = _cued_kinds(lowered, template), _negations(inside, _raw(text), template, ends)
     # A word of a negation is no mention ("don't drink soda": "drink" is the verb).
@@ -621,18 +659,40 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
     if found and said.disposal and not said.delivery:
         cued = []  # why things go ("clean up by throwing the coke in the trash"), not a thing wanted
     if cued:
+        # what the need comes from is no thing wanted ("my mouth is on fire from these chips")
+        found = [f for f in found if not _after_source(plain, f[0], template.lang)]
         objects = {n for _, n, k in found if not k}
         found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)]
         found += [(p, c, True) for p, c in cued
                   if not any(template.objects[o].is_a(c) for o in objects)
                   and c not in {n for _, n, k in found if k}]
-    found = _without_accompaniments(found, plain, template.lang)
+    found = _without_accompaniments(found, plain, template.lang, {p for p, _ in cued})
     excluded = {o for n in out for o in (template.members(n) if n not in template.objects else (n,))}
     by_cue = set(cued)
     spans = tuple(Span(p - 1, (ends.get(p) or plain.index(" ", p)) - 1, name, "kind" if is_kind else "object",
                        (p, name) in by_cue)
                   for p, name, is_kind in sorted(found))  # `plain` has one leading space
     return _narrowest(sorted(found), template), frozenset(excluded), spans
+
+
+def _after_source(plain: str, start: int, lang: Language) -> bool:
+    """Is the thing at `start` named after a word of where things come from ("from these chips"),
+    with any article or pointing word between?"""
+    words, pointers = plain[:start].split(), {*lang.words["articles"], *lang.words["object_pronouns"]}
+    while words and words[-1] in pointers:
+        words.pop()
+    return lang.source_before.search(" ".join(words[-2:]) + " ") is not None
+
+
+def _as_verb(plain: str, start: int, end: int | None, lang: Language) -> bool:
+    """Does the kind's word at `start` stand as an infinitive, a marker of one before it and an
+    article or a pronoun of an object after ("I need to drink some water": no drink is asked for
+    beside the water; "something to drink, please" still names one)?"""
+    before = plain[:start].split()[-1:]
+    after = plain[end if end is not None else plain.index(" ", start):].split()[:1]
+    words = lang.words
+    return (bool(before) and before[0] in words["infinitives"] and bool(after)
+            and after[0] in {*words["articles"], *words["object_pronouns"]})
 
 
 def _without_verb_senses(lowered: str, raw: str, template: Template) -> str:
@@ -685,15 +745,16 @@ def _without_measures(found: list[tuple[int, str, bool]], ends: dict[int, int], 
     return out
 
 
-def _without_accompaniments(found: list[tuple[int, str, bool]], plain: str,
-                            lang: Language) -> list[tuple[int, str, bool]]:
+def _without_accompaniments(found: list[tuple[int, str, bool]], plain: str, lang: Language,
+                            cued: set[int]) -> list[tuple[int, str, bool]]:
     """A thing the person has or will make, where another thing is named, is no mention:
     - one named as what another goes with or is for ("something salty to go with my drink", "I'd
       like to make tea later, could you put the mug on the table"; the language's `accompanying`);
     - a kind named after a word for the speaker that stands as an article, a possessive ("I
-      knocked over my drink, can you help me clean it": `speaker` and `articles`)."""
+      knocked over my drink, can you help me clean it": `speaker` and `articles`), but not a
+      cue's (`cued`: where each starts), which says what the speaker needs ("my mouth is on fire")."""
     had = [f for f in found if lang.accompanying.search(plain[:f[0]]) is not None
-           or f[2] and lang.after_possessive.search(plain[:f[0]]) is not None]
+           or f[2] and f[0] not in cued and lang.after_possessive.search(plain[:f[0]]) is not None]
     return [f for f in found if f not in had] if len(had) < len(found) else found
 
 

@@ -148,7 +148,8 @@ class Preconditions:
         lang = template.lang
         barred = {*unreachable_objects(inputs), *unchosen_instances(inputs, template),
                   *undecided_candidates(inputs, template)}
-        requested, places = frozenset(required_objects(inputs, template)), round_places(inputs, template)
+        targets, places = _targets(inputs, template), round_places(inputs, template)
+        requested = frozenset(required_objects(inputs, template)) | _sole_candidates(inputs, targets, frozenset(barred))
         return Preconditions(inputs.state.holding, frozenset(template.containers), frozenset(barred),
                              requested, places,
                              names_destination(inputs, template) or asks_disposal(first_request(inputs), lang)
@@ -159,7 +160,7 @@ class Preconditions:
                              max_steps=step_bound(requested, places, inputs.state.holding) if progress else MAX_ACTIONS,
                              missing=requested,
                              stands=_stands(inputs, template, requested),
-                             blocked=all_barred(inputs, frozenset(barred)), targets=_targets(inputs, template),
+                             blocked=all_barred(inputs, frozenset(barred)), targets=targets,
                              end_at=_end_at(inputs, template),
                              only_requested=asks_only_for(inputs, template, requested),
                              kept=_kept(inputs, template), taken_from=_taken_from(inputs, template),
@@ -370,6 +371,16 @@ def _targets(inputs: PromptInputs, template: Template) -> tuple[tuple[str, str],
     return tuple(sorted(out.items()))
 
 
+def _sole_candidates(inputs: PromptInputs, targets: tuple[tuple[str, str], ...],
+                     barred: frozenset[str]) -> frozenset[str]:
+    """The one thing vision sees of a kind the request sends somewhere ("take the chips to the
+    far counter, then bring me the paper towels", one bag in view): required with the objects
+    the request names, or a named object's requirement would leave it no pick."""
+    sent = dict(targets)
+    return frozenset(s.instances[0].name for s in inputs.vision if s.is_category and len(s.instances) == 1
+                     and s.instances[0].name in sent and s.instances[0].name not in barred)
+
+
 def _taken_from(inputs: PromptInputs, template: Template) -> str | None:
     """The container the request takes its things out of (`Request.source`: "take out the lime
     soda from the drawer"): a plan that put one back in has undone the task. Where the person
@@ -412,7 +423,8 @@ def asks_only_for(inputs: PromptInputs, template: Template, requested: frozenset
         return False
     chosen = chosen_instances(inputs, template)
     for s in inputs.vision:
-        one = [s.instances[0].name] if not s.is_category and len(s.instances) == 1 else []
+        sole = len(s.instances) == 1 and (not s.is_category or s.instances[0].name in requested)
+        one = [s.instances[0].name] if sole else []  # a kind's one candidate, where it is required
         names = list(chosen.get(s.name, ())) or one
         if not names or not set(names) <= requested:
             return False

@@ -293,9 +293,28 @@ def test_a_plan_that_placed_all_it_was_asked_for_goes_nowhere_more():
     assert not pre.allows("place", ["energy_bar", "table"])  # its one place
     pre = pre.after("place", ["energy_bar", "close_counter"])
     assert pre.may_end() and not pre.allows("go", ["far_counter"]) and not pre.allows("search", ["energy_bar"])
+    # a kind's one candidate is required, as a named object is; of two, neither is
     kind = C.PromptInputs("bring me a soda", (C.Sighting("soda", (C.Instance("coke", "table"),), True),),
                           (("coke", True),), C.RobotState("home"))
-    assert not Preconditions.for_round(kind, kitchen).only_requested
+    sole = Preconditions.for_round(kind, kitchen)
+    assert sole.only_requested and sole.requested == {"coke"}
+    two = replace(kind, vision=(C.Sighting("soda", (C.Instance("coke", "table"), C.Instance("pepsi", "table")), True),),
+                  feasibility=(("coke", True), ("pepsi", True)))
+    assert not Preconditions.for_round(two, kitchen).only_requested
+
+
+def test_a_kinds_one_candidate_is_taken_beside_a_named_object():
+    kitchen = load_template("kitchen")
+    seen = (C.Sighting("chips", (C.Instance("jalapeno_chips", "table"),), True),
+            C.Sighting("paper_towel", (C.Instance("paper_towel", "far_counter"),)))
+    inputs = C.PromptInputs("take the chips to the far counter, then bring me the paper towels", seen,
+                            (("jalapeno_chips", True), ("paper_towel", True)), C.RobotState("home"))
+    pre = Preconditions.for_round(inputs, kitchen)
+    assert pre.requested == {"jalapeno_chips", "paper_towel"}
+    for skill, args in (("go", ["far_counter"]), ("pick", ["paper_towel"]), ("go", ["user"]),
+                        ("place", ["paper_towel", "user"]), ("go", ["table"])):
+        pre = pre.after(skill, args)
+    assert not pre.may_end() and pre.allows("pick", ["jalapeno_chips"])
 
 
 def test_a_place_happens_at_its_target_where_vision_saw_nothing():

@@ -507,7 +507,7 @@ def test_a_place_by_pronoun_a_told_state_and_what_the_speaker_did(kitchen):
 
 
 def test_a_text_that_asks_no_act_and_names_nothing_is_asked_about(kitchen):
-    assert unknown_request("I'm studying late tonight and need to stay sharp", kitchen, None)
+    assert unknown_request("the weather is lovely today and I feel great", kitchen, None)
     assert unknown_request("come here", kitchen, None) is None
     assert unknown_request("bring me something", kitchen, None) is None
     assert unknown_request("stop", kitchen, None) is None
@@ -529,3 +529,41 @@ def test_the_held_thing_goes_where_its_step_sends_it(kitchen):
     parts = R.parts_with_held(request, "mug")
     assert parts.targets == {"mug": "close_counter"} and parts.end_at == "user"
     assert R.read("time to recycle the sprite can", kitchen).parts.targets == {"sprite": "trash"}
+
+
+def test_a_place_said_only_as_where_the_thing_is_keeps_a_bare_request_bare(kitchen):
+    parts = R.read("sponge please, it's on the table", kitchen).parts
+    assert parts.targets == {"sponge": "user"}
+
+
+    # in the thing's own clause a place may say where it belongs: no bare request
+    assert not R.read("the pretzels should be kept in the drawer", kitchen).bare
+
+
+def test_a_need_told_with_no_act_is_brought(kitchen):
+    assert R.read("there are crumbs everywhere on the counter", kitchen).parts.targets == {"cleaning": "user"}
+    # a cue after a word for the speaker is the need, and what it comes from is not wanted
+    assert R.read("my mouth is on fire from these chips", kitchen).mentions == (("drink", True),)
+
+
+def test_an_infinitive_names_no_kind_and_sends_nothing_to_its_place(kitchen):
+    assert R.read("I've got a headache and need to drink some water", kitchen).mentions == (("water_bottle", False),)
+    assert R.read("I'd like something to drink", kitchen).mentions == (("drink", True),)
+    assert R.read("bring me something to clean the table with", kitchen).parts.targets == {"cleaning": "user"}
+    assert R.read("remember to go to the table", kitchen).destinations == ("table",)
+
+
+def test_a_correction_with_a_verb_takes_back_the_last_step_only(kitchen):
+    text = "get rid of the rice chips and then wipe the table with the sponge, actually just bring me the sponge"
+    assert R.read(text, kitchen).parts.targets == {"rice_chips": "trash", "sponge": "user"}
+    one = R.read("bring me the apple and the banana, actually just bring me the coke", kitchen)
+    assert one.mentions == (("coke", False),)
+
+
+def test_what_is_inside_is_some_thing_to_bring(kitchen):
+    assert R.read("open the drawer and hand me what's inside", kitchen).parts.some_thing
+
+
+def test_a_thing_the_speaker_is_off_is_ruled_out(kitchen):
+    request = R.read("I'm off caffeine for a while, anything to drink?", kitchen)
+    assert request.mentions == (("drink", True),) and {"coke", "tea"} <= request.excluded
