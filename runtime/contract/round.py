@@ -59,8 +59,9 @@ class Preconditions:
     - a container is closed unless `<state>` says it stands open: `place` into it only while
       open, `open` only when closed, `close` only when open, and both with an empty hand (the
       gripper works the handle);
-    - where the round requires objects (`contract.required_objects`), `pick` only those: the
-      robot fetches nothing the person did not ask for;
+    - where the round requires objects (`contract.required_objects`, and the one candidate of a
+      kind the request sends somewhere: `_sole_candidates`), `pick` only those: the robot
+      fetches nothing the person did not ask for;
     - of several instances, `pick` only the one the person chose by side
       (`contract.unchosen_instances`);
     - `place`, `go`, `open` and `close` only where the round gives a reason
