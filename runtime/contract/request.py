@@ -160,13 +160,13 @@ class Request:
         isn't chips")? No place, no verb, only an article or a word of politeness before the
         first thing: the person wants it brought."""
         things = [s for s in self.spans if s.sort in ("object", "kind")]
+        if not things or self.destinations or any(step.intent != "name" for step in self.steps):
+            return False
         # a place named only as where the thing is, in a clause of its own ("sponge please, it's
         # on the table"), sends nothing; in the thing's clause it may say where it belongs ("the
         # pretzels should be kept in the drawer")
         breaks = self.template.lang.clause_break
-        apart = all(breaks.search(self.text, things[-1].end if things else 0, s.start)
-                    for s in self.spans if s.sort == "place")
-        if not things or self.destinations or not apart or any(step.intent != "name" for step in self.steps):
+        if not all(breaks.search(self.text, things[-1].end, s.start) for s in self.spans if s.sort == "place"):
             return False
         if all(s.cued for s in things) and not self.template.lang.verb.search(self.text):
             return True  # a need told with no act ("there are crumbs everywhere"): it is brought
@@ -1190,7 +1190,8 @@ def parts_with_held(request: Request, held: str | None) -> Parts:
     (the language's `held_words`: "I'll take what's in your gripper"): the thing held is what it
     sends, where its words send things."""
     parts, lang = request.parts, request.template.lang
-    in_hand = lang.held.search(request.text) is not None
+    hand = lang.held.search(request.text)
+    in_hand = hand is not None
     pointed = parts.some_thing and bool(set(request.words) & set(lang.words["object_pronouns"]))
     if held is None or request.mentions or parts.moves or not (pointed or in_hand):
         return parts
@@ -1199,7 +1200,6 @@ def parts_with_held(request: Request, held: str | None) -> Parts:
               if not (cues.for_speaker and template.locations[loc].kind == "user")]
     bins = [n for n, loc in template.locations.items() if loc.kind == "disposal"]
     to = _sent_to(places, bins, cues.disposal)
-    hand = lang.held.search(request.text)
     step = next((s for s in request.steps if hand and s.start <= hand.start() < s.end), None)
     if step is not None and len(step.to) == 1:  # "leave what you're holding on the counter and come to me"
         to = step.to[0]
