@@ -109,6 +109,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         opened = _opened(episode.rounds[-1]) if outcome == "done" and not history and index < max_rounds else None
         if opened is not None:  # what it asked for may lie in there: plan the request anew from what is seen now
             say("robot: " + planner.template.lang.say("look_inside", place=opened.replace("_", " ")))
+            _back_to(robot, opened, say)
             if not mentions and parts.some_thing:  # "what's in the drawer? hand it to me": what lies there
                 mentions = _inside(robot, opened, planner.template)
             continue
@@ -214,6 +215,16 @@ def _everything_at(robot: Robot, request: Request, parts: Parts) -> tuple[list[t
     to = (bins[0] if len(bins) == 1 else None) if request.cues.disposal else others[0] if len(others) == 1 else None
     moved = replace(parts, moves=tuple(there), to=to, targets={n: to for n, _ in there} if to else {}, unknown=())
     return there, moved
+
+
+def _back_to(robot: Robot, container: str, say) -> None:
+    """Go back to the container the plan opened, where the plan went on elsewhere ("go(drawer),
+    open(drawer), go(user)"): the camera sees into it only from in front of it."""
+    if robot.robot_state().location == container:
+        return
+    action = C.Action("go", (container,))
+    r = robot.execute(action)
+    say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")
 
 
 def _inside(robot: Robot, container: str, template: Template) -> list[tuple[str, bool]]:

@@ -230,9 +230,13 @@ def _cupboard(w, d, h):
 
 
 def _drawer(w, d, h):
-    floor = h - 0.21
+    # A deep drawer, 25 cm under the carcass top: a bag of chips (22 cm) stands in it upright.
+    # Its front rises 21 cm above its floor, as low as a shallow drawer's, so that the arm
+    # reaching over it into the open drawer clears it; a fixed rail closes the carcass above.
+    floor, top = h - 0.28, h - 0.07
     boxes = [*_carcass(w, d, h, 0.1), Box("front", (d / 2 - 0.01, 0, (0.1 + floor - 0.025) / 2),
-                                          (0.01, w / 2, (floor - 0.125) / 2), WHITE)]
+                                          (0.01, w / 2, (floor - 0.125) / 2), WHITE),
+             Box("rail", (d / 2 - 0.01, 0, (top - 0.02 + h) / 2), (0.01, w / 2 - 0.02, (h - top + 0.02) / 2), WHITE)]
     drawer = Part(
         "box", "slide", (0, 0, 0), (1, 0, 0), (0.0, 0.5), 0.45,
         (Box("floor", (0, 0, floor - 0.01), (d / 2 - 0.03, w / 2 - 0.03, 0.01), DARK_WOOD),
@@ -240,8 +244,9 @@ def _drawer(w, d, h):
          Box("wall_f", (d / 2 - 0.04, 0, floor + 0.06), (0.01, w / 2 - 0.03, 0.06), DARK_WOOD),
          Box("wall_l", (0, w / 2 - 0.04, floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
          Box("wall_r", (0, -(w / 2 - 0.04), floor + 0.06), (d / 2 - 0.03, 0.01, 0.06), DARK_WOOD),
-         # The front sits just outside the carcass and covers it up to the top: no slit to see through.
-         Box("front", (d / 2 + 0.022, 0, (floor - 0.02 + h) / 2), (0.01, w / 2 - 0.005, (h - floor + 0.02) / 2), WOOD),
+         # The front sits just outside the carcass and covers it up to the rail: no slit to see through.
+         Box("front", (d / 2 + 0.022, 0, (floor - 0.02 + top) / 2), (0.01, w / 2 - 0.005, (top - floor + 0.02) / 2),
+             WOOD),
          Box("handle", (d / 2 + 0.047, 0, floor + 0.08), (0.015, 0.01, 0.05), STEEL)),
         (d / 2 + 0.047, 0, floor + 0.08),
     )

@@ -240,7 +240,7 @@ def free_spots(template: Template, piece: Furniture, name: str, placed: list[Pla
 
 
 def fits(p: Placement, piece: Furniture) -> bool:
-    """Does the object stand upright under the container's ceiling (a drawer is 19 cm tall)?"""
+    """Does the object stand upright under the container's ceiling (a drawer's is 25 cm high)?"""
     if piece.type not in ("cupboard", "drawer"):
         return True
     return 2 * rest_height(p) <= piece.height - 0.03 - piece.region.z

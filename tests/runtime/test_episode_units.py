@@ -314,6 +314,8 @@ def test_a_plan_that_opened_a_container_and_moved_nothing_looks_again():
     assert "lime_soda" in e.rounds[1].prompt_fields["vision"] and e.rounds[1].prompt_fields["history"] == \
         e.rounds[0].prompt_fields["history"]
     assert any("opened the drawer" in s for s in said)
+    # The plan went on to the person: the robot goes back to look in (a camera sees in from the front).
+    assert "  go(drawer): ok" in said and e.rounds[1].prompt_fields["state"].startswith("at drawer,")
     assert _run("bring me the coke", "go(user), go(trash)", {"coke": "far_counter"}).status == "done"
 
 

@@ -173,11 +173,21 @@ def test_a_second_object_goes_into_the_bowl_beside_the_first(scene_file):
     assert r.locate(r.sim.body_pos("granola_bar")) == "bowl" and r.locate(r.sim.body_pos("orange")) == "bowl"
 
 
-def test_a_bag_taller_than_the_drawer_is_refused_with_the_reason(scene_file):
+def test_a_bottle_taller_than_the_drawer_is_refused_with_the_reason(scene_file):
+    r = hsr_robot(scene_file, [{"name": "wine_bottle", "at": "dining_table"}])
+    run(r, "go(drawer)", "open(drawer)", "go(dining_table)", "pick(wine_bottle)", "go(drawer)")
+    result = act(r, "place(wine_bottle, drawer)")
+    assert not result.ok and result.reason == "the wine_bottle does not fit in the drawer"
+    assert r.holding == "wine_bottle"
+
+
+def test_a_bag_of_chips_goes_into_the_drawer_and_comes_out(scene_file):
     r = kitchen_robot(scene_file, [{"name": "pretzels", "at": "table"}])
-    run(r, "go(drawer)", "open(drawer)", "go(table)", "pick(pretzels)", "go(drawer)")
-    result = act(r, "place(pretzels, drawer)")
-    assert not result.ok and result.reason == "the pretzels does not fit in the drawer" and r.holding == "pretzels"
+    run(r, "go(drawer)", "open(drawer)", "go(table)", "pick(pretzels)", "go(drawer)", "place(pretzels, drawer)",
+        "close(drawer)")
+    assert r.locate(r.sim.body_pos("pretzels")) == "drawer" and "pretzels" not in r.look()
+    run(r, "open(drawer)", "pick(pretzels)")
+    assert r.holding == "pretzels"
 
 
 def test_a_place_where_nothing_stands_is_refused_with_the_reason(scene_file):
