@@ -39,7 +39,7 @@ from inteliplan.runtime.judgement import (
 )
 from inteliplan.runtime.language import Language
 from inteliplan.runtime.persons import Person
-from inteliplan.runtime.planner import Planner, answer
+from inteliplan.runtime.planner import Planner, PlanResult, answer
 from inteliplan.runtime.robot_interface import Robot
 from inteliplan.runtime.similarity import Guesser, may_guess
 from inteliplan.runtime.skills import Hand, after, problem, skill
@@ -100,16 +100,20 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
     excluded = request.excluded
     mentions, parts = _first_reading(robot, request, guesser, say)
     history: list[C.Turn] = []
-    for index in range(1, max_rounds + 1):
+    index, limit = 0, max_rounds
+    while index < limit:
+        index += 1
         if time.perf_counter() - start > timeout_s:
             episode.status = "timeout"
             return episode
         outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded, parts,
                          policy)
-        opened = _opened(episode.rounds[-1]) if outcome == "done" and not history and index < max_rounds else None
+        own = episode.rounds[-1].planned_by == "runtime"  # its own look: the planner's rounds are all to come
+        opened = _opened(episode.rounds[-1]) if outcome == "done" and not history and (index < limit or own) else None
         if opened is not None:  # what it asked for may lie in there: plan the request anew from what is seen now
             say("robot: " + planner.template.lang.say("look_inside", place=opened.replace("_", " ")))
             _back_to(robot, opened, say)
+            limit += own
             if not mentions and parts.some_thing:  # "what's in the drawer? hand it to me": what lies there
                 mentions = _inside(robot, opened, planner.template)
             continue
@@ -317,7 +321,11 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
         vision, feasibility = inputs.vision, inputs.feasibility
         for choice in choices:
             say(f"robot: {choice.message(planner.template.lang)}")
-    result = answer(planner, inputs, mentions, parts)
+    look = None if history else _closed_to_look_in(vision, inputs.state, user, planner.template)
+    if look:
+        unseen = planner.template.lang.join([s.name.replace("_", " ") for s in vision if not s.instances])
+        say("robot: " + planner.template.lang.say("look_for", things=unseen, place=look.replace("_", " ")))
+    result = _looking_in(look) if look else answer(planner, inputs, mentions, parts)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
@@ -327,7 +335,8 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
                                      "state": C.render_state(inputs.state)},
                        result.text, "none", [], [], timings,
                        [[text, round(score, 4)] for text, score in result.alternatives],
-                       [{"kind": c.kind, "taken": list(c.taken), "others": list(c.others)} for c in choices])
+                       [{"kind": c.kind, "taken": list(c.taken), "others": list(c.others)} for c in choices],
+                       "runtime" if look else "planner")
     episode.rounds.append(trace)
     if result.reply is None:
         say("robot: " + planner.template.lang.say("planner_failure", error=result.error))
@@ -342,6 +351,8 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     try:
         outcome = _execute(robot, result.reply, user, history, trace, say, unreachable,
                            Steps(recorder, robot, recorded_task(episode.request, history, user), index))
+        if outcome == "success" and look:  # it looked in: the request is planned again from what it sees
+            outcome = "done"
         if outcome == "success" and moved_nothing_asked(result.reply, mentions, planner.template, parts):
             # Every action ran, but none moved what the person asked about: not a success.
             say("robot: " + planner.template.lang.say("moved_nothing"))
@@ -359,6 +370,25 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     finally:  # a failed or interrupted plan is recorded too
         if recorder is not None:
             end_recording(recorder, trace, outcome, history)
+
+
+def _closed_to_look_in(vision, state: C.RobotState, user: str, template: Template) -> str | None:
+    """The closed container to open first, where the request asks for a thing vision sees
+    nowhere and names no container itself ("I could go for some pretzels", the bag put away in
+    the drawer): what is put away is looked for where things are put away, before the person is
+    asked. None where every thing is seen, a container is named (the planner plans that), or all
+    stand open."""
+    if all(s.instances for s in vision):
+        return None
+    if any(p in template.containers for p in read(user, template).places):
+        return None
+    return next((c for c in template.containers if c not in state.open), None)
+
+
+def _looking_in(container: str) -> PlanResult:
+    """The runtime's own plan to look into a container: go there and open it."""
+    plan = C.Plan((C.Action("go", (container,)), C.Action("open", (container,))))
+    return PlanResult(C.REPLY_PREFIX + plan.render(), plan, None, True, {"planner_s": 0.0})
 
 
 def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset(),

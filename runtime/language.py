@@ -26,7 +26,7 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
           "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive", "bare_leads",
           "others", "third_persons", "held_words", "corrections", "fallbacks",
-          "place_pronouns", "grasping", "verb_leads", "infinitives")
+          "place_pronouns", "grasping", "verb_leads", "infinitives", "sending")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).
@@ -43,7 +43,7 @@ MESSAGES: dict[str, frozenset[str]] = {k: frozenset(v) for k, v in {
     "moved_nothing": set(), "prohibited": {"listed"},
     "chose": {"kind", "taken", "others"}, "guessed": {"text", "what"}, "mended": {"fixes"},
     "mended_item": {"typed", "read"}, "choice_answer": set(), "forged": {"text"}, "planner_failure": {"error"},
-    "look_inside": {"place"},
+    "look_inside": {"place"}, "look_for": {"things", "place"},
 }.items()}
 
 

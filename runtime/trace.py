@@ -23,6 +23,9 @@ class RoundTrace:
     alternatives: list = field(default_factory=list)  # [reply, log-probability] of each kind
     # Under the `choose` policy, the candidate the robot took for each undecided kind (runtime.choice).
     choices: list = field(default_factory=list)
+    # Who planned the round: the planner, or the runtime itself (it opens a closed container to
+    # look for a thing it sees nowhere, `runtime.episode`).
+    planned_by: str = "planner"
 
 
 @dataclass

@@ -410,6 +410,8 @@ def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...]
         return "other" if told else "dispose"
     if things and to and lang.verb.search(verbs):  # "the chips on the table": where they stand
         return "put"
+    if things and to and _sent_with_words(clause, template):  # "(1) coke to table (2) pepsi to me"
+        return "put"
     if things and template.user in places and lang.verb.search(verbs):  # "take the apple to the user"
         return "deliver"
     if cues.delivery_verb:
@@ -419,6 +421,21 @@ def _intent(clause: str, verbs: str, template: Template, things: tuple[str, ...]
     if cues.delivery:
         return "deliver"
     return "name" if things else "other"
+
+
+def _sent_with_words(clause: str, template: Template) -> bool:
+    """Does a word that sends a thing somewhere (the language's `sending`: "to", "into") come
+    before each place the clause names but the person's? A list with no verbs pairs each thing
+    with its place so; "the chips on the table" says where they stand."""
+    lang = template.lang
+    skip = set(lang.words["articles"])
+    starts = [a for name, a, _, source in _location_hits(clause, template)
+              if not source and template.locations[name].kind != "user"]
+    for a in starts:
+        before = [w for w in _lower(clause[:a]).split() if w not in skip]
+        if not before or before[-1] not in lang.words["sending"]:
+            return False
+    return bool(starts)
 
 
 def _asks(pattern: re.Pattern[str], verbs: str, lang: Language) -> bool:

@@ -319,6 +319,31 @@ def test_a_plan_that_opened_a_container_and_moved_nothing_looks_again():
     assert _run("bring me the coke", "go(user), go(trash)", {"coke": "far_counter"}).status == "done"
 
 
+def test_a_thing_seen_nowhere_is_looked_for_in_the_closed_container_first():
+    """"I could go for some pretzels": the bag is put away in the closed drawer. The robot opens
+    it (its own round, which no planner query answers and which leaves the planner its rounds),
+    then plans from what it sees. A request that names the container is the planner's to plan."""
+    from inteliplan.runtime.episode import run_episode
+    from inteliplan.runtime.persons import ScriptedPerson
+    from inteliplan.runtime.symbolic_robot import SymbolicRobot
+    from inteliplan.runtime.symbolic_world import WorldState
+
+    said = []
+    robot = SymbolicRobot(K, WorldState("home", None, {"pretzels": "drawer", "coke": "table"}, frozenset(K.containers)))
+    e = run_episode(Replies(K, "pick(pretzels), go(user), place(pretzels, user)"), robot,
+                    "I could really go for some pretzels", ScriptedPerson([]), max_rounds=1, say=said.append)
+    assert e.status == "success" and [r.planned_by for r in e.rounds] == ["runtime", "planner"]
+    assert e.rounds[0].actions == ["go(drawer)", "open(drawer)"] and "pretzels" in e.rounds[1].prompt_fields["vision"]
+    assert "robot: I do not see pretzels anywhere; I will look in the drawer." in said
+    named = run_episode(Replies(K, "go(drawer), open(drawer), pick(pretzels), go(user), place(pretzels, user)"),
+                        SymbolicRobot(K, WorldState("home", None, {"pretzels": "drawer"}, frozenset(K.containers))),
+                        "get the pretzels from the drawer", ScriptedPerson([]), say=lambda s: None)
+    assert named.status == "success" and [r.planned_by for r in named.rounds] == ["planner"]
+    # What it sees already is planned for at once.
+    assert [r.planned_by for r in _run("bring me the coke", "go(table), pick(coke), go(user), place(coke, user)",
+                                       {"coke": "table", "pretzels": "drawer"}).rounds] == ["planner"]
+
+
 def test_a_plan_closes_a_container_only_with_a_reason():
     """A drawer opened to look in stays open; it closes where the person says so, or after the
     plan put something in it (Table III's put in the drawer)."""

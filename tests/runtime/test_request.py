@@ -567,3 +567,16 @@ def test_what_is_inside_is_some_thing_to_bring(kitchen):
 def test_a_thing_the_speaker_is_off_is_ruled_out(kitchen):
     request = R.read("I'm off caffeine for a while, anything to drink?", kitchen)
     assert request.mentions == (("drink", True),) and {"coke", "tea"} <= request.excluded
+
+
+@pytest.mark.parametrize(("text", "targets"), [
+    # A list with no verbs: each thing goes to the place its "to" sends it to.
+    ("Please: (1) coke to table (2) pepsi to me", {"coke": "table", "pepsi": "user"}),
+    ("the apple into the bowl, the banana to me", {"apple": "bowl", "banana": "user"}),
+    # A verb the lists lack still sends the thing where "to" says.
+    ("shift the mug to the far counter", {"mug": "far_counter"}),
+    # Where a thing stands is no place it goes.
+    ("the coke on the table please", {}),
+])
+def test_a_word_that_sends_pairs_each_thing_with_its_place(kitchen, text, targets):
+    assert R.read(text, kitchen).parts.targets == targets
