@@ -89,6 +89,9 @@ def _task_robot(template, task, world: str):
                 snapshots.append(self.world)  # the state each round plans from
                 return super().observe(mentions)
 
+            def glance(self, mentions):  # a look outside a round: no round's state
+                return super().observe(mentions)
+
         robot = Recording(template, task.start, set(task.hidden))
         snapshots = _Snapshots(lambda: robot.world)
         return robot, snapshots
@@ -106,6 +109,9 @@ def _task_robot(template, task, world: str):
                                                                              task.start.unreachable}))
             snapshots.names.append(shown)
             return out
+
+        def glance(self, mentions):  # a look outside a round: no round's state
+            return super().observe(mentions)
 
     layout = load_layout(template.folder, tuple(template.locations))
     robot = Watched(template, setup_scene(scene_from_state(task.start, template, task.hidden), template, layout,

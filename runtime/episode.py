@@ -194,7 +194,7 @@ def _seen(robot: Robot, request: Request, alternatives: bool) -> dict[str, froze
     user = request.template.user
     if not alternatives and all(t == user for t in request.parts.targets.values()):
         return {}
-    vision, _ = robot.observe(request.mentions)
+    vision, _ = robot.glance(request.mentions)
     return {s.name: frozenset(i.location for i in s.instances) for s in vision}
 
 
@@ -234,7 +234,7 @@ def _back_to(robot: Robot, container: str, say) -> None:
 def _inside(robot: Robot, container: str, template: Template) -> list[tuple[str, bool]]:
     """What the robot sees at a place (a container it opened), as mentions: the things a request
     that named none asked for from there."""
-    vision, _ = robot.observe(tuple((name, False) for name in template.objects))
+    vision, _ = robot.glance(tuple((name, False) for name in template.objects))
     return [(s.name, False) for s in vision if any(i.location == container for i in s.instances)]
 
 

@@ -33,6 +33,12 @@ class Robot(ABC):
     @abstractmethod
     def observe(self, mentions: tuple[tuple[str, bool], ...]) -> tuple[tuple[C.Sighting, ...], tuple]: ...
 
+    def glance(self, mentions: tuple[tuple[str, bool], ...]) -> tuple[tuple[C.Sighting, ...], tuple]:
+        """What vision sees outside a round: the reader's look before the first round, or into a
+        container the robot opened. The same as `observe`; a robot that keeps each round's view
+        (the evaluation's, which scores a plan from the state it planned in) tells them apart."""
+        return self.observe(mentions)
+
     @abstractmethod
     def robot_state(self) -> C.RobotState: ...
 

@@ -148,3 +148,14 @@ def test_a_task_that_raises_fails_alone_and_its_traceback_is_kept(tmp_path):
     assert summary["ours"]["errors"] == ["soda"] and summary["ours"]["false_success"] == []
     with pytest.raises(ConfigError):
         _scored(Raising(ConfigError("bad")), task(tmp_path), "symbolic", "ask", [])
+
+
+def test_a_plan_after_a_failed_one_is_scored_from_the_state_it_planned_in(tmp_path):
+    """The reader looks before the first round ("in the bowl": which coke?); that look is no
+    round's. The first plan fails half done (a place from where the robot does not stand), and
+    the second, from the hand that holds the coke, is scored from there."""
+    raw = {**SODA, "id": "p", "instruction": "put the coke in the bowl", "goal": {"at": [["coke", "bowl"]]},
+           "guidance": ["put it in the bowl"]}
+    s = score_task(Scripted("go(far_counter), pick(coke), go(bowl), place(coke, table)", "place(coke, bowl)"),
+                   task(tmp_path, raw), "symbolic")
+    assert (s.plan_ok, s.execute_ok) == (True, True) and not s.solo_plan_ok
