@@ -321,11 +321,17 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
         vision, feasibility = inputs.vision, inputs.feasibility
         for choice in choices:
             say(f"robot: {choice.message(planner.template.lang)}")
-    look = None if history else _closed_to_look_in(vision, inputs.state, user, planner.template)
-    if look:
+    look = None if history else _closed_to_look_in(vision, inputs.state, planner.template)
+    # Where the request names the container, the planner plans its opening; where it asks where
+    # to look instead, the robot looks itself.
+    early = look is not None and not _names_container(user, planner.template)
+    result = None if early else answer(planner, inputs, mentions, parts)
+    if look is not None and (result is None or _asks_where(result, planner.template.lang)):
         unseen = planner.template.lang.join([s.name.replace("_", " ") for s in vision if not s.instances])
         say("robot: " + planner.template.lang.say("look_for", things=unseen, place=look.replace("_", " ")))
-    result = _looking_in(look) if look else answer(planner, inputs, mentions, parts)
+        result = _looking_in(look, result)
+    else:
+        look = None
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
@@ -372,23 +378,31 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
             end_recording(recorder, trace, outcome, history)
 
 
-def _closed_to_look_in(vision, state: C.RobotState, user: str, template: Template) -> str | None:
+def _closed_to_look_in(vision, state: C.RobotState, template: Template) -> str | None:
     """The closed container to open first, where the request asks for a thing vision sees
-    nowhere and names no container itself ("I could go for some pretzels", the bag put away in
-    the drawer): what is put away is looked for where things are put away, before the person is
-    asked. None where every thing is seen, a container is named (the planner plans that), or all
-    stand open."""
+    nowhere ("I could go for some pretzels", the bag put away in the drawer): what is put away
+    is looked for where things are put away, before the person is asked. None where every
+    thing is seen or every container stands open."""
     if all(s.instances for s in vision):
-        return None
-    if any(p in template.containers for p in read(user, template).places):
         return None
     return next((c for c in template.containers if c not in state.open), None)
 
 
-def _looking_in(container: str) -> PlanResult:
-    """The runtime's own plan to look into a container: go there and open it."""
+def _names_container(user: str, template: Template) -> bool:
+    return any(p in template.containers for p in read(user, template).places)
+
+
+def _asks_where(result: PlanResult, lang: Language) -> bool:
+    """Is the planner's reply the question of a thing vision does not see?"""
+    return isinstance(result.reply, C.Message) and C.classify_message(result.reply.text, lang).category == "vision"
+
+
+def _looking_in(container: str, asked: PlanResult | None = None) -> PlanResult:
+    """The runtime's own plan to look into a container: go there and open it (the planner's
+    question, where it asked one, timed with it)."""
     plan = C.Plan((C.Action("go", (container,)), C.Action("open", (container,))))
-    return PlanResult(C.REPLY_PREFIX + plan.render(), plan, None, True, {"planner_s": 0.0})
+    return PlanResult(C.REPLY_PREFIX + plan.render(), plan, None, True,
+                      {"planner_s": asked.timings["planner_s"] if asked else 0.0})
 
 
 def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozenset(),

@@ -339,6 +339,15 @@ def test_a_thing_seen_nowhere_is_looked_for_in_the_closed_container_first():
                         SymbolicRobot(K, WorldState("home", None, {"pretzels": "drawer"}, frozenset(K.containers))),
                         "get the pretzels from the drawer", ScriptedPerson([]), say=lambda s: None)
     assert named.status == "success" and [r.planned_by for r in named.rounds] == ["planner"]
+    # Where the planner asks where to look instead, the robot looks itself.
+    asked = run_episode(Replies(K, "I cannot find the pretzels. Do you have any guidance, or should I search for it "
+                                   "myself?", "pick(pretzels), go(table), place(pretzels, table)"),
+                        SymbolicRobot(K, WorldState("table", None, {"pretzels": "drawer"}, frozenset(K.containers))),
+                        "take the pretzels out of the drawer and put them on the table", ScriptedPerson([]),
+                        say=lambda s: None)
+    assert asked.status == "success" and [r.planned_by for r in asked.rounds] == ["runtime", "planner"]
+    assert asked.rounds[0].raw_reply == \
+        "<robot>: go(drawer), open(drawer)"
     # What it sees already is planned for at once.
     assert [r.planned_by for r in _run("bring me the coke", "go(table), pick(coke), go(user), place(coke, user)",
                                        {"coke": "table", "pretzels": "drawer"}).rounds] == ["planner"]
