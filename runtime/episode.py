@@ -381,9 +381,10 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
 def _closed_to_look_in(vision, state: C.RobotState, template: Template) -> str | None:
     """The closed container to open first, where the request asks for a thing vision sees
     nowhere ("I could go for some pretzels", the bag put away in the drawer): what is put away
-    is looked for where things are put away, before the person is asked. None where every
-    thing is seen or every container stands open."""
-    if all(s.instances for s in vision):
+    is looked for where things are put away, before the person is asked (the template's policy
+    `unseen: look`; the paper asks). None where every thing is seen or every container stands
+    open."""
+    if template.unseen != "look" or all(s.instances for s in vision):
         return None
     return next((c for c in template.containers if c not in state.open), None)
 

@@ -26,6 +26,9 @@ TEMPLATE_FILES = ("skills.json", "locations.json", "objects.json")
 # What the robot does when a request fits several things in view (runtime/choice.py): the
 # template's `policy.json` says, and `plan` / `eval --ambiguity` override it.
 AMBIGUITY = ("ask", "choose")
+# What it does when a thing asked for is seen nowhere and a container stands closed
+# (runtime/episode.py): ask where to look (the paper's question), or look in the container first.
+UNSEEN = ("ask", "look")
 POLICY_FILE = "policy.json"  # optional; not in the template's hash: it changes no prompt
 
 
@@ -80,6 +83,7 @@ class Template:
     lang: Language = field(default_factory=load_language)
     folder: Path = Path()  # where it was read from: its world.json, scenes/ and robot live there
     ambiguity: str = "ask"  # ask (the paper's question) | choose (the robot takes one and says so)
+    unseen: str = "ask"  # ask (the paper's question) | look (in the closed containers first)
 
     @property
     def containers(self) -> tuple[str, ...]:
@@ -147,22 +151,27 @@ def load_template(name_or_dir: str | Path) -> Template:
         name=folder.name, robot=robot, skills=skills, directions=directions,
         locations=locations, home=home, user=user, objects=objects, categories=categories,
         sha256=digest.hexdigest(), attributes=attributes, lang=load_language(lang), folder=folder,
-        ambiguity=_parse_policy(folder / POLICY_FILE),
+        **_parse_policy(folder / POLICY_FILE),
     )
 
 
-def _parse_policy(path: Path) -> str:
-    """The template's ambiguity policy: `{"ambiguity": "ask" | "choose"}`; no file is `ask`."""
+def _parse_policy(path: Path) -> dict[str, str]:
+    """The template's policies: `{"ambiguity": "ask" | "choose", "unseen": "ask" | "look"}`,
+    each optional and `ask` where not given; no file is both `ask`."""
+    choices = {"ambiguity": AMBIGUITY, "unseen": UNSEEN}
     if not path.is_file():
-        return "ask"
+        return {k: "ask" for k in choices}
     raw = read_json(path)
-    unknown = sorted(set(raw) - {"ambiguity"})
+    unknown = sorted(set(raw) - set(choices))
     if unknown:
-        raise TemplateError(str(path), unknown[0], "only the key ambiguity")
-    value = _get(path, raw, "ambiguity", str)
-    if value not in AMBIGUITY:
-        raise TemplateError(str(path), "ambiguity", f"one of {', '.join(AMBIGUITY)}, not {value!r}")
-    return value
+        raise TemplateError(str(path), unknown[0], f"only the keys {' and '.join(choices)}")
+    out = {}
+    for key, allowed in choices.items():
+        value = _get(path, raw, key, str) if key in raw else "ask"
+        if value not in allowed:
+            raise TemplateError(str(path), key, f"one of {', '.join(allowed)}, not {value!r}")
+        out[key] = value
+    return out
 
 
 def read_json(path: Path) -> dict[str, Any]:

@@ -96,6 +96,7 @@ def test_an_episode_under_choose_plans_for_the_one_taken_and_says_so():
     e, said = run("ask")
     assert len(seen[-1][0].instances) == 2 and e.rounds[0].choices == []
     assert K.ambiguity == "choose" and load_template("hsr").ambiguity == "ask"
+    assert K.unseen == "look" and load_template("hsr").unseen == "ask"
 
 
 def test_a_bad_policy_file_names_the_file_and_key(tmp_path):
@@ -109,6 +110,11 @@ def test_a_bad_policy_file_names_the_file_and_key(tmp_path):
     (folder / "policy.json").write_text(json.dumps({"ambiguty": "ask"}))
     with pytest.raises(TemplateError, match="policy.json"):
         load_template(folder)
+    (folder / "policy.json").write_text(json.dumps({"unseen": "search"}))
+    with pytest.raises(TemplateError, match="policy.json.*unseen"):
+        load_template(folder)
+    (folder / "policy.json").write_text(json.dumps({"unseen": "look"}))
+    assert (load_template(folder).ambiguity, load_template(folder).unseen) == ("ask", "look")
 
 
 def test_a_counted_kind_takes_that_many_and_requires_them():

@@ -348,6 +348,11 @@ def test_a_thing_seen_nowhere_is_looked_for_in_the_closed_container_first():
     assert asked.status == "success" and [r.planned_by for r in asked.rounds] == ["runtime", "planner"]
     assert asked.rounds[0].raw_reply == \
         "<robot>: go(drawer), open(drawer)"
+    # Under the paper's policy (hsr: `unseen: ask`) the planner asks.
+    hsr = SymbolicRobot(T, WorldState("home", None, {"orange": "cupboard"}, frozenset(T.containers)))
+    paper = run_episode(Replies(T, "I cannot find the orange. Do you have any guidance, or should I search for it "
+                                   "myself?"), hsr, "bring me an orange", ScriptedPerson([]), say=lambda s: None)
+    assert paper.status == "needs_guidance" and [r.planned_by for r in paper.rounds] == ["planner"]
     # What it sees already is planned for at once.
     assert [r.planned_by for r in _run("bring me the coke", "go(table), pick(coke), go(user), place(coke, user)",
                                        {"coke": "table", "pretzels": "drawer"}).rounds] == ["planner"]
