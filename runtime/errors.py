@@ -7,11 +7,17 @@ class InteLiPlanError(Exception):
     """Base of every error this toolkit raises on purpose."""
 
 
+def one_line(text: str) -> str:
+    """The text with its unprintable characters escaped: a key or value read from a bad file
+    ("categories.fruit\\n") keeps an error on one line."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
+
+
 class TemplateError(InteLiPlanError):
     def __init__(self, file: str, key: str, expected: str):
         self.file, self.key, self.expected = file, key, expected
         where = f"{file}: {key}" if key else file
-        super().__init__(f"{where}: expected {expected}")
+        super().__init__(one_line(f"{where}: expected {expected}"))
 
 
 class DataError(InteLiPlanError):
@@ -19,7 +25,7 @@ class DataError(InteLiPlanError):
 
     def __init__(self, file: str, line: int, expected: str):
         self.file, self.line, self.expected = file, line, expected
-        super().__init__(f"{file}:{line}: expected {expected}")
+        super().__init__(one_line(f"{file}:{line}: expected {expected}"))
 
 
 class ReplyParseError(InteLiPlanError):
