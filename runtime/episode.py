@@ -227,8 +227,7 @@ def _back_to(robot: Robot, container: str, say) -> None:
     if robot.robot_state().location == container:
         return
     action = C.Action("go", (container,))
-    r = robot.execute(action)
-    say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")
+    say(_result_line(action, robot.execute(action)))
 
 
 def _inside(robot: Robot, container: str, template: Template) -> list[tuple[str, bool]]:
@@ -321,17 +320,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
         vision, feasibility = inputs.vision, inputs.feasibility
         for choice in choices:
             say(f"robot: {choice.message(planner.template.lang)}")
-    look = None if history else _closed_to_look_in(vision, inputs.state, planner.template)
-    # Where the request names the container, the planner plans its opening; where it asks where
-    # to look instead, the robot looks itself.
-    early = look is not None and not _names_container(user, planner.template)
-    result = None if early else answer(planner, inputs, mentions, parts)
-    if look is not None and (result is None or _asks_where(result, planner.template.lang)):
-        unseen = planner.template.lang.join([s.name.replace("_", " ") for s in vision if not s.instances])
-        say("robot: " + planner.template.lang.say("look_for", things=unseen, place=look.replace("_", " ")))
-        result = _looking_in(look, result)
-    else:
-        look = None
+    result, look = _reply(planner, inputs, mentions, parts, say)
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
@@ -376,6 +365,21 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     finally:  # a failed or interrupted plan is recorded too
         if recorder is not None:
             end_recording(recorder, trace, outcome, history)
+
+
+def _reply(planner, inputs: C.PromptInputs, mentions, parts: Parts, say) -> tuple[PlanResult, bool]:
+    """The round's reply, and whether it is the robot's own look into a closed container
+    (`_closed_to_look_in`). Where the request names the container, the planner plans its
+    opening; where it asks where the thing is instead, the robot looks itself."""
+    template = planner.template
+    look = None if inputs.history else _closed_to_look_in(inputs.vision, inputs.state, template)
+    early = look is not None and not _names_container(inputs.user, template)
+    result = None if early else answer(planner, inputs, mentions, parts)
+    if look is None or not (result is None or _asks_where(result, template.lang)):
+        return result, False
+    unseen = template.lang.join([s.name.replace("_", " ") for s in inputs.vision if not s.instances])
+    say("robot: " + template.lang.say("look_for", things=unseen, place=look.replace("_", " ")))
+    return _looking_in(look, result), True
 
 
 def _closed_to_look_in(vision, state: C.RobotState, template: Template) -> str | None:
@@ -427,7 +431,7 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
             steps.step(i)
         r = robot.execute(action)
         trace.results.append({"action": action.render(), "ok": r.ok, "reason": r.reason, **r.info})
-        say(f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}")
+        say(_result_line(action, r))
         if not r.ok:
             message = C.msg_action_failed(lang, action, r.reason)
             say(f"robot: {message}")
@@ -437,3 +441,7 @@ def _execute(robot, plan: C.Plan, user, history, trace, say, unreachable=frozens
     trace.timings["execution_s"] = time.perf_counter() - t0
     return "success"
 
+
+def _result_line(action: C.Action, r) -> str:
+    """How an executed action went, as the episode says it."""
+    return f"  {action.render()}: {'ok' if r.ok else 'FAILED, ' + r.reason}"
