@@ -23,6 +23,7 @@ from inteliplan.runtime.contract import PromptInputs, Sighting
 from inteliplan.runtime.contract.request import adjectives_before, content_words, read, read_cues
 from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
 from inteliplan.runtime.errors import ConfigError
+from inteliplan.runtime.grounding import described_by, tells_apart
 from inteliplan.runtime.language import Language
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import AMBIGUITY, Template, per_template
@@ -89,7 +90,7 @@ def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: 
     no candidate fits."""
     own = template.kinds().get(s.name)
     wanted = words - content_words(" ".join(own.phrases) if own else s.name, template)
-    fits = [len(wanted & _described_by(base_name(i.name), template)) for i in s.instances]
+    fits = [len(wanted & described_by(base_name(i.name), template)) for i in s.instances]
     if max(fits) == 0 and wanted & _describing_words(template):
         return ()
     stands = _stand_points(template)
@@ -106,23 +107,12 @@ def _may_fit(s: Sighting, adjectives: dict[str, str], template: Template) -> boo
     """Whether a candidate may be what the request's word before the kind describes: a word
     that tells the template's objects apart ("yellow": the yellow sponge) must describe one of
     them ("the yellow fruit", with an apple and an orange about, asks); a word that describes no
-    object ("a quick bite") rules none out."""
+    object ("a quick bite") rules none out. The episode has left such a kind only the candidates
+    the word describes (`grounding.only_described`); this holds for inputs made otherwise."""
     said = adjectives.get(s.name)
-    if said is None or not any(said in _described_by(o, template) for o in template.objects):
+    if said is None or not tells_apart(said, template):
         return True
-    return any(said in _described_by(base_name(i.name), template) for i in s.instances)
-
-
-def _described_by(obj: str, template: Template) -> frozenset[str]:
-    """The words that say what an object is or is like: its attributes' names and phrases
-    ("cold", "something fizzy"), and its own phrases and aliases."""
-    spec = template.objects.get(obj)
-    if spec is None:
-        return frozenset()
-    texts = [*spec.phrases, *spec.aliases, obj.replace("_", " ")]
-    for a in spec.attributes:
-        texts += [a.replace("_", " "), *template.attributes[a].phrases] if a in template.attributes else []
-    return content_words(" ".join(texts), template)
+    return any(said in described_by(base_name(i.name), template) for i in s.instances)
 
 
 @per_template

@@ -14,6 +14,8 @@ from dataclasses import replace
 from inteliplan.runtime.contract import Sighting, msg_unknown
 from inteliplan.runtime.contract.request import (  # noqa: F401  (the reader's parts, re-exported)
     Parts,
+    Request,
+    adjectives_before,
     content_words,
     correct_typos,
     read,
@@ -22,7 +24,7 @@ from inteliplan.runtime.contract.request import (  # noqa: F401  (the reader's p
     vocabulary,
 )
 from inteliplan.runtime.symbolic_world import base_name
-from inteliplan.runtime.template import Template
+from inteliplan.runtime.template import Template, per_template
 
 Feasibility = tuple[tuple[str, bool | None], ...]  # (object or kind, reachable; None: not seen)
 
@@ -69,6 +71,46 @@ def only_at_source(vision: tuple[Sighting, ...], feasibility: Feasibility,
         return vision, feasibility
     return _with_fewer(vision, tuple(replace(s, instances=()) if s.name in elsewhere else s for s in vision),
                        feasibility)
+
+
+def only_described(vision: tuple[Sighting, ...], feasibility: Feasibility,
+                   request: Request) -> tuple[tuple[Sighting, ...], Feasibility]:
+    """A kind the request describes by a word that tells the template's objects apart ("the spicy
+    crisps": `spicy`, `adjectives_before`) keeps only the candidates that word describes; with
+    none left it reads as not seen, since one it does not describe is not what was asked for
+    (the multigrain chips for "the spicy crisps"), and the one asked for may lie out of view. A
+    word that describes no object ("a quick bite") rules none out."""
+    template, said = request.template, adjectives_before(request)
+    if not said:
+        return vision, feasibility
+    out = tuple(replace(s, instances=tuple(i for i in s.instances
+                                           if said[s.name] in described_by(base_name(i.name), template)))
+                if s.is_category and s.name in said and tells_apart(said[s.name], template) else s
+                for s in vision)
+    return _with_fewer(vision, out, feasibility)
+
+
+def tells_apart(word: str, template: Template) -> bool:
+    """Whether a word describes one of the template's objects ("yellow": the sponge), so that it
+    can rule candidates out."""
+    return any(word in described_by(o, template) for o in template.objects)
+
+
+def described_by(obj: str, template: Template) -> frozenset[str]:
+    """The words that say what an object is or is like: its attributes' names and phrases
+    ("cold", "something fizzy"), and its own phrases and aliases."""
+    return _descriptions(template).get(obj, frozenset())
+
+
+@per_template
+def _descriptions(template: Template) -> dict[str, frozenset[str]]:
+    out = {}
+    for obj, spec in template.objects.items():
+        texts = [*spec.phrases, *spec.aliases, obj.replace("_", " ")]
+        for a in spec.attributes:
+            texts += [a.replace("_", " "), *template.attributes[a].phrases] if a in template.attributes else []
+        out[obj] = content_words(" ".join(texts), template)
+    return out
 
 
 def _with_fewer(vision: tuple[Sighting, ...], out: tuple[Sighting, ...],

@@ -13,6 +13,7 @@ from inteliplan.runtime.grounding import (
     correct_typos,
     extract_mentions,
     only_at_source,
+    only_described,
     read,
     ruled_out,
     vocabulary,
@@ -209,6 +210,7 @@ def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: st
                                      excluded)
     if not history:  # as the runtime's episode does it
         vision, feas = only_at_source(vision, feas, read(user, ctx.template).source)
+    vision, feas = only_described(vision, feas, read(history[0].user if history else user, ctx.template))
     opened = tuple(c for c in ctx.template.containers if c not in state.closed)
     inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding, opened), history)
     if isinstance(reply, Plan) and goal is not None:

@@ -208,9 +208,12 @@ class Request:
     def asks_an_act(self) -> bool:
         """Whether the text has a verb or a word of motion ("bring me something", "come over"), or
         says stop or leaves a choice: a text with none ("I'm studying late and need to stay
-        sharp") asks no act the robot knows, where it names no thing or place either."""
-        cues = self.cues
-        return bool(self.template.lang.verb.search(self.text) or cues.stop or cues.any_choice)
+        sharp") asks no act the robot knows, where it names no thing or place either. A particle of
+        motion alone (the language's `particles`: "I knocked my coffee over") asks none."""
+        cues, lang = self.cues, self.template.lang
+        particles = set(lang.words["particles"])
+        acts = any(m.group(0).lower() not in particles for m in lang.verb.finditer(self.text))
+        return bool(acts or cues.stop or cues.any_choice)
 
     @cached_property
     def directions(self) -> bool:

@@ -244,6 +244,26 @@ def test_a_kind_named_with_where_it_is_has_its_candidates_there(kitchen):
     assert only_at_source((there,), (), source) == ((there,), ())
 
 
+def test_a_kind_described_by_a_word_keeps_the_candidates_it_describes(kitchen):
+    """"the spicy crisps" with only the multigrain chips in view reads as not seen (it once
+    planned the multigrain chips and reported success); a word that describes no object ("a
+    quick bite") rules none out."""
+    from inteliplan.runtime.contract import Instance, Sighting
+    from inteliplan.runtime.grounding import only_described
+
+    plain, hot = Instance("multigrain_chips", "far_counter"), Instance("jalapeno_chips", "drawer")
+    chips = Sighting("chips", (plain,), True)
+    vision, feasibility = only_described((chips,), (("multigrain_chips", True),),
+                                         R.read("get me the spicy crisps", kitchen))
+    assert vision == (Sighting("chips", (), True),) and feasibility == (("chips", None),)
+    both = Sighting("chips", (plain, hot), True)
+    vision, _ = only_described((both,), (), R.read("get me the spicy crisps", kitchen))
+    assert vision == (Sighting("chips", (hot,), True),)
+    assert only_described((chips,), (), R.read("get me the crisps", kitchen)) == ((chips,), ())
+    food = Sighting("food", (Instance("apple", "table"),), True)
+    assert only_described((food,), (), R.read("I could use a quick bite", kitchen))[0] == (food,)
+
+
 @pytest.mark.parametrize(("text", "targets"), [
     ("pick up the apple and put it in the bowl", {"apple": "bowl"}),  # "it": the thing before
     ("grab the redbull from the table and throw it in the trash", {"redbull": "trash"}),
@@ -511,6 +531,10 @@ def test_a_text_that_asks_no_act_and_names_nothing_is_asked_about(kitchen):
     assert unknown_request("come here", kitchen, None) is None
     assert unknown_request("bring me something", kitchen, None) is None
     assert unknown_request("stop", kitchen, None) is None
+    # a particle of motion alone is no act: it once drove to the person and reported success
+    assert unknown_request("I just knocked my coffee over on the counter", kitchen, None)
+    assert unknown_request("come over", kitchen, None) is None
+    assert unknown_request("turn around", kitchen, None) is None
 
 
 def test_a_cued_thing_the_speaker_wants_after_the_scene_is_brought(kitchen):
