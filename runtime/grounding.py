@@ -16,6 +16,7 @@ from inteliplan.runtime.contract.request import (  # noqa: F401  (the reader's p
     Parts,
     Request,
     adjectives_before,
+    attributes_after,
     content_words,
     correct_typos,
     read,
@@ -76,17 +77,21 @@ def only_at_source(vision: tuple[Sighting, ...], feasibility: Feasibility,
 def only_described(vision: tuple[Sighting, ...], feasibility: Feasibility,
                    request: Request) -> tuple[tuple[Sighting, ...], Feasibility]:
     """A kind the request describes by a word that tells the template's objects apart ("the spicy
-    crisps": `spicy`, `adjectives_before`) keeps only the candidates that word describes; with
-    none left it reads as not seen, since one it does not describe is not what was asked for
-    (the multigrain chips for "the spicy crisps"), and the one asked for may lie out of view. A
-    word that describes no object ("a quick bite") rules none out."""
-    template, said = request.template, adjectives_before(request)
+    crisps": `spicy`, `adjectives_before`; "something crunchy and salty": `salty`,
+    `attributes_after`) keeps only the candidates each such word describes; with none left it
+    reads as not seen, since one it does not describe is not what was asked for (the multigrain
+    chips for "the spicy crisps"), and the one asked for may lie out of view. A word that
+    describes no object ("a quick bite") rules none out."""
+    template, said = request.template, {}
+    for words in (adjectives_before(request), attributes_after(request)):
+        for kind, word in words.items():
+            if tells_apart(word, template):
+                said.setdefault(kind, []).append(word)
     if not said:
         return vision, feasibility
-    out = tuple(replace(s, instances=tuple(i for i in s.instances
-                                           if said[s.name] in described_by(base_name(i.name), template)))
-                if s.is_category and s.name in said and tells_apart(said[s.name], template) else s
-                for s in vision)
+    fits = lambda name, words: all(w in described_by(base_name(name), template) for w in words)  # noqa: E731
+    out = tuple(replace(s, instances=tuple(i for i in s.instances if fits(i.name, said[s.name])))
+                if s.is_category and s.name in said else s for s in vision)
     return _with_fewer(vision, out, feasibility)
 
 

@@ -157,8 +157,10 @@ class SentenceEncoder:
 class GuessConfig:
     # Tuned on examples/unlisted_words_dev.jsonl, bench/stress_tasks.jsonl and the dev file
     # (bench/guess.py --show): requests that name nothing ("bring me something", "look", "what
-    # can you do?") stay below, or within the margin of a different answer.
-    threshold: float = 0.42  # the best candidate's cosine at least this
+    # can you do?") stay below, or within the margin of a different answer. 0.40, not 0.42, with
+    # the household file too: one more right guess ("my stomach is growling": food at 0.406), no
+    # wrong one more (26 guesses from 48 requests the lists do not read; 1 wrong at both).
+    threshold: float = 0.40  # the best candidate's cosine at least this
     margin: float = 0.08  # and this far ahead of the best different answer
     # An answer leaves the choice to the robot where it lies this close to one of the language's
     # `choice_answers`, and this much closer than to any of its `other_answers` (tuned on

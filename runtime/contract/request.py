@@ -975,6 +975,25 @@ def adjectives_before(request: Request) -> dict[str, str]:
     return out
 
 
+def attributes_after(request: Request) -> dict[str, str]:
+    """Kind -> the name of an attribute joined to the kind's words by the language's `and_words`
+    right after them ("something crunchy and salty": `salty`): the thing is that too. Only an
+    attribute's own name counts, so that "a drink and apple" names two things, and one that leads
+    a thing's words describes that ("a snack and cold drink")."""
+    template, text, out = request.template, request.text, {}
+    ands = set(template.lang.words["and_words"])
+    names = {a.replace("_", " ") for a in template.attributes}
+    starts = {s.start for s in request.spans}
+    for span in request.spans:
+        m = re.match(r"\s*(\S+)\s+([\w']+)", text[span.end:])
+        if span.sort != "kind" or m is None or m.group(1).lower() not in ands or m.group(2).lower() not in names:
+            continue
+        end = span.end + m.end()
+        if end + len(text[end:]) - len(text[end:].lstrip()) not in starts:
+            out.setdefault(span.name, m.group(2).lower())
+    return out
+
+
 def partly_named(request: Request) -> str | None:
     """The one object a request that names none names in part: a phrase led by an article whose
     last word, and each of whose words that belong to one object, belong to that object ("toss

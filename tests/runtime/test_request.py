@@ -262,6 +262,12 @@ def test_a_kind_described_by_a_word_keeps_the_candidates_it_describes(kitchen):
     assert only_described((chips,), (), R.read("get me the crisps", kitchen)) == ((chips,), ())
     food = Sighting("food", (Instance("apple", "table"),), True)
     assert only_described((food,), (), R.read("I could use a quick bite", kitchen))[0] == (food,)
+    # an attribute's name after "and" describes the kind's thing too; before a thing's words, that thing
+    crunchy = Sighting("crunchy", (Instance("apple", "table"), Instance("rice_chips", "drawer")), True)
+    vision, _ = only_described((crunchy,), (), R.read("something crunchy and salty would hit the spot", kitchen))
+    assert vision == (Sighting("crunchy", (Instance("rice_chips", "drawer"),), True),)
+    assert R.attributes_after(R.read("a snack and cold drink", kitchen)) == {}
+    assert R.attributes_after(R.read("bring me a drink and apple", kitchen)) == {}
 
 
 @pytest.mark.parametrize(("text", "targets"), [
