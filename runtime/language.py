@@ -103,8 +103,9 @@ class Language:
 
     @cached_property
     def clause_break(self) -> re.Pattern[str]:
-        """Where a negation's reach ends: punctuation, or a word that starts another clause."""
-        return re.compile(rf"[,;.!?]|\b(?:{self._alternatives('clause_breaks')})\b", re.I)
+        """Where a negation's reach ends: punctuation, a list's marker ("(b)", "2)"), or a word
+        that starts another clause."""
+        return re.compile(rf"[,;.!?]|\(?\b(?:\d{{1,2}}|[a-z])\)|\b(?:{self._alternatives('clause_breaks')})\b", re.I)
 
     @cached_property
     def prohibition(self) -> re.Pattern[str]:

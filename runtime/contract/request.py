@@ -292,6 +292,11 @@ def _steps(request: Request) -> tuple[Step, ...]:
         # it (not "... and move it to the table")
         led = (template.lang.motion.match(text[a:b].lstrip(" ,;.!?")) is not None
                and not _names_thing(request, a, b) and not _words_in(text[a:b], template.lang, "object_pronouns"))
+        # a thing sent to a place with no verb, after a step that has its own place ("bin the
+        # sponge, mug to table"): a step of its own; not so "bring the tea and the water bottle
+        # to the table", one step with one place
+        led = led or bool(clauses and _names_thing(request, a, b) and not verb(verbs)
+                          and _sent_with_words(text[a:b], template) and _has_own_place(request, *clauses[-1]))
         verbless = clauses and (not verb(verbs) or _points_back(request, a, b, verbs)
                                 or _particles_only(request, a, b, verbs) and not _names_place(request, *clauses[-1]))
         before = clauses and not verb(_masked(text, request.spans, *clauses[-1]))
@@ -361,6 +366,15 @@ def _particles_only(request: Request, a: int, b: int, verbs: str) -> bool:
     words = list(lang.verb.finditer(verbs))
     return bool(words) and all(lang.motion.fullmatch(m.group(0)) and a + len(verbs[:m.start()].rstrip()) in ends
                                for m in words)
+
+
+def _has_own_place(request: Request, a: int, b: int) -> bool:
+    """Does the clause send its thing somewhere by itself: it names a place but the person
+    ("bring me the tea and the water to the table" is one step), or throws away ("bin the
+    sponge")?"""
+    user = request.template.user
+    return (any(a <= s.start < b and s.sort == "place" and s.name != user for s in request.spans)
+            or read_cues(request.text[a:b], request.template.lang).disposal)
 
 
 def _names_place(request: Request, a: int, b: int) -> bool:
@@ -1253,11 +1267,19 @@ def parts_in_view(request: Request, held: str | None, seen: dict[str, frozenset[
     """`parts_with_held`, where a step that brings a thing names the one place vision sees it
     stand at (`seen`: a mention's name -> the places of its instances): the place says which
     things ("could I have a couple of the drinks on the table"), not where they go, and the
-    person is their target. A thing cannot be brought to where it already is."""
+    person is their target. A thing cannot be brought to where it already is. Where the step
+    sends another thing there that stands elsewhere, the place is where they all go ("I want
+    the red bull and the orange, both on the table", the red bull on it)."""
     parts = parts_with_held(request, held)
     user = request.template.user
-    brought = {n for s in request.steps if s.intent == "deliver" for n in s.mentions}
-    there = {n for n, t in parts.targets.items() if n in brought and t != user and seen.get(n) == frozenset({t})}
+    there: set[str] = set()
+    for step in request.steps:
+        if step.intent != "deliver":
+            continue
+        for place in {parts.targets[n] for n in step.mentions if n in parts.targets} - {user}:
+            sent = [n for n in step.mentions if parts.targets.get(n) == place]
+            if all(seen.get(n) == frozenset({place}) for n in sent):
+                there |= set(sent)
     if not there:
         return parts
     targets = {n: user if n in there else t for n, t in parts.targets.items()}

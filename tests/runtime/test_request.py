@@ -398,11 +398,25 @@ def test_a_place_after_a_cue_tells_of_the_scene(kitchen):
     assert R.read("could you put something sweet on the table", kitchen).parts.targets == {"sweet": "table"}
 
 
+@pytest.mark.parametrize(("text", "targets"), [
+    ("(a) bin the sponge (b) mug to table", {"sponge": "trash", "mug": "table"}),  # a list's markers cut
+    ("bin the sponge, mug to table", {"sponge": "trash", "mug": "table"}),  # a verbless part, its own place
+    ("bring the tea and the water bottle to the table", {"tea": "table", "water_bottle": "table"}),
+    ("bring me the seven up, and after that go back to where you started", {"seven_up": "user"}),
+])
+def test_each_part_of_a_list_goes_where_it_says(kitchen, text, targets):
+    assert R.read(text, kitchen).parts.targets == targets
+
+
 def test_a_place_where_the_thing_already_stands_says_which_things(kitchen):
     request = R.read("could I have a couple of the drinks on the table", kitchen)
     assert request.parts.targets == {"drink": "table"}  # by the words alone
     assert R.parts_in_view(request, None, {"drink": frozenset({"table"})}).targets == {"drink": "user"}
     assert R.parts_in_view(request, None, {"drink": frozenset({"table", "far_counter"})}).targets == {"drink": "table"}
+    # another thing the step sends there stands elsewhere: the place is where both go
+    both = R.read("I want the red bull and the orange, both on the table please", kitchen)
+    seen = {"redbull": frozenset({"table"}), "orange": frozenset({"close_counter"})}
+    assert R.parts_in_view(both, None, seen).targets == {"redbull": "table", "orange": "table"}
 
 
 def test_a_thing_sent_by_words_the_robot_does_not_know_is_unknown(kitchen):
