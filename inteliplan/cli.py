@@ -6,6 +6,7 @@ loads the runtime alone and never the data generator or the trainer.
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import errno
 import importlib
@@ -49,8 +50,20 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt_again(unraisable) -> None:
+    """A Ctrl-C that lands in a callback the interpreter runs for itself (a weakref's, while a
+    module is imported) is "ignored", with a traceback, and the job goes on: it is the person's
+    Ctrl-C all the same, so it stops the job as any other (once the job is over, SIGINT is
+    ignored and so is this)."""
+    if issubclass(unraisable.exc_type, KeyboardInterrupt):
+        _thread.interrupt_main()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the program itself, not a caller in the same process
+        sys.unraisablehook = _interrupt_again
         try:
             return _main(sys.argv[1:])
         finally:  # the job is over: a Ctrl-C while the interpreter shuts down is no crash

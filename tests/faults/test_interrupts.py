@@ -217,3 +217,21 @@ def test_a_full_disk_leaves_the_earlier_output_whole(small_disk):
     _full("plan --record", (*PLAN, "--record", str(disk / "frames")), disk / "frames", recording_complete, limit)
     _full("plan --lerobot", (*PLAN, "--lerobot", str(disk / "episodes")), disk / "episodes",
           lambda f: episodes_in(f) == 1, limit)
+
+
+def test_a_ctrl_c_the_interpreter_would_ignore_still_interrupts(monkeypatch):
+    """A SIGINT that lands in a weakref's callback during an import is "ignored" by Python with a
+    traceback on stderr (once seen in `test_ctrl_c_in_train`); the program's hook makes it an
+    interruption of the main thread instead, and leaves any other such error to Python's."""
+    import types
+
+    from inteliplan import cli as program
+
+    seen = []
+    monkeypatch.setattr("sys.__unraisablehook__", seen.append)
+    other = types.SimpleNamespace(exc_type=ValueError)
+    program._interrupt_again(other)
+    assert seen == [other]
+    with pytest.raises(KeyboardInterrupt):
+        program._interrupt_again(types.SimpleNamespace(exc_type=KeyboardInterrupt))
+        time.sleep(5)  # the interruption arrives in the main thread within this
