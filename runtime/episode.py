@@ -27,7 +27,7 @@ from inteliplan.runtime.contract.request import (
     read_cues,
 )
 from inteliplan.runtime.errors import UserInputError
-from inteliplan.runtime.grounding import only_at_source, only_described, without_ruled_out
+from inteliplan.runtime.grounding import as_asked
 from inteliplan.runtime.judgement import (
     NO_PARTS,
     PARTIAL,
@@ -308,11 +308,8 @@ def _as_choice(guesser: Guesser, answer: str, asked: C.Turn, template: Template,
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,
            excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS, policy: str = "ask") -> str:
     t0 = time.perf_counter()
-    vision, feasibility = without_ruled_out(*robot.observe(tuple(mentions)), excluded)
-    if not history:  # guidance may have moved a thing since, or said where else to look
-        vision, feasibility = only_at_source(vision, feasibility, read(user, planner.template).source)
-    task = read(history[0].user if history else user, planner.template)
-    vision, feasibility = only_described(vision, feasibility, task)
+    task = history[0].user if history else user
+    vision, feasibility = as_asked(*robot.observe(tuple(mentions)), excluded, task, user, not history, planner.template)
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")

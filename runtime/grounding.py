@@ -58,6 +58,19 @@ def without_ruled_out(vision: tuple[Sighting, ...], feasibility: Feasibility,
     return _with_fewer(vision, out, feasibility)
 
 
+def as_asked(vision: tuple[Sighting, ...], feasibility: Feasibility, excluded: frozenset[str], task: str,
+             user: str, first: bool, template: Template) -> tuple[tuple[Sighting, ...], Feasibility]:
+    """A round's vision and feasibility narrowed as the person asked, the same in the runtime's
+    episode and in datagen's rounds: what they ruled out gone (`without_ruled_out`), in the first
+    round a kind said to be at a place kept there (`only_at_source`: guidance may have moved a
+    thing since, or said where else to look), and a kind the task (its first text) describes kept
+    to what fits (`only_described`). `user`: this round's text."""
+    vision, feasibility = without_ruled_out(vision, feasibility, excluded)
+    if first:
+        vision, feasibility = only_at_source(vision, feasibility, read(user, template).source)
+    return only_described(vision, feasibility, read(task, template))
+
+
 def only_at_source(vision: tuple[Sighting, ...], feasibility: Feasibility,
                    source: str | None) -> tuple[tuple[Sighting, ...], Feasibility]:
     """A kind the request says where to find ("I keep my snacks in the drawer, bring me one"), of
@@ -89,8 +102,8 @@ def only_described(vision: tuple[Sighting, ...], feasibility: Feasibility,
                 said.setdefault(kind, []).append(word)
     if not said:
         return vision, feasibility
-    fits = lambda name, words: all(w in described_by(base_name(name), template) for w in words)  # noqa: E731
-    out = tuple(replace(s, instances=tuple(i for i in s.instances if fits(i.name, said[s.name])))
+    out = tuple(replace(s, instances=tuple(i for i in s.instances
+                                           if set(said[s.name]) <= described_by(base_name(i.name), template)))
                 if s.is_category and s.name in said else s for s in vision)
     return _with_fewer(vision, out, feasibility)
 

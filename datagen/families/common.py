@@ -10,14 +10,11 @@ from inteliplan.datagen.phrases import Phrases, load_phrases
 from inteliplan.runtime import contract as C
 from inteliplan.runtime.contract import Action, Plan, PromptInputs, Turn
 from inteliplan.runtime.grounding import (
+    as_asked,
     correct_typos,
     extract_mentions,
-    only_at_source,
-    only_described,
-    read,
     ruled_out,
     vocabulary,
-    without_ruled_out,
 )
 from inteliplan.runtime.symbolic_world import (
     HAND,
@@ -204,13 +201,10 @@ def fetch_actions(state: WorldState, obj: str, user: str) -> list[Action]:
 def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: str,
                state: WorldState, mentions, reply: C.Reply, goal: Goal | None,
                history: tuple[Turn, ...] = (), out_of_view=frozenset(), ids=()) -> Round:
-    # What the person ruled out leaves the candidates, as the runtime's episode does it.
+    # What the person ruled out leaves the candidates, and the rest as the runtime's episode does it.
     excluded = frozenset().union(*(ruled_out(x, ctx.template) for x in (*(h.user for h in history), user)))
-    vision, feas = without_ruled_out(*observe(ctx.template, state, tuple(mentions), frozenset(out_of_view)),
-                                     excluded)
-    if not history:  # as the runtime's episode does it
-        vision, feas = only_at_source(vision, feas, read(user, ctx.template).source)
-    vision, feas = only_described(vision, feas, read(history[0].user if history else user, ctx.template))
+    vision, feas = as_asked(*observe(ctx.template, state, tuple(mentions), frozenset(out_of_view)), excluded,
+                            history[0].user if history else user, user, not history, ctx.template)
     opened = tuple(c for c in ctx.template.containers if c not in state.closed)
     inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding, opened), history)
     if isinstance(reply, Plan) and goal is not None:

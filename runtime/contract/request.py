@@ -999,11 +999,9 @@ def attributes_after(request: Request) -> dict[str, str]:
     names = {a.replace("_", " ") for a in template.attributes}
     starts = {s.start for s in request.spans}
     for span in request.spans:
-        m = re.match(r"\s*(\S+)\s+([\w']+)", text[span.end:])
-        if span.sort != "kind" or m is None or m.group(1).lower() not in ands or m.group(2).lower() not in names:
-            continue
-        end = span.end + m.end()
-        if end + len(text[end:]) - len(text[end:].lstrip()) not in starts:
+        m = re.match(r"\s*(\S+)\s+([\w']+)\s*", text[span.end:])  # its end: where a next thing starts
+        if (span.sort == "kind" and m is not None and m.group(1).lower() in ands and m.group(2).lower() in names
+                and span.end + m.end() not in starts):
             out.setdefault(span.name, m.group(2).lower())
     return out
 
