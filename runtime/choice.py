@@ -17,6 +17,7 @@ keeps its question: its instances differ only by where they stand, which the per
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from inteliplan.runtime.contract import PromptInputs, Sighting
@@ -27,6 +28,8 @@ from inteliplan.runtime.grounding import described_by, tells_apart
 from inteliplan.runtime.language import Language
 from inteliplan.runtime.symbolic_world import base_name
 from inteliplan.runtime.template import AMBIGUITY, Template, per_template
+
+Closest = Callable[[str, list[str]], "str | None"]  # (request, object names) -> the one it means
 
 
 @dataclass(frozen=True)
@@ -50,18 +53,21 @@ def check_policy(policy: str) -> str:
     return policy
 
 
-def choose_candidates(inputs: PromptInputs, template: Template,
-                      counts: dict[str, int] | None = None) -> tuple[PromptInputs, tuple[Choice, ...]]:
+def choose_candidates(inputs: PromptInputs, template: Template, counts: dict[str, int] | None = None,
+                      closest: Closest | None = None) -> tuple[PromptInputs, tuple[Choice, ...]]:
     """The round's inputs with one candidate taken for each kind the person has not decided, and
     what was taken; where the task counts a kind ("two drinks", `counts`), that many, which the
     rules then require (`contract.chosen_instances`). Untouched: a kind the person chose from, one
     the task asks all of ("all the drinks"), one with no more candidates than asked for, and one
-    whose candidates all lie out of reach (the planner says so)."""
+    whose candidates all lie out of reach (the planner says so). `closest` (a sentence encoder's,
+    `Guesser.closest`) ranks the candidates the request's words fit equally well by what the
+    request means ("something soothing to drink": the tea), where it tells them apart."""
     if read_cues(first_request(inputs), template.lang).every:
         return inputs, ()
     decided = chosen_instances(inputs, template)
     reach = dict(inputs.feasibility)
-    words = content_words(" ".join(round_texts(inputs)), template)
+    texts = round_texts(inputs)
+    words = content_words(" ".join(texts), template) - _ruled_out_words(texts, template)
     vision, dropped, choices = [], set(), []
     adjectives = adjectives_before(read(first_request(inputs), template))
     for s in inputs.vision:
@@ -70,7 +76,9 @@ def choose_candidates(inputs: PromptInputs, template: Template,
                 or all(reach.get(i.name) is False for i in s.instances)):
             vision.append(s)
             continue
-        taken = _best(s, words, reach, inputs.state.location, template, n) if _may_fit(s, adjectives, template) else ()
+        meant = _meant(s, first_request(inputs), words, template, closest)
+        taken = _best(s, words, reach, inputs.state.location, template, n, meant) if _may_fit(
+            s, adjectives, template) else ()
         if not taken:
             vision.append(s)
             continue
@@ -85,12 +93,34 @@ def choose_candidates(inputs: PromptInputs, template: Template,
     return replace(inputs, vision=tuple(vision), feasibility=feasibility), tuple(choices)
 
 
-def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: Template, n: int = 1) -> tuple:
-    """The `n` candidates to take, best first; none where the request describes its thing and
-    no candidate fits."""
+def _wanted(s: Sighting, words: frozenset[str], template: Template) -> frozenset[str]:
+    """The request's words beside the kind's own ("something cold to drink": `cold`)."""
     own = template.kinds().get(s.name)
-    wanted = words - content_words(" ".join(own.phrases) if own else s.name, template)
-    fits = [len(wanted & described_by(base_name(i.name), template)) for i in s.instances]
+    return words - content_words(" ".join(own.phrases) if own else s.name, template)
+
+
+def _fits(s: Sighting, words: frozenset[str], template: Template) -> list[int]:
+    """For each candidate, how many of the request's words describe it."""
+    wanted = _wanted(s, words, template)
+    return [len(wanted & described_by(base_name(i.name), template)) for i in s.instances]
+
+
+def _meant(s: Sighting, text: str, words: frozenset[str], template: Template, closest: Closest | None) -> str | None:
+    """The object the request means, of the candidates its words fit best, where the sentence
+    encoder tells them apart: only for a request with words beside the kind's own ("bring me a
+    drink" leaves the choice to reach and distance)."""
+    if closest is None or not s.is_category or not _wanted(s, words, template):
+        return None
+    fits = _fits(s, words, template)
+    top = [base_name(i.name) for i, k in zip(s.instances, fits, strict=True) if k == max(fits)]
+    return closest(text, top) if len(set(top)) > 1 else None
+
+
+def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: Template, n: int = 1,
+          meant: str | None = None) -> tuple:
+    """The `n` candidates to take, best first (`meant`: the object the request means, first of
+    those it fits equally well); none where the request describes its thing and no candidate fits."""
+    wanted, fits = _wanted(s, words, template), _fits(s, words, template)
     if max(fits) == 0 and wanted & _describing_words(template):
         return ()
     stands = _stand_points(template)
@@ -98,7 +128,8 @@ def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: 
     def rank(k: int):
         i = s.instances[k]
         far = math.dist(stands[here], stands[i.location]) if here in stands and i.location in stands else math.inf
-        return (-fits[k], {True: 0, None: 1, False: 2}[reach.get(i.name)], i.location != here, far, k)
+        return (-fits[k], base_name(i.name) != meant, {True: 0, None: 1, False: 2}[reach.get(i.name)],
+                i.location != here, far, k)
 
     return tuple(s.instances[k] for k in sorted(range(len(s.instances)), key=rank)[:n])
 
@@ -113,6 +144,17 @@ def _may_fit(s: Sighting, adjectives: dict[str, str], template: Template) -> boo
     if said is None or not tells_apart(said, template):
         return True
     return any(said in described_by(base_name(i.name), template) for i in s.instances)
+
+
+def _ruled_out_words(texts, template: Template) -> frozenset[str]:
+    """The words of the kinds the person ruled out ("I don't want anything salty": `salty`), which
+    say what the thing is not like, not what it is."""
+    ruled = frozenset().union(*(read(t, template).excluded for t in texts))
+    if not ruled:
+        return frozenset()
+    return frozenset().union(*(content_words(" ".join((name.replace("_", " "), *kind.phrases)), template)
+                               for name, kind in template.kinds().items()
+                               if template.members(name) and set(template.members(name)) <= ruled))
 
 
 @per_template

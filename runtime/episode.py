@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from inteliplan.runtime import contract as C
-from inteliplan.runtime.choice import check_policy, choose_candidates
+from inteliplan.runtime.choice import Closest, check_policy, choose_candidates
 from inteliplan.runtime.contract.request import (
     Parts,
     Request,
@@ -107,7 +107,7 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
             episode.status = "timeout"
             return episode
         outcome = _round(planner, robot, user, mentions, history, index, episode, say, recorder, excluded, parts,
-                         policy)
+                         policy, guesser.closest if guesser is not None else None)
         own = episode.rounds[-1].planned_by == "runtime"  # its own look: the planner's rounds are all to come
         opened = _opened(episode.rounds[-1]) if outcome == "done" and not history and (index < limit or own) else None
         if opened is not None:  # what it asked for may lie in there: plan the request anew from what is seen now
@@ -264,7 +264,7 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
     but the person's and the hand is empty ("I could use something to perk me up"), and the
     encoder is sure; the robot says how it read it."""
     template = request.template
-    guess = guesser.guess(request.text) if may_guess(request, holding) else None
+    guess = guesser.guess(request.text, request.excluded) if may_guess(request, holding) else None
     if guess is None:
         return []
     lang = template.lang
@@ -306,16 +306,18 @@ def _as_choice(guesser: Guesser, answer: str, asked: C.Turn, template: Template,
 
 
 def _round(planner, robot, user, mentions, history, index, episode, say, recorder=None,
-           excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS, policy: str = "ask") -> str:
+           excluded: frozenset[str] = frozenset(), parts: Parts = NO_PARTS, policy: str = "ask",
+           closest: Closest | None = None) -> str:
     t0 = time.perf_counter()
     task = history[0].user if history else user
-    vision, feasibility = as_asked(*robot.observe(tuple(mentions)), excluded, task, user, not history, planner.template)
+    vision, feasibility = as_asked(*robot.observe(tuple(mentions)), excluded, task, user, tuple(history),
+                                   planner.template)
     t1 = time.perf_counter()
     inputs = C.PromptInputs(user, vision, feasibility, robot.robot_state(), tuple(history))
     say(f"[round {index}] sees: {C.render_vision(vision)} | reach: {C.render_feasibility(feasibility)}")
     choices: tuple = ()
     if policy == "choose":
-        inputs, choices = choose_candidates(inputs, planner.template, parts.counts)
+        inputs, choices = choose_candidates(inputs, planner.template, parts.counts, closest)
         vision, feasibility = inputs.vision, inputs.feasibility
         for choice in choices:
             say(f"robot: {choice.message(planner.template.lang)}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from inteliplan.runtime.contract import Sighting, msg_unknown
+from inteliplan.runtime.contract import Sighting, Turn, classify_message, msg_unknown
 from inteliplan.runtime.contract.request import (  # noqa: F401  (the reader's parts, re-exported)
     Parts,
     Request,
@@ -59,16 +59,34 @@ def without_ruled_out(vision: tuple[Sighting, ...], feasibility: Feasibility,
 
 
 def as_asked(vision: tuple[Sighting, ...], feasibility: Feasibility, excluded: frozenset[str], task: str,
-             user: str, first: bool, template: Template) -> tuple[tuple[Sighting, ...], Feasibility]:
+             user: str, history: tuple[Turn, ...], template: Template) -> tuple[tuple[Sighting, ...], Feasibility]:
     """A round's vision and feasibility narrowed as the person asked, the same in the runtime's
     episode and in datagen's rounds: what they ruled out gone (`without_ruled_out`), in the first
     round a kind said to be at a place kept there (`only_at_source`: guidance may have moved a
-    thing since, or said where else to look), and a kind the task (its first text) describes kept
-    to what fits (`only_described`). `user`: this round's text."""
+    thing since, or said where else to look), a kind the task (its first text) describes kept
+    to what fits (`only_described`), and a kind the last question did not ask about kept to the
+    candidates the answer names (`answered_beside`). `user`: this round's text."""
     vision, feasibility = without_ruled_out(vision, feasibility, excluded)
-    if first:
+    if not history:
         vision, feasibility = only_at_source(vision, feasibility, read(user, template).source)
+    else:
+        vision, feasibility = answered_beside(vision, feasibility, history[-1].robot, user, template)
     return only_described(vision, feasibility, read(task, template))
+
+
+def answered_beside(vision: tuple[Sighting, ...], feasibility: Feasibility, asked: str, answer: str,
+                    template: Template) -> tuple[tuple[Sighting, ...], Feasibility]:
+    """A kind the robot's question did not list, of which the answer names candidates, keeps
+    only those: "the apple and the coke", to "I found apple and banana. Which one?" of "a piece
+    of fruit and a drink", decides the drink too, and nobody is asked again."""
+    listed = set(classify_message(asked, template.lang).objects)
+    named = {n for n, is_kind in read(answer, template).mentions if not is_kind}
+    if not named:
+        return vision, feasibility
+    out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in named))
+                if s.is_category and not listed & {i.name for i in s.instances}
+                and any(base_name(i.name) in named for i in s.instances) else s for s in vision)
+    return _with_fewer(vision, out, feasibility)
 
 
 def only_at_source(vision: tuple[Sighting, ...], feasibility: Feasibility,

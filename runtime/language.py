@@ -26,7 +26,8 @@ _LISTS = ("delivery", "delivery_verbs", "disposal", "sides", "side_before", "sid
           "opening", "closing", "choice_answers", "other_answers", "whereabouts", "keeping",
           "object_pronouns", "all_idioms", "accompanying", "politeness", "benefactive", "bare_leads",
           "others", "third_persons", "held_words", "corrections", "fallbacks",
-          "place_pronouns", "grasping", "verb_leads", "infinitives", "sending", "particles", "and_words")
+          "place_pronouns", "grasping", "verb_leads", "infinitives", "sending", "particles", "and_words",
+          "subordinators")
 
 # What the robot says, by key, and the slots each sentence must hold (the code fills them; the
 # language file words them).

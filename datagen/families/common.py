@@ -204,7 +204,7 @@ def make_round(ctx: Ctx, family: str, category: str | None, index: int, user: st
     # What the person ruled out leaves the candidates, and the rest as the runtime's episode does it.
     excluded = frozenset().union(*(ruled_out(x, ctx.template) for x in (*(h.user for h in history), user)))
     vision, feas = as_asked(*observe(ctx.template, state, tuple(mentions), frozenset(out_of_view)), excluded,
-                            history[0].user if history else user, user, not history, ctx.template)
+                            history[0].user if history else user, user, tuple(history), ctx.template)
     opened = tuple(c for c in ctx.template.containers if c not in state.closed)
     inputs = PromptInputs(user, vision, feas, C.RobotState(state.robot_at, state.holding, opened), history)
     if isinstance(reply, Plan) and goal is not None:

@@ -10,7 +10,7 @@ from functools import cache
 
 from inteliplan.runtime.contract.grammar import Action
 from inteliplan.runtime.contract.inputs import IDENT_RE, Instance, PromptInputs
-from inteliplan.runtime.contract.rules import chosen_instances, unreachable_objects
+from inteliplan.runtime.contract.rules import chosen_instances, closed_source, unreachable_objects
 from inteliplan.runtime.language import Language, load_language
 from inteliplan.runtime.template import Template
 
@@ -115,9 +115,12 @@ def reply_messages(inputs: PromptInputs, template: Template | None = None) -> tu
     lang = template.lang if template else load_language()
     out = [msg_unreachable(lang, name) for name in unreachable_objects(inputs)]
     chosen = chosen_instances(inputs, template)
+    shut = template is not None and closed_source(inputs, template) is not None
     for s in inputs.vision:
         if s.name in chosen:
             continue  # the person has said which ("both", "any of them"): nothing to ask
+        if shut and not s.instances:
+            continue  # it may lie in the closed container the request names: the robot opens it
         if s.is_category and not s.instances:
             out.append(msg_nothing_in_category(lang, s.name))
         elif s.is_category and len(s.instances) > 1:

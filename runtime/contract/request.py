@@ -506,13 +506,19 @@ def _last_step_start(text: str, things: list[Span], end: int, template: Template
     """Where the last step before `end` begins (`things`: those named before `end`): after the
     last clause break with a thing named before it and a word of its own after it, besides
     things and function words ("..., and then wipe the table with the sponge"); 0 where the text
-    before is one step ("bring me the apple and the banana, actually just bring me the coke")."""
+    before is one step ("bring me the apple and the banana, actually just bring me the coke").
+    A clause after the last thing is a step of its own where it points back to none ("bring me
+    the orange and then wipe... I mean bring the sponge" keeps the orange; "throw the sponge
+    away and then bring me a new one... actually just ..." takes the sponge back too)."""
     plain, blank = function_words(template), list(text)
     for a, b in [(s.start, s.end) for s in things] + [(a, b) for _, a, b, _ in _location_hits(text, template)]:
         blank[a:b] = " " * (b - a)
-    for m in reversed(list(template.lang.clause_break.finditer(text, 0, things[-1].start))):
-        own = set(re.findall(r"[a-z']+", "".join(blank[m.end():end]).lower())) - plain
-        if any(s.end <= m.start() for s in things) and own:
+    pointers = {*template.lang.words["object_pronouns"], *template.lang.words["empty_words"]}
+    for m in reversed(list(template.lang.clause_break.finditer(text, 0, end))):
+        words = set(re.findall(r"[a-z']+", "".join(blank[m.end():end]).lower()))
+        if m.start() >= things[-1].end and words & pointers:
+            continue
+        if any(s.end <= m.start() for s in things) and words - plain:
             return m.end()
     return 0
 
@@ -696,7 +702,8 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
         # what the need comes from is no thing wanted ("my mouth is on fire from these chips")
         found = [f for f in found if not _after_source(plain, f[0], template.lang)]
         objects = {n for _, n, k in found if not k}
-        found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)]
+        found = [f for f in found if f[2] or any(template.objects[f[1]].is_a(c) for _, c in cued)
+                 or _asked_in_clause(plain, f[0], template.lang)]
         found += [(p, c, True) for p, c in cued
                   if not any(template.objects[o].is_a(c) for o in objects)
                   and c not in {n for _, n, k in found if k}]
@@ -707,6 +714,16 @@ def _scan(text: str, template: Template) -> tuple[list[tuple[str, bool]], frozen
                        (p, name) in by_cue)
                   for p, name, is_kind in sorted(found))  # `plain` has one leading space
     return _narrowest(sorted(found), template), frozenset(excluded), spans
+
+
+def _asked_in_clause(plain: str, start: int, lang: Language) -> bool:
+    """Does a verb of an action stand before the thing at `start` in its own clause ("bring me
+    the orange and then wipe the table": the orange is asked for, though it cleans nothing; "I
+    spilled coke, bring me something to clean it" asks for no coke)?"""
+    starts, particles = [m.end() for m in lang.clause_break.finditer(plain, 0, start)], set(lang.words["particles"])
+    # a particle alone is no act ("I knocked over my glass of water, help me wipe it up")
+    verbs = lang.verb.finditer(plain, starts[-1] if starts else 0, start)
+    return any(m.group(0).lower() not in particles for m in verbs)
 
 
 def _after_source(plain: str, start: int, lang: Language) -> bool:
@@ -1078,11 +1095,13 @@ def unknown_phrases(text: str, template: Template, listed: bool = False) -> tupl
     joins = {",", ";", *template.lang.words["clause_breaks"], *template.lang.words["or_words"]}
     articles = template.lang.words["articles"]
     words, plain, things = vocabulary(template), function_words(template), thing_vocabulary(template)
-    politeness = set(template.lang.words["politeness"])
+    politeness, subordinate = set(template.lang.words["politeness"]), set(template.lang.words["subordinators"])
     out = []
     for i, (w, nxt) in enumerate(zip(tokens, tokens[1:], strict=False)):
         if w not in articles or nxt in known or not nxt.isalpha():
             continue
+        if listed and _clause_lead(tokens, i, joins) in subordinate:
+            continue  # a clause of when or why ("when you have a moment, ..."): no thing asked for
         run = list(itertools.takewhile(lambda t: t.isalpha() and t not in known, tokens[i + 1:]))
         # and the template's words that end the phrase ("the empty cans": no one thing's name)
         run += itertools.takewhile(lambda t: t in words and t not in plain, tokens[i + 1 + len(run):])
@@ -1095,6 +1114,12 @@ def unknown_phrases(text: str, template: Template, listed: bool = False) -> tupl
         if not listed or before or after_ok:
             out.append(" ".join((w, *run)))  # "the empty cans", the whole run of words it does not know
     return tuple(out)
+
+
+def _clause_lead(tokens: list[str], i: int, joins: set[str]) -> str | None:
+    """The first word of the clause that holds token `i`: after the last join before it."""
+    start = max((k + 1 for k in range(i) if tokens[k] in joins), default=0)
+    return tokens[start] if start < i else None
 
 
 @dataclass(frozen=True)
@@ -1497,6 +1522,12 @@ def _says_nothing(text: str, clause: Request, lang: Language) -> bool:
 
 def _words_in(text: str, lang: Language, key: str) -> bool:
     return bool(set(re.findall(r"[\w']+", text.lower())) & set(lang.words[key]))
+
+
+def clauses(text: str, template: Template) -> list[str]:
+    """The text's clauses, as the language's clause breaks cut it ("I have a long drive ahead",
+    "need to stay alert"); none empty."""
+    return [c.strip() for c in template.lang.clause_break.split(text) if c.strip()]
 
 
 def _clause(raw: str, start: int, template: Template, breaks: bool = True) -> str:

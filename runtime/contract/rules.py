@@ -105,6 +105,16 @@ def _named_source(inputs: PromptInputs, template: Template) -> str | None:
     return named[0] if len(named) == 1 else None
 
 
+def closed_source(inputs: PromptInputs, template: Template) -> str | None:
+    """The closed container the first round's request says its things come from ("get a bag
+    out of the drawer"): what it holds is out of view until the robot opens it, so a thing not
+    seen there is looked for, not asked about (every datagen round of the kind plans so)."""
+    if inputs.history:
+        return None
+    source = read(inputs.user, template).source
+    return source if source in template.containers and source not in inputs.state.open else None
+
+
 def undecided_candidates(inputs: PromptInputs, template: Template | None = None) -> tuple[str, ...]:
     """Where vision finds several things of a category the person asked for, the ones the round
     does not require: the person has not said which, so a plan takes none of them (every

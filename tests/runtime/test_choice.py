@@ -1,6 +1,7 @@
 """The ambiguity policy: `choose` takes one candidate of an undecided kind and says which."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -44,6 +45,35 @@ def test_the_requests_words_come_before_the_distance():
     assert _taken(_inputs("bring me the yellow drink")) == (["coke", "water_bottle"], [])
     assert _taken(_inputs("bring me a quick drink", at="far_counter"))[1] == ["coke"]
     assert _taken(_inputs("bring me a cold drink", at="far_counter"))[1] == ["coke"]
+
+
+def test_what_the_request_means_ranks_the_candidates_its_words_fit_equally():
+    """A sentence encoder's pick (`closest`) comes before the distance, where the request has
+    words beside the kind's own; a bare "a drink" is left to reach and distance."""
+    asked = []
+
+    def closest(text, names):
+        asked.append(sorted(names))
+        return "coke"
+
+    out, choices = choose_candidates(_inputs("something soothing to drink", at="table"), K, None, closest)
+    assert [t for c in choices for t in c.taken] == ["coke"] and asked == [["coke", "water_bottle"]]
+    asked.clear()
+    out, choices = choose_candidates(_inputs("bring me a drink", at="table"), K, None, closest)
+    assert [t for c in choices for t in c.taken] == ["water_bottle"] and asked == []
+    # The words' own fit comes first: only the candidates fitting best are the encoder's to rank.
+    out, choices = choose_candidates(_inputs("a still drink that soothes", at="far_counter"), K, None, closest)
+    assert [t for c in choices for t in c.taken] == ["water_bottle"] and asked == []
+
+
+def test_a_word_the_person_ruled_out_is_no_word_of_what_they_want():
+    """"I'm hungry but I don't want anything salty": `salty` describes no candidate left, yet the
+    request asks for none salty, so the robot takes one rather than asking."""
+    food = Sighting("food", (Instance("apple", "far_counter"), Instance("banana", "table")), True)
+    inputs = _inputs("I'm hungry but I don't want anything salty", vision=(food,),
+                     feasibility=(("apple", True), ("banana", True)))
+    assert _taken(inputs)[1] == ["banana"]
+    assert _taken(replace(inputs, user="I'm hungry, something salty"))[1] == []  # none is: it asks
 
 
 def test_what_the_person_decided_is_left_alone():

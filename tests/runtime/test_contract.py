@@ -194,7 +194,8 @@ def test_every_datagen_reply_keeps_the_decoding_rules(template, tmp_path):
             reply = C.parse_reply(meta["expected"])
             if isinstance(reply, C.Message):
                 messages += 1
-                assert reply.text in C.reply_messages(C.PromptInputs.from_dict(meta["inputs"])), reply.text
+                inputs = C.PromptInputs.from_dict(meta["inputs"])
+                assert reply.text in C.reply_messages(inputs, load_template(template)), reply.text
                 continue
             inputs = C.PromptInputs.from_dict(meta["inputs"])
             pre = Preconditions.for_round(inputs, load_template(template))
@@ -223,6 +224,19 @@ def test_reply_messages_say_only_what_the_inputs_make_true():
         C.msg_unreachable(EN, "apple"), C.msg_several(EN, "cup", twins.instances), C.msg_not_seen(EN, "mug"))
     twice = replace(answered, history=(*answered.history, C.Turn("the cup", C.msg_several(EN, "cup", twins.instances))))
     assert C.reply_messages(twice) == (C.msg_unreachable(EN, "apple"), C.msg_not_seen(EN, "mug"))
+
+
+def test_a_thing_from_a_closed_container_the_request_names_is_looked_for_not_asked_about():
+    """"Get a bag out of the drawer", the drawer shut and no bag in view: no message of a thing
+    not seen, so the plan opens the drawer (as every datagen round of the kind does); with the
+    drawer open, or after the first round, the robot may ask."""
+    bag = C.Sighting("bag")
+    inputs = C.PromptInputs("get a bag out of the drawer", (bag,), (("bag", None),), C.RobotState("home"))
+    assert C.msg_not_seen(EN, "bag") not in C.reply_messages(inputs, HSR)
+    opened = replace(inputs, state=C.RobotState("drawer", None, ("drawer",)))
+    assert C.msg_not_seen(EN, "bag") in C.reply_messages(opened, HSR)
+    later = replace(inputs, history=(C.Turn("get a bag out of the drawer", "<robot>: go(drawer), open(drawer)"),))
+    assert C.msg_not_seen(EN, "bag") in C.reply_messages(later, HSR)
 
 
 @pytest.mark.parametrize("text,kept,dropped", [

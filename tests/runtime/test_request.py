@@ -113,6 +113,14 @@ def test_spans_say_where_the_text_names_each_thing(kitchen):
     assert request.to_dict()["destinations"] == ["user"]
 
 
+def test_a_clause_of_when_or_why_names_no_thing_asked_for(kitchen):
+    """"when you have a moment, the pretzels ...": "a moment" is no item of a list beside the
+    pretzels; a thing listed in a clause of its own still is."""
+    assert R.read("when you have a moment, the pretzels should go on the far counter", kitchen).parts.unknown == ()
+    assert R.read("bring me the unicorn, the apple too", kitchen).parts.unknown == ("the unicorn",)
+    assert R.read("if you get a chance, bring me the coke and the unicorn", kitchen).parts.unknown == ("the unicorn",)
+
+
 @pytest.mark.parametrize(("text", "steps"), [
     ("Put the mug in the bowl, then come back to me",
      [("put", "Put the mug in the bowl", ("mug",), ("bowl",)), ("visit", "come back to me", (), ("user",))]),
@@ -268,6 +276,29 @@ def test_a_kind_described_by_a_word_keeps_the_candidates_it_describes(kitchen):
     assert vision == (Sighting("crunchy", (Instance("rice_chips", "drawer"),), True),)
     assert R.attributes_after(R.read("a snack and cold drink", kitchen)) == {}
     assert R.attributes_after(R.read("bring me a drink and apple", kitchen)) == {}
+
+
+def test_an_answer_naming_a_candidate_the_question_did_not_list_decides_that_kind_too(kitchen):
+    """To "I found apple and banana. Which one?" of "a piece of fruit and a drink", the answer
+    "the apple and the coke" leaves the drink one candidate: nobody is asked about it again. The
+    kind asked about is the planner's to read from the answer, as trained."""
+    from inteliplan.runtime.contract import Instance, Sighting
+    from inteliplan.runtime.grounding import answered_beside
+
+    fruit = Sighting("fruit", (Instance("apple", "far_counter"), Instance("banana", "close_counter")), True)
+    drink = Sighting("drink", (Instance("seven_up", "close_counter"), Instance("coke", "table")), True)
+    feasibility = (("apple", True), ("banana", True), ("seven_up", True), ("coke", True))
+    asked = "I found apple and banana. Which one would you like?"
+    vision, feas = answered_beside((fruit, drink), feasibility, asked, "the apple and the coke", kitchen)
+    assert vision == (fruit, Sighting("drink", (Instance("coke", "table"),), True))
+    assert ("seven_up", True) not in feas and ("apple", True) in feas
+    assert answered_beside((fruit, drink), feasibility, asked, "the apple", kitchen) == ((fruit, drink), feasibility)
+
+
+def test_words_the_lists_hold(kitchen):
+    """"gimme" gives (`delivery_verbs`); "lemon soda" is the sprite."""
+    assert R.read("gimme the red bull", kitchen).parts.targets == {"redbull": "user"}
+    assert R.read("bring me the lemon soda", kitchen).mentions == (("sprite", False),)
 
 
 @pytest.mark.parametrize(("text", "targets"), [
@@ -500,6 +531,13 @@ def test_a_thing_taken_back_is_not_asked_for(kitchen):
     assert request.mentions == (("banana", False),) and request.parts.targets == {"banana": "user"}
     assert R.read("get me the pepsi, sorry, I mean the coke", kitchen).mentions == (("coke", False),)
     # a verb after it: what follows is the whole request
+    # The step taken back is the one the correction cuts off, where it points back to nothing
+    # before it; the orange asked for before stays asked for, though it cleans nothing.
+    text = "bring me the orange and afterwards wipe... I mean bring the sponge to the table"
+    assert R.read(text, kitchen).mentions == (("orange", False), ("sponge", False))
+    assert R.read("I spilled coke, bring me something to clean it", kitchen).mentions == (("cleaning", True),)
+    text = "I knocked over my glass of water, can you help me wipe it up"  # "over" is no act
+    assert R.read(text, kitchen).mentions == (("cleaning", True),)
     text = "throw the sponge away and then bring me a new one... actually just bring me the paper towels"
     assert R.read(text, kitchen).mentions == (("paper_towel", False),)
     # no thing after the correction: nothing is taken back

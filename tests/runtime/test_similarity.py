@@ -40,6 +40,32 @@ def test_the_same_answer_in_other_words_is_no_rival(guesser):
     assert g is not None and g.name in ("chips", "salty")
 
 
+def test_a_guess_is_none_of_what_the_request_rules_out(guesser, kitchen):
+    """The encoder is blind to negation: the things a request rules out are no guess."""
+    text = "something to settle my stomach, not fizzy"
+    fizzy = frozenset(kitchen.members("fizzy"))
+    assert guesser.guess(text) is not None and guesser.guess(text).name in ("soda", "fizzy")
+    g = guesser.guess(text, read(text, kitchen).excluded)
+    assert g is None or not guesser._things(g.name, g.is_kind) <= fizzy
+    assert read(text, kitchen).excluded >= fizzy
+
+
+def test_a_need_said_in_one_clause_is_guessed_where_the_whole_text_is_unsure(guesser):
+    text = "I have a long drive ahead and need to stay alert"
+    assert guesser._sure(text, frozenset()) is None
+    g = guesser.guess(text)
+    assert g is not None and g.name == "caffeinated"
+    # clauses that name different things give no guess; nor does a clause of one word
+    assert guesser.guess("I think I'm coming down with a cold, some vitamin c would help") is None
+    assert guesser.guess("I want something warm and calming") is None
+
+
+def test_the_closest_of_some_objects(guesser):
+    assert guesser.closest("I've got a sore throat, something soothing to drink", ["tea", "coke"]) == "tea"
+    assert guesser.closest("bring me one of them", ["tea", "coke"]) is None  # nothing tells them apart
+    assert guesser.closest("something soothing", ["tea"]) is None  # no choice to make
+
+
 def test_what_a_guess_is_for(kitchen):
     assert may_guess(read("I want dessert", kitchen), None)
     assert not may_guess(read("I want dessert", kitchen), "apple")  # the hand holds something
