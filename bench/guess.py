@@ -114,7 +114,8 @@ def main() -> int:
             line = [f"  {task['id']:12s} {text!r}"]
             for name, ranker in rankers.items():
                 t0 = time.perf_counter()
-                guess = ranker.guess(text)
+                # as the runtime asks it: never what the request rules out
+                guess = ranker.guess(text, request.excluded) if name == "minilm" else ranker.guess(text)
                 cost[name].append((time.perf_counter() - t0) * 1000)
                 if name == "minilm" and args.show:
                     top = ranker.scores(text)[:2]
