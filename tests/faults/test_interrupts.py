@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import signal
 import time
 from pathlib import Path
 
@@ -232,6 +233,12 @@ def test_a_ctrl_c_the_interpreter_would_ignore_still_interrupts(monkeypatch):
     other = types.SimpleNamespace(exc_type=ValueError)
     program._interrupt_again(other)
     assert seen == [other]
-    with pytest.raises(KeyboardInterrupt):
-        program._interrupt_again(types.SimpleNamespace(exc_type=KeyboardInterrupt))
-        time.sleep(5)  # the interruption arrives in the main thread within this
+    # Python's own SIGINT handler, as the program runs with: `interrupt_main` does nothing where
+    # something earlier in this process left SIGINT ignored or at the OS default.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            program._interrupt_again(types.SimpleNamespace(exc_type=KeyboardInterrupt))
+            time.sleep(5)  # the interruption arrives in the main thread within this
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -112,10 +112,13 @@ class FixedGuess:
     def __init__(self, name, is_kind):
         self.name, self.is_kind = name, is_kind
 
-    def guess(self, text):
+    def guess(self, text, excluded=frozenset()):
         from inteliplan.runtime.similarity import Guess
 
         return Guess(self.name, self.is_kind, 0.9, 0.1)
+
+    def closest(self, text, names):
+        return None  # tells no candidates apart: the choice goes by reach and distance
 
 
 def test_a_guessed_kind_is_looked_for_and_said():
