@@ -76,9 +76,7 @@ def choose_candidates(inputs: PromptInputs, template: Template, counts: dict[str
                 or all(reach.get(i.name) is False for i in s.instances)):
             vision.append(s)
             continue
-        meant = _meant(s, first_request(inputs), words, template, closest)
-        taken = _best(s, words, reach, inputs.state.location, template, n, meant) if _may_fit(
-            s, adjectives, template) else ()
+        taken = _take(s, words, adjectives, reach, inputs, template, n, closest)
         if not taken:
             vision.append(s)
             continue
@@ -93,36 +91,33 @@ def choose_candidates(inputs: PromptInputs, template: Template, counts: dict[str
     return replace(inputs, vision=tuple(vision), feasibility=feasibility), tuple(choices)
 
 
-def _wanted(s: Sighting, words: frozenset[str], template: Template) -> frozenset[str]:
-    """The request's words beside the kind's own ("something cold to drink": `cold`)."""
+def _take(s: Sighting, words: frozenset[str], adjectives: dict[str, str], reach: dict, inputs: PromptInputs,
+          template: Template, n: int, closest: Closest | None) -> tuple:
+    """The `n` candidates to take, best first; none where the request describes its thing and
+    no candidate fits (the robot asks). The encoder is asked only where it can decide."""
+    if not _may_fit(s, adjectives, template):
+        return ()
     own = template.kinds().get(s.name)
-    return words - content_words(" ".join(own.phrases) if own else s.name, template)
-
-
-def _fits(s: Sighting, words: frozenset[str], template: Template) -> list[int]:
-    """For each candidate, how many of the request's words describe it."""
-    wanted = _wanted(s, words, template)
-    return [len(wanted & described_by(base_name(i.name), template)) for i in s.instances]
-
-
-def _meant(s: Sighting, text: str, words: frozenset[str], template: Template, closest: Closest | None) -> str | None:
-    """The object the request means, of the candidates its words fit best, where the sentence
-    encoder tells them apart: only for a request with words beside the kind's own ("bring me a
-    drink" leaves the choice to reach and distance)."""
-    if closest is None or not s.is_category or not _wanted(s, words, template):
-        return None
-    fits = _fits(s, words, template)
-    top = [base_name(i.name) for i, k in zip(s.instances, fits, strict=True) if k == max(fits)]
-    return closest(text, top) if len(set(top)) > 1 else None
-
-
-def _best(s: Sighting, words: frozenset[str], reach: dict, here: str, template: Template, n: int = 1,
-          meant: str | None = None) -> tuple:
-    """The `n` candidates to take, best first (`meant`: the object the request means, first of
-    those it fits equally well); none where the request describes its thing and no candidate fits."""
-    wanted, fits = _wanted(s, words, template), _fits(s, words, template)
+    wanted = words - content_words(" ".join(own.phrases) if own else s.name, template)  # "cold" of "a cold drink"
+    fits = [len(wanted & described_by(base_name(i.name), template)) for i in s.instances]
     if max(fits) == 0 and wanted & _describing_words(template):
         return ()
+    meant = _meant(s, fits, first_request(inputs), closest) if wanted else None
+    return _best(s, fits, reach, inputs.state.location, template, n, meant)
+
+
+def _meant(s: Sighting, fits: list[int], text: str, closest: Closest | None) -> str | None:
+    """The object the request means, of the candidates its words fit best (`fits`), where the
+    sentence encoder tells them apart; asked only for a request with words beside the kind's own
+    ("bring me a drink" leaves the choice to reach and distance)."""
+    top = [base_name(i.name) for i, k in zip(s.instances, fits, strict=True) if k == max(fits)]
+    return closest(text, top) if closest is not None and len(set(top)) > 1 else None
+
+
+def _best(s: Sighting, fits: list[int], reach: dict, here: str, template: Template, n: int,
+          meant: str | None) -> tuple:
+    """The `n` candidates best first: the most of the request's words fitting (`fits`), then the
+    one it means, then one in reach, one where the robot stands, the nearest, vision's order."""
     stands = _stand_points(template)
 
     def rank(k: int):

@@ -325,14 +325,7 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     # A robot that times its vision and feasibility apart reports both; otherwise all is vision.
     split = robot.last_timings or {"vision_s": t1 - t0, "feasibility_s": 0.0}
     timings = {**split, "planner_s": result.timings["planner_s"]}
-    trace = RoundTrace(index, user, {"history": C.render_history(inputs.history), "user": user,
-                                     "vision": C.render_vision(vision),
-                                     "feasibility": C.render_feasibility(feasibility),
-                                     "state": C.render_state(inputs.state)},
-                       result.text, "none", [], [], timings,
-                       [[text, round(score, 4)] for text, score in result.alternatives],
-                       [{"kind": c.kind, "taken": list(c.taken), "others": list(c.others)} for c in choices],
-                       "runtime" if look else "planner")
+    trace = _trace(index, inputs, result, timings, choices, look)
     episode.rounds.append(trace)
     if result.reply is None:
         say("robot: " + planner.template.lang.say("planner_failure", error=result.error))
@@ -366,6 +359,19 @@ def _round(planner, robot, user, mentions, history, index, episode, say, recorde
     finally:  # a failed or interrupted plan is recorded too
         if recorder is not None:
             end_recording(recorder, trace, outcome, history)
+
+
+def _trace(index: int, inputs: C.PromptInputs, result: PlanResult, timings: dict, choices: tuple,
+           look: bool) -> RoundTrace:
+    """The round as the trace records it: the prompt's fields as the planner saw them, its reply,
+    the alternatives it weighed, what the robot chose itself, and who planned."""
+    fields = {"history": C.render_history(inputs.history), "user": inputs.user,
+              "vision": C.render_vision(inputs.vision), "feasibility": C.render_feasibility(inputs.feasibility),
+              "state": C.render_state(inputs.state)}
+    return RoundTrace(index, inputs.user, fields, result.text, "none", [], [], timings,
+                      [[text, round(score, 4)] for text, score in result.alternatives],
+                      [{"kind": c.kind, "taken": list(c.taken), "others": list(c.others)} for c in choices],
+                      "runtime" if look else "planner")
 
 
 def _reply(planner, inputs: C.PromptInputs, mentions, parts: Parts, say) -> tuple[PlanResult, bool]:

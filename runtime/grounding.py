@@ -79,10 +79,10 @@ def answered_beside(vision: tuple[Sighting, ...], feasibility: Feasibility, aske
     """A kind the robot's question did not list, of which the answer names candidates, keeps
     only those: "the apple and the coke", to "I found apple and banana. Which one?" of "a piece
     of fruit and a drink", decides the drink too, and nobody is asked again."""
-    listed = set(classify_message(asked, template.lang).objects)
     named = {n for n, is_kind in read(answer, template).mentions if not is_kind}
     if not named:
         return vision, feasibility
+    listed = set(classify_message(asked, template.lang).objects)
     out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in named))
                 if s.is_category and not listed & {i.name for i in s.instances}
                 and any(base_name(i.name) in named for i in s.instances) else s for s in vision)

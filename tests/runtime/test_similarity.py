@@ -52,7 +52,7 @@ def test_a_guess_is_none_of_what_the_request_rules_out(guesser, kitchen):
 
 def test_a_need_said_in_one_clause_is_guessed_where_the_whole_text_is_unsure(guesser):
     text = "I have a long drive ahead and need to stay alert"
-    assert guesser._sure(text, frozenset()) is None
+    assert guesser._sure(text, frozenset(), guesser.cfg.threshold) is None
     g = guesser.guess(text)
     assert g is not None and g.name == "caffeinated"
     # clauses that name different things give no guess; nor does a clause of one word
