@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from inteliplan.runtime.contract import PromptInputs, Sighting
-from inteliplan.runtime.contract.request import adjectives_before, content_words, read, read_cues
+from inteliplan.runtime.contract.request import adjectives_before, content_words, read, read_cues, sent_to
 from inteliplan.runtime.contract.rules import chosen_instances, first_request, round_texts
 from inteliplan.runtime.errors import ConfigError
 from inteliplan.runtime.grounding import described_by, tells_apart
@@ -103,7 +103,15 @@ def _take(s: Sighting, words: frozenset[str], adjectives: dict[str, str], reach:
     if max(fits) == 0 and wanted & _describing_words(template):
         return ()
     meant = _meant(s, fits, first_request(inputs), closest) if wanted else None
-    return _best(s, fits, reach, inputs.state.location, template, n, meant)
+    return _best(s, fits, reach, inputs.state.location, template, n, meant, _sent_there(s, inputs, template))
+
+
+def _sent_there(s: Sighting, inputs: PromptInputs, template: Template) -> str | None:
+    """The place the request sends the kind to by a word of sending ("bring the chips to the
+    table"): a candidate standing there already is the last to take, as moving it does nothing."""
+    request = read(first_request(inputs), template)
+    there = request.parts.targets.get(s.name)
+    return there if there in sent_to(request) else None
 
 
 def _meant(s: Sighting, fits: list[int], text: str, closest: Closest | None) -> str | None:
@@ -115,16 +123,17 @@ def _meant(s: Sighting, fits: list[int], text: str, closest: Closest | None) -> 
 
 
 def _best(s: Sighting, fits: list[int], reach: dict, here: str, template: Template, n: int,
-          meant: str | None) -> tuple:
+          meant: str | None, there: str | None = None) -> tuple:
     """The `n` candidates best first: the most of the request's words fitting (`fits`), then the
-    one it means, then one in reach, one where the robot stands, the nearest, vision's order."""
+    one it means, then one not already where the request sends it (`there`), one in reach, one
+    where the robot stands, the nearest, vision's order."""
     stands = _stand_points(template)
 
     def rank(k: int):
         i = s.instances[k]
         far = math.dist(stands[here], stands[i.location]) if here in stands and i.location in stands else math.inf
-        return (-fits[k], base_name(i.name) != meant, {True: 0, None: 1, False: 2}[reach.get(i.name)],
-                i.location != here, far, k)
+        return (-fits[k], base_name(i.name) != meant, i.location == there,
+                {True: 0, None: 1, False: 2}[reach.get(i.name)], i.location != here, far, k)
 
     return tuple(s.instances[k] for k in sorted(range(len(s.instances)), key=rank)[:n])
 

@@ -277,13 +277,20 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
 def _as_candidate(answer: str, asked: C.Turn, template: Template, say) -> str:
     """An answer to a question about a kind's candidates that names one of them by a word of its
     own among them, and no thing in full ("the jalapeno ones"), reads as that candidate's name,
-    and the robot says so; any other answer is as it was."""
+    and the robot says so; one that rules such a candidate out of two ("not the jalapeno ones"),
+    as the other's; any other answer is as it was."""
     report = C.classify_message(asked.robot, template.lang)
     if asked.result is not None or report.category != "ambiguous_task":
         return answer
-    chosen = named_among(read(answer, template), [base_name(n) for n in report.objects])
+    request, offered = read(answer, template), list(dict.fromkeys(base_name(n) for n in report.objects))
+    chosen = named_among(request, offered)
     if chosen is None:
         return answer
+    if request.cues.negation:  # "not the jalapeno ones": of two offered, the other one
+        others = [n for n in offered if n != chosen]
+        if len(others) != 1:
+            return answer
+        chosen = others[0]
     lang = template.lang
     meant = lang.say("the_thing", obj=template.objects[chosen].phrases[0])
     say("robot: " + lang.say("mended", fixes=lang.say("mended_item", typed=answer, read=meant)))

@@ -71,6 +71,7 @@ def as_asked(vision: tuple[Sighting, ...], feasibility: Feasibility, excluded: f
         vision, feasibility = only_at_source(vision, feasibility, read(user, template).source)
     else:
         vision, feasibility = answered_beside(vision, feasibility, history[-1].robot, user, template)
+        vision, feasibility = answered_by_kind(vision, feasibility, history[-1].robot, user, template)
     return only_described(vision, feasibility, read(task, template))
 
 
@@ -86,6 +87,25 @@ def answered_beside(vision: tuple[Sighting, ...], feasibility: Feasibility, aske
     out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in named))
                 if s.is_category and not listed & {i.name for i in s.instances}
                 and any(base_name(i.name) in named for i in s.instances) else s for s in vision)
+    return _with_fewer(vision, out, feasibility)
+
+
+def answered_by_kind(vision: tuple[Sighting, ...], feasibility: Feasibility, asked: str, answer: str,
+                     template: Template) -> tuple[tuple[Sighting, ...], Feasibility]:
+    """The kind the robot's question listed, where the answer names only kinds of which some of
+    its candidates are ("the one with caffeine", to "I found sprite, tea and juice. Which one?"),
+    keeps only those: the answer chose by what the thing is like."""
+    mentions = read(answer, template).mentions
+    if not mentions or not all(is_kind for _, is_kind in mentions):
+        return vision, feasibility
+    kinds = {n for n, _ in mentions}
+    members = set().union(*(template.members(k) for k in kinds))
+    listed = set(classify_message(asked, template.lang).objects)
+    if any(not s.is_category and s.name in listed for s in vision):
+        return vision, feasibility  # the answer names a candidate by its own words already
+    out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in members))
+                if s.is_category and s.name not in kinds and listed & {i.name for i in s.instances}
+                and any(base_name(i.name) in members for i in s.instances) else s for s in vision)
     return _with_fewer(vision, out, feasibility)
 
 

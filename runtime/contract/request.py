@@ -457,9 +457,17 @@ def _sent_with_words(clause: str, template: Template) -> bool:
 
 def _asks(pattern: re.Pattern[str], verbs: str, lang: Language) -> bool:
     """Does a word of `pattern` in the clause ask for its action, not tell a state after a word
-    of being ("close the drawer, it's been left open": the drawer is open now)?"""
+    of being ("close the drawer, it's been left open": the drawer is open now), nor after an
+    article, where it says what its noun is like ("it's in the open drawer")?"""
     being = set(lang.words["whereabouts"])
-    return any(not set(verbs[:m.start()].lower().split()[-1:]) & being for m in pattern.finditer(verbs))
+    return any(not set(verbs[:m.start()].lower().split()[-1:]) & being and not _adjectival(verbs[:m.start()], lang)
+               for m in pattern.finditer(verbs))
+
+
+def _adjectival(before: str, lang: Language) -> bool:
+    """Does a verb's word, after `before`, follow an article: a word that says what its noun is
+    like ("the open drawer"), not an action?"""
+    return bool(set(before.lower().split()[-1:]) & set(lang.words["articles"]))
 
 
 _CACHE = 4096  # texts per memo; a full memo starts again
@@ -598,7 +606,8 @@ def _says_where(before: str, lang: Language) -> bool:
     ("I put it in the drawer yesterday": where it is, not where it goes)?"""
     last = None
     for m in lang.where_or_verb.finditer(before):
-        last = m
+        if not _adjectival(before[:m.start()], lang):  # "it's in the open drawer": "open" is no verb
+            last = m
     if last is None:
         return False
     subject = before[:last.start()].split()[-1:]
@@ -1064,6 +1073,13 @@ def alternatives(request: Request) -> tuple[tuple[tuple[str, ...], str], ...]:
             else:
                 runs.append([a, b])
     return tuple((tuple(s.name for s in run), request.text[run[0].start:run[-1].end]) for run in runs)
+
+
+def sent_to(request: Request) -> frozenset[str]:
+    """The places a word of sending leads to ("to the table", "into the drawer")."""
+    sending = set(request.template.lang.words["sending"])
+    return frozenset(s.name for s in request.spans if s.sort == "place"
+                     and set(_lower(request.text[:s.start]).split()[-1:]) & sending)
 
 
 def named_among(request: Request, candidates: Sequence[str]) -> str | None:

@@ -82,9 +82,11 @@ class Preconditions:
       to me": `Parts.targets` by `parts_in_view`); and where the request sends things
       (`Parts.moves`), a plan that put none down and opened no container to look in is not done;
     - no `search` where the robot stands at a container this plan has not opened: the camera
-      cannot see into it;
+      cannot see into it; and none of a thing vision sees: it is picked where it stands;
     - a `close` only where the person said to close something, or of a container this plan put
       something in (Table III's put in the drawer): a drawer opened to look in stays open;
+    - a container the request says to close (`Parts.shut`: "..., then close the drawer") is
+      not left open at the end;
     - a `pick` where its object stands (by `<vision>`) and a `place` at its target, as the
       strict world scores a plan (`skills.misplaced`): a pick leaves the robot where its
       object stood, a search where it found it; where that is not known, the rule waits for a
@@ -142,6 +144,8 @@ class Preconditions:
     sends: bool = False  # the request sends things somewhere (`Parts.moves`): a plan puts one down
     looked_in: bool = False  # this plan opened a container (the episode looks at what is inside)
     released: bool = False  # this plan put something down (a flag, not `placed`: the GBNF keeps it)
+    shut: frozenset[str] = frozenset()  # containers the request says to close (`Parts.shut`): closed at the end
+    seen: frozenset[str] = frozenset()  # what vision reports where it stands: never searched for
 
     @staticmethod
     def for_round(inputs: PromptInputs, template: Template, progress: bool = True) -> Preconditions:
@@ -165,7 +169,8 @@ class Preconditions:
                              end_at=_end_at(inputs, template),
                              only_requested=asks_only_for(inputs, template, requested),
                              kept=_kept(inputs, template), taken_from=_taken_from(inputs, template),
-                             sends=_sends(inputs, template),
+                             sends=_sends(inputs, template), shut=_shut(inputs, template),
+                             seen=frozenset(i.name for s in inputs.vision for i in s.instances),
                              may_shut=any(s.intent == "close" for t in round_texts(inputs)
                                           for s in read(t, template).steps))
 
@@ -201,7 +206,10 @@ class Preconditions:
         # a request that sends things is not done by a plan that put none down ("help me clean up
         # the spill": a drive to the sponge, and an end), but one that opened a container to look in
         idle = self.sends and not self.released and not self.looked_in
-        return not self.missing and not (self.release and self.fresh) and not sent and not idle and not owed and there
+        # "..., then close the drawer": a plan that leaves it open has not done the last part
+        left_open = bool(self.shut & self.opened)
+        return (not self.missing and not (self.release and self.fresh) and not sent and not idle and not owed
+                and there and not left_open)
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if self.blocked:
@@ -260,6 +268,8 @@ class Preconditions:
             return False
         if self.stands and definition.drives and not self._drives_to_work(args[0]):
             return False
+        if definition.reveals == "object" and args[0] in self.seen:
+            return False  # a search finds what vision has not: one it sees is picked where it stands
         return not (definition.looks and self.at in self.containers - self.opened)
 
     def _drives_to_work(self, place: str) -> bool:
@@ -282,7 +292,9 @@ class Preconditions:
 
     def _all_placed(self) -> bool:
         # a tour's places (`visits`) are those of its things here: each thing placed, it is done
-        return self.only_requested and self.requested <= self.placed and self.holding is None
+        # ... and a container the request says to close is closed ("..., then close the drawer")
+        return (self.only_requested and self.requested <= self.placed and self.holding is None
+                and not self.shut & self.opened)
 
     def _requested(self, obj: str) -> bool:
         return not self.requested or obj in self.requested
@@ -395,6 +407,11 @@ def _sends(inputs: PromptInputs, template: Template) -> bool:
     ("bring me the can that's on the table": `Parts.some_thing`)?"""
     parts = read(first_request(inputs), template).parts
     return bool(parts.moves) or parts.some_thing
+
+
+def _shut(inputs: PromptInputs, template: Template) -> frozenset[str]:
+    """The containers the request says to close (`Parts.shut`)."""
+    return read(first_request(inputs), template).parts.shut & frozenset(template.containers)
 
 
 def _kept(inputs: PromptInputs, template: Template) -> frozenset[str]:

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from inteliplan.runtime.contract.inputs import PromptInputs
-from inteliplan.runtime.contract.request import read, read_cues
+from inteliplan.runtime.contract.inputs import PromptInputs, Sighting
+from inteliplan.runtime.contract.request import read, read_cues, sent_to
 from inteliplan.runtime.language import Language, load_language
 from inteliplan.runtime.template import Template
 
@@ -74,6 +74,8 @@ def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> 
     any_answer = any(read_cues(t, lang).any_choice for t in round_texts(inputs)[1:])
     answer_count = next((c for t in reversed(round_texts(inputs)[1:]) if (c := read_cues(t, lang).count)), None)
     source = _named_source(inputs, template) if template else None
+    # "the ones on the far counter": an answer that says where the one it wants stands
+    answered = _answered_place(inputs, template) if template else None
     out = {}
     for s in inputs.vision:
         names = tuple(i.name for i in s.instances)
@@ -87,9 +89,23 @@ def chosen_instances(inputs: PromptInputs, template: Template | None = None) -> 
             out[s.name] = names
         elif s.is_category and any_answer:  # as many as the task or the answer counts ("any two")
             out[s.name] = names[:answer_count or count or 1]
-        elif source and len(there := tuple(i.name for i in s.instances if i.location == source)) == 1:
+        elif len(there := _standing_at(s, source)) == 1 or len(there := _standing_at(s, answered)) == 1:
             out[s.name] = there
     return out
+
+
+def _standing_at(s: Sighting, place: str | None) -> tuple[str, ...]:
+    return tuple(i.name for i in s.instances if i.location == place) if place else ()
+
+
+def _answered_place(inputs: PromptInputs, template: Template) -> str | None:
+    """The one place, but the person's and the bin, that the last answer names and that names no
+    thing ("the ones on the far counter"): where the candidate it chooses stands."""
+    if not inputs.history:
+        return None
+    answer = read(inputs.user, template)
+    named = [p for p in answer.places if template.locations[p].kind not in ("user", "disposal")]
+    return named[0] if len(named) == 1 and not answer.mentions else None
 
 
 def _named_source(inputs: PromptInputs, template: Template) -> str | None:
@@ -100,8 +116,10 @@ def _named_source(inputs: PromptInputs, template: Template) -> str | None:
     cues = read_cues(task, template.lang)
     if not (cues.disposal or cues.delivery):
         return None
-    named = [loc for loc in read(task, template).places
-             if template.locations[loc].kind not in ("user", "disposal")]
+    request = read(task, template)
+    sent = sent_to(request)  # "bring the chips to the table": where they go
+    named = [loc for loc in request.places
+             if template.locations[loc].kind not in ("user", "disposal") and loc not in sent]
     return named[0] if len(named) == 1 else None
 
 

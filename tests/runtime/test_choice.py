@@ -170,3 +170,51 @@ def test_any_two_after_the_question_takes_two():
     assert chosen_instances(_inputs("any of them", history=[asked], vision=snacks), K)["food"] == names[:2]
     one = Turn("get me a snack", asked.robot)
     assert chosen_instances(_inputs("any of them", history=[one], vision=snacks), K)["food"] == names[:1]
+
+
+def test_a_candidate_already_where_the_request_sends_it_is_taken_last():
+    # the water bottle stands on the table already: bringing it there moves nothing
+    assert _taken(_inputs("bring a drink to the table", at="table"))[1] == ["coke"]
+    # "the drink on the table" says where it stands, not where it goes
+    assert _taken(_inputs("bring me a drink", at="table"))[1] == ["water_bottle"]
+
+
+def test_a_place_the_request_sends_things_to_is_no_source():
+    from inteliplan.runtime.contract import chosen_instances, reply_messages
+
+    chips = Sighting("chips", (Instance("rice_chips", "table"), Instance("jalapeno_chips", "far_counter")), True)
+    reach = (("rice_chips", True), ("jalapeno_chips", True))
+    sent = _inputs("bring the chips to the table", at="home", feasibility=reach, vision=(chips,))
+    assert chosen_instances(sent, K) == {} and len(reply_messages(sent, K)) == 1  # which chips?
+    there = replace(sent, user="throw away the chips on the table")
+    assert chosen_instances(there, K) == {"chips": ("rice_chips",)}
+
+
+def test_a_container_the_request_says_to_close_is_closed_at_the_end():
+    from inteliplan.runtime.contract.round import Preconditions
+
+    bar = Sighting("energy_bar", (Instance("energy_bar", "drawer"),))
+    inputs = PromptInputs("get the energy bar from the drawer and put it on the table, then close the drawer",
+                          (bar,), (("energy_bar", True),), RobotState("home", None, ("drawer",)))
+    pre = Preconditions.for_round(inputs, K)
+    for call in ("go drawer", "pick energy_bar", "go table", "place energy_bar table"):
+        skill, *args = call.split()
+        assert pre.allows(skill, args), call
+        pre = pre.after(skill, args)
+    assert not pre.may_end()  # the drawer stands open
+    for call in ("go drawer", "close drawer"):
+        skill, *args = call.split()
+        assert pre.allows(skill, args), call
+        pre = pre.after(skill, args)
+    assert pre.may_end()
+
+
+def test_an_answer_that_says_where_the_one_it_wants_stands_chooses_it():
+    from inteliplan.runtime.contract import chosen_instances, msg_candidates
+
+    chips = Sighting("chips", (Instance("rice_chips", "table"), Instance("jalapeno_chips", "far_counter")), True)
+    asked = Turn("bring the chips to the table", msg_candidates(K.lang, ("rice_chips", "jalapeno_chips")))
+    answer = _inputs("the ones on the far counter", at="home", history=[asked], vision=(chips,),
+                     feasibility=(("rice_chips", True), ("jalapeno_chips", True)))
+    assert chosen_instances(answer, K) == {"chips": ("jalapeno_chips",)}
+    assert chosen_instances(replace(answer, user="the ones on the close counter"), K) == {}

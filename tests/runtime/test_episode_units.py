@@ -515,6 +515,36 @@ def test_an_answer_that_names_a_candidate_in_part_reads_as_its_name():
     assert _as_candidate("the jalapeno ones", other, kitchen, said.append) == "the jalapeno ones"
 
 
+def test_an_answer_that_rules_out_one_of_two_candidates_reads_as_the_other():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.episode import _as_candidate
+    from inteliplan.runtime.template import load_template
+
+    kitchen, said = load_template("kitchen"), []
+    asked = C.Turn("hand me the chips", C.msg_candidates(kitchen.lang, ("rice_chips", "jalapeno_chips")))
+    assert _as_candidate("not the jalapeno ones", asked, kitchen, said.append) == "the rice chips"
+    assert _as_candidate("not the jalapeno chips", asked, kitchen, said.append) == "the rice chips"
+    three = C.Turn("hand me the chips", C.msg_candidates(kitchen.lang, ("rice_chips", "jalapeno_chips",
+                                                                        "kettle_chips")))
+    assert _as_candidate("not the jalapeno ones", three, kitchen, said.append) == "not the jalapeno ones"
+
+
+def test_an_answer_by_a_kind_keeps_the_asked_candidates_of_that_kind():
+    from inteliplan.runtime import contract as C
+    from inteliplan.runtime.grounding import answered_by_kind
+    from inteliplan.runtime.template import load_template
+
+    kitchen = load_template("kitchen")
+    drinks = C.Sighting("drink", tuple(C.Instance(n, "table") for n in ("sprite", "tea", "juice")), True)
+    asked = C.msg_candidates(kitchen.lang, ("sprite", "tea", "juice"))
+    feasibility = (("sprite", True), ("tea", True), ("juice", True))
+    vision, reach = answered_by_kind((drinks,), feasibility, asked, "the one with caffeine", kitchen)
+    assert [i.name for i in vision[0].instances] == ["tea"] and reach == (("tea", True),)
+    # an answer that names an object, or nothing the candidates are, changes nothing
+    assert answered_by_kind((drinks,), feasibility, asked, "the tea", kitchen)[0] == (drinks,)
+    assert answered_by_kind((drinks,), feasibility, asked, "something salty", kitchen)[0] == (drinks,)
+
+
 def test_what_not_to_move_is_not_looked_for_beside_what_is_asked():
     from inteliplan.runtime.episode import run_episode
     from inteliplan.runtime.persons import ScriptedPerson

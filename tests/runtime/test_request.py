@@ -662,3 +662,17 @@ def test_a_thing_the_speaker_is_off_is_ruled_out(kitchen):
 ])
 def test_a_word_that_sends_pairs_each_thing_with_its_place(kitchen, text, targets):
     assert R.read(text, kitchen).parts.targets == targets
+
+
+def test_a_verb_after_an_article_says_what_its_noun_is_like(kitchen):
+    request = R.read("grab the energy bar, it's in the open drawer", kitchen)
+    assert request.source == "drawer" and "open" not in [s.intent for s in request.steps]
+    assert request.parts.left_open == frozenset() and request.parts.moves == ()
+    assert R.read("put the mug in the open drawer", kitchen).parts.targets == {"mug": "drawer"}
+    assert [s.intent for s in R.read("open the drawer", kitchen).steps] == ["open"]
+
+
+def test_the_places_a_word_of_sending_leads_to(kitchen):
+    assert R.sent_to(R.read("bring the chips to the table", kitchen)) == {"table"}
+    assert R.sent_to(R.read("bring me the chips on the table", kitchen)) == frozenset()
+    assert R.sent_to(R.read("put the mug into the drawer", kitchen)) == {"drawer"}
