@@ -710,3 +710,19 @@ def test_each_thing_is_placed_where_the_request_sends_it_and_the_plan_ends_where
     assert cons.eos not in cons.candidates().tolist()
     cons = fed_round(tiny, back, "<robot>: go(living_table), pick(apple), go(shelf), place(apple, shelf), go(user)")
     assert cons.candidates().tolist() == [cons.eos]  # done where the request ends: nothing more
+
+
+def test_no_search_for_what_vision_sees(tiny):
+    """A search finds what vision has not: with a full hand, one for a thing in view was the
+    plan's way past the pick it could not make yet ("you have the tea, bring it to me and then
+    get me the granola bar")."""
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple", "cup"))
+    seen = fed(tiny, reply_constraint(tiny.tokenizer, vocab, 200, rules=rules(vocab, seen=frozenset({"cup"}))),
+               "<robot>: ")
+    assert not accepts(seen, "search(cup)") and accepts(seen, "search(apple)")
+
+
+def test_a_container_the_request_says_to_close_is_not_left_open(tiny):
+    vocab = C.Vocabulary.for_scene(TEMPLATES["hsr"], ("apple",))
+    pre = rules(vocab, shut=frozenset({"cupboard"}), opened=frozenset({"cupboard"}), at="cupboard")
+    assert not pre.may_end() and pre.after("close", ["cupboard"]).may_end()
