@@ -606,7 +606,8 @@ def _says_where(before: str, lang: Language) -> bool:
     ("I put it in the drawer yesterday": where it is, not where it goes)?"""
     last = None
     for m in lang.where_or_verb.finditer(before):
-        if not _adjectival(before[:m.start()], lang):  # "it's in the open drawer": "open" is no verb
+        # "it's in the open drawer": "open" is no verb (a word of being stays one: "the coke that is")
+        if lang.whereabouts.fullmatch(m.group(0)) is not None or not _adjectival(before[:m.start()], lang):
             last = m
     if last is None:
         return False
@@ -1427,6 +1428,11 @@ def _target(step: Step, name: str, following: dict[str, str], clause: str, verbs
         return following.get(name)
     if step.intent == "deliver":
         there = following.get(name)
+        # each thing with a place of its own after it ("the banana to me and the orange in the
+        # bowl"): it goes there, as in a put
+        if there is not None and all(n in following for n in step.mentions) and len(
+                {following[n] for n in step.mentions}) > 1:
+            return there
         # "for me" says for whom, not where, where a place follows the thing ("leave the tea on
         # the table for me")
         for_whom = there is not None and lang.benefactive.search(clause) is not None

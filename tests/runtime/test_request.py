@@ -676,3 +676,10 @@ def test_the_places_a_word_of_sending_leads_to(kitchen):
     assert R.sent_to(R.read("bring the chips to the table", kitchen)) == {"table"}
     assert R.sent_to(R.read("bring me the chips on the table", kitchen)) == frozenset()
     assert R.sent_to(R.read("put the mug into the drawer", kitchen)) == {"drawer"}
+
+
+def test_each_thing_with_a_place_of_its_own_after_it_goes_there(kitchen):
+    request = R.read("the banana goes to me and the orange goes in the bowl", kitchen)
+    assert request.parts.targets == {"banana": "user", "orange": "bowl"}
+    assert R.read("bring me the banana and the orange", kitchen).parts.targets == {"banana": "user",
+                                                                                  "orange": "user"}
