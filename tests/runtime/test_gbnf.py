@@ -68,8 +68,11 @@ def test_the_grammar_keeps_the_progress_rules_that_look_one_action_back():
     g = kitchen_round()
     assert not accepts(g, "<robot>: go(table), go(table), pick(apple), go(user), place(apple, user)")
     assert not accepts(g, "<robot>: go(table), go(user), go(table), pick(apple), go(user), place(apple, user)")
-    assert accepts(g, "<robot>: turn(left), search(apple), go(table), pick(apple), go(user), place(apple, user)")
     assert not accepts(g, "<robot>: turn(left), go(table), pick(apple), go(user), place(apple, user)")
+    # a search is for what vision has not seen: the apple in view is not searched for
+    assert not accepts(g, "<robot>: turn(left), search(apple), go(table), pick(apple), go(user), place(apple, user)")
+    unseen = kitchen_round(vision=(C.Sighting("apple"),), reach=())
+    assert accepts(unseen, "<robot>: turn(left), search(apple), pick(apple), go(user), place(apple, user)")
     # Between the places a task names in turn, one go may follow another.
     visits = kitchen_round("go to the table, then the far_counter", vision=(), reach=())
     assert accepts(visits, "<robot>: go(table), go(far_counter)")
