@@ -130,13 +130,10 @@ def run_episode(planner: Planner, robot: Robot, request: str, person: Person, ma
         if read_cues(guidance, planner.template.lang).stop:
             episode.status = "stopped"
             return episode
-        user = _accept(guidance, say, planner.template)
+        user = _read_answer(guidance, history[-1], planner.template, guesser, say)
         if user is None:
             episode.status = "refused"
             return episode
-        user = _as_candidate(user, history[-1], planner.template, say)
-        if guesser is not None:
-            user = _as_choice(guesser, user, history[-1], planner.template, say)
         more = read(user, planner.template)
         mentions += [m for m in more.mentions if m not in mentions]
         excluded |= more.excluded
@@ -272,6 +269,16 @@ def _guessed(guesser: Guesser, request: Request, holding: str | None, say) -> li
         "the_thing", obj=guess.name.replace("_", " "))
     say("robot: " + lang.say("guessed", text=request.text, what=said))
     return [(guess.name, guess.is_kind)]
+
+
+def _read_answer(guidance: str, asked: C.Turn, template: Template, guesser: Guesser | None, say) -> str | None:
+    """The person's answer to `asked` as the robot reads it: accepted (None: refused), a candidate
+    named in part read as its name, and a choice left to the robot in any words as the language's."""
+    user = _accept(guidance, say, template)
+    if user is None:
+        return None
+    user = _as_candidate(user, asked, template, say)
+    return _as_choice(guesser, user, asked, template, say) if guesser is not None else user
 
 
 def _as_candidate(answer: str, asked: C.Turn, template: Template, say) -> str:

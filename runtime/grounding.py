@@ -9,6 +9,7 @@ request gets.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 from inteliplan.runtime.contract import Sighting, Turn, classify_message, msg_unknown
@@ -84,10 +85,7 @@ def answered_beside(vision: tuple[Sighting, ...], feasibility: Feasibility, aske
     if not named:
         return vision, feasibility
     listed = set(classify_message(asked, template.lang).objects)
-    out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in named))
-                if s.is_category and not listed & {i.name for i in s.instances}
-                and any(base_name(i.name) in named for i in s.instances) else s for s in vision)
-    return _with_fewer(vision, out, feasibility)
+    return _kept_to(vision, feasibility, named, lambda s: not listed & {i.name for i in s.instances})
 
 
 def answered_by_kind(vision: tuple[Sighting, ...], feasibility: Feasibility, asked: str, answer: str,
@@ -98,14 +96,22 @@ def answered_by_kind(vision: tuple[Sighting, ...], feasibility: Feasibility, ask
     mentions = read(answer, template).mentions
     if not mentions or not all(is_kind for _, is_kind in mentions):
         return vision, feasibility
-    kinds = {n for n, _ in mentions}
-    members = set().union(*(template.members(k) for k in kinds))
     listed = set(classify_message(asked, template.lang).objects)
     if any(not s.is_category and s.name in listed for s in vision):
         return vision, feasibility  # the answer names a candidate by its own words already
-    out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in members))
-                if s.is_category and s.name not in kinds and listed & {i.name for i in s.instances}
-                and any(base_name(i.name) in members for i in s.instances) else s for s in vision)
+    kinds = {n for n, _ in mentions}
+    members = set().union(*(template.members(k) for k in kinds))
+    return _kept_to(vision, feasibility, members,
+                    lambda s: s.name not in kinds and bool(listed & {i.name for i in s.instances}))
+
+
+def _kept_to(vision: tuple[Sighting, ...], feasibility: Feasibility, names: set[str],
+             narrowed: Callable[[Sighting], bool]) -> tuple[tuple[Sighting, ...], Feasibility]:
+    """Each kind that `narrowed` picks out and that has candidates among `names` keeps only
+    those."""
+    out = tuple(replace(s, instances=tuple(i for i in s.instances if base_name(i.name) in names))
+                if s.is_category and narrowed(s) and any(base_name(i.name) in names for i in s.instances)
+                else s for s in vision)
     return _with_fewer(vision, out, feasibility)
 
 

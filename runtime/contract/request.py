@@ -459,9 +459,8 @@ def _asks(pattern: re.Pattern[str], verbs: str, lang: Language) -> bool:
     """Does a word of `pattern` in the clause ask for its action, not tell a state after a word
     of being ("close the drawer, it's been left open": the drawer is open now), nor after an
     article, where it says what its noun is like ("it's in the open drawer")?"""
-    being = set(lang.words["whereabouts"])
-    return any(not set(verbs[:m.start()].lower().split()[-1:]) & being and not _adjectival(verbs[:m.start()], lang)
-               for m in pattern.finditer(verbs))
+    stated = set(lang.words["whereabouts"]) | set(lang.words["articles"])
+    return any(not set(verbs[:m.start()].lower().split()[-1:]) & stated for m in pattern.finditer(verbs))
 
 
 def _adjectival(before: str, lang: Language) -> bool:

@@ -206,10 +206,8 @@ class Preconditions:
         # a request that sends things is not done by a plan that put none down ("help me clean up
         # the spill": a drive to the sponge, and an end), but one that opened a container to look in
         idle = self.sends and not self.released and not self.looked_in
-        # "..., then close the drawer": a plan that leaves it open has not done the last part
-        left_open = bool(self.shut & self.opened)
         return (not self.missing and not (self.release and self.fresh) and not sent and not idle and not owed
-                and there and not left_open)
+                and there and not self._left_open())
 
     def allows(self, skill: str, args: Sequence[str]) -> bool:
         if self.blocked:
@@ -292,9 +290,12 @@ class Preconditions:
 
     def _all_placed(self) -> bool:
         # a tour's places (`visits`) are those of its things here: each thing placed, it is done
-        # ... and a container the request says to close is closed ("..., then close the drawer")
         return (self.only_requested and self.requested <= self.placed and self.holding is None
-                and not self.shut & self.opened)
+                and not self._left_open())
+
+    def _left_open(self) -> bool:
+        # "..., then close the drawer": a plan that leaves it open has not done the last part
+        return bool(self.shut & self.opened)
 
     def _requested(self, obj: str) -> bool:
         return not self.requested or obj in self.requested
